@@ -9,15 +9,19 @@ on every core at the speed of native Embree. embreex stays the package that ship
 loads Embree; if its bundled library cannot be found (another wheel layout), callers
 fall back to embreex's API (`available()` is False).
 
-Rays are traced 8 at a time (`rtcIntersect8`, RTCRayHit8 in structure-of-arrays layout,
-32-byte aligned): field k of lane j is 32-bit word 8k + j, with fields 0-2 org, 3 tnear,
-4-6 dir, 7 time, 8 tfar, 9 mask, 10 id, 11 flags, 12-14 Ng, 15 u, 16 v, 17 primID,
-18 geomID, 19 instID[0] (then instPrimID where the library has it).
+Rays are traced in packets of W = 16 (`rtcIntersect16`) on CPUs with AVX-512, else 8
+(`rtcIntersect8`), flagged RTC_RAY_QUERY_FLAG_COHERENT: a baker's neighbouring rays start
+side by side and point the same way, and Embree's coherent packet traversal walks the BVH
+once for the whole packet. The packet is RTCRayHitW in structure-of-arrays layout,
+aligned to 4W bytes: field k of lane j is 32-bit word W k + j, with fields 0-2 org,
+3 tnear, 4-6 dir, 7 time, 8 tfar, 9 mask, 10 id, 11 flags, 12-14 Ng, 15 u, 16 v,
+17 primID, 18 geomID, 19 instID[0] (then instPrimID where the library has it).
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import glob
 import os
 import threading
@@ -77,9 +81,10 @@ def _load() -> dict | None:
         from numba import types
 
         llvmlite.binding.load_library_permanently(path)
-        global _rtc_intersect8
-        _rtc_intersect8 = types.ExternalFunction(
-            "rtcIntersect8", types.void(types.uintp, types.uintp, types.uintp, types.uintp))
+        global _rtc_intersect8, _rtc_intersect16
+        signature = types.void(types.uintp, types.uintp, types.uintp, types.uintp)
+        _rtc_intersect8 = types.ExternalFunction("rtcIntersect8", signature)
+        _rtc_intersect16 = types.ExternalFunction("rtcIntersect16", signature)
         P = ctypes.c_size_t  # pointers travel as integers: numba passes them as intp
 
         def fn(name: str, res, *args):
@@ -165,31 +170,57 @@ class Scene:
         origins, dirs (n, 3) float32 (dirs unit); tnear, tfar (n,) float32. Runs without
         the GIL: call it from several threads on disjoint slices.
         """
-        _intersect_loop(self.handle, origins, dirs, tnear, tfar, prim, t, u, v)
+        _intersect_loop(self.handle, packet_width(), origins, dirs, tnear, tfar, prim, t, u, v)
 
 
-_rtc_intersect8 = None  # numba ExternalFunction, bound by symbol name in _load()
+_rtc_intersect8 = None  # numba ExternalFunctions, bound by symbol name in _load()
+_rtc_intersect16 = None
 
-#: Rays per Embree packet. Texel-ordered rays are coherent, and 8-wide packets traced
-#: them 8% faster than single rays here (AVX2/AVX-512); 16-wide were slower.
-PACKET = 8
+#: RTC_RAY_QUERY_FLAG_COHERENT, in RTCIntersectArguments.flags
+_QUERY_FLAG_COHERENT = 1 << 16
+#: RTC_FEATURE_FLAG_ALL, in RTCIntersectArguments.feature_mask (what
+#: rtcInitIntersectArguments sets)
+_FEATURE_FLAG_ALL = 0xFFFFFFFF
+
+
+@functools.lru_cache(maxsize=1)
+def packet_width() -> int:
+    """Rays per Embree packet: 16 where the CPU has AVX-512, else 8.
+
+    Measured on the bench rays (1.3M-triangle high-poly, 4x4-texel blocks, one thread,
+    AVX-512 CPU): incoherent 8-wide packets 6.2 Mrays/s; coherent 8-wide 8.4, coherent
+    16-wide 12.0. Without AVX-512 Embree splits a 16-wide packet in two, so 8 is used.
+    """
+    try:
+        import llvmlite.binding
+
+        if llvmlite.binding.get_host_cpu_features().get("avx512f"):
+            return 16
+    except Exception:  # an unknown host: the width every x86-64 Embree build runs well
+        pass
+    return 8
 
 
 @njit(cache=True, nogil=True)
-def _intersect_loop(handle, origins, dirs, tnear, tfar, prim, t, u, v):  # pragma: no cover
-    # one RTCRayHit8 in structure-of-arrays layout, 32-byte aligned: 12 ray fields of 8
+def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v):  # pragma: no cover
+    # one RTCRayHitW in structure-of-arrays layout, aligned to 4W bytes: 12 ray fields of W
     # lanes (org xyz, tnear, dir xyz, time, tfar, mask, id, flags), then the hit (Ng xyz,
-    # u, v, primID, geomID, instID, ...), each field 8 consecutive 32-bit words
-    W = 8
-    buf = np.zeros(24 * W + 16, np.float32)
-    off = ((32 - buf.ctypes.data % 32) % 32) // 4
+    # u, v, primID, geomID, instID, ...), each field W consecutive 32-bit words
+    align = 4 * W
+    buf = np.zeros(24 * W + W, np.float32)
+    off = ((align - buf.ctypes.data % align) % align) // 4
     rf = buf[off: off + 22 * W]
     ru = rf.view(np.uint32)
-    vbuf = np.zeros(W + 8, np.int32)
-    voff = ((32 - vbuf.ctypes.data % 32) % 32) // 4
+    vbuf = np.zeros(2 * W, np.int32)
+    voff = ((align - vbuf.ctypes.data % align) % align) // 4
     valid = vbuf[voff: voff + W]  # -1: lane active, 0: lane idle
+    # RTCIntersectArguments: flags, feature_mask, then null context/filter/intersect
+    args = np.zeros(16, np.uint32)
+    args[0] = _QUERY_FLAG_COHERENT
+    args[1] = _FEATURE_FLAG_ALL
     ptr = rf.ctypes.data
     vptr = valid.ctypes.data
+    aptr = args.ctypes.data
     n = origins.shape[0]
     for s in range(0, n, W):
         m = min(W, n - s)
@@ -213,7 +244,10 @@ def _intersect_loop(handle, origins, dirs, tnear, tfar, prim, t, u, v):  # pragm
             ru[11 * W + j] = 0  # flags
             ru[18 * W + j] = 0xFFFFFFFF  # geomID: no hit yet
             ru[19 * W + j] = 0xFFFFFFFF  # instID[0]
-        _rtc_intersect8(vptr, handle, ptr, 0)
+        if W == 16:
+            _rtc_intersect16(vptr, handle, ptr, aptr)
+        else:
+            _rtc_intersect8(vptr, handle, ptr, aptr)
         for j in range(m):
             i = s + j
             if ru[18 * W + j] != 0xFFFFFFFF:

@@ -193,7 +193,7 @@ def _raster_kernel(tris, tri_face, row0, row1, width, offsets, face, bary):  # p
 
 
 #: Texels per side of the square blocks rays are traced in (see `ray_order`).
-RAY_BLOCK = 8
+RAY_BLOCK = 4
 
 
 @functools.lru_cache(maxsize=8)
@@ -203,9 +203,11 @@ def ray_order(samples: int, rows: int, width: int, block: int = RAY_BLOCK) -> np
 
     Blocks of `block` x `block` texels, left to right and top to bottom; within a block,
     sample pass by sample pass, each in row order. Neighbouring rays then start close
-    together and point almost the same way, so Embree walks the same BVH nodes for them:
-    this order traced 10% faster than plain rows here (8x8 blocks), and it is fixed, so
-    bakes stay deterministic.
+    together and point almost the same way, so Embree walks the same BVH nodes for them.
+    With 16-ray coherent packets (embree.py) a 4 x 4 block's sample pass is one packet:
+    on the bench rays that traced at 12.0 Mrays/s a thread, against 10.0 for 8 x 8
+    blocks, 7.9 for 16 x 16 and 6.2 for incoherent 8-ray packets in 8 x 8 blocks. The
+    order is fixed, so bakes stay deterministic.
     """
     s, r, c = np.meshgrid(np.arange(samples), np.arange(rows), np.arange(width), indexing="ij")
     blocks_per_row = -(-width // block)
