@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ._numba import njit
+from ._numba import device, njit
 from .barycentric import lerp3, unit3
 
 
@@ -45,36 +45,31 @@ def make_rays(face: np.ndarray, bary: np.ndarray, position: np.ndarray,
 def _ray_kernel(face, bary, position, ray_normal, cage, has_cage, front, rear, center,
                 origins, dirs, tmax, surface_t):  # pragma: no cover
     for i in range(face.shape[0]):
-        f = face[i]
-        b1 = bary[i, 0]
-        b2 = bary[i, 1]
-        b0 = 1.0 - b1 - b2
-        # the sample's point P and unit ray normal n on the low-poly
-        p0, p1, p2 = lerp3(position, f, b0, b1, b2)
-        m0, m1, m2 = unit3(lerp3(ray_normal, f, b0, b1, b2))
-        dist = 0.0
-        d0 = d1 = d2 = 0.0
-        q0 = q1 = q2 = 0.0
-        if has_cage:
-            q0, q1, q2 = lerp3(cage, f, b0, b1, b2)
-            d0, d1, d2 = p0 - q0, p1 - q1, p2 - q2
-            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        if has_cage and dist > 1e-12:
-            # from the cage point through the low-poly point
-            origins[i, 0] = q0 - center[0]
-            origins[i, 1] = q1 - center[1]
-            origins[i, 2] = q2 - center[2]
-            dirs[i, 0] = d0 / dist
-            dirs[i, 1] = d1 / dist
-            dirs[i, 2] = d2 / dist
-            surface_t[i] = dist
-            tmax[i] = dist + rear
-        else:
-            origins[i, 0] = p0 + front * m0 - center[0]
-            origins[i, 1] = p1 + front * m1 - center[1]
-            origins[i, 2] = p2 + front * m2 - center[2]
-            dirs[i, 0] = -m0
-            dirs[i, 1] = -m1
-            dirs[i, 2] = -m2
-            surface_t[i] = front
-            tmax[i] = front + rear
+        (origins[i, 0], origins[i, 1], origins[i, 2], dirs[i, 0], dirs[i, 1], dirs[i, 2],
+         tmax[i], surface_t[i]) = sample_ray(
+            face[i], bary[i, 0], bary[i, 1], position, ray_normal, cage, has_cage, front,
+            rear, center)
+
+
+@device
+def sample_ray(f, b1, b2, position, ray_normal, cage, has_cage, front, rear,
+               center):  # pragma: no cover
+    """The ray of one sample (face f, barycentrics b1, b2): origin minus `center`,
+    unit direction, tmax and surface_t (see the module docstring), as 8 floats."""
+    b0 = 1.0 - b1 - b2
+    # the sample's point P and unit ray normal n on the low-poly
+    p0, p1, p2 = lerp3(position, f, b0, b1, b2)
+    m0, m1, m2 = unit3(lerp3(ray_normal, f, b0, b1, b2))
+    dist = 0.0
+    d0 = d1 = d2 = 0.0
+    q0 = q1 = q2 = 0.0
+    if has_cage:
+        q0, q1, q2 = lerp3(cage, f, b0, b1, b2)
+        d0, d1, d2 = p0 - q0, p1 - q1, p2 - q2
+        dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if has_cage and dist > 1e-12:
+        # from the cage point through the low-poly point
+        return (q0 - center[0], q1 - center[1], q2 - center[2], d0 / dist, d1 / dist,
+                d2 / dist, dist + rear, dist)
+    return (p0 + front * m0 - center[0], p1 + front * m1 - center[1],
+            p2 + front * m2 - center[2], -m0, -m1, -m2, front + rear, front)

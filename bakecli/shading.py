@@ -140,6 +140,17 @@ def accumulate_samples(
     float32 arrays; count (n_tex,) counts the hit samples per texel. The normals added are
     unit vectors (the caller renormalises the sums), exactly `object_to_tangent`'s.
     """
+    _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, *shade_arguments(
+        high_normals, frame_n, frame_t, frame_s, frame_b, sums, count,
+        per_vertex_bitangent, y_down))
+
+
+def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
+                    frame_t: np.ndarray | None, frame_s: np.ndarray | None,
+                    frame_b: np.ndarray | None, sums: dict[str, np.ndarray],
+                    count: np.ndarray, per_vertex_bitangent: bool, y_down: bool) -> tuple:
+    """The trailing arguments of `shade_sample` (and of the kernels that call it), in
+    order: the frames and sums the requested maps need, placeholders for the others."""
     dummy3 = np.zeros((1, 3), np.float32)
     dummy1 = np.zeros(1, np.float32)
     want_obj = "normal-object" in sums
@@ -147,14 +158,11 @@ def accumulate_samples(
     want_h = "height" in sums
     if want_tan:
         assert frame_t is not None and frame_s is not None and frame_b is not None
-    _shade_kernel(
-        texel, face, bary, hit_face, hit_u, hit_v, height, high_normals, frame_n,
-        frame_t if want_tan else frame_n, frame_s if want_tan else frame_n[:, :, :1],
-        frame_b if want_tan else frame_n, want_obj, want_tan, want_h,
-        per_vertex_bitangent, y_down,
-        sums.get("normal-object", dummy3), sums.get("normal-tangent", dummy3),
-        sums.get("height", dummy1), count,
-    )
+    return (high_normals, frame_n, frame_t if want_tan else frame_n,
+            frame_s if want_tan else frame_n[:, :, :1], frame_b if want_tan else frame_n,
+            want_obj, want_tan, want_h, per_vertex_bitangent, y_down,
+            sums.get("normal-object", dummy3), sums.get("normal-tangent", dummy3),
+            sums.get("height", dummy1), count)
 
 
 @njit(cache=True, nogil=True)
@@ -162,36 +170,41 @@ def _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, high_normal
                   frame_n, frame_t, frame_s, frame_b, want_obj, want_tan, want_h,
                   per_vertex_b, y_down, sum_obj, sum_tan, sum_h, count):  # pragma: no cover
     for i in range(face.shape[0]):
-        hf = hit_face[i]
-        if hf < 0:
-            continue
-        k = texel[i]
-        count[k] += 1
-        if want_h:
-            sum_h[k] += height[i]
-        if not (want_obj or want_tan):
-            continue
-        # the high-poly normal at the hit: Embree (u, v) weight corners 1 and 2
-        u = hit_u[i]
-        v = hit_v[i]
-        n0, n1, n2 = unit3(lerp3(high_normals, hf, 1.0 - u - v, u, v))
-        if want_obj:
-            sum_obj[k, 0] += n0
-            sum_obj[k, 1] += n1
-            sum_obj[k, 2] += n2
-        if not want_tan:
-            continue
-        f = face[i]
-        b1 = bary[i, 0]
-        b2 = bary[i, 1]
-        N0, N1, N2, T0, T1, T2, B0, B1, B2 = frame_at(
-            frame_n, frame_t, frame_s, frame_b, f, 1.0 - b1 - b2, b1, b2, per_vertex_b)
-        t0, t1, t2 = encode_tangent(n0, n1, n2, N0, N1, N2, T0, T1, T2, B0, B1, B2)
-        if y_down:
-            t1 = -t1
-        sum_tan[k, 0] += t0
-        sum_tan[k, 1] += t1
-        sum_tan[k, 2] += t2
+        if hit_face[i] >= 0:
+            shade_sample(texel[i], face[i], bary[i, 0], bary[i, 1], hit_face[i], hit_u[i],
+                         hit_v[i], height[i], high_normals, frame_n, frame_t, frame_s,
+                         frame_b, want_obj, want_tan, want_h, per_vertex_b, y_down,
+                         sum_obj, sum_tan, sum_h, count)
+
+
+@device
+def shade_sample(k, f, b1, b2, hf, u, v, height, high_normals, frame_n, frame_t, frame_s,
+                 frame_b, want_obj, want_tan, want_h, per_vertex_b, y_down, sum_obj,
+                 sum_tan, sum_h, count):  # pragma: no cover
+    """Add one hit sample into texel k's sums: the sample lies at (b1, b2) of low-poly
+    face f, its ray hit high-poly face hf at Embree's (u, v), `height` above the
+    low-poly."""
+    count[k] += 1
+    if want_h:
+        sum_h[k] += height
+    if not (want_obj or want_tan):
+        return
+    # the high-poly normal at the hit: Embree (u, v) weight corners 1 and 2
+    n0, n1, n2 = unit3(lerp3(high_normals, hf, 1.0 - u - v, u, v))
+    if want_obj:
+        sum_obj[k, 0] += n0
+        sum_obj[k, 1] += n1
+        sum_obj[k, 2] += n2
+    if not want_tan:
+        return
+    N0, N1, N2, T0, T1, T2, B0, B1, B2 = frame_at(
+        frame_n, frame_t, frame_s, frame_b, f, 1.0 - b1 - b2, b1, b2, per_vertex_b)
+    t0, t1, t2 = encode_tangent(n0, n1, n2, N0, N1, N2, T0, T1, T2, B0, B1, B2)
+    if y_down:
+        t1 = -t1
+    sum_tan[k, 0] += t0
+    sum_tan[k, 1] += t1
+    sum_tan[k, 2] += t2
 
 
 def finish_averages(sums: np.ndarray, count: np.ndarray, *, normalise: bool,
