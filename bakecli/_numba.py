@@ -41,3 +41,12 @@ def device(fn: Callable) -> Callable:
     import numba
 
     return numba.njit(cache=True, nogil=True, inline="always")(fn)
+
+
+def subroutine(fn: Callable) -> Callable:
+    """numba.njit now, not inlined: a helper that compiled kernels call (like `device`),
+    for a block of work a kernel runs from inside a branch; inlined there, numba would
+    reference-count every array the helper touches on each call."""
+    import numba
+
+    return numba.njit(cache=True, nogil=True)(fn)

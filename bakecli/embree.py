@@ -25,10 +25,11 @@ import functools
 import glob
 import os
 import threading
+import time
 
 import numpy as np
 
-from ._numba import njit
+from ._numba import device, njit
 
 _INVALID = 0xFFFFFFFF
 _FORMAT_UINT3 = 0x5003
@@ -85,6 +86,10 @@ def _load() -> dict | None:
         signature = types.void(types.uintp, types.uintp, types.uintp, types.uintp)
         _rtc_intersect8 = types.ExternalFunction("rtcIntersect8", signature)
         _rtc_intersect16 = types.ExternalFunction("rtcIntersect16", signature)
+        if llvmlite.binding.address_of_symbol("clock_gettime"):  # C library: Linux, macOS
+            global _clock_gettime
+            _clock_gettime = types.ExternalFunction(
+                "clock_gettime", types.intc(types.intc, types.uintp))
         P = ctypes.c_size_t  # pointers travel as integers: numba passes them as intp
 
         def fn(name: str, res, *args):
@@ -119,6 +124,11 @@ def _load() -> dict | None:
 def available() -> bool:
     """True when the bundled Embree library can be called directly."""
     return _load() is not None
+
+
+def clock_available() -> bool:
+    """True when compiled loops can time themselves (`monotonic_seconds`)."""
+    return _load() is not None and _clock_gettime is not None
 
 
 class Scene:
@@ -175,6 +185,9 @@ class Scene:
 
 _rtc_intersect8 = None  # numba ExternalFunctions, bound by symbol name in _load()
 _rtc_intersect16 = None
+_clock_gettime = None  # the C library's, for timing the ray stage inside compiled loops
+#: The C library's CLOCK_MONOTONIC (1 on Linux, 6 on macOS).
+_CLOCK_MONOTONIC = getattr(time, "CLOCK_MONOTONIC", 1)
 
 #: RTC_RAY_QUERY_FLAG_COHERENT, in RTCIntersectArguments.flags
 _QUERY_FLAG_COHERENT = 1 << 16
@@ -203,9 +216,27 @@ def packet_width() -> int:
 
 @njit(cache=True, nogil=True)
 def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v):  # pragma: no cover
-    # one RTCRayHitW in structure-of-arrays layout, aligned to 4W bytes: 12 ray fields of W
-    # lanes (org xyz, tnear, dir xyz, time, tfar, mask, id, flags), then the hit (Ng xyz,
-    # u, v, primID, geomID, instID, ...), each field W consecutive 32-bit words
+    rf, ru, valid, args = new_packet(W)
+    n = origins.shape[0]
+    for s in range(0, n, W):
+        m = min(W, n - s)
+        for j in range(m):
+            i = s + j
+            set_ray(rf, ru, valid, W, j, origins[i, 0], origins[i, 1], origins[i, 2],
+                    dirs[i, 0], dirs[i, 1], dirs[i, 2], tnear[i], tfar[i])
+        trace_packet(handle, W, m, rf, valid, args)
+        for j in range(m):
+            prim[s + j], t[s + j], u[s + j], v[s + j] = lane_hit(rf, ru, W, j)
+
+
+@device
+def new_packet(W):  # pragma: no cover - compiled
+    """Buffers for one packet of W rays: the RTCRayHitW (as float32 and uint32 views of
+    the same words), the valid mask and the RTCIntersectArguments.
+
+    RTCRayHitW is structure-of-arrays, aligned to 4W bytes: 12 ray fields of W lanes (org
+    xyz, tnear, dir xyz, time, tfar, mask, id, flags), then the hit (Ng xyz, u, v, primID,
+    geomID, instID, ...), each field W consecutive 32-bit words."""
     align = 4 * W
     buf = np.zeros(24 * W + W, np.float32)
     off = ((align - buf.ctypes.data % align) % align) // 4
@@ -218,45 +249,63 @@ def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v):  # pr
     args = np.zeros(16, np.uint32)
     args[0] = _QUERY_FLAG_COHERENT
     args[1] = _FEATURE_FLAG_ALL
-    ptr = rf.ctypes.data
-    vptr = valid.ctypes.data
-    aptr = args.ctypes.data
-    n = origins.shape[0]
-    for s in range(0, n, W):
-        m = min(W, n - s)
-        for j in range(W):
-            if j >= m:
-                valid[j] = 0
-                continue
-            i = s + j
-            valid[j] = -1
-            rf[j] = origins[i, 0]
-            rf[W + j] = origins[i, 1]
-            rf[2 * W + j] = origins[i, 2]
-            rf[3 * W + j] = tnear[i]
-            rf[4 * W + j] = dirs[i, 0]
-            rf[5 * W + j] = dirs[i, 1]
-            rf[6 * W + j] = dirs[i, 2]
-            rf[7 * W + j] = 0.0  # time
-            rf[8 * W + j] = tfar[i]
-            ru[9 * W + j] = 0xFFFFFFFF  # mask: every geometry
-            ru[10 * W + j] = 0  # id
-            ru[11 * W + j] = 0  # flags
-            ru[18 * W + j] = 0xFFFFFFFF  # geomID: no hit yet
-            ru[19 * W + j] = 0xFFFFFFFF  # instID[0]
-        if W == 16:
-            _rtc_intersect16(vptr, handle, ptr, aptr)
-        else:
-            _rtc_intersect8(vptr, handle, ptr, aptr)
-        for j in range(m):
-            i = s + j
-            if ru[18 * W + j] != 0xFFFFFFFF:
-                prim[i] = ru[17 * W + j]
-                t[i] = rf[8 * W + j]
-                u[i] = rf[15 * W + j]
-                v[i] = rf[16 * W + j]
-            else:
-                prim[i] = -1
+    return rf, ru, valid, args
 
 
-__all__ = ["Scene", "available"]
+@device
+def set_ray(rf, ru, valid, W, j, ox, oy, oz, dx, dy, dz, tnear, tfar):  # pragma: no cover
+    """Put a ray (origin, unit direction, [tnear, tfar]) into lane j of a packet."""
+    valid[j] = -1
+    rf[j] = ox
+    rf[W + j] = oy
+    rf[2 * W + j] = oz
+    rf[3 * W + j] = tnear
+    rf[4 * W + j] = dx
+    rf[5 * W + j] = dy
+    rf[6 * W + j] = dz
+    rf[7 * W + j] = 0.0  # time
+    rf[8 * W + j] = tfar
+    ru[9 * W + j] = 0xFFFFFFFF  # mask: every geometry
+    ru[10 * W + j] = 0  # id
+    ru[11 * W + j] = 0  # flags
+    ru[18 * W + j] = 0xFFFFFFFF  # geomID: no hit yet
+    ru[19 * W + j] = 0xFFFFFFFF  # instID[0]
+
+
+@device
+def trace_packet(handle, W, m, rf, valid, args):  # pragma: no cover
+    """Trace the first m lanes of a packet (the others are switched off)."""
+    for j in range(m, W):
+        valid[j] = 0
+    vptr, ptr, aptr = valid.ctypes.data, rf.ctypes.data, args.ctypes.data
+    if W == 16:
+        _rtc_intersect16(vptr, handle, ptr, aptr)
+    else:
+        _rtc_intersect8(vptr, handle, ptr, aptr)
+
+
+@device
+def monotonic_seconds(clock):  # pragma: no cover - compiled
+    """Seconds on the monotonic clock, read into `clock` (2 int64: s, ns), from a
+    compiled loop (numba has no clock of its own); about 20 ns a call."""
+    _clock_gettime(_CLOCK_MONOTONIC, clock.ctypes.data)
+    return clock[0] + clock[1] * 1e-9
+
+
+@device
+def lane_hit(rf, ru, W, j):  # pragma: no cover
+    """Lane j's hit after tracing: (primID, or -1 for a miss; t, u, v). Every field is
+    read whether or not the ray hit (see shading.frame_at on branches in device
+    functions)."""
+    hit = ru[18 * W + j] != 0xFFFFFFFF
+    prim = np.int64(ru[17 * W + j])
+    t = rf[8 * W + j]
+    u = rf[15 * W + j]
+    v = rf[16 * W + j]
+    zero = np.float32(0.0)
+    return (prim if hit else -1), (t if hit else zero), (u if hit else zero), (
+        v if hit else zero)
+
+
+__all__ = ["Scene", "available", "clock_available", "lane_hit", "monotonic_seconds",
+           "new_packet", "packet_width", "set_ray", "trace_packet"]

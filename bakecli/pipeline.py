@@ -288,8 +288,19 @@ class _Accumulator:
         return self.sums
 
 
+#: Bake ordinary tiles in one compiled pass (tilepass.py) where it applies; False forces
+#: the staged path everywhere (tests compare the two).
+FUSED_PASS = True
+
+
 class _TileBaker:
-    """Bakes one tile of rows: rasterise, rays, cast, shade, accumulate."""
+    """Bakes one tile of rows: rasterise, rays, cast, shade, accumulate.
+
+    Two paths give the same maps bit for bit: the staged one (each stage over the tile's
+    arrays: any hit rule, bake groups, debug maps, the embreex fallback) and, for an
+    ordinary bake, one compiled pass that makes, traces and shades the rays packet by
+    packet (tilepass.py, without the arrays between the stages).
+    """
 
     def __init__(self, index, offsets, frames, scenes, face_scene, high_normals, front, rear,
                  settings, acc):
@@ -300,14 +311,71 @@ class _TileBaker:
         import threading
 
         self._lock = threading.Lock()
+        self.fused = FUSED_PASS and _fused_pass_applies(scenes, settings)
 
     def _lap(self, stage: str, t0: float) -> float:
         now = time.perf_counter()
-        with self._lock:
-            self.timings[stage] = self.timings.get(stage, 0.0) + now - t0
+        self._add(stage, now - t0)
         return now
 
+    def _add(self, stage: str, seconds: float) -> None:
+        with self._lock:
+            self.timings[stage] = self.timings.get(stage, 0.0) + seconds
+
     def __call__(self, tile: tuple[int, int]) -> None:
+        if self.fused:
+            self._fused(tile)
+        else:
+            self._staged(tile)
+
+    def _fused(self, tile: tuple[int, int]) -> None:
+        """Rasterise, then ray, trace and shade in one compiled pass (tilepass.py)."""
+        from .tilepass import bake_tile
+
+        row0, row1 = tile
+        st, acc = self.settings, self.acc
+        w = st.size[0]
+        t0 = time.perf_counter()
+        face_img, bary_img, overlaps = rasterize_tile(self.index, row0, row1, self.offsets)
+        t0 = self._lap("raster", t0)
+        n_tex = (row1 - row0) * w
+        rows = slice(row0, row1)
+        sums = self._tile_sums(rows, n_tex)
+        count = np.zeros(n_tex, np.int32)
+        covered = np.zeros(n_tex, bool)
+        res = bake_tile(face_img, bary_img, self.scenes[0], self.frames, self.front,
+                        self.rear, self.high_normals, sums, count, covered,
+                        per_vertex_bitangent=st.bitangent == "per-vertex", y_down=st.y_down)
+        elapsed = time.perf_counter() - t0
+        self._add("rays", res["ray_seconds"])
+        self._add("shading", elapsed - res["ray_seconds"])  # includes making the rays
+        t0 = time.perf_counter()
+        acc.count[rows] = count.reshape(row1 - row0, w)
+        acc.covered[rows] = covered.reshape(row1 - row0, w)
+        self._count(res["rays"], res["misses"], 0, overlaps, res["height_min"],
+                    res["height_max"])
+        self._lap("scatter", t0)
+
+    def _tile_sums(self, rows: slice, n_tex: int) -> dict[str, np.ndarray]:
+        """The tile's rows of each map's sums, flat: (n_tex, 3) normals, (n_tex,) heights."""
+        return {name: s[rows].reshape(n_tex, -1) if name != "height" else s[rows].reshape(
+            n_tex) for name, s in self.acc.sums.items()}
+
+    def _count(self, rays: int, misses: int, backfaces: int, overlaps: int,
+               height_min: float, height_max: float) -> None:
+        """Add a tile's figures to the bake's."""
+        acc = self.acc
+        with self._lock:
+            acc.rays += rays
+            acc.misses += misses
+            acc.backfaces += backfaces
+            acc.overlaps += overlaps
+            if rays > misses:
+                acc.height_min = min(acc.height_min, height_min)
+                acc.height_max = max(acc.height_max, height_max)
+
+    def _staged(self, tile: tuple[int, int]) -> None:
+        """Each stage over the whole tile's arrays (every hit rule and bake group)."""
         from .raygen import make_rays
         from .shading import accumulate_samples
 
@@ -354,8 +422,7 @@ class _TileBaker:
         # shade the hits and sum them per texel; the division happens in finish()
         rows = slice(row0, row1)
         height = surface_t - hit_t
-        sums = {name: acc.sums[name][rows].reshape(n_tex, -1) if name != "height"
-                else acc.sums[name][rows].reshape(n_tex) for name in st.maps}
+        sums = self._tile_sums(rows, n_tex)
         count = np.zeros(n_tex, np.int32)
         accumulate_samples(
             texel, face, bary, hit_face, hit_u, hit_v, height, self.high_normals,
@@ -372,15 +439,21 @@ class _TileBaker:
             acc.debug[rows] = _debug_codes(texel, ok, back, n_tex).reshape(row1 - row0, w)
         n_hit = int(np.count_nonzero(ok))
         hit_heights = height[ok]
-        with self._lock:
-            acc.rays += n
-            acc.misses += n - n_hit
-            acc.backfaces += int(np.count_nonzero(back & ok))
-            acc.overlaps += overlaps
-            if n_hit:
-                acc.height_min = min(acc.height_min, float(hit_heights.min()))
-                acc.height_max = max(acc.height_max, float(hit_heights.max()))
+        self._count(n, n - n_hit, int(np.count_nonzero(back & ok)), overlaps,
+                    float(hit_heights.min()) if n_hit else math.inf,
+                    float(hit_heights.max()) if n_hit else -math.inf)
         self._lap("scatter", t0)
+
+
+def _fused_pass_applies(scenes: list, settings: BakeSettings) -> bool:
+    """True when one compiled pass can bake the tiles (tilepass.py): one Embree scene
+    traced directly, the first hit wins, back faces are not skipped or reported."""
+    if len(scenes) != 1 or scenes[0].direct is None:
+        return False
+    from .embree import clock_available
+
+    return (clock_available() and settings.hit == "first" and not settings.ignore_backfaces
+            and not settings.debug_rays)
 
 
 def _debug_codes(texel, ok, back, n_tex) -> np.ndarray:

@@ -88,6 +88,17 @@ class HighScene:
         self._scene.run(probe, np.array([[0, 0, 1]], np.float32), output=1)
 
     @property
+    def direct(self):
+        """The `embree.Scene` traced directly by compiled loops, or None (the embreex
+        fallback, or no triangles)."""
+        return self._direct
+
+    @property
+    def identity_ids(self) -> bool:
+        """True when Embree's primID is already the reported face index."""
+        return self._identity
+
+    @property
     def _face_normals(self) -> np.ndarray:
         """(F, 3) float32 unnormalised geometric normals, to tell back faces from front."""
         if self._face_normals_cache is None:

@@ -55,21 +55,22 @@ def _ray_kernel(face, bary, position, ray_normal, cage, has_cage, front, rear, c
 def sample_ray(f, b1, b2, position, ray_normal, cage, has_cage, front, rear,
                center):  # pragma: no cover
     """The ray of one sample (face f, barycentrics b1, b2): origin minus `center`,
-    unit direction, tmax and surface_t (see the module docstring), as 8 floats."""
+    unit direction, tmax and surface_t (see the module docstring), as 8 floats.
+
+    Without a cage, `cage` is a stand-in (e.g. `position`): it is read either way, since
+    an array read inside a branch makes numba reference-count the arrays of this inlined
+    function on every call (see shading.frame_at)."""
     b0 = 1.0 - b1 - b2
-    # the sample's point P and unit ray normal n on the low-poly
+    # the sample's point P and unit ray normal n on the low-poly, and the cage point C
     p0, p1, p2 = lerp3(position, f, b0, b1, b2)
     m0, m1, m2 = unit3(lerp3(ray_normal, f, b0, b1, b2))
-    dist = 0.0
-    d0 = d1 = d2 = 0.0
-    q0 = q1 = q2 = 0.0
-    if has_cage:
-        q0, q1, q2 = lerp3(cage, f, b0, b1, b2)
-        d0, d1, d2 = p0 - q0, p1 - q1, p2 - q2
-        dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    q0, q1, q2 = lerp3(cage, f, b0, b1, b2)
+    c0, c1, c2 = center[0], center[1], center[2]
+    d0, d1, d2 = p0 - q0, p1 - q1, p2 - q2
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     if has_cage and dist > 1e-12:
         # from the cage point through the low-poly point
-        return (q0 - center[0], q1 - center[1], q2 - center[2], d0 / dist, d1 / dist,
-                d2 / dist, dist + rear, dist)
-    return (p0 + front * m0 - center[0], p1 + front * m1 - center[1],
-            p2 + front * m2 - center[2], -m0, -m1, -m2, front + rear, front)
+        return (q0 - c0, q1 - c1, q2 - c2, d0 / dist, d1 / dist, d2 / dist, dist + rear,
+                dist)
+    return (p0 + front * m0 - c0, p1 + front * m1 - c1, p2 + front * m2 - c2, -m0, -m1,
+            -m2, front + rear, front)

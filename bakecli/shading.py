@@ -78,17 +78,19 @@ def bitangents(N: np.ndarray, T: np.ndarray, sign: np.ndarray) -> np.ndarray:
 def frame_at(frame_n, frame_t, frame_s, frame_b, f, b0, b1, b2, per_vertex_b):  # pragma: no cover
     """The low-poly frame at barycentrics (b0, b1, b2) of face f, as a MikkTSpace shader
     builds it: N and T interpolated and NOT renormalised; B interpolated per vertex, or
-    per pixel as sign * cross(N, T) with the interpolated sign. Returns 9 floats."""
+    per pixel as sign * cross(N, T) with the interpolated sign. Returns 9 floats.
+
+    Both bitangents are computed and one is picked: a device function that reads an
+    array only inside a branch makes numba reference-count its arrays on every call,
+    which made the shading kernel 3x slower."""
     n0, n1, n2 = lerp3(frame_n, f, b0, b1, b2)
     t0, t1, t2 = lerp3(frame_t, f, b0, b1, b2)
-    if per_vertex_b:
-        q0, q1, q2 = lerp3(frame_b, f, b0, b1, b2)
-    else:
-        s = b0 * frame_s[f, 0, 0] + b1 * frame_s[f, 1, 0] + b2 * frame_s[f, 2, 0]
-        sg = -1.0 if s < 0.0 else 1.0
-        q0 = sg * (n1 * t2 - n2 * t1)
-        q1 = sg * (n2 * t0 - n0 * t2)
-        q2 = sg * (n0 * t1 - n1 * t0)
+    p0, p1, p2 = lerp3(frame_b, f, b0, b1, b2)
+    s = b0 * frame_s[f, 0, 0] + b1 * frame_s[f, 1, 0] + b2 * frame_s[f, 2, 0]
+    sg = -1.0 if s < 0.0 else 1.0
+    q0 = p0 if per_vertex_b else sg * (n1 * t2 - n2 * t1)
+    q1 = p1 if per_vertex_b else sg * (n2 * t0 - n0 * t2)
+    q2 = p2 if per_vertex_b else sg * (n0 * t1 - n1 * t0)
     return n0, n1, n2, t0, t1, t2, q0, q1, q2
 
 
@@ -149,8 +151,9 @@ def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
                     frame_t: np.ndarray | None, frame_s: np.ndarray | None,
                     frame_b: np.ndarray | None, sums: dict[str, np.ndarray],
                     count: np.ndarray, per_vertex_bitangent: bool, y_down: bool) -> tuple:
-    """The trailing arguments of `shade_sample` (and of the kernels that call it), in
-    order: the frames and sums the requested maps need, placeholders for the others."""
+    """The trailing arguments of the shading kernels (`_shade_kernel`, the fused tile
+    pass), in order: the frames and sums the requested maps need, stand-ins for the
+    others."""
     dummy3 = np.zeros((1, 3), np.float32)
     dummy1 = np.zeros(1, np.float32)
     want_obj = "normal-object" in sums
@@ -170,41 +173,42 @@ def _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, high_normal
                   frame_n, frame_t, frame_s, frame_b, want_obj, want_tan, want_h,
                   per_vertex_b, y_down, sum_obj, sum_tan, sum_h, count):  # pragma: no cover
     for i in range(face.shape[0]):
-        if hit_face[i] >= 0:
-            shade_sample(texel[i], face[i], bary[i, 0], bary[i, 1], hit_face[i], hit_u[i],
-                         hit_v[i], height[i], high_normals, frame_n, frame_t, frame_s,
-                         frame_b, want_obj, want_tan, want_h, per_vertex_b, y_down,
-                         sum_obj, sum_tan, sum_h, count)
+        hf = hit_face[i]
+        if hf < 0:
+            continue
+        n0, n1, n2, t0, t1, t2 = sample_normals(
+            face[i], bary[i, 0], bary[i, 1], hf, hit_u[i], hit_v[i], high_normals, frame_n,
+            frame_t, frame_s, frame_b, per_vertex_b, y_down)
+        k = texel[i]
+        count[k] += 1
+        if want_h:
+            sum_h[k] += height[i]
+        if want_obj:
+            sum_obj[k, 0] += n0
+            sum_obj[k, 1] += n1
+            sum_obj[k, 2] += n2
+        if want_tan:
+            sum_tan[k, 0] += t0
+            sum_tan[k, 1] += t1
+            sum_tan[k, 2] += t2
 
 
 @device
-def shade_sample(k, f, b1, b2, hf, u, v, height, high_normals, frame_n, frame_t, frame_s,
-                 frame_b, want_obj, want_tan, want_h, per_vertex_b, y_down, sum_obj,
-                 sum_tan, sum_h, count):  # pragma: no cover
-    """Add one hit sample into texel k's sums: the sample lies at (b1, b2) of low-poly
-    face f, its ray hit high-poly face hf at Embree's (u, v), `height` above the
-    low-poly."""
-    count[k] += 1
-    if want_h:
-        sum_h[k] += height
-    if not (want_obj or want_tan):
-        return
+def sample_normals(f, b1, b2, hf, u, v, high_normals, frame_n, frame_t, frame_s, frame_b,
+                   per_vertex_b, y_down):  # pragma: no cover
+    """One hit sample's normals: the sample lies at (b1, b2) of low-poly face f, its ray
+    hit high-poly face hf at Embree's (u, v). Returns the object-space unit normal and
+    the same in the low-poly's tangent frame (6 floats).
+
+    The tangent-space one is computed even for a bake without a tangent map (frame_t and
+    the others are then stand-ins): with no branch around an array read, numba compiles
+    this inlined function without reference-counting its arrays (see `frame_at`)."""
     # the high-poly normal at the hit: Embree (u, v) weight corners 1 and 2
     n0, n1, n2 = unit3(lerp3(high_normals, hf, 1.0 - u - v, u, v))
-    if want_obj:
-        sum_obj[k, 0] += n0
-        sum_obj[k, 1] += n1
-        sum_obj[k, 2] += n2
-    if not want_tan:
-        return
     N0, N1, N2, T0, T1, T2, B0, B1, B2 = frame_at(
         frame_n, frame_t, frame_s, frame_b, f, 1.0 - b1 - b2, b1, b2, per_vertex_b)
     t0, t1, t2 = encode_tangent(n0, n1, n2, N0, N1, N2, T0, T1, T2, B0, B1, B2)
-    if y_down:
-        t1 = -t1
-    sum_tan[k, 0] += t0
-    sum_tan[k, 1] += t1
-    sum_tan[k, 2] += t2
+    return n0, n1, n2, t0, -t1 if y_down else t1, t2
 
 
 def finish_averages(sums: np.ndarray, count: np.ndarray, *, normalise: bool,

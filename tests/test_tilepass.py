@@ -1,0 +1,84 @@
+"""The fused tile pass (bakecli/tilepass.py) against the staged path it replaces.
+
+Both make the same rays from the same samples, trace them in the same packets and shade
+them with the same compiled functions in the same order, so every map must agree bit
+for bit, whatever the settings the fused pass accepts. A test also checks that an
+ordinary bake really takes the fused pass (and a bake that needs the staged path, such
+as --hit nearest, does not).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from analytic import bumpy_sphere_pair, heightfield_pair, rounded_box_pair
+
+import bakecli
+from bakecli import pipeline, tilepass
+
+CASES = {
+    "heightfield-4spp": dict(size=128, samples=4),
+    "sphere-9spp-ydown": dict(size=96, samples=9, y_down=True),
+    "box-1spp-per-vertex": dict(size=128, samples=1, bitangent="per-vertex"),
+    "sphere-height-only": dict(size=64, samples=16, maps=("height",)),
+    "box-object-only": dict(size=64, samples=4, maps=("normal-object",)),
+}
+
+
+def _bake(pair, settings, *, fused: bool, monkeypatch):
+    low, high = pair[0], pair[1]
+    monkeypatch.setattr(pipeline, "FUSED_PASS", fused)
+    calls = []
+    real = tilepass.bake_tile
+
+    def spy(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(tilepass, "bake_tile", spy)
+    result = bakecli.bake(low, high, bakecli.BakeSettings(**settings))
+    return result, len(calls)
+
+
+@pytest.fixture(scope="module")
+def pairs():
+    return {"heightfield": heightfield_pair(n=101), "sphere": bumpy_sphere_pair(),
+            "box": rounded_box_pair()}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_fused_pass_equals_staged_path_bit_for_bit(case, pairs, monkeypatch):
+    settings = CASES[case]
+    pair = pairs[case.split("-")[0]]
+    fused, n_fused = _bake(pair, settings, fused=True, monkeypatch=monkeypatch)
+    staged, n_staged = _bake(pair, settings, fused=False, monkeypatch=monkeypatch)
+    assert n_fused > 0 and n_staged == 0  # each bake really took its path
+    assert fused.stats["rays"] == staged.stats["rays"] > 0
+    assert fused.stats["rays_missed"] == staged.stats["rays_missed"]
+    assert fused.stats["height_min"] == staged.stats["height_min"]
+    assert fused.stats["height_max"] == staged.stats["height_max"]
+    assert np.array_equal(fused.covered, staged.covered)
+    assert np.array_equal(fused.hit, staged.hit)
+    assert set(fused.maps) == set(settings.get("maps", fused.maps))
+    for name in fused.maps:
+        assert np.array_equal(fused.maps[name], staged.maps[name]), name
+
+
+def test_misses_are_counted_alike(pairs, monkeypatch):
+    # rays too short to reach the bumps everywhere: some miss, in both paths alike
+    settings = dict(size=64, samples=4, front=0.001, rear=0.001)
+    fused, _ = _bake(pairs["sphere"], settings, fused=True, monkeypatch=monkeypatch)
+    staged, _ = _bake(pairs["sphere"], settings, fused=False, monkeypatch=monkeypatch)
+    assert 0 < fused.stats["rays_missed"] < fused.stats["rays"]
+    assert fused.stats["rays_missed"] == staged.stats["rays_missed"]
+    for name in fused.maps:
+        assert np.array_equal(fused.maps[name], staged.maps[name]), name
+
+
+def test_hit_rules_that_need_the_staged_path_take_it(pairs, monkeypatch):
+    _, n = _bake(pairs["box"], dict(size=32, samples=1, hit="nearest"), fused=True,
+                 monkeypatch=monkeypatch)
+    assert n == 0
+    _, n = _bake(pairs["box"], dict(size=32, samples=1, ignore_backfaces=True), fused=True,
+                 monkeypatch=monkeypatch)
+    assert n == 0
