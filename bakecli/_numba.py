@@ -1,13 +1,61 @@
 """_numba.py: numba's njit, imported on first use so `bakecli --help` stays instant.
 
-Kernels are compiled with ``cache=True`` (compiled once per machine into __pycache__)
-and ``nogil=True`` so tiles run in parallel threads.
+Kernels are compiled with ``cache=True`` (compiled once per machine) and ``nogil=True``
+so tiles run in parallel threads.
+
+The compiled cache lives in a folder named for the state of bakecli's sources
+(`cache_dir`). numba checks a cached kernel only against its own source file, but
+kernels inline device functions from other modules (barycentric.lerp3 into the shading
+kernel, say): after an edit to one of those, numba's own cache would keep running the
+old code. A new folder per source state rules that out. NUMBA_CACHE_DIR, when set,
+wins.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import shutil
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
+
+_PACKAGE = Path(__file__).resolve().parent
+_configured = False
+
+
+def cache_dir() -> Path:
+    """Where bakecli's compiled kernels are cached: ``bakecli/__pycache__/numba-<key>``
+    (or ``$XDG_CACHE_HOME/bakecli/numba-<key>`` when the package folder is read-only),
+    the key a hash of the names, sizes and mtimes of bakecli's source files."""
+    digest = hashlib.sha1()
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        st = path.stat()
+        digest.update(f"{path.relative_to(_PACKAGE)}:{st.st_size}:{st.st_mtime_ns};".encode())
+    root = _PACKAGE / "__pycache__"
+    if not os.access(_PACKAGE, os.W_OK) or (root.exists() and not os.access(root, os.W_OK)):
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache")
+        root = Path(base) / "bakecli"
+    return root / f"numba-{digest.hexdigest()[:16]}"
+
+
+def numba_module() -> Any:
+    """numba, imported with bakecli's kernel cache folder set (once per process); the
+    folders of earlier source states are removed."""
+    global _configured
+    import numba
+
+    if not _configured:
+        _configured = True
+        if not os.environ.get("NUMBA_CACHE_DIR"):
+            from numba.core import config
+
+            folder = cache_dir()
+            config.CACHE_DIR = str(folder)
+            if not folder.exists():
+                for old in folder.parent.glob("numba-*"):
+                    shutil.rmtree(old, ignore_errors=True)
+    return numba
 
 
 def njit(*args: Any, **kwargs: Any) -> Callable:
@@ -18,9 +66,7 @@ def njit(*args: Any, **kwargs: Any) -> Callable:
 
         def call(*a: Any) -> Any:
             if not compiled:
-                import numba
-
-                compiled.append(numba.njit(*args, **kwargs)(fn))
+                compiled.append(numba_module().njit(*args, **kwargs)(fn))
             return compiled[0](*a)
 
         call.__name__ = fn.__name__
@@ -38,15 +84,11 @@ def device(fn: Callable) -> Callable:
     be a numba dispatcher; importing a module that defines one imports numba (the CLI
     imports such modules only inside commands, so `--help` stays fast).
     """
-    import numba
-
-    return numba.njit(cache=True, nogil=True, inline="always")(fn)
+    return numba_module().njit(cache=True, nogil=True, inline="always")(fn)
 
 
 def subroutine(fn: Callable) -> Callable:
     """numba.njit now, not inlined: a helper that compiled kernels call (like `device`),
     for a block of work a kernel runs from inside a branch; inlined there, numba would
     reference-count every array the helper touches on each call."""
-    import numba
-
-    return numba.njit(cache=True, nogil=True)(fn)
+    return numba_module().njit(cache=True, nogil=True)(fn)

@@ -52,8 +52,11 @@ quicksort; here every edge is paired with its twin.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from ._numba import numba_module
+
+numba = numba_module()
 
 __all__ = ["corner_tangents", "mesh_tangents"]
 
