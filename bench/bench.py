@@ -81,10 +81,15 @@ def run_one(size: int, samples: int) -> dict:
     doc = {"size": size, "samples": samples, "wall_s": wall, "rays": st["rays"],
            "bake_mrays_s": st["rays"] / ray_wall / 1e6 if ray_wall else 0.0,
            "timings": st["timings"], "threads": threads}
+    from bakecli.embree import packet_width
+
+    doc["packet"] = packet_width()
     # the whole bake after loading and the BVH: rasterise + rays + shading + padding + write
     tm = st["timings"]
     doc["bake_s"] = tm["tiles_wall"] + tm.get("padding", 0.0) + tm.get("write", 0.0)
     doc["texel_samples"] = size * size * samples
+    # the bake's own peak (before the raw measurement below allocates its packets)
+    doc["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     if size <= 2048:
         # the same rays, cast alone by the same engine: the ceiling for the ray stage
         low = load_mesh(low_path)
@@ -106,20 +111,65 @@ def run_one(size: int, samples: int) -> dict:
                                      frames.ray_normal, None, st["front"], st["rear"],
                                      scene.center)[:3])
         n_rays = sum(len(b[0]) for b in batches)
+        kernels = _raw_kernels()
+        width = doc["packet"]
+        handle = scene.direct.handle
 
-        def cast(batch) -> None:
-            scene.cast(*batch, centered=True, backfaces=False)
+        def trace(packed) -> None:
+            kernels["trace"](handle, width, packed[0], packed[1])
 
         raw = float("inf")
         for _ in range(3):  # best of 3: this machine is shared and noisy
+            # packets written before the clock starts (tracing overwrites them): the
+            # timed loop is Embree alone, as the bake's ray stage is timed inside Embree
+            packed = [(_packets(kernels, b, width), len(b[0])) for b in batches]
             t1 = time.perf_counter()
             with ThreadPoolExecutor(threads) as pool:
-                list(pool.map(cast, batches))
+                list(pool.map(trace, packed))
             raw = min(raw, time.perf_counter() - t1)
+        del packed
         doc["raw_mrays_s"] = n_rays / raw / 1e6
         doc["ratio"] = doc["bake_mrays_s"] / doc["raw_mrays_s"]
-    doc["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return doc
+
+
+def _raw_kernels() -> dict:
+    """Compiled loops for the raw figure: pack rays into Embree packets, trace packets."""
+    import numba
+
+    from bakecli.embree import new_packet, set_ray, trace_packet
+
+    @numba.njit(nogil=True)
+    def pack(origins, dirs, tmax, W, buf):  # buf: 22 W words a packet, 4W-byte aligned
+        ru = buf.view(np.uint32)
+        valid = np.zeros(W, np.int32)
+        for i in range(origins.shape[0]):
+            base = (i // W) * 22 * W
+            set_ray(buf[base: base + 22 * W], ru[base: base + 22 * W], valid, W, i % W,
+                    origins[i, 0], origins[i, 1], origins[i, 2], dirs[i, 0], dirs[i, 1],
+                    dirs[i, 2], 0.0, tmax[i])
+
+    @numba.njit(nogil=True)
+    def trace(handle, W, buf, n):
+        _, _, valid, args = new_packet(W)
+        for p in range(-(-n // W)):
+            for j in range(W):
+                valid[j] = -1
+            base = p * 22 * W
+            trace_packet(handle, W, min(W, n - p * W), buf[base: base + 22 * W], valid, args)
+
+    return {"pack": pack, "trace": trace}
+
+
+def _packets(kernels: dict, batch: tuple, width: int) -> np.ndarray:
+    """The rays of `batch` (origins, dirs, tmax) as consecutive RTCRayHitW packets."""
+    n = len(batch[0])
+    words = -(-n // width) * 22 * width
+    raw = np.zeros(words + 16 * width, np.float32)
+    off = ((4 * width - raw.ctypes.data % (4 * width)) % (4 * width)) // 4
+    buf = raw[off: off + words]
+    kernels["pack"](*batch, width, buf)
+    return buf
 
 
 def help_time() -> float:
@@ -152,7 +202,8 @@ def main() -> int:
                               check=True, capture_output=True, text=True)
         rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
     print("high-poly: 1,310,720 triangles (binary PLY); low-poly: 1,280 triangles; "
-          f"maps: normal-object, normal-tangent, height (EXR float); {rows[0]['threads']} threads")
+          f"maps: normal-object, normal-tangent, height (EXR float); {rows[0]['threads']} "
+          f"threads; Embree packets of {rows[0]['packet']} rays")
     head = (f"{'size':>11} {'spp':>3} {'wall s':>7} {'bake s':>7} {'rays':>11} "
             f"{'ray Mr/s':>8} {'raw Mr/s':>8} {'ratio':>5} {'e2e Mr/s':>8} {'e2e Ms/s':>8} "
             f"{'RSS MB':>7}")
@@ -166,16 +217,20 @@ def main() -> int:
               f"{r['texel_samples'] / r['bake_s'] / 1e6:8.2f} {r['peak_rss_mb']:7.0f}")
     print("wall s: the whole bake, loading included. bake s: after loading and the BVH "
           "(rasterise + rays + shading + padding + write).\nray Mr/s: rays / the ray "
-          "stage's time; raw Mr/s: the same Embree scene on the same rays, alone, in the "
-          "same process.\ne2e Mr/s: rays (covered samples) / bake s; e2e Ms/s: all texel "
-          "samples (size^2 x spp) / bake s.")
-    print("\ntime by stage (s; per-tile stages are CPU seconds / threads):")
-    stages = ["load", "unwrap", "frames", "bvh", "raster", "raygen", "rays", "shading",
-              "scatter", "tiles_wall", "padding", "write"]
+          "stage's time (inside Embree); raw Mr/s: the same Embree scene on the same rays "
+          "in the same packets, alone (packed beforehand), in the same process.\ne2e "
+          "Mr/s: rays (covered samples) / bake s; e2e Ms/s: all texel samples "
+          "(size^2 x spp) / bake s.")
+    print("\ntime by stage (s; per-tile stages are CPU seconds / threads; shading includes "
+          "making the rays, which the fused tile pass does in the same loop):")
+    stages = ["load", "unwrap", "frames", "bvh", "raster", "rays", "shading", "scatter",
+              "tiles_wall", "padding", "write"]
     print(f"{'size':>11} " + " ".join(f"{s:>8}" for s in stages))
     for r in rows:
+        tm = dict(r["timings"])
+        tm["shading"] = tm.get("shading", 0.0) + tm.pop("raygen", 0.0)
         print(f"{r['size']:>5}x{r['size']:<5} " + " ".join(
-            f"{r['timings'].get(s, 0.0):8.3f}" for s in stages))
+            f"{tm.get(s, 0.0):8.3f}" for s in stages))
     print(f"\nbakecli --help: {help_time() * 1000:.0f} ms (best of 5)")
     return 0
 
