@@ -176,13 +176,15 @@ def _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, high_normal
         hf = hit_face[i]
         if hf < 0:
             continue
-        n0, n1, n2, t0, t1, t2 = sample_normals(
-            face[i], bary[i, 0], bary[i, 1], hf, hit_u[i], hit_v[i], high_normals, frame_n,
-            frame_t, frame_s, frame_b, per_vertex_b, y_down)
         k = texel[i]
         count[k] += 1
         if want_h:
             sum_h[k] += height[i]
+        if not (want_obj or want_tan):
+            continue
+        n0, n1, n2, t0, t1, t2 = sample_normals(
+            face[i], bary[i, 0], bary[i, 1], hf, hit_u[i], hit_v[i], high_normals, frame_n,
+            frame_t, frame_s, frame_b, per_vertex_b, y_down)
         if want_obj:
             sum_obj[k, 0] += n0
             sum_obj[k, 1] += n1

@@ -133,13 +133,15 @@ def _trace_and_shade(m, handle, W, rf, ru, valid, args, clock, stats, face_ids, 
         height = lane_surface[j] - t
         stats[2] = min(stats[2], height)
         stats[3] = max(stats[3], height)
-        n0, n1, n2, t0, t1, t2 = sample_normals(
-            lane_face[j], lane_b1[j], lane_b2[j], hf, u, v, high_normals, frame_n, frame_t,
-            frame_s, frame_b, per_vertex_b, y_down)
         k = lane_texel[j]
         count[k] += 1
         if want_h:
             sum_h[k] += height
+        if not (want_obj or want_tan):
+            continue
+        n0, n1, n2, t0, t1, t2 = sample_normals(
+            lane_face[j], lane_b1[j], lane_b2[j], hf, u, v, high_normals, frame_n, frame_t,
+            frame_s, frame_b, per_vertex_b, y_down)
         if want_obj:
             sum_obj[k, 0] += n0
             sum_obj[k, 1] += n1
