@@ -54,7 +54,8 @@ def numba_module() -> Any:
             config.CACHE_DIR = str(folder)
             if not folder.exists():
                 for old in folder.parent.glob("numba-*"):
-                    shutil.rmtree(old, ignore_errors=True)
+                    if old.name != folder.name:  # another process may be filling it
+                        shutil.rmtree(old, ignore_errors=True)
     return numba
 
 
