@@ -176,7 +176,7 @@ def bake(
     timings["tiles_wall"] = t_tiles
 
     t0 = time.perf_counter()
-    maps = acc.finish()
+    maps = acc.finish(threads)
     from .padding import pad_maps
 
     pad_maps(list(maps.values()), acc.hit, settings.padding_texels, settings.threads)
@@ -272,19 +272,34 @@ class _Accumulator:
         self.height_min = math.inf
         self.height_max = -math.inf
 
-    def finish(self) -> dict[str, np.ndarray]:
+    def finish(self, threads: int = 1) -> dict[str, np.ndarray]:
         """Averages of the summed samples, in place (no second copy of an 8K map):
         normals renormalised after averaging, heights divided by their sample count;
-        texels without a hit get their map's BACKGROUND until padding reaches them."""
+        texels without a hit get their map's BACKGROUND until padding reaches them.
+        Bands of rows run on `threads` threads (the kernel releases the GIL)."""
         from .shading import finish_averages
 
         self.hit = self.count > 0
         w, h = self.settings.size
+        rows = -(-h // max(1, threads))
+        jobs = []
         for name, s in self.sums.items():
             bg = BACKGROUND[name]
-            finish_averages(s.reshape(w * h, -1), self.count.reshape(-1),
-                            normalise=name != "height",
-                            background=bg if isinstance(bg, tuple) else (bg,))
+            for r0 in range(0, h, rows):
+                band = slice(r0 * w, min(h, r0 + rows) * w)
+                jobs.append((s.reshape(w * h, -1)[band], self.count.reshape(-1)[band],
+                             name != "height", bg if isinstance(bg, tuple) else (bg,)))
+
+        def run(job) -> None:
+            sums, count, normalise, background = job
+            finish_averages(sums, count, normalise=normalise, background=background)
+
+        if threads > 1:
+            with ThreadPoolExecutor(max_workers=threads) as pool:
+                list(pool.map(run, jobs))
+        else:
+            for job in jobs:
+                run(job)
         return self.sums
 
 
