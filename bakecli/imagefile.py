@@ -248,11 +248,14 @@ def write_image(
     path: str | os.PathLike,
     pixels: np.ndarray,
     metadata: dict[str, str] | None = None,
+    *,
+    compression: str = "zip",
 ) -> Path:
     """Write (H, W) or (H, W, C) pixels to `path` atomically; dtype picks the file type.
 
     uint8 / uint16 / float16 / float32 arrays are written as they are. `metadata` keys
-    become image attributes (EXR header strings, PNG text chunks).
+    become image attributes (EXR header strings, PNG text chunks). `compression` is the
+    EXR codec (settings.EXR_COMPRESSIONS, all lossless); PNGs are always deflated.
     """
     import OpenImageIO as oiio
 
@@ -274,7 +277,7 @@ def write_image(
     # none, so the same bake gives byte-identical files (a caller may still pass one)
     spec.attribute("DateTime", "")
     if dest.suffix.lower() == ".exr":
-        spec.attribute("compression", "zip")
+        spec.attribute("compression", compression)
     for key, value in (metadata or {}).items():
         spec.attribute(key, str(value))
     with atomic_path(dest) as tmp:

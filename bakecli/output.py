@@ -148,7 +148,7 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[st
             pixels = partial(encode_normals, data, st.format, st.bit_depth)
         path = map_path(result.low, out_dir, st, name)
         jobs.append((path, pixels, bake_metadata(name, settings_json, extra)))
-    files = _write_images(jobs, st.threads)
+    files = _write_images(jobs, st.threads, st.exr_compression)
     if result.debug:
         files += write_debug_maps(result, out_dir)
     if unwrapped:
@@ -169,19 +169,19 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[st
 
 
 def _write_images(jobs: list[tuple[Path, Callable[[], np.ndarray], dict]],
-                  threads: int | None) -> list[str]:
+                  threads: int | None, compression: str = "zip") -> list[str]:
     """Encode and write the maps concurrently (OpenImageIO compresses without holding the
     GIL); each map is encoded in its writing thread, so at most `threads` encoded copies
     exist at once."""
     from concurrent.futures import ThreadPoolExecutor
 
     workers = max(1, min(len(jobs), threads or available_cores()))
-    if workers == 1:
-        return [str(write_image(path, encode(), meta)) for path, encode, meta in jobs]
 
     def encode_and_write(path: Path, encode: Callable[[], np.ndarray], meta: dict) -> Path:
-        return write_image(path, encode(), meta)
+        return write_image(path, encode(), meta, compression=compression)
 
+    if workers == 1:
+        return [str(encode_and_write(*job)) for job in jobs]
     with ThreadPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(encode_and_write, *job) for job in jobs]
         return [str(f.result()) for f in futures]

@@ -32,6 +32,10 @@ UNWRAP_MODES = ("auto", "always", "never")
 RAY_NORMALS = ("averaged", "mesh")
 HIT_MODES = ("first", "nearest")
 BITANGENT_MODES = ("per-pixel", "per-vertex")
+#: EXR compressions, all lossless and opened by every OpenEXR reader: zip (the default,
+#: blocks of 16 rows), zips (single rows), piz (wavelet: small files for noisy data), rle
+#: and none (the fastest to write, the largest files).
+EXR_COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
 
 #: Engine presets: (y_down, bitangent), as each one's shaders decode a MikkTSpace map.
 #: Sources are cited in the README table. Per-vertex: the shader builds the bitangent in
@@ -174,6 +178,7 @@ class BakeSettings:
     padding: int | None = None  # texels of edge padding; None = width / 128 (16 at 2048)
     format: str = "exr"  # exr (raw float values) or png (encoded)
     bit_depth: int | None = None  # png: 8 or 16 (default 16); exr: 16 (half) or 32 (default)
+    exr_compression: str = "zip"  # one of EXR_COMPRESSIONS (EXR maps only)
     unwrap: str = "auto"  # auto: xatlas only when the low-poly has no UVs
     y_down: bool = False  # DirectX convention: green = -V
     bitangent: str = "per-pixel"  # MikkTSpace default; per-vertex interpolates B instead
@@ -200,6 +205,7 @@ class BakeSettings:
         _check_choice(self.ray_normals, RAY_NORMALS, "--ray-normals")
         _check_choice(self.hit, HIT_MODES, "--hit")
         object.__setattr__(self, "bit_depth", resolve_bit_depth(self.format, self.bit_depth))
+        check_exr_compression(self.format, self.exr_compression)
         if self.padding is not None and not (0 <= self.padding <= 4096):
             raise InputError(f"--padding {self.padding} must be between 0 and 4096 texels")
         if self.max_miss is not None and not (0 <= self.max_miss <= 1):
@@ -247,6 +253,18 @@ class BakeSettings:
         d = self.to_dict()
         d.pop("threads")
         return json.dumps(d, sort_keys=True, separators=(",", ":"))
+
+
+def check_exr_compression(fmt: str, compression: str | None) -> str:
+    """The EXR compression to write with ("zip" when None); an InputError for an unknown
+    one, or for one given with PNG output (it would be silently ignored)."""
+    if compression is None:
+        return "zip"
+    _check_choice(compression, EXR_COMPRESSIONS, "--exr-compression")
+    if fmt != "exr" and compression != "zip":
+        raise InputError(f"--exr-compression {compression} applies to EXR output, and this "
+                         f"writes {fmt.upper()}")
+    return compression
 
 
 def available_cores() -> int:

@@ -10,10 +10,11 @@ import click
 
 from ..errors import InputError
 from ..imagefile import stored_settings
-from ..settings import TARGETS, resolve_bit_depth
+from ..settings import TARGETS, check_exr_compression, resolve_bit_depth
 from .options import (
     bit_depth_option,
     echo_json,
+    exr_compression_option,
     json_option,
     output_format,
     y_down_option,
@@ -45,9 +46,10 @@ _MAP_OF_SPACE = {"tangent": "normal-tangent", "object": "normal-object"}
               help="exr: raw vectors; png: rgb = n*0.5+0.5 linear. Default: from -o's "
               "extension.")
 @bit_depth_option
+@exr_compression_option
 @json_option
 def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt,
-            bit_depth, as_json) -> None:
+            bit_depth, exr_compression, as_json) -> None:
     """Convert the normal map MAP between object space and LOW's tangent space.
 
     LOW is the low-poly the map was baked on, with the same UVs and normals (after a bake
@@ -68,6 +70,7 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
     out = Path(out_path)
     fmt = output_format(out, fmt)
     depth = resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None)
+    compression = check_exr_compression(fmt, exr_compression)
     if Path(map_path).resolve() == out.resolve():
         raise InputError("output would overwrite the input map", out)
     if padding is not None and padding < 0:
@@ -104,7 +107,8 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
 
     settings = dict(source_settings)
     settings.update({"size": [w, h], "maps": [_MAP_OF_SPACE[to]], "format": fmt,
-                     "bit_depth": depth, "padding": padding})
+                     "bit_depth": depth, "exr_compression": compression,
+                     "padding": padding})
     if to == "tangent":
         settings.update({"y_down": y_down, "bitangent": bitangent})
     extra = {
@@ -119,7 +123,7 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
         settings, sort_keys=True, separators=(",", ":")), extra)
     from ..imagefile import write_image
 
-    write_image(out, encode_normals(converted, fmt, depth), metadata)
+    write_image(out, encode_normals(converted, fmt, depth), metadata, compression=compression)
     doc = {"ok": True, "file": str(out), "to": to, "size": [w, h], "y_down": y_down,
            "bitangent": bitangent, **report.as_dict()}
     if as_json:

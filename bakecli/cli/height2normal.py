@@ -9,8 +9,8 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from ..settings import resolve_bit_depth
-from .options import bit_depth_option, output_format, y_down_option
+from ..settings import check_exr_compression, resolve_bit_depth
+from .options import bit_depth_option, exr_compression_option, output_format, y_down_option
 
 
 @click.command("height2normal")
@@ -32,7 +32,9 @@ from .options import bit_depth_option, output_format, y_down_option
 @click.option("--format", "fmt", type=click.Choice(["exr", "png"]), default=None,
               help="exr: raw vectors; png: rgb = n*0.5+0.5 linear. Default: from -o's extension.")
 @bit_depth_option
-def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_depth) -> None:
+@exr_compression_option
+def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_depth,
+            exr_compression) -> None:
     """Make a tangent-space normal map from the height map HEIGHT (EXR or 8/16-bit PNG).
 
     n = normalize(-dh/dx, -dh/dy, 1) with dh/dx = (h[x+1] - h[x-1]) / 2dx (the
@@ -48,6 +50,7 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     out = Path(out_path)
     fmt = output_format(out, fmt)
     depth = resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None)
+    compression = check_exr_compression(fmt, exr_compression)
     ext = _parse_extent(extent)
     if not math.isfinite(strength):
         raise InputError(f"--strength {strength} must be a finite number")
@@ -60,7 +63,8 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     settings = {
         "command": "height2normal", "source": str(height), "strength": strength,
         "extent": list(ext), "wrap": bool(wrap), "method": method, "y_down": bool(y_down),
-        "format": fmt, "bit_depth": depth, "source_units": info.units,
+        "format": fmt, "bit_depth": depth, "exr_compression": compression,
+        "source_units": info.units,
         "source_height_range": list(info.height_range) if info.height_range else None,
         "size": [h.shape[1], h.shape[0]],
     }
@@ -71,7 +75,7 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     }
     meta = bake_metadata("normal-tangent", json.dumps(settings, sort_keys=True,
                                                       separators=(",", ":")), extra)
-    write_image(out, encode_normals(normals, fmt, depth), meta)
+    write_image(out, encode_normals(normals, fmt, depth), meta, compression=compression)
     click.echo(f"bakecli: wrote {out} ({h.shape[1]}x{h.shape[0]}, {method}, "
                f"{'wrap' if wrap else 'clamp'}, strength {strength:g})", err=True)
 

@@ -6,6 +6,7 @@
 | --y-down         | bake, convert, height2normal    | DirectX green-down normal maps       |
 | --format         | bake, convert, height2normal    | exr or png                           |
 | --bit-depth      | bake, convert, height2normal    | png 8/16, exr 16 (half)/32 (float)   |
+| --exr-compression| bake, convert, height2normal    | lossless EXR codec (default zip)     |
 | --json           | bake, check, info, batch        | one JSON document on stdout          |
 | --config         | bake                            | TOML file of option defaults         |
 """
@@ -41,6 +42,11 @@ format_option = click.option(
 bit_depth_option = click.option(
     "--bit-depth", type=click.Choice(["8", "16", "32"]), default=None,
     help="png: 8 or 16 (default 16); exr: 16 (half) or 32 (float, default).",
+)
+exr_compression_option = click.option(
+    "--exr-compression", type=click.Choice(["zip", "zips", "piz", "rle", "none"]), default=None,
+    help="EXR compression, all lossless: zip (default), zips, piz (small files for noisy "
+    "maps), rle, none (fastest to write, largest files).",
 )
 json_option = click.option(
     "--json", "as_json", is_flag=True, help="Print one JSON document on stdout (sorted keys).",
