@@ -136,16 +136,25 @@ def _feature_kernel(filled, radius, src_r, src_c, d2):  # pragma: no cover
 
 def pad_maps(maps: list[np.ndarray], filled: np.ndarray, radius: int,
              threads: int | None = None) -> None:
-    """Fill, in place, the texels of each (H, W[, C]) map within `radius` of `filled`."""
+    """Fill, in place, the texels of each (H, W[, C]) map within `radius` of `filled`.
+
+    Bands of rows run on `threads` threads; each band's feature transform and copies are
+    compiled and run without the GIL."""
     if radius <= 0 or not filled.any():
         return
     h = filled.shape[0]
+    planes = [m if m.ndim == 3 else m[..., None] for m in maps]  # (H, W, C) views
 
     def pad_band(r0: int) -> None:
         # bands write only their own empty texels and read only filled ones: no races
-        rows, cols, (sr, sc) = nearest_filled(filled, radius, r0, min(h, r0 + BAND_ROWS))
-        for m in maps:
-            m[rows, cols] = m[sr, sc]
+        r1 = min(h, r0 + BAND_ROWS)
+        lo, hi = max(0, r0 - radius), min(h, r1 + radius)
+        band = filled[lo:hi]
+        if not band.any():
+            return
+        src_r, src_c, d2 = feature_transform(band, radius)
+        for m in planes:
+            _fill_kernel(m, src_r, src_c, d2, lo, r0, r1)
 
     bands = list(range(0, h, BAND_ROWS))
     workers = min(len(bands), threads or available_cores())
@@ -155,3 +164,17 @@ def pad_maps(maps: list[np.ndarray], filled: np.ndarray, radius: int,
         return
     with ThreadPoolExecutor(max_workers=workers) as pool:
         list(pool.map(pad_band, bands))
+
+
+@njit(cache=True, nogil=True)
+def _fill_kernel(m, src_r, src_c, d2, lo, row0, row1):  # pragma: no cover
+    # rows [row0, row1) of m take their nearest filled texel's value where the band's
+    # transform (rows from `lo`) found one within the radius (d2 > 0; 0 = filled itself)
+    for y in range(row0, row1):
+        by = y - lo
+        for x in range(m.shape[1]):
+            if d2[by, x] > 0:
+                sy = src_r[by, x] + lo
+                sx = src_c[by, x]
+                for c in range(m.shape[2]):
+                    m[y, x, c] = m[sy, sx, c]

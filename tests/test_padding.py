@@ -51,3 +51,29 @@ def test_pad_maps_fills_radius_with_nearest_island_values():
     assert value[15, 23, 0] == 0  # 4 texels away: beyond the radius
     assert value[7, 7, 0] == 0  # the corner diagonal is sqrt(18) > 3 away
     assert value[8, 8, 0] == value[10, 10, 0]  # sqrt(8) <= 3
+
+
+def test_pad_maps_takes_a_nearest_filled_texel_in_every_band(monkeypatch):
+    # several bands (small BAND_ROWS), a 3-channel and a 1-channel map: every texel within
+    # the radius takes the value of a filled texel at the exact Euclidean distance
+    from scipy.ndimage import distance_transform_edt
+
+    from bakecli import padding
+
+    monkeypatch.setattr(padding, "BAND_ROWS", 16)
+    rng = np.random.default_rng(3)
+    filled = rng.random((100, 70)) < 0.01
+    ids = np.arange(1, filled.size + 1, dtype=np.float32).reshape(filled.shape)
+    height = np.where(filled, ids, 0).astype(np.float32)
+    rgb = np.repeat(height[..., None], 3, axis=2) * np.array([1, 2, 3], np.float32)
+    radius = 6
+    pad_maps([rgb, height], filled, radius, threads=2)
+    dist = distance_transform_edt(~filled)
+    near = (~filled) & (dist <= radius)
+    assert np.all(height[(~filled) & (dist > radius)] == 0)
+    src = height[near].astype(np.int64) - 1  # the filled texel each one copied
+    assert np.all(src >= 0) and np.all(filled.ravel()[src])
+    sr, sc = np.divmod(src, filled.shape[1])
+    rr, cc = np.nonzero(near)
+    assert np.allclose(np.hypot(rr - sr, cc - sc), dist[near])
+    assert np.array_equal(rgb[..., 1], 2 * height) and np.array_equal(rgb[..., 2], 3 * height)
