@@ -82,3 +82,21 @@ def test_hit_rules_that_need_the_staged_path_take_it(pairs, monkeypatch):
     _, n = _bake(pairs["box"], dict(size=32, samples=1, ignore_backfaces=True), fused=True,
                  monkeypatch=monkeypatch)
     assert n == 0
+
+
+def test_embreex_fallback_bakes_the_same_maps(pairs, monkeypatch):
+    # without the bundled library (another wheel layout) bakes go through embreex's own
+    # API and the staged path: same coverage, same values up to float rounding
+    from bakecli import embree
+
+    settings = dict(size=96, samples=4)
+    fused, n_fused = _bake(pairs["sphere"], settings, fused=True, monkeypatch=monkeypatch)
+    monkeypatch.setattr(embree, "available", lambda: False)
+    fallback, n_fallback = _bake(pairs["sphere"], settings, fused=True,
+                                 monkeypatch=monkeypatch)
+    assert n_fused > 0 and n_fallback == 0
+    assert fused.stats["rays"] == fallback.stats["rays"]
+    assert fused.stats["rays_missed"] == fallback.stats["rays_missed"] == 0
+    assert np.array_equal(fused.hit, fallback.hit)
+    for name in fused.maps:
+        assert np.allclose(fused.maps[name], fallback.maps[name], atol=2e-5), name
