@@ -9,7 +9,9 @@
                                                                   shading
 6. pad the islands, write the maps                                padding, imagefile
 
-Tiles run on a thread pool: Embree and the compiled raster kernel release the GIL.
+Tiles run on a thread pool: Embree and the compiled kernels release the GIL. An ordinary
+bake (one scene, first hit) does step 5 after rasterising in one compiled pass,
+tilepass.py, which gives the staged path's maps bit for bit without its arrays.
 """
 
 from __future__ import annotations
