@@ -115,18 +115,19 @@ def run_one(size: int, samples: int) -> dict:
         width = doc["packet"]
         handle = scene.direct.handle
 
-        def trace(packed) -> None:
+        def trace(packed) -> float:
+            t1 = time.perf_counter()
             kernels["trace"](handle, width, packed[0], packed[1])
+            return time.perf_counter() - t1
 
         raw = float("inf")
         for _ in range(3):  # best of 3: this machine is shared and noisy
             # packets written before the clock starts (tracing overwrites them): the
-            # timed loop is Embree alone, as the bake's ray stage is timed inside Embree
+            # timed calls are Embree alone. Like the bake's ray stage, the figure is the
+            # seconds spent tracing on all threads / threads.
             packed = [(_packets(kernels, b, width), len(b[0])) for b in batches]
-            t1 = time.perf_counter()
             with ThreadPoolExecutor(threads) as pool:
-                list(pool.map(trace, packed))
-            raw = min(raw, time.perf_counter() - t1)
+                raw = min(raw, sum(pool.map(trace, packed)) / threads)
         del packed
         doc["raw_mrays_s"] = n_rays / raw / 1e6
         doc["ratio"] = doc["bake_mrays_s"] / doc["raw_mrays_s"]
