@@ -142,6 +142,9 @@ def _trace_and_shade(m, handle, W, rf, ru, valid, args, clock, stats, face_ids, 
         n0, n1, n2, t0, t1, t2 = sample_normals(
             lane_face[j], lane_b1[j], lane_b2[j], hf, u, v, high_normals, frame_n, frame_t,
             frame_s, frame_b, per_vertex_b, y_down)
+        # the sums as shading._shade_kernel adds them, written out again on purpose: as a
+        # device function (writes inside branches) numba reference-counted its arrays,
+        # +6 ns a sample; calling _shade_kernel on each packet's lanes cost +40 ns a ray
         if want_obj:
             sum_obj[k, 0] += n0
             sum_obj[k, 1] += n1
