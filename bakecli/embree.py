@@ -200,9 +200,10 @@ _FEATURE_FLAG_ALL = 0xFFFFFFFF
 def packet_width() -> int:
     """Rays per Embree packet: 16 where the CPU has AVX-512, else 8.
 
-    Measured on the bench rays (1.3M-triangle high-poly, 4x4-texel blocks, one thread,
-    AVX-512 CPU): incoherent 8-wide packets 6.2 Mrays/s; coherent 8-wide 8.4, coherent
-    16-wide 12.0. Without AVX-512 Embree splits a 16-wide packet in two, so 8 is used.
+    Measured on the bench rays (1.3M-triangle high-poly, one thread, AVX-512 CPU):
+    incoherent 8-wide packets 6.2 Mrays/s and coherent ones 8.4 (8x8-texel blocks);
+    coherent 16-wide 12.0 (4x4 blocks). A CPU without AVX-512 has no 16-wide vectors, so
+    it gets 8 (chosen, not measured: the project's machines all have AVX-512).
     """
     try:
         import llvmlite.binding
