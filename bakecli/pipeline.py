@@ -704,7 +704,8 @@ def _high_corner_normals(high: MeshArrays) -> np.ndarray:
     face still bakes a unit normal.
     """
     normals = vertex_normals(high.positions, high.faces, high.normals)
-    corners = normals[high.faces].astype(np.float32)
+    # converted first, then gathered: the same values without a float64 (F, 3, 3) copy
+    corners = np.take(normals.astype(np.float32), high.faces, axis=0)
     zero = np.einsum("fki,fki->fk", corners, corners) < 1e-24
     if zero.any():
         bad = np.flatnonzero(zero.any(axis=1))
