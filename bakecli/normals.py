@@ -25,6 +25,48 @@ def face_normals(positions: np.ndarray, faces: np.ndarray, chunk: int = 1 << 20
     return out
 
 
+def face_corner_normals(positions: np.ndarray, faces: np.ndarray,
+                        normals: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) float32 unit normals per face corner, each facing its face's side.
+
+    A corner whose normal does not face the side its face faces (dot with the face's
+    geometric normal <= 0, zero normals included) takes the face's geometric normal.
+    Otherwise, inside a triangle whose corners point to opposite sides, the interpolated
+    normal passes through zero and flips: on a fold of coincident, opposite faces, or
+    with broken normals in a file. Corners of zero-area faces are left as they are.
+
+    positions (V, 3) and faces (F, 3) as everywhere; normals (V, 3) per vertex.
+    """
+    corners = np.take(np.asarray(normals, np.float32), faces, axis=0)
+    _face_side_kernel(np.ascontiguousarray(positions, np.float64),
+                      np.ascontiguousarray(faces, np.int64), corners)
+    return corners
+
+
+@njit(cache=True, nogil=True)
+def _face_side_kernel(positions, faces, corners):  # pragma: no cover - compiled
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        e1x = positions[b, 0] - positions[a, 0]
+        e1y = positions[b, 1] - positions[a, 1]
+        e1z = positions[b, 2] - positions[a, 2]
+        e2x = positions[c, 0] - positions[a, 0]
+        e2y = positions[c, 1] - positions[a, 1]
+        e2z = positions[c, 2] - positions[a, 2]
+        gx = e1y * e2z - e1z * e2y
+        gy = e1z * e2x - e1x * e2z
+        gz = e1x * e2y - e1y * e2x
+        g = math.sqrt(gx * gx + gy * gy + gz * gz)
+        if g == 0.0:
+            continue
+        for k in range(3):
+            d = corners[f, k, 0] * gx + corners[f, k, 1] * gy + corners[f, k, 2] * gz
+            if not d > 0.0:  # also NaN
+                corners[f, k, 0] = gx / g
+                corners[f, k, 1] = gy / g
+                corners[f, k, 2] = gz / g
+
+
 def faces_with_area(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) bool: faces whose `face_normals` is not exactly zero (float64), computed in
     one compiled pass without the (F, 3) array."""

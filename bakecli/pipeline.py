@@ -34,9 +34,8 @@ from .groups import faces_of_parts, match_groups
 from .meshio import MeshArrays, combine, load_mesh, validate_mesh
 from .normals import (
     averaged_normals,
-    face_normals,
+    face_corner_normals,
     faces_with_area,
-    normalize,
     vertex_normals,
 )
 from .rasterize import TriangleIndex, rasterize_tile, ray_order, sample_offsets, uv_to_texel
@@ -179,6 +178,8 @@ def bake(
 
     t0 = time.perf_counter()
     maps = acc.finish(threads)
+    if acc.cancelled.get("normal-object"):
+        _settle_cancelled(maps["normal-object"], acc.hit, index, offsets, frames, front, rear)
     from .padding import pad_maps
 
     pad_maps(list(maps.values()), acc.hit, settings.padding_texels, settings.threads)
@@ -289,19 +290,23 @@ class _Accumulator:
             bg = BACKGROUND[name]
             for r0 in range(0, h, rows):
                 band = slice(r0 * w, min(h, r0 + rows) * w)
-                jobs.append((s.reshape(w * h, -1)[band], self.count.reshape(-1)[band],
-                             name != "height", bg if isinstance(bg, tuple) else (bg,)))
+                jobs.append((name, s.reshape(w * h, -1)[band], self.count.reshape(-1)[band],
+                             bg if isinstance(bg, tuple) else (bg,)))
 
-        def run(job) -> None:
-            sums, count, normalise, background = job
-            finish_averages(sums, count, normalise=normalise, background=background)
+        def run(job) -> tuple[str, int]:
+            name, sums, count, background = job
+            return name, finish_averages(sums, count, normalise=name != "height",
+                                         background=background)
 
         if threads > 1:
             with ThreadPoolExecutor(max_workers=threads) as pool:
-                list(pool.map(run, jobs))
+                done = list(pool.map(run, jobs))
         else:
-            for job in jobs:
-                run(job)
+            done = [run(job) for job in jobs]
+        #: map -> hit texels whose unit samples cancelled exactly (see finish_averages)
+        self.cancelled = {name: 0 for name in self.sums}
+        for name, n in done:
+            self.cancelled[name] += n
         return self.sums
 
 
@@ -471,6 +476,38 @@ def _fused_pass_applies(scenes: list, settings: BakeSettings) -> bool:
 
     return (clock_available() and settings.hit == "first" and not settings.ignore_backfaces
             and not settings.debug_rays)
+
+
+def _settle_cancelled(normals: np.ndarray, hit: np.ndarray, index: TriangleIndex,
+                      offsets: np.ndarray, frames: LowFrames, front: float, rear: float
+                      ) -> int:
+    """Give a unit normal to the object-space texels whose samples cancelled exactly.
+
+    That takes coincident faces facing opposite ways, hit by a texel's rays in equal
+    numbers: no direction is more right than the other. Such a texel gets the object
+    space's "no detail" value, the low-poly's shading normal at its first covered
+    sample, or, where that is zero (a fold of the low-poly), the direction back along
+    that sample's ray. The texels are found by a scan of the map, which runs only when
+    `finish_averages` counted some. Returns how many were set.
+    """
+    from .raygen import make_rays
+    from .shading import interpolate, normalize_rows
+
+    bad = hit & ~np.any(normals != 0.0, axis=2)
+    for r in np.unique(np.nonzero(bad)[0]):
+        cols = np.flatnonzero(bad[r])
+        face_img, bary_img, _ = rasterize_tile(index, int(r), int(r) + 1, offsets)
+        covered = face_img[:, 0, cols] >= 0  # (S, n): every hit texel has one
+        first = np.argmax(covered, axis=0)
+        face = face_img[first, 0, cols]
+        bary = bary_img[first, 0, cols]
+        shading = normalize_rows(interpolate(frames.normal, face, bary))
+        _, dirs, _, _ = make_rays(face, bary, frames.position, frames.ray_normal,
+                                  frames.cage, front, rear, np.zeros(3))
+        zero = ~np.any(shading != 0.0, axis=1)
+        shading[zero] = -dirs[zero]
+        normals[r, cols] = shading
+    return int(bad.sum())
 
 
 def _debug_codes(texel, ok, back, n_tex) -> np.ndarray:
@@ -697,21 +734,13 @@ def build_quality(settings: BakeSettings, n_triangles: int) -> str:
 
 
 def _high_corner_normals(high: MeshArrays) -> np.ndarray:
-    """(F, 3, 3) float32 high-poly normals per corner: the file's, else smooth ones.
-
-    A corner whose normal is zero (a vertex only degenerate or needle faces touch, or a
-    zero normal in the file) takes its face's geometric normal, so a ray that hits such a
-    face still bakes a unit normal.
-    """
-    normals = vertex_normals(high.positions, high.faces, high.normals)
-    # converted first, then gathered: the same values without a float64 (F, 3, 3) copy
-    corners = np.take(normals.astype(np.float32), high.faces, axis=0)
-    zero = np.einsum("fki,fki->fk", corners, corners) < 1e-24
-    if zero.any():
-        bad = np.flatnonzero(zero.any(axis=1))
-        face_n = normalize(face_normals(high.positions, high.faces[bad])).astype(np.float32)
-        corners[bad] = np.where(zero[bad][..., None], face_n[:, None, :], corners[bad])
-    return corners
+    """(F, 3, 3) float32 high-poly normals per corner: the file's, else smooth ones, each
+    facing its face's side (`normals.face_corner_normals`): a corner whose normal is zero
+    (a vertex only degenerate or needle faces touch, or a zero normal in the file) or
+    points behind its face (a fold of opposite faces) takes the face's geometric normal,
+    so a ray that hits the face always bakes a unit normal."""
+    return face_corner_normals(high.positions, high.faces,
+                               vertex_normals(high.positions, high.faces, high.normals))
 
 
 def _stats(settings, acc, front, rear, diag, uv_report, unwrapped) -> dict[str, Any]:

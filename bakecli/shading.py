@@ -214,17 +214,26 @@ def sample_normals(f, b1, b2, hf, u, v, high_normals, frame_n, frame_t, frame_s,
 
 
 def finish_averages(sums: np.ndarray, count: np.ndarray, *, normalise: bool,
-                    background: tuple[float, ...] | None = None) -> None:
+                    background: tuple[float, ...] | None = None) -> int:
     """In place: (n, C) per-texel sums -> averages. Normals (`normalise`) are scaled to
     unit length (the mean direction); other values are divided by their count. Texels
     with no sample get `background` (default 0); padding later overwrites those near an
-    island."""
+    island.
+
+    A normal texel whose unit samples cancel exactly also gets `background`. It happens
+    on a fold of the low-poly, where its interpolated normal passes through zero and
+    flips: the tangent frames on either side are mirror images, and so are the samples'
+    tangent-space normals. For a tangent-space map the background (0, 0, 1) means no
+    detail, which decodes to the interpolated normal itself. Returns how many texels
+    cancelled (for an object-space map the caller gives them a unit normal:
+    pipeline._settle_cancelled)."""
     bg = np.zeros(sums.shape[1]) if background is None else np.asarray(background, float)
-    _finish_kernel(sums, count, normalise, bg)
+    return int(_finish_kernel(sums, count, normalise, bg))
 
 
 @njit(cache=True, nogil=True)
 def _finish_kernel(sums, count, normalise, background):  # pragma: no cover
+    cancelled = 0
     for i in range(sums.shape[0]):
         if count[i] == 0:
             for c in range(sums.shape[1]):
@@ -238,6 +247,11 @@ def _finish_kernel(sums, count, normalise, background):  # pragma: no cover
                 inv = 1.0 / math.sqrt(ss)
                 for c in range(sums.shape[1]):
                     sums[i, c] *= inv
+            else:
+                cancelled += 1
+                for c in range(sums.shape[1]):
+                    sums[i, c] = background[c]
         else:
             for c in range(sums.shape[1]):
                 sums[i, c] /= count[i]
+    return cancelled

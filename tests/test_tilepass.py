@@ -100,3 +100,44 @@ def test_embreex_fallback_bakes_the_same_maps(pairs, monkeypatch):
     assert np.array_equal(fused.hit, fallback.hit)
     for name in fused.maps:
         assert np.allclose(fused.maps[name], fallback.maps[name], atol=2e-5), name
+
+
+def test_samples_that_cancel_on_a_fold_give_the_neutral_tangent_normal():
+    # found by tests/test_properties.py: a low-poly triangle whose smooth normals run
+    # from -Y through zero to +Y (it shares two corners with an opposite-facing one).
+    # Its tangent frames flip across the fold, so a texel straddling it has tangent-space
+    # samples that cancel exactly; it must still get a unit normal, the neutral (0, 0, 1)
+    from bakecli.meshio import MeshArrays
+
+    positions = np.array([[0, 0, 1], [0, 0, 0], [-1, 0, 0], [-0.5, 0, 0], [0, 0, 0],
+                          [0, 0, 1]], float)
+    faces = np.arange(6).reshape(2, 3)
+    uvs = np.zeros((6, 2))
+    uvs[4], uvs[5] = (1, 0), (0, 1)  # only the second triangle has UV area
+    low = MeshArrays(positions, faces, None, uvs, np.zeros(2, np.int32), ["mesh"], "")
+    high = MeshArrays(positions, faces, None, None, np.zeros(2, np.int32), ["mesh"], "")
+    result = bakecli.bake(low, high, bakecli.BakeSettings(size=8, samples=4, padding=1))
+    tangent = result.maps["normal-tangent"][result.hit]
+    assert result.hit.sum() > 10
+    assert np.allclose(np.linalg.norm(tangent, axis=1), 1.0, atol=1e-6)
+    neutral = np.all(tangent == (0.0, 0.0, 1.0), axis=1)
+    assert 0 < neutral.sum() < len(tangent)  # the fold texels, and only those
+
+
+def test_object_normals_that_cancel_get_a_unit_normal():
+    # found by tests/test_properties.py: two coincident high-poly faces facing opposite
+    # ways, hit in equal numbers by one texel's rays, sum to a zero normal; the texel
+    # must still get a unit one (the low-poly's shading normal there)
+    from bakecli.meshio import MeshArrays
+
+    positions = np.array([[0, 0, 1], [0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0, 0],
+                          [1, 0, 0.046875]], float)
+    faces = np.arange(6).reshape(2, 3)
+    uvs = np.zeros((6, 2))
+    uvs[4], uvs[5] = (1, 0), (0, 1)
+    low = MeshArrays(positions, faces, None, uvs, np.zeros(2, np.int32), ["mesh"], "")
+    high = MeshArrays(positions, faces, None, None, np.zeros(2, np.int32), ["mesh"], "")
+    result = bakecli.bake(low, high, bakecli.BakeSettings(size=8, samples=4, padding=1))
+    normals = result.maps["normal-object"][result.hit]
+    assert result.hit.sum() > 0
+    assert np.allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-6)
