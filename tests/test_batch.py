@@ -75,11 +75,13 @@ def test_manifest_defaults_overrides_and_paths(project):
     jobs = parse_manifest({"defaults": {"target": "unreal", "height-range": [-1, 2],
                                         "size": "64x32"},
                            "job": [{"low": "/m/l.obj", "high": "h.ply", "out": "o",
-                                    "no-groups": True, "bit-depth": 16, "cage": "c.obj"}]},
+                                    "no-groups": True, "bit-depth": 16, "cage": "c.obj",
+                                    "exr-compression": "rle"}]},
                           Path("/base"))
     s = jobs[0].settings
     assert s.y_down is True and s.groups is False and s.height_range == (-1.0, 2.0)
     assert s.size == (64, 32) and s.bit_depth == 16 and s.cage == "/base/c.obj"
+    assert s.exr_compression == "rle"
     assert jobs[0].low == "/m/l.obj" and jobs[0].high == ("/base/h.ply",)
 
 
@@ -89,6 +91,8 @@ def test_manifest_defaults_overrides_and_paths(project):
     ({"defaults": {"samples": 3}, "job": [{"low": "l", "high": "h", "out": "o"}]},
      "--samples 3 is not one of"),
     ({"job": [{"low": "l", "high": "h", "out": "o", "padding": "wide"}]}, "invalid setting"),
+    ({"job": [{"low": "l", "high": "h", "out": "o", "exr-compression": "dwaa"}]},
+     "--exr-compression 'dwaa' is not one of"),
     ({"job": [{"low": "x/l.obj", "high": "h", "out": "o"}, {"low": "y/l.obj", "high": "h",
                                                             "out": "o", "name": "two"}]},
      "would write the same files as job 1"),
