@@ -8,7 +8,7 @@ are not skipped, no debug maps) this pass does the same work sample by sample wi
 same compiled functions (`raygen.sample_ray`, the packet helpers of `embree`,
 `shading.sample_normals`), in the same order, so the maps are bit-for-bit those of the
 staged path; only the ~100 bytes a ray of arrays between the stages are gone, and
-each packet is shaded while its triangles are still in the cache.
+each packet is shaded right after it is traced.
 
 Samples are visited in `rasterize.ray_order`: 4 x 4-texel blocks, sample pass by
 sample pass, so a 16-ray packet is one block's pass.
