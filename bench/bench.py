@@ -2,7 +2,8 @@
 
 It builds its own workloads in bench/out/ (not timed): a bumpy sphere high-poly of
 1,310,720 triangles written as binary PLY, and an unwrapped 1,280-triangle low-poly OBJ.
-Each workload runs in a fresh child process (so its peak RSS is its own) and prints:
+Each workload runs in a fresh child process (so its peak RSS is its own; the 2048 case
+three times, reporting the fastest run and listing all) and prints:
 wall time (loading included), rays, the bake's ray-stage throughput, the raw throughput
 of the same Embree scene on the same rays in the same process, their ratio, the time by
 stage, and peak RSS. Finally it times `bakecli --help`.
@@ -24,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+#: Runs of the 2048 case (a few seconds each); the fastest is reported.
+REPEAT_2048 = 3
 WORK = HERE / "out"
 ROOT = HERE.parent
 
@@ -196,12 +199,22 @@ def main() -> int:
     # warm the numba cache so compile time is not counted (a user's second bake)
     subprocess.run([sys.executable, __file__, "--run-one", "256", "1"], check=True,
                    capture_output=True)
-    cases = [(1024, 4), (2048, 4)] if args.quick else [(2048, 4), (8192, 4)]
+    # (size, samples, runs): each run in a fresh process; the fastest run is reported
+    # (the machines are shared: the minimum is the figure least disturbed by others)
+    cases = ([(1024, 4, 1), (2048, 4, 1)] if args.quick else
+             [(2048, 4, REPEAT_2048), (8192, 4, 1)])
     rows = []
-    for size, samples in cases:
-        proc = subprocess.run([sys.executable, __file__, "--run-one", str(size), str(samples)],
-                              check=True, capture_output=True, text=True)
-        rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    for size, samples, runs in cases:
+        docs = []
+        for _ in range(runs):
+            proc = subprocess.run(
+                [sys.executable, __file__, "--run-one", str(size), str(samples)],
+                check=True, capture_output=True, text=True)
+            docs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        best = min(docs, key=lambda d: d["bake_s"])
+        best["runs"] = runs
+        best["bake_s_all"] = [round(d["bake_s"], 3) for d in docs]
+        rows.append(best)
     print("high-poly: 1,310,720 triangles (binary PLY); low-poly: 1,280 triangles; "
           f"maps: normal-object, normal-tangent, height (EXR float); {rows[0]['threads']} "
           f"threads; Embree packets of {rows[0]['packet']} rays")
@@ -216,6 +229,10 @@ def main() -> int:
               f"{r['bake_s']:7.2f} {r['rays']:>11,} {r['bake_mrays_s']:8.2f} {raw} "
               f"{r['rays'] / r['bake_s'] / 1e6:8.2f} "
               f"{r['texel_samples'] / r['bake_s'] / 1e6:8.2f} {r['peak_rss_mb']:7.0f}")
+    for r in rows:
+        if r["runs"] > 1:
+            print(f"{r['size']}x{r['size']}: fastest of {r['runs']} runs; bake s of each: "
+                  + ", ".join(f"{b:.2f}" for b in r["bake_s_all"]))
     print("wall s: the whole bake, loading included. bake s: after loading and the BVH "
           "(rasterise + rays + shading + padding + write).\nray Mr/s: rays / the ray "
           "stage's time (inside Embree); raw Mr/s: the same Embree scene on the same rays "
