@@ -220,7 +220,7 @@ def main() -> int:
           f"threads; Embree packets of {rows[0]['packet']} rays")
     head = (f"{'size':>11} {'spp':>3} {'wall s':>7} {'bake s':>7} {'rays':>11} "
             f"{'ray Mr/s':>8} {'raw Mr/s':>8} {'ratio':>5} {'e2e Mr/s':>8} {'e2e Ms/s':>8} "
-            f"{'RSS MB':>7}")
+            f"{'RSS MiB':>7}")
     print(head)
     for r in rows:
         raw = f"{r['raw_mrays_s']:8.2f} {r['ratio']:5.2f}" if "raw_mrays_s" in r else (
