@@ -141,3 +141,19 @@ def test_object_normals_that_cancel_get_a_unit_normal():
     normals = result.maps["normal-object"][result.hit]
     assert result.hit.sum() > 0
     assert np.allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-6)
+
+
+def test_8_ray_packets_bake_what_16_ray_packets_do(pairs, monkeypatch):
+    # a CPU without AVX-512 traces 8-ray packets (embree.packet_width); this machine's
+    # default is 16, so the 8-wide path is forced here: same maps, bit for bit
+    from bakecli import embree
+
+    settings = dict(size=96, samples=4)
+    wide, _ = _bake(pairs["box"], settings, fused=True, monkeypatch=monkeypatch)
+    monkeypatch.setattr(embree, "packet_width", lambda: 8)
+    narrow, n = _bake(pairs["box"], settings, fused=True, monkeypatch=monkeypatch)
+    staged, _ = _bake(pairs["box"], settings, fused=False, monkeypatch=monkeypatch)
+    assert n > 0 and narrow.stats["rays"] == wide.stats["rays"] > 0
+    for name in wide.maps:
+        assert np.array_equal(narrow.maps[name], wide.maps[name]), name
+        assert np.array_equal(staged.maps[name], wide.maps[name]), name
