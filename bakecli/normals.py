@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ._numba import njit
+from ._numba import device, njit
 
 
 def face_normals(positions: np.ndarray, faces: np.ndarray, chunk: int = 1 << 20
@@ -46,16 +46,7 @@ def face_corner_normals(positions: np.ndarray, faces: np.ndarray,
 @njit(cache=True, nogil=True)
 def _face_side_kernel(positions, faces, corners):  # pragma: no cover - compiled
     for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        e1x = positions[b, 0] - positions[a, 0]
-        e1y = positions[b, 1] - positions[a, 1]
-        e1z = positions[b, 2] - positions[a, 2]
-        e2x = positions[c, 0] - positions[a, 0]
-        e2y = positions[c, 1] - positions[a, 1]
-        e2z = positions[c, 2] - positions[a, 2]
-        gx = e1y * e2z - e1z * e2y
-        gy = e1z * e2x - e1x * e2z
-        gz = e1x * e2y - e1y * e2x
+        gx, gy, gz = _face_cross(positions, faces, f)
         g = math.sqrt(gx * gx + gy * gy + gz * gz)
         if g == 0.0:
             continue
@@ -78,16 +69,22 @@ def faces_with_area(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def _area_kernel(positions, faces):  # pragma: no cover - compiled
     out = np.zeros(faces.shape[0], np.bool_)
     for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        e1x = positions[b, 0] - positions[a, 0]
-        e1y = positions[b, 1] - positions[a, 1]
-        e1z = positions[b, 2] - positions[a, 2]
-        e2x = positions[c, 0] - positions[a, 0]
-        e2y = positions[c, 1] - positions[a, 1]
-        e2z = positions[c, 2] - positions[a, 2]
-        out[f] = (e1y * e2z - e1z * e2y != 0.0 or e1z * e2x - e1x * e2z != 0.0
-                  or e1x * e2y - e1y * e2x != 0.0)
+        gx, gy, gz = _face_cross(positions, faces, f)
+        out[f] = gx != 0.0 or gy != 0.0 or gz != 0.0
     return out
+
+
+@device
+def _face_cross(positions, faces, f):  # pragma: no cover - compiled
+    """cross(p1 - p0, p2 - p0) of face f, float64 (as `face_normals`), as 3 floats."""
+    a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+    e1x = positions[b, 0] - positions[a, 0]
+    e1y = positions[b, 1] - positions[a, 1]
+    e1z = positions[b, 2] - positions[a, 2]
+    e2x = positions[c, 0] - positions[a, 0]
+    e2y = positions[c, 1] - positions[a, 1]
+    e2z = positions[c, 2] - positions[a, 2]
+    return e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
 
 
 def corner_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -164,11 +161,7 @@ def _angle_weighted_kernel(p, faces, key, acc):  # pragma: no cover
     """acc[key[v]] += unit face normal * interior angle at v, for every corner v."""
     for f in range(faces.shape[0]):
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        e1 = p[b] - p[a]
-        e2 = p[c] - p[a]
-        n0 = e1[1] * e2[2] - e1[2] * e2[1]
-        n1 = e1[2] * e2[0] - e1[0] * e2[2]
-        n2 = e1[0] * e2[1] - e1[1] * e2[0]
+        n0, n1, n2 = _face_cross(p, faces, f)
         ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
         if ln == 0.0:
             continue  # a degenerate face has no direction to give
