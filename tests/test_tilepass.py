@@ -102,21 +102,28 @@ def test_embreex_fallback_bakes_the_same_maps(pairs, monkeypatch):
         assert np.allclose(fused.maps[name], fallback.maps[name], atol=2e-5), name
 
 
+def _bake_two_triangles(positions):
+    """Bake two triangles (6 corner positions) onto themselves at 8x8, 4 samples; only the
+    second triangle has UV area (half the map), as in the property tests' examples."""
+    from bakecli.meshio import MeshArrays
+
+    positions = np.array(positions, float)
+    faces = np.arange(6).reshape(2, 3)
+    uvs = np.zeros((6, 2))
+    uvs[4], uvs[5] = (1, 0), (0, 1)
+    part = np.zeros(2, np.int32)
+    low = MeshArrays(positions, faces, None, uvs, part, ["mesh"], "")
+    high = MeshArrays(positions, faces, None, None, part, ["mesh"], "")
+    return bakecli.bake(low, high, bakecli.BakeSettings(size=8, samples=4, padding=1))
+
+
 def test_samples_that_cancel_on_a_fold_give_the_neutral_tangent_normal():
     # found by tests/test_properties.py: a low-poly triangle whose smooth normals run
     # from -Y through zero to +Y (it shares two corners with an opposite-facing one).
     # Its tangent frames flip across the fold, so a texel straddling it has tangent-space
     # samples that cancel exactly; it must still get a unit normal, the neutral (0, 0, 1)
-    from bakecli.meshio import MeshArrays
-
-    positions = np.array([[0, 0, 1], [0, 0, 0], [-1, 0, 0], [-0.5, 0, 0], [0, 0, 0],
-                          [0, 0, 1]], float)
-    faces = np.arange(6).reshape(2, 3)
-    uvs = np.zeros((6, 2))
-    uvs[4], uvs[5] = (1, 0), (0, 1)  # only the second triangle has UV area
-    low = MeshArrays(positions, faces, None, uvs, np.zeros(2, np.int32), ["mesh"], "")
-    high = MeshArrays(positions, faces, None, None, np.zeros(2, np.int32), ["mesh"], "")
-    result = bakecli.bake(low, high, bakecli.BakeSettings(size=8, samples=4, padding=1))
+    result = _bake_two_triangles([[0, 0, 1], [0, 0, 0], [-1, 0, 0], [-0.5, 0, 0],
+                                  [0, 0, 0], [0, 0, 1]])
     tangent = result.maps["normal-tangent"][result.hit]
     assert result.hit.sum() > 10
     assert np.allclose(np.linalg.norm(tangent, axis=1), 1.0, atol=1e-6)
@@ -128,16 +135,8 @@ def test_object_normals_that_cancel_get_a_unit_normal():
     # found by tests/test_properties.py: two coincident high-poly faces facing opposite
     # ways, hit in equal numbers by one texel's rays, sum to a zero normal; the texel
     # must still get a unit one (the low-poly's shading normal there)
-    from bakecli.meshio import MeshArrays
-
-    positions = np.array([[0, 0, 1], [0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0, 0],
-                          [1, 0, 0.046875]], float)
-    faces = np.arange(6).reshape(2, 3)
-    uvs = np.zeros((6, 2))
-    uvs[4], uvs[5] = (1, 0), (0, 1)
-    low = MeshArrays(positions, faces, None, uvs, np.zeros(2, np.int32), ["mesh"], "")
-    high = MeshArrays(positions, faces, None, None, np.zeros(2, np.int32), ["mesh"], "")
-    result = bakecli.bake(low, high, bakecli.BakeSettings(size=8, samples=4, padding=1))
+    result = _bake_two_triangles([[0, 0, 1], [0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0, 0],
+                                  [1, 0, 0.046875]])
     normals = result.maps["normal-object"][result.hit]
     assert result.hit.sum() > 0
     assert np.allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-6)
