@@ -35,7 +35,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 HERE = Path(__file__).resolve().parent
-DEFAULT_SPOT = HERE.parent.parent / "shared" / "models" / "spot.obj"
+DEFAULT_SPOT = HERE / "source" / "spot.obj"
 SEED = 20240607
 PAIRS = ("crate", "spot", "drum")
 

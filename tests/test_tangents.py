@@ -12,8 +12,8 @@ import pytest
 from bakecli import tangents
 from bakecli.tangents import corner_tangents, mesh_tangents
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-REFERENCE_DIR = SHARED / "mikktspace"
+#: Reference vectors computed by mikktspace.c (see data/mikktspace/README.md).
+REFERENCE_DIR = Path(__file__).resolve().parent / "data" / "mikktspace"
 MESHES = ["torus_seam", "mirrored_cube", "degenerate_strip", "sphere_xatlas", "spot"]
 
 MAX_ANGLE_DEG = 0.01
@@ -23,7 +23,7 @@ def load_reference(name: str) -> dict[str, np.ndarray]:
     """Reference corner arrays of one mesh, reshaped to (F, 3, ...); fails if missing."""
     path = REFERENCE_DIR / f"{name}.npz"
     if not path.is_file():
-        pytest.fail(f"MikkTSpace reference data missing: {path} (is ../shared/ checked out?)")
+        pytest.fail(f"MikkTSpace reference data missing: {path}")
     with np.load(path) as data:
         return {
             "positions": data["corner_positions"].reshape(-1, 3, 3),
@@ -50,7 +50,7 @@ def run(ref: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return corner_tangents(ref["positions"], ref["normals"], ref["uvs"])
 
 
-def test_shared_reference_present() -> None:
+def test_reference_present() -> None:
     assert REFERENCE_DIR.is_dir(), f"missing reference folder {REFERENCE_DIR}"
     for name in MESHES:
         assert (REFERENCE_DIR / f"{name}.npz").is_file(), f"missing {name}.npz"
