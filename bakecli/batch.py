@@ -48,7 +48,7 @@ log = logging.getLogger("bakecli")
 SETTING_KEYS = {
     "size": "size", "maps": "maps", "samples": "samples", "front": "front", "rear": "rear",
     "cage": "cage", "padding": "padding", "format": "format", "bit_depth": "bit_depth",
-    "exr_compression": "exr_compression",
+    "exr_compression": "exr_compression", "normal_encoding": "normal_encoding",
     "unwrap": "unwrap", "y_down": "y_down", "bitangent": "bitangent",
     "ray_normals": "ray_normals", "hit": "hit", "ignore_backfaces": "ignore_backfaces",
     "max_miss": "max_miss", "height_range": "height_range", "debug_rays": "debug_rays",

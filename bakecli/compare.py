@@ -1,8 +1,10 @@
 """compare.py: read baked maps back as values, describe them, and compare two of them.
 
-A map file is decoded into what it means (see imagefile.py for the encodings):
+A map file is decoded into what it means by `mapfile.read_map` (the encodings are
+described there):
 
-- normal maps: (H, W, 3) float32 vectors; PNG rgb = n * 0.5 + 0.5 is undone, EXR is raw.
+- normal maps: (H, W, 3) float32 vectors; rgb = n * 0.5 + 0.5 is undone where the
+  file's ``bakecli:normal_encoding`` says so (maps without it: PNG encoded, EXR raw).
 - height maps: (H, W) float32 object units; a PNG's codes in [0, 1] are mapped back
   through the range stored in its ``bakecli:height_range`` metadata.
 
@@ -98,68 +100,22 @@ class Comparison:
 
 
 def load_map(path: str | os.PathLike) -> MapData:
-    """Read a map file and decode it (see the module docstring). Raises `InputError`."""
-    from .imagefile import quantize, read_image
+    """Read a map file and decode it with `mapfile.read_map` (its metadata decides the
+    encoding); the backgrounds are the bake's background pushed through this file's
+    encoding, so they decode like the texels. Raises `InputError`."""
+    from .mapfile import read_map
 
-    pixels, meta, is_float = read_image(path)
-    map_name = meta.get("bakecli:map", "")
-    channels = pixels.shape[-1]
-    if map_name.startswith("normal"):
-        kind = "normal"
-    elif map_name == "height":
-        kind = "height"
-    elif map_name:
-        raise InputError(f"a {map_name!r} map is neither a normal nor a height map", path)
-    elif channels in (3, 4):
-        kind = "normal"
-    elif channels == 1:
-        kind = "height"
-    else:
-        raise InputError(f"{channels} channels: neither a normal map (3) nor a height map "
-                         "(1)", path)
-    if kind == "normal" and channels < 3:
-        raise InputError(f"a normal map needs 3 channels, this one has {channels}", path)
-    bits = 0 if is_float else 8 * pixels.dtype.itemsize
-    top = np.float32((1 << bits) - 1) if bits else None
-
-    # the bake's background, pushed through this file's encoding, decodes like the texels
-    if kind == "normal":
-        def decode(px: np.ndarray) -> np.ndarray:
-            rgb = px[..., :3].astype(np.float32)
-            return rgb if top is None else rgb / top * np.float32(2) - np.float32(1)
-
+    m = read_map(path)
+    if m.kind == "normal":
         raw = {"normal-object": [(0, 0, 0)], "normal-tangent": [(0, 0, 1)]}.get(
-            map_name, [(0, 0, 0), (0, 0, 1)])
-        encoded = [np.float32(b) if top is None else quantize(np.float32(b) * 0.5 + 0.5, bits)
-                   for b in raw]
+            m.map_name, [(0, 0, 0), (0, 0, 1)])
+        backgrounds = [m.stored(np.float32(b)) for b in raw]
     else:
-        lo, hi = (0.0, 1.0) if top is None else _height_range(meta, path)
-
-        def decode(px: np.ndarray) -> np.ndarray:
-            h = px[..., 0] if px.ndim == 3 else px
-            if top is None:
-                return h.astype(np.float32)
-            return (lo + h.astype(np.float64) / float(top) * (hi - lo)).astype(np.float32)
-
-        encoded = [np.float32(0) if top is None else quantize(np.float64(-lo / (hi - lo)), bits)]
-    return MapData(decode(pixels), kind, map_name, meta, str(path),
-                   [decode(np.asarray(e)) for e in encoded])
-
-
-def _height_range(meta: dict[str, str], path: str | os.PathLike) -> tuple[float, float]:
-    """[lo, hi] object units that PNG codes 0 and 1 stand for (bakecli:height_range)."""
-    raw = meta.get("bakecli:height_range")
-    if raw is None:
-        log.warning("%s: no bakecli:height_range metadata; heights read as codes in [0, 1]",
-                    path)
-        return 0.0, 1.0
-    try:
-        lo, hi = (float(x) for x in json.loads(raw))
-    except (ValueError, TypeError):
-        raise InputError(f"bakecli:height_range {raw!r} is not [lo, hi]", path) from None
-    if not hi > lo:
-        raise InputError(f"bakecli:height_range {raw!r} is empty", path)
-    return lo, hi
+        if not m.is_float and m.height_range is None:
+            log.warning("%s: no bakecli:height_range metadata; heights read as codes in "
+                        "[0, 1]", path)
+        backgrounds = [m.stored(0.0)]
+    return MapData(m.values, m.kind, m.map_name, m.meta, str(path), backgrounds)
 
 
 def angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:

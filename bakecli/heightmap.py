@@ -19,7 +19,6 @@ Units and directions (the project's conventions):
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 
@@ -134,30 +133,12 @@ def read_height_map(path: str | os.PathLike) -> tuple[np.ndarray, HeightMapInfo]
     the texture (v = 1). Raises `InputError` naming the file when it is missing, unreadable
     or holds non-finite values.
     """
-    from .imagefile import read_image
+    from .mapfile import read_map
 
-    pixels, meta, is_float = read_image(path)
-    plane = pixels[..., 0]
-    bits = 8 * pixels.dtype.itemsize
-    height_range = None
-    if is_float:
-        height = plane.astype(np.float32)
-        units = "object"
-    else:
-        top = float(np.iinfo(pixels.dtype).max)
-        height = plane.astype(np.float64) / top
-        units = "normalised"
-        raw = meta.get("bakecli:height_range")
-        if raw:
-            try:
-                lo, hi = (float(x) for x in json.loads(raw))
-            except (ValueError, TypeError):
-                raise InputError(f"bakecli:height_range {raw!r} is not [lo, hi]", path) from None
-            height = lo + height * (hi - lo)
-            height_range = (lo, hi)
-            units = "object"
-        height = height.astype(np.float32)
+    m = read_map(path, kind="height")
+    height = m.values
     if not np.isfinite(height).all():
         bad = int((~np.isfinite(height)).sum())
         raise InputError(f"height map has {bad} NaN or infinite texels", path)
-    return height, HeightMapInfo(units, height_range, is_float, bits, 0, meta)
+    return height, HeightMapInfo(m.units, m.height_range, m.is_float,
+                                 m.bits or 32, 0, m.meta)

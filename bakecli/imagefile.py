@@ -1,11 +1,9 @@
 """imagefile.py: write and read maps with OpenImageIO, atomically, with bake metadata.
 
-Encodings (the project's conventions):
-- normal maps: EXR holds the raw unit vector (float32, or half at --bit-depth 16);
-  PNG holds rgb = n * 0.5 + 0.5 as 8- or 16-bit *linear* values (never sRGB-encoded).
-- height maps: EXR holds signed object units; PNG holds (h - lo) / (hi - lo) for a stated
-  range [lo, hi], written into the metadata as ``bakecli:height_range``.
-- Row 0 of every array and file is the top of the texture (v = 1).
+This module moves pixels and attributes; what they mean (the normal and height
+encodings, ``bakecli:normal_encoding``) is decided in `bakecli.mapfile`, which encodes
+and decodes every map through the functions here. PNGs are written *linear* (never
+sRGB-encoded). Row 0 of every array and file is the top of the texture (v = 1).
 
 Every write goes to a temporary file in the destination folder and is renamed over the
 destination only when complete, so a reader never sees a half-written map.
@@ -208,19 +206,6 @@ def _signals_held() -> Iterator[None]:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-def encode_normals(normals: np.ndarray, fmt: str, bit_depth: int) -> np.ndarray:
-    """(H, W, 3) unit vectors -> the stored pixel values for `fmt` / `bit_depth`."""
-    if fmt == "exr":
-        return normals.astype(np.float16 if bit_depth == 16 else np.float32, copy=False)
-    return quantize(normals, bit_depth, 0.5, 0.5)
-
-
-def decode_normals(pixels: np.ndarray, is_float: bool) -> np.ndarray:
-    """Stored pixel values -> (H, W, 3) float32 vectors (not renormalised)."""
-    rgb = pixels[..., :3].astype(np.float32)
-    return rgb if is_float else rgb * 2.0 - 1.0
 
 
 def quantize(unit: np.ndarray, bit_depth: int, scale: float = 1.0,

@@ -20,14 +20,13 @@ With --debug-rays two more files, whatever --format says:
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
-from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .imagefile import bake_metadata, encode_normals, quantize, write_image
+from .imagefile import bake_metadata, write_image
+from .mapfile import write_map
 from .meshio import MeshArrays, write_mesh
 from .settings import BakeSettings, available_cores
 
@@ -129,26 +128,16 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[st
         "front": result.stats["front"],
         "rear": result.stats["rear"],
     }
-    jobs: list[tuple[Path, Callable[[], np.ndarray], dict]] = []
+    jobs: list[tuple[Path, str, dict]] = []
     for name in st.maps:
-        data = result.maps[name]
         extra = dict(common)
         if name == "height":
             extra["units"] = "object units, positive outward"
             if st.format == "png":
-                lo, hi = height_range(result)
-                extra["height_range"] = [lo, hi]
-                pixels = partial(quantize, data, st.bit_depth, 1.0 / (hi - lo), -lo / (hi - lo))
-                log.info("height map range [%g, %g] object units -> PNG [0, 1]", lo, hi)
-            else:
-                pixels = partial(data.astype, np.float16 if st.bit_depth == 16 else np.float32,
-                                 copy=False)
-        else:
-            extra["encoding"] = "raw vector" if st.format == "exr" else "rgb = n * 0.5 + 0.5"
-            pixels = partial(encode_normals, data, st.format, st.bit_depth)
-        path = map_path(result.low, out_dir, st, name)
-        jobs.append((path, pixels, bake_metadata(name, settings_json, extra)))
-    files = _write_images(jobs, st.threads, st.exr_compression)
+                log.info("height map range [%g, %g] object units -> PNG [0, 1]",
+                         *height_range(result))
+        jobs.append((map_path(result.low, out_dir, st, name), name, extra))
+    files = _write_maps(result, jobs, settings_json)
     if result.debug:
         files += write_debug_maps(result, out_dir)
     if unwrapped:
@@ -168,22 +157,27 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[st
     return files
 
 
-def _write_images(jobs: list[tuple[Path, Callable[[], np.ndarray], dict]],
-                  threads: int | None, compression: str = "zip") -> list[str]:
-    """Encode and write the maps concurrently (OpenImageIO compresses without holding the
-    GIL); each map is encoded in its writing thread, so at most `threads` encoded copies
-    exist at once."""
+def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
+                settings_json: str) -> list[str]:
+    """Encode and write the maps (path, map name, extra metadata) concurrently with
+    `mapfile.write_map` (OpenImageIO compresses without holding the GIL); each map is
+    encoded in its writing thread, so at most `threads` encoded copies exist at once."""
     from concurrent.futures import ThreadPoolExecutor
 
-    workers = max(1, min(len(jobs), threads or available_cores()))
+    st = result.settings
+    png_range = height_range(result) if st.format == "png" else None
 
-    def encode_and_write(path: Path, encode: Callable[[], np.ndarray], meta: dict) -> Path:
-        return write_image(path, encode(), meta, compression=compression)
+    def write(path: Path, name: str, extra: dict) -> Path:
+        return write_map(path, name, result.maps[name], fmt=st.format, bit_depth=st.bit_depth,
+                         settings_json=settings_json, extra=extra,
+                         compression=st.exr_compression, normal_encoding=st.normal_encoding,
+                         height_range=png_range if name == "height" else None)
 
+    workers = max(1, min(len(jobs), st.threads or available_cores()))
     if workers == 1:
-        return [str(encode_and_write(*job)) for job in jobs]
+        return [str(write(*job)) for job in jobs]
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(encode_and_write, *job) for job in jobs]
+        futures = [pool.submit(write, *job) for job in jobs]
         return [str(f.result()) for f in futures]
 
 

@@ -259,29 +259,16 @@ def read_maps(normal_path: str | os.PathLike | None,
         ``bakecli:height_range``; otherwise such a map is refused (its units are unknown).
     """
     from .heightmap import read_height_map
-    from .imagefile import decode_normals, read_image
+    from .mapfile import read_map
 
     maps = PreviewMaps()
-    settings: dict[str, Any] = {}
     if normal_path is not None:
-        pixels, meta, is_float = read_image(normal_path)
-        if pixels.shape[2] < 3:
-            raise InputError(f"a normal map needs 3 channels, this one has {pixels.shape[2]}",
-                             normal_path)
-        rgb = pixels[..., :3]
-        if not is_float:
-            rgb = rgb.astype(np.float32) / float(np.iinfo(pixels.dtype).max)
-        maps.normal = decode_normals(rgb, is_float)
-        settings = stored_settings(meta)
-        kind = meta.get("bakecli:map", "")
-        maps.normal_space = space or ("object" if kind == "normal-object" else "tangent")
-        if y_down is None:
-            conv = meta.get("bakecli:convention", "")
-            y_down = bool(settings.get("y_down", conv.startswith("directx")))
-        maps.y_down = bool(y_down)
-        maps.bitangent = str(meta.get("bakecli:bitangent", settings.get("bitangent",
-                                                                        "per-pixel")))
-        maps.ray_normals = str(settings.get("ray_normals", "averaged"))
+        m = read_map(normal_path, kind="normal")
+        maps.normal = m.values
+        maps.normal_space = space or m.space
+        maps.y_down = m.y_down if y_down is None else bool(y_down)
+        maps.bitangent = m.bitangent
+        maps.ray_normals = str(m.settings.get("ray_normals", "averaged"))
     if height_path is not None:
         height, info = read_height_map(height_path)
         if info.units != "object":

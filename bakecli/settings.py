@@ -9,7 +9,8 @@ Conventions
 - UV: u right, v up, the unit square [0, 1]^2 is the texture. Image row 0 is v = 1.
 - Distances (`front`, `rear`) are object units, or a string with a percent sign
   (``"2%"``) meaning a fraction of the low-poly's bounding-box diagonal.
-- Normal maps: OpenGL tangent convention (+Y = green = +V) unless `y_down`.
+- Normal maps: OpenGL tangent convention (+Y = green = +V) unless `y_down`; stored as
+  rgb = n * 0.5 + 0.5 in EXR and PNG alike unless `normal_encoding` is "raw" (EXR only).
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ BITANGENT_MODES = ("per-pixel", "per-vertex")
 #: blocks of 16 rows), zips (single rows), piz (wavelet: small files for noisy data), rle
 #: and none (the fastest to write, the largest files).
 EXR_COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
+#: How normal maps store their vectors: encoded rgb = n * 0.5 + 0.5 (the default, in every
+#: format, as engines and Blender decode any image) or the raw vector (EXR only).
+NORMAL_ENCODINGS = ("encoded", "raw")
 
 #: Engine presets: (y_down, bitangent), as each one's shaders decode a MikkTSpace map.
 #: Sources are cited in the README table. Per-vertex: the shader builds the bitangent in
@@ -176,9 +180,10 @@ class BakeSettings:
     front: Distance = None  # ray start outside the low-poly; None = 2% of the bbox diagonal
     rear: Distance = None  # ray reach inside the low-poly; None = 2% of the bbox diagonal
     padding: int | None = None  # texels of edge padding; None = width / 128 (16 at 2048)
-    format: str = "exr"  # exr (raw float values) or png (encoded)
+    format: str = "exr"  # exr (float) or png (8/16-bit linear)
     bit_depth: int | None = None  # png: 8 or 16 (default 16); exr: 16 (half) or 32 (default)
     exr_compression: str = "zip"  # one of EXR_COMPRESSIONS (EXR maps only)
+    normal_encoding: str = "encoded"  # normal maps: rgb = n*0.5+0.5, or "raw" n (EXR only)
     unwrap: str = "auto"  # auto: xatlas only when the low-poly has no UVs
     y_down: bool = False  # DirectX convention: green = -V
     bitangent: str = "per-pixel"  # MikkTSpace default; per-vertex interpolates B instead
@@ -206,6 +211,7 @@ class BakeSettings:
         _check_choice(self.hit, HIT_MODES, "--hit")
         object.__setattr__(self, "bit_depth", resolve_bit_depth(self.format, self.bit_depth))
         check_exr_compression(self.format, self.exr_compression)
+        check_normal_encoding(self.format, self.normal_encoding)
         if self.padding is not None and not (0 <= self.padding <= 4096):
             raise InputError(f"--padding {self.padding} must be between 0 and 4096 texels")
         if self.max_miss is not None and not (0 <= self.max_miss <= 1):
@@ -265,6 +271,18 @@ def check_exr_compression(fmt: str, compression: str | None) -> str:
         raise InputError(f"--exr-compression {compression} applies to EXR output, and this "
                          f"writes {fmt.upper()}")
     return compression
+
+
+def check_normal_encoding(fmt: str, encoding: str | None) -> str:
+    """The normal encoding to write with ("encoded" when None); an InputError for an
+    unknown one, or for "raw" with PNG output (integer codes cannot hold a raw vector)."""
+    if encoding is None:
+        return "encoded"
+    _check_choice(encoding, NORMAL_ENCODINGS, "--normal-encoding")
+    if fmt != "exr" and encoding != "encoded":
+        raise InputError(f"--normal-encoding {encoding} applies to EXR output, and this "
+                         f"writes {fmt.upper()}")
+    return encoding
 
 
 def available_cores() -> int:

@@ -157,9 +157,11 @@ MAPS = ["low_height.exr", "low_normal_object.exr", "low_normal_tangent.exr"]
 
 
 def read_map(path: Path) -> np.ndarray:
-    from bakecli.imagefile import read_image
+    """A baked map's decoded values, (H, W, 3) vectors or (H, W, 1) heights, float64."""
+    from bakecli.mapfile import read_map as read_baked_map
 
-    return read_image(path)[0].astype(np.float64)
+    values = read_baked_map(path).values.astype(np.float64)
+    return values if values.ndim == 3 else values[..., None]
 
 
 def without_dac_override() -> dict:

@@ -16,7 +16,8 @@ from clitools import run_main
 
 from bakecli.compare import angle_error, compare_maps, heat_colors, load_map
 from bakecli.errors import InputError
-from bakecli.imagefile import bake_metadata, encode_normals, quantize, read_image, write_image
+from bakecli.imagefile import bake_metadata, quantize, read_image, write_image
+from bakecli.mapfile import write_map
 from bakecli.meshio import MeshArrays, write_mesh
 
 SCHEMA = Path(__file__).resolve().parents[1] / "bakecli" / "schemas" / "check.json"
@@ -43,7 +44,7 @@ def object_maps(block: int, degrees: float) -> tuple[np.ndarray, np.ndarray]:
 
 def write_normals(path: Path, normals: np.ndarray, fmt: str, bits: int,
                   name: str = "normal-object") -> Path:
-    return write_image(path, encode_normals(normals, fmt, bits), bake_metadata(name, "{}"))
+    return write_map(path, name, normals, fmt=fmt, bit_depth=bits, settings_json="{}")
 
 
 def test_angle_error_hand_values():

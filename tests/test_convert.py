@@ -25,6 +25,7 @@ from bakecli.cli.main import cli
 from bakecli.convert import BACKGROUND, convert_normal_map, default_radius
 from bakecli.frames import frame_at, low_frames
 from bakecli.imagefile import read_image
+from bakecli.mapfile import read_map
 from bakecli.meshio import load_mesh
 from bakecli.normals import normalize
 from bakecli.rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
@@ -151,8 +152,9 @@ def test_cli_round_trip_through_files(sample, tmp_path):
     res = run(src, low_file, "-o", tmp_path / "t.exr", "--to", "tangent", "--target",
               "unreal", "--json")
     assert res.exit_code == 0, res.output
-    tan, meta, is_float = read_image(tmp_path / "t.exr")
-    assert is_float
+    tan_map = read_map(tmp_path / "t.exr")
+    tan, meta = tan_map.values, tan_map.meta
+    assert tan_map.is_float and meta["bakecli:normal_encoding"] == "n*0.5+0.5"
     assert meta["bakecli:map"] == "normal-tangent"
     assert meta["bakecli:tangent_basis"] == "mikktspace"
     assert meta["bakecli:convention"] == "directx-y-down"
@@ -165,7 +167,8 @@ def test_cli_round_trip_through_files(sample, tmp_path):
     # back to object space: --y-down comes from the metadata, no flags needed
     res = run(tmp_path / "t.exr", low_file, "-o", tmp_path / "o.exr", "--to", "object")
     assert res.exit_code == 0, res.output
-    back, meta, _ = read_image(tmp_path / "o.exr")
+    back_map = read_map(tmp_path / "o.exr")
+    back, meta = back_map.values, back_map.meta
     assert meta["bakecli:map"] == "normal-object"
     obj = result.maps["normal-object"]
     err = angle_deg(back[filled], obj[filled])
@@ -179,10 +182,10 @@ def test_cli_png_input_and_output(sample, tmp_path):
     assert res.exit_code == 0, res.output
     pixels, meta, is_float = read_image(tmp_path / "t.png")
     assert not is_float and pixels.dtype == np.uint16
-    assert meta["bakecli:encoding"] == "rgb = n * 0.5 + 0.5"
+    assert meta["bakecli:normal_encoding"] == "n*0.5+0.5"
     res = run(tmp_path / "t.png", low_file, "-o", tmp_path / "o.exr", "--to", "object")
     assert res.exit_code == 0, res.output
-    back, _, _ = read_image(tmp_path / "o.exr")
+    back = read_map(tmp_path / "o.exr").values
     filled = has_normal(result.maps["normal-object"])
     err = angle_deg(back[filled], result.maps["normal-object"][filled])
     assert err.max() < 0.02, err.max()  # 16-bit quantisation, twice

@@ -12,6 +12,7 @@ from clitools import run_main
 
 import bakecli
 from bakecli.imagefile import read_image, stored_settings
+from bakecli.mapfile import encode_normals
 from bakecli.settings import EXR_COMPRESSIONS
 
 
@@ -32,7 +33,9 @@ def test_every_codec_reads_back_exactly(pair, codec, tmp_path):
         pixels, meta, is_float = read_image(path)
         assert is_float
         stored = pixels[..., 0] if name == "height" else pixels[..., :3]
-        assert np.array_equal(stored, result.maps[name]), (codec, name)  # lossless
+        expected = result.maps[name] if name == "height" else encode_normals(
+            result.maps[name], "exr", 32)
+        assert np.array_equal(stored, expected), (codec, name)  # lossless
         assert stored_settings(meta)["exr_compression"] == codec
         assert meta.get("compression", codec) == codec
 

@@ -15,6 +15,7 @@ from click.testing import CliRunner
 from bakecli.cli.main import cli
 from bakecli.heightmap import height_to_normal, read_height_map
 from bakecli.imagefile import quantize, read_image, write_image
+from bakecli.mapfile import encode_normals
 
 sys.path.insert(0, str(Path(__file__).parent))
 from analytic import angle_deg  # noqa: E402
@@ -221,7 +222,8 @@ def test_cli_round_trip_exr_and_png(tmp_path: Path) -> None:
         assert settings["wrap"] is True and settings["extent"] == [2.0, 1.0]
         if is_float:
             assert name.endswith(".exr") and settings["bit_depth"] == 32
-            np.testing.assert_array_equal(pixels, lib)
+            np.testing.assert_array_equal(pixels, encode_normals(lib, "exr", 32))
+            assert meta["bakecli:normal_encoding"] == "n*0.5+0.5"
         else:
             assert name.endswith(".png") and pixels.dtype == np.uint16
             np.testing.assert_array_equal(pixels, quantize(lib * 0.5 + 0.5, 16))

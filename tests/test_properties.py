@@ -27,7 +27,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from bakecli import BakeFailed, BakeSettings, InputError, bake
-from bakecli.imagefile import read_image
+from bakecli.mapfile import read_map
 from bakecli.meshio import MeshArrays
 
 EDGE_TOLERANCE = 1e-6  # texels
@@ -158,9 +158,9 @@ def test_bakes_or_refuses_cleanly_with_unit_normals(case, samples):
             assert np.isfinite(n).all()
             np.testing.assert_allclose(np.linalg.norm(n[hit], axis=1), 1.0, atol=1e-3,
                                        err_msg=name)
-            stored, _, is_float = read_image(Path(out) / f"mesh_{name.replace('-', '_')}.exr")
-            assert is_float
-            np.testing.assert_allclose(np.linalg.norm(stored[hit].astype(np.float64),
+            stored = read_map(Path(out) / f"mesh_{name.replace('-', '_')}.exr")
+            assert stored.is_float and stored.encoding == "encoded"
+            np.testing.assert_allclose(np.linalg.norm(stored.values[hit].astype(np.float64),
                                                       axis=1), 1.0, atol=1e-3, err_msg=name)
         assert np.isfinite(result.maps["height"]).all()
 

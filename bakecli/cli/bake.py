@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from ..settings import SAMPLE_COUNTS, TARGETS, check_exr_compression
+from ..settings import SAMPLE_COUNTS, TARGETS, check_exr_compression, check_normal_encoding
 from .options import (
     bit_depth_option,
     config_option,
@@ -15,6 +15,7 @@ from .options import (
     exr_compression_option,
     format_option,
     json_option,
+    normal_encoding_option,
     parse_pair,
     size_option,
     y_down_option,
@@ -46,6 +47,7 @@ from .options import (
 @format_option
 @bit_depth_option
 @exr_compression_option
+@normal_encoding_option
 @click.option("--unwrap", type=click.Choice(["auto", "always", "never"]), default="auto",
               show_default=True, help="auto: unwrap with xatlas only when the low-poly has no "
               "UVs; the unwrapped low-poly is written beside the maps.")
@@ -83,9 +85,9 @@ from .options import (
 @json_option
 @click.pass_context
 def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, rear, cage,
-            padding, fmt, bit_depth, exr_compression, unwrap, y_down, target, bitangent,
-            ray_normals, hit, ignore_backfaces, max_miss, height_range, no_groups, debug_rays,
-            export_tangents, threads, depfile, as_json) -> None:
+            padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down, target,
+            bitangent, ray_normals, hit, ignore_backfaces, max_miss, height_range, no_groups,
+            debug_rays, export_tangents, threads, depfile, as_json) -> None:
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
 
     Rays start --front outside the low-poly surface (or at the --cage), travel inward
@@ -100,7 +102,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     settings = BakeSettings(
         size=size, maps=maps, samples=int(samples), front=front, rear=rear, padding=padding,
         format=fmt, bit_depth=int(bit_depth) if bit_depth else None,
-        exr_compression=check_exr_compression(fmt, exr_compression), unwrap=unwrap,
+        exr_compression=check_exr_compression(fmt, exr_compression),
+        normal_encoding=check_normal_encoding(fmt, normal_encoding), unwrap=unwrap,
         y_down=preset_y if y_down is None else bool(y_down),
         bitangent=bitangent or preset_b, ray_normals=ray_normals, hit=hit,
         ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss,

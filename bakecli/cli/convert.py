@@ -9,13 +9,13 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from ..imagefile import stored_settings
-from ..settings import TARGETS, check_exr_compression, resolve_bit_depth
+from ..settings import TARGETS, check_exr_compression, check_normal_encoding, resolve_bit_depth
 from .options import (
     bit_depth_option,
     echo_json,
     exr_compression_option,
     json_option,
+    normal_encoding_option,
     output_format,
     y_down_option,
 )
@@ -43,19 +43,22 @@ _MAP_OF_SPACE = {"tangent": "normal-tangent", "object": "normal-object"}
               help="Texels around the UV islands converted with the nearest island texel's "
               "frame. Default: the map's bake padding (metadata), else width/128.")
 @click.option("--format", "fmt", type=click.Choice(["exr", "png"]), default=None,
-              help="exr: raw vectors; png: rgb = n*0.5+0.5 linear. Default: from -o's "
-              "extension.")
+              help="exr (float) or png (8/16-bit linear); normals rgb = n*0.5+0.5 in both "
+              "unless --normal-encoding raw. Default: from -o's extension.")
 @bit_depth_option
 @exr_compression_option
+@normal_encoding_option
 @json_option
 def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt,
-            bit_depth, exr_compression, as_json) -> None:
+            bit_depth, exr_compression, normal_encoding, as_json) -> None:
     """Convert the normal map MAP between object space and LOW's tangent space.
 
     LOW is the low-poly the map was baked on, with the same UVs and normals (after a bake
     that unwrapped, <low>_unwrapped.obj). Each texel uses LOW's MikkTSpace frame at its
     centre; padding texels use their nearest island texel's frame. When MAP is a
     tangent-space bakecli map, its metadata gives --y-down and --bitangent unless set.
+    MAP is decoded by its bakecli:normal_encoding (maps without it: EXR raw, PNG
+    rgb = n*0.5+0.5).
 
     \b
     Examples:
@@ -64,42 +67,33 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
       bakecli convert wrong_space.png crate_low.obj -o object.exr --to object
     """
     from ..convert import convert_normal_map, default_radius
-    from ..imagefile import bake_metadata, decode_normals, encode_normals, read_image
+    from ..mapfile import read_map, write_map
     from ..meshio import load_mesh
 
     out = Path(out_path)
     fmt = output_format(out, fmt)
     depth = resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None)
     compression = check_exr_compression(fmt, exr_compression)
+    encoding = check_normal_encoding(fmt, normal_encoding)
     if Path(map_path).resolve() == out.resolve():
         raise InputError("output would overwrite the input map", out)
     if padding is not None and padding < 0:
         raise InputError(f"--padding {padding} must be >= 0 texels")
 
-    pixels, meta, is_float = read_image(map_path)
-    kind = meta.get("bakecli:map", "")
+    source = read_map(map_path, kind="normal")
+    kind = source.map_name
     if kind == _MAP_OF_SPACE[to]:
         raise InputError(f"map is already {to}-space ({kind}, from its metadata)", map_path)
-    if kind and kind not in _MAP_OF_SPACE.values():
-        raise InputError(f"map is a {kind} map, not a normal map", map_path)
-    if pixels.shape[2] < 3:
-        raise InputError(f"a normal map needs 3 channels, this one has {pixels.shape[2]}",
-                         map_path)
-    source_settings = stored_settings(meta)
-    y_down, bitangent = _tangent_conventions(to, y_down, bitangent, target, meta, map_path)
-    h, w = pixels.shape[:2]
+    source_settings = source.settings
+    y_down, bitangent = _tangent_conventions(to, y_down, bitangent, target, source,
+                                             map_path)
+    h, w = source.values.shape[:2]
     if padding is None:
         padding = source_settings.get("padding") if isinstance(
             source_settings.get("padding"), int) else default_radius((w, h))
 
-    rgb = pixels[..., :3]
-    if not is_float:
-        import numpy as np
-
-        rgb = rgb.astype(np.float32) / float(np.iinfo(pixels.dtype).max)
-    normals = decode_normals(rgb, is_float)
     low_mesh = load_mesh(low, role="low-poly")
-    converted, report = convert_normal_map(normals, low_mesh, to, y_down=y_down,
+    converted, report = convert_normal_map(source.values, low_mesh, to, y_down=y_down,
                                            bitangent=bitangent, radius=padding)
     if report.covered == 0:
         raise InputError(f"the low-poly's UVs cover no texel of this {w}x{h} map; is it "
@@ -108,22 +102,19 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
     settings = dict(source_settings)
     settings.update({"size": [w, h], "maps": [_MAP_OF_SPACE[to]], "format": fmt,
                      "bit_depth": depth, "exr_compression": compression,
-                     "padding": padding})
+                     "normal_encoding": encoding, "padding": padding})
     if to == "tangent":
         settings.update({"y_down": y_down, "bitangent": bitangent})
     extra = {
         "converted_from": str(map_path),
         "low_poly": str(low),
-        "encoding": "raw vector" if fmt == "exr" else "rgb = n * 0.5 + 0.5",
     }
     if to == "tangent":
         extra.update({"tangent_basis": "mikktspace", "bitangent": bitangent,
                       "convention": "directx-y-down" if y_down else "opengl-y-up"})
-    metadata = bake_metadata(_MAP_OF_SPACE[to], json.dumps(
-        settings, sort_keys=True, separators=(",", ":")), extra)
-    from ..imagefile import write_image
-
-    write_image(out, encode_normals(converted, fmt, depth), metadata, compression=compression)
+    write_map(out, _MAP_OF_SPACE[to], converted, fmt=fmt, bit_depth=depth,
+              settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")),
+              extra=extra, compression=compression, normal_encoding=encoding)
     doc = {"ok": True, "file": str(out), "to": to, "size": [w, h], "y_down": y_down,
            "bitangent": bitangent, **report.as_dict()}
     if as_json:
@@ -133,17 +124,20 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
                    f"on the UVs, {report.padded:,} padding texels)", err=True)
 
 
-def _tangent_conventions(to, y_down, bitangent, target, meta, map_path) -> tuple[bool, str]:
+def _tangent_conventions(to, y_down, bitangent, target, source, map_path
+                         ) -> tuple[bool, str]:
     """--y-down / --bitangent of the tangent-space side: the flags, else --target, else
-    (when reading a tangent-space map) its metadata, else OpenGL and per-pixel."""
+    (when reading a tangent-space map) what its metadata records (`mapfile.read_map`),
+    else OpenGL and per-pixel."""
     preset_y, preset_b = TARGETS.get(target, (None, None))
     y = y_down if y_down is not None else preset_y
     b = bitangent or preset_b
     if to == "object":  # the input is tangent space: its metadata says how it was made
-        meta_y = {"directx-y-down": True, "opengl-y-up": False}.get(
-            meta.get("bakecli:convention", ""))
-        meta_b = meta.get("bakecli:bitangent") if meta.get("bakecli:bitangent") in (
-            "per-pixel", "per-vertex") else None
+        meta = source.meta
+        recorded = "bakecli:convention" in meta or "y_down" in source.settings
+        meta_y = source.y_down if recorded else None
+        meta_b = source.bitangent if (meta.get("bakecli:bitangent") or source.settings.get(
+            "bitangent")) else None
         for name, given, stored in (("--y-down", y, meta_y), ("--bitangent", b, meta_b)):
             if given is not None and stored is not None and given != stored:
                 log.warning("%s: %s %s differs from the map's metadata (%s)", map_path, name,

@@ -9,8 +9,14 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from ..settings import check_exr_compression, resolve_bit_depth
-from .options import bit_depth_option, exr_compression_option, output_format, y_down_option
+from ..settings import check_exr_compression, check_normal_encoding, resolve_bit_depth
+from .options import (
+    bit_depth_option,
+    exr_compression_option,
+    normal_encoding_option,
+    output_format,
+    y_down_option,
+)
 
 
 @click.command("height2normal")
@@ -30,11 +36,13 @@ from .options import bit_depth_option, exr_compression_option, output_format, y_
 @click.option("--extent", default="1", show_default=True, metavar="W[xH]",
               help="Object units the map spans (default the 1x1 UV square; W alone = WxW).")
 @click.option("--format", "fmt", type=click.Choice(["exr", "png"]), default=None,
-              help="exr: raw vectors; png: rgb = n*0.5+0.5 linear. Default: from -o's extension.")
+              help="exr (float) or png (8/16-bit linear); rgb = n*0.5+0.5 in both unless "
+              "--normal-encoding raw. Default: from -o's extension.")
 @bit_depth_option
 @exr_compression_option
+@normal_encoding_option
 def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_depth,
-            exr_compression) -> None:
+            exr_compression, normal_encoding) -> None:
     """Make a tangent-space normal map from the height map HEIGHT (EXR or 8/16-bit PNG).
 
     n = normalize(-dh/dx, -dh/dy, 1) with dh/dx = (h[x+1] - h[x-1]) / 2dx (the
@@ -45,12 +53,13 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
       bakecli height2normal rock_height.exr -o rock_normal.png --strength 2 --wrap
     """
     from ..heightmap import height_to_normal, read_height_map
-    from ..imagefile import bake_metadata, encode_normals, write_image
+    from ..mapfile import write_map
 
     out = Path(out_path)
     fmt = output_format(out, fmt)
     depth = resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None)
     compression = check_exr_compression(fmt, exr_compression)
+    encoding = check_normal_encoding(fmt, normal_encoding)
     ext = _parse_extent(extent)
     if not math.isfinite(strength):
         raise InputError(f"--strength {strength} must be a finite number")
@@ -64,18 +73,17 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
         "command": "height2normal", "source": str(height), "strength": strength,
         "extent": list(ext), "wrap": bool(wrap), "method": method, "y_down": bool(y_down),
         "format": fmt, "bit_depth": depth, "exr_compression": compression,
-        "source_units": info.units,
+        "normal_encoding": encoding, "source_units": info.units,
         "source_height_range": list(info.height_range) if info.height_range else None,
         "size": [h.shape[1], h.shape[0]],
     }
     extra = {
         "tangent_basis": "uv-square (T = +U, B = +V)",
         "convention": "directx-y-down" if y_down else "opengl-y-up",
-        "encoding": "raw vector" if fmt == "exr" else "rgb = n * 0.5 + 0.5",
     }
-    meta = bake_metadata("normal-tangent", json.dumps(settings, sort_keys=True,
-                                                      separators=(",", ":")), extra)
-    write_image(out, encode_normals(normals, fmt, depth), meta, compression=compression)
+    write_map(out, "normal-tangent", normals, fmt=fmt, bit_depth=depth,
+              settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")),
+              extra=extra, compression=compression, normal_encoding=encoding)
     click.echo(f"bakecli: wrote {out} ({h.shape[1]}x{h.shape[0]}, {method}, "
                f"{'wrap' if wrap else 'clamp'}, strength {strength:g})", err=True)
 

@@ -7,6 +7,7 @@
 | --format         | bake, convert, height2normal    | exr or png                           |
 | --bit-depth      | bake, convert, height2normal    | png 8/16, exr 16 (half)/32 (float)   |
 | --exr-compression| bake, convert, height2normal    | lossless EXR codec (default zip)     |
+| --normal-encoding| bake, convert, height2normal    | EXR normals n*0.5+0.5 (default) / raw|
 | --json           | bake, check, info, batch        | one JSON document on stdout          |
 | --config         | bake                            | TOML file of option defaults         |
 """
@@ -37,7 +38,8 @@ y_down_option = click.option(
 )
 format_option = click.option(
     "--format", "fmt", type=click.Choice(["exr", "png"]), default="exr", show_default=True,
-    help="exr: raw float values; png: normals as rgb = n*0.5+0.5, linear (not sRGB).",
+    help="exr: float; png: 8/16-bit linear (not sRGB). Normals are rgb = n*0.5+0.5 in "
+    "both (see --normal-encoding); heights are object units in EXR.",
 )
 bit_depth_option = click.option(
     "--bit-depth", type=click.Choice(["8", "16", "32"]), default=None,
@@ -47,6 +49,11 @@ exr_compression_option = click.option(
     "--exr-compression", type=click.Choice(["zip", "zips", "piz", "rle", "none"]), default=None,
     help="EXR compression, all lossless: zip (default), zips, piz (small files for noisy "
     "maps), rle, none (fastest to write, largest files).",
+)
+normal_encoding_option = click.option(
+    "--normal-encoding", type=click.Choice(["encoded", "raw"]), default=None,
+    help="Normal maps: encoded rgb = n*0.5+0.5 (default, as engines and Blender's Normal "
+    "Map node decode any image) or raw: the unit vector itself (EXR only).",
 )
 json_option = click.option(
     "--json", "as_json", is_flag=True, help="Print one JSON document on stdout (sorted keys).",
