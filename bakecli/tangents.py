@@ -11,7 +11,9 @@ Contract
   re-indexed, merged or reordered on the way out; corners that the algorithm welds together
   internally still get their own output slot.
 * Each corner gets a **unit tangent** ``T`` (float32) and a **sign** ``s`` (+1 or -1, float32)
-  that says whether the UV mapping keeps or flips orientation there.
+  that says whether the UV mapping keeps or flips orientation there. Exception, as in the
+  reference: a corner whose accumulated u-direction is parallel to its normal (nothing is
+  left after projecting it into the normal's plane) gets ``T = (0, 0, 0)``.
 * The bitangent is never stored: ``B = s * cross(N, T)``, with ``N`` the corner normal that
   was passed in.
 * A baker must use the inverse transform that MikkTSpace assumes. Per texel, interpolate the
@@ -24,14 +26,23 @@ Contract
 Method
 ======
 The reference is followed step by step, in float32 like the C code, so that its discrete
-decisions (welds, orientation, degeneracy, grouping) come out the same:
+decisions (welds, orientation, degeneracy, edge pairing, grouping) come out the same and the
+output is bit-identical to ``mikktspace.c`` (tested against the compiled reference on the
+shared vectors and on randomised non-manifold, seamed and mirrored meshes):
 
-1. weld corners whose position, normal and UV are all exactly equal (float ``==``);
+1. weld corners whose position, normal and UV are all exactly equal (float ``==``), with
+   the reference's representative ids ``4*f + k`` (its hash grid along the longest axis
+   and recursive split, ``GenerateSharedVerticesIndexList``): the ids decide step 4;
 2. mark triangles with two coinciding positions as degenerate and set them aside;
 3. per remaining triangle, the normalised first order derivatives ``vOs`` (d position / d u)
    and ``vOt`` (d position / d v), the orientation flag (signed UV area > 0) and the
    "group with anything" flag for triangles whose UV derivatives are unusable;
-4. pair triangles across shared (welded) edges;
+4. pair triangles across shared (welded) edges exactly as ``BuildNeighborsFast`` does: its
+   seeded quicksort of the edges by smaller id, the sub-sorts by larger id and by triangle
+   that skip the last bucket, and the pairing that looks for a twin only among directly
+   following entries with the same id pair. A twin separated from its edge in that
+   unsorted last bucket stays unpaired, so the vertices on it get two groups where a full
+   pairing (Blender's C++ port, for one) would give one;
 5. around every vertex, group the triangles reachable across shared edges with the same UV
    orientation (the reference's ``Build4RuleGroups``);
 6. per group, split into sub-groups by comparing projected ``vOs``/``vOt`` directions against
@@ -41,13 +52,10 @@ decisions (welds, orientation, degeneracy, grouping) come out the same:
    (``DegenEpilogue``).
 
 Only triangles are supported, so the reference's quad handling (split diagonal, forced
-shared orientation, one-degenerate-triangle quads) never applies. The sequential parts (edge
-pairing, group walking, sub-grouping) are numba kernels; everything else is numpy.
-
-Known difference: the reference's edge sort leaves its last bucket (the edges whose smaller
-welded vertex id is the largest) unsorted by the second vertex, which can leave one of those
-edges unpaired there. Reproducing that would need the reference's exact weld ids and seeded
-quicksort; here every edge is paired with its twin.
+shared orientation, one-degenerate-triangle quads) never applies. Inputs are assumed finite
+(the loaders refuse NaN and infinite coordinates); the reference's handling of NaN positions
+in its weld grid is not reproduced. The sequential parts (weld, edge sort and pairing,
+group walking, sub-grouping) are numba kernels; everything else is numpy.
 """
 
 from __future__ import annotations
@@ -146,12 +154,176 @@ def _project_to_plane(v: np.ndarray, n: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
-def _weld_corners(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray) -> np.ndarray:
-    """Give equal ids to corners whose position, normal and UV are all exactly equal.
+#: mikktspace.c's weld grid: 2048 cells along the bounding box's longest axis.
+_WELD_CELLS = 2048
+#: mikktspace.c's INTERNAL_RND_SORT_SEED, the seed of its quicksorts.
+_SORT_SEED = 39871946
 
-    Equality is float ``==`` as in the reference, so ``-0.0`` and ``0.0`` weld and a corner
-    with a NaN welds with nothing. The ids are arbitrary labels; only which corners share one
-    matters.
+
+def _weld_cells(positions: np.ndarray) -> np.ndarray:
+    """The weld grid cell of every corner, as mikktspace.c's FindGridCell computes it.
+
+    The axis is the bounding box's longest (x on ties, then z over y as the C code's
+    comparisons fall); the cell is ``(int)(2048 * ((p - min) / (max - min)))`` in float32,
+    clamped to [0, 2047]. A NaN quotient (a flat box) lands in cell 0, as the x86
+    conversion of NaN to int (INT_MIN) is clamped there.
+
+    Parameters
+    ----------
+    positions : (C, 3) float32, corner ``3*f + k`` (mikktspace.c's index ``4*f + k``)
+
+    Returns
+    -------
+    (C,) int64
+    """
+    lo = positions.min(axis=0)
+    hi = positions.max(axis=0)
+    dim = hi - lo
+    axis = 0
+    if dim[1] > dim[0] and dim[1] > dim[2]:
+        axis = 1
+    elif dim[2] > dim[0]:
+        axis = 2
+    f_min, f_max = lo[axis], hi[axis]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        index = _F32(_WELD_CELLS) * ((positions[:, axis] - f_min) / (f_max - f_min))
+    index = np.where(np.isfinite(index), index, _F32(-1.0))
+    return np.clip(np.trunc(index), 0, _WELD_CELLS - 1).astype(np.int64)
+
+
+@numba.njit(cache=True)
+def _same_corner(pos, nrm, uv, a, b):  # pragma: no cover - compiled
+    """Position, normal and UV of corners `a` and `b` all equal (float ==)."""
+    return (pos[a, 0] == pos[b, 0] and pos[a, 1] == pos[b, 1] and pos[a, 2] == pos[b, 2]
+            and nrm[a, 0] == nrm[b, 0] and nrm[a, 1] == nrm[b, 1] and nrm[a, 2] == nrm[b, 2]
+            and uv[a, 0] == uv[b, 0] and uv[a, 1] == uv[b, 1])
+
+
+@numba.njit(cache=True)
+def _corner_of_index(index):  # pragma: no cover - compiled
+    """mikktspace.c's vertex index ``4*f + k`` -> bakecli's corner ``3*f + k``."""
+    return (index >> 2) * 3 + (index & 3)
+
+
+@numba.njit(cache=True)
+def _merge_cell(pos, nrm, uv, members, rep):  # pragma: no cover - compiled
+    """mikktspace.c's MergeVertsFast on one grid cell, in place on `rep`.
+
+    `members` (corner indices, in increasing order as the C hash table holds them) is
+    split recursively at the middle of its widest axis, with the C code's exact
+    two-sided partition (it decides the order entries end up in). A range whose middle
+    is not strictly inside its extent is a leaf: each entry takes the representative of
+    the first earlier entry of the leaf with equal position, normal and UV. Sub-ranges
+    are disjoint and a leaf reads only its own entries, so the stack order does not
+    matter. A range whose middle is not finite (NaN coordinates) welds nothing.
+    """
+    order = members.copy()
+    stack = np.empty((2 * order.shape[0] + 2, 2), np.int64)
+    stack[0, 0] = 0
+    stack[0, 1] = order.shape[0] - 1
+    top = 1
+    half = np.float32(0.5)
+    while top > 0:
+        top -= 1
+        lo_i = stack[top, 0]
+        hi_i = stack[top, 1]
+        vmin = pos[order[lo_i]].copy()
+        vmax = vmin.copy()
+        for e in range(lo_i + 1, hi_i + 1):
+            for c in range(3):
+                v = pos[order[e], c]
+                if vmin[c] > v:
+                    vmin[c] = v
+                if vmax[c] < v:
+                    vmax[c] = v
+        dx = vmax[0] - vmin[0]
+        dy = vmax[1] - vmin[1]
+        dz = vmax[2] - vmin[2]
+        ch = 0
+        if dy > dx and dy > dz:
+            ch = 1
+        elif dz > dx:
+            ch = 2
+        sep = half * (vmax[ch] + vmin[ch])
+        if not np.isfinite(sep):
+            continue
+        if sep >= vmax[ch] or sep <= vmin[ch]:
+            for e in range(lo_i, hi_i + 1):
+                i = order[e]
+                for e2 in range(lo_i, e):
+                    i2 = order[e2]
+                    if _same_corner(pos, nrm, uv, _corner_of_index(rep[i]),
+                                    _corner_of_index(rep[i2])):
+                        rep[i] = rep[i2]
+                        break
+            continue
+        left = lo_i
+        right = hi_i
+        while left < right:
+            ready_left = False
+            ready_right = False
+            while not ready_left and left < right:
+                ready_left = not (pos[order[left], ch] < sep)
+                if not ready_left:
+                    left += 1
+            while not ready_right and left < right:
+                ready_right = pos[order[right], ch] < sep
+                if not ready_right:
+                    right -= 1
+            if ready_left and ready_right:
+                tmp = order[left]
+                order[left] = order[right]
+                order[right] = tmp
+                left += 1
+                right -= 1
+        if left == right:
+            if pos[order[right], ch] < sep:
+                left += 1
+            else:
+                right -= 1
+        if lo_i < right:
+            stack[top, 0] = lo_i
+            stack[top, 1] = right
+            top += 1
+        if left < hi_i:
+            stack[top, 0] = left
+            stack[top, 1] = hi_i
+            top += 1
+
+
+@numba.njit(cache=True)
+def _weld_kernel(pos, nrm, uv, cells, n_cells):  # pragma: no cover - compiled
+    """Representatives of every corner: mikktspace.c's GenerateSharedVerticesIndexList
+    over precomputed grid cells (see `_weld_cells`, `_merge_cell`)."""
+    n = pos.shape[0]
+    rep = np.empty(n, np.int64)
+    for c in range(n):
+        rep[c] = (c // 3) * 4 + c % 3  # MakeIndex(f, k)
+    count = np.zeros(n_cells + 1, np.int64)
+    for c in range(n):
+        count[cells[c] + 1] += 1
+    for k in range(n_cells):
+        count[k + 1] += count[k]
+    table = np.empty(n, np.int64)
+    fill = count[:n_cells].copy()
+    for c in range(n):
+        table[fill[cells[c]]] = c
+        fill[cells[c]] += 1
+    for k in range(n_cells):
+        if count[k + 1] - count[k] >= 2:
+            _merge_cell(pos, nrm, uv, table[count[k]:count[k + 1]], rep)
+    return rep
+
+
+def _weld_corners(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray) -> np.ndarray:
+    """The weld id of every corner: mikktspace.c's representative, ``4*f + k`` of its
+    chosen corner.
+
+    Corners whose position, normal and UV are all exactly equal (float ``==``: ``-0.0``
+    and ``0.0`` weld, a NaN welds with nothing) share an id. Which corner of such a set
+    represents it is the reference's choice (the first in the order its hash grid and
+    recursive split leave them in), reproduced exactly because the edge sort below, and
+    hence which edges pair, depends on the id values.
 
     Parameters
     ----------
@@ -164,15 +336,9 @@ def _weld_corners(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray) -
     (C,) int64
         Weld id per corner.
     """
-    # Adding +0.0 turns -0.0 into +0.0, after which float equality is byte equality.
-    values = np.ascontiguousarray(np.concatenate([positions, normals, uvs], axis=1) + _F32(0.0))
-    rows = values.view(np.dtype((np.void, values.shape[1] * values.itemsize))).ravel()
-    _, ids = np.unique(rows, return_inverse=True)
-    ids = ids.reshape(-1).astype(np.int64)
-    # NaN != NaN: such corners stay on their own, whatever their bytes.
-    lonely = np.flatnonzero(np.isnan(values).any(axis=1))
-    ids[lonely] = ids.shape[0] + np.arange(lonely.shape[0])
-    return ids
+    cells = _weld_cells(positions)
+    return _weld_kernel(np.ascontiguousarray(positions), np.ascontiguousarray(normals),
+                        np.ascontiguousarray(uvs), cells, _WELD_CELLS)
 
 
 def _degenerate_triangles(positions: np.ndarray) -> np.ndarray:
@@ -287,54 +453,152 @@ def _corner_angles(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _pair_sorted_edges(order, lo, hi, start, n_tris):  # pragma: no cover - compiled
-    """Pair half-edges in (lo, hi, triangle) order, greedily like the reference.
+def _quicksort_edges(edges, left, right, channel, seed):  # pragma: no cover - compiled
+    """mikktspace.c's QuickSortEdges: sort rows ``left..right`` of `edges` (i0, i1, f)
+    by column `channel`, with its pivot rule (a rotate-and-add pseudo-random index) and
+    its swaps, so equal keys end in the same (unstable) order as in the C code.
 
-    A half-edge is matched with the first later one on the same vertex pair that runs the
-    other way and is still free. On a manifold mesh that is simply its twin; where more than
-    two triangles share an edge, the lowest-numbered free ones pair first.
+    Each call's updated seed goes to both of its sub-ranges, which are disjoint, so an
+    explicit stack in any order reproduces the recursion.
     """
-    neighbors = np.full((n_tris, 3), -1, dtype=np.int64)
-    n_half = order.shape[0]
-    for a in range(n_half):
-        ha = order[a]
-        ta, ea = ha // 3, ha % 3
-        if neighbors[ta, ea] != -1:
+    if right - left < 1:
+        return
+    mask = np.int64(0xFFFFFFFF)
+    stack = np.empty((2 * (right - left + 2) + 2, 3), np.int64)
+    stack[0, 0] = left
+    stack[0, 1] = right
+    stack[0, 2] = seed
+    top = 1
+    while top > 0:
+        top -= 1
+        lo_i = stack[top, 0]
+        hi_i = stack[top, 1]
+        s = stack[top, 2]
+        n = hi_i - lo_i + 1
+        if n < 2:
             continue
-        b = a + 1
-        while b < n_half:
-            hb = order[b]
-            if lo[hb] != lo[ha] or hi[hb] != hi[ha]:
+        if n == 2:
+            if edges[lo_i, channel] > edges[hi_i, channel]:
+                for c in range(3):
+                    tmp = edges[lo_i, c]
+                    edges[lo_i, c] = edges[hi_i, c]
+                    edges[hi_i, c] = tmp
+            continue
+        t = s & 31
+        if t != 0:  # a 32-bit rotate left by t (by 0: the seed itself)
+            t = ((s << t) | (s >> (32 - t))) & mask
+        else:
+            t = s
+        s = (s + t + 3) & mask
+        i_l = lo_i
+        i_r = hi_i
+        mid = edges[lo_i + s % n, channel]
+        while True:
+            while edges[i_l, channel] < mid:
+                i_l += 1
+            while edges[i_r, channel] > mid:
+                i_r -= 1
+            if i_l <= i_r:
+                for c in range(3):
+                    tmp = edges[i_l, c]
+                    edges[i_l, c] = edges[i_r, c]
+                    edges[i_r, c] = tmp
+                i_l += 1
+                i_r -= 1
+            if not i_l <= i_r:
                 break
-            tb, eb = hb // 3, hb % 3
-            if start[hb] != start[ha] and neighbors[tb, eb] == -1:
-                neighbors[ta, ea] = tb
-                neighbors[tb, eb] = ta
+        if lo_i < i_r:
+            stack[top, 0] = lo_i
+            stack[top, 1] = i_r
+            stack[top, 2] = s
+            top += 1
+        if i_l < hi_i:
+            stack[top, 0] = i_l
+            stack[top, 1] = hi_i
+            stack[top, 2] = s
+            top += 1
+
+
+@numba.njit(cache=True)
+def _edge_of(ids, a, b):  # pragma: no cover - compiled
+    """mikktspace.c's GetEdge: (start id, end id, edge number) of the triangle edge with
+    the ids {a, b}; edge e runs from corner e to corner e + 1."""
+    if ids[0] == a or ids[0] == b:
+        if ids[1] == a or ids[1] == b:
+            return ids[0], ids[1], 0
+        return ids[2], ids[0], 2
+    return ids[1], ids[2], 1
+
+
+@numba.njit(cache=True)
+def _build_neighbors(vertex_ids, seed):  # pragma: no cover - compiled
+    """mikktspace.c's BuildNeighborsFast, step for step.
+
+    Edges (min id, max id, triangle) are quicksorted by the smaller id; each run of equal
+    smaller ids is then sorted by the larger id *when the next run starts*, so the last
+    run is never sorted (likewise the sort by triangle within equal id pairs). Walking
+    the list, an edge not yet paired looks for its twin (same ids, the other direction,
+    not yet paired) only among the *directly following* entries with the same id pair;
+    a twin separated from it by another pair, as can happen in the unsorted last run,
+    is not found and both edges stay borders there.
+    """
+    n_tris = vertex_ids.shape[0]
+    n_edges = 3 * n_tris
+    edges = np.empty((n_edges, 3), np.int64)
+    for f in range(n_tris):
+        for i in range(3):
+            i0 = vertex_ids[f, i]
+            i1 = vertex_ids[f, (i + 1) % 3]
+            edges[3 * f + i, 0] = min(i0, i1)
+            edges[3 * f + i, 1] = max(i0, i1)
+            edges[3 * f + i, 2] = f
+    _quicksort_edges(edges, 0, n_edges - 1, 0, seed)
+    start = 0
+    for i in range(1, n_edges):
+        if edges[start, 0] != edges[i, 0]:
+            _quicksort_edges(edges, start, i - 1, 1, seed)
+            start = i
+    start = 0
+    for i in range(1, n_edges):
+        if edges[start, 0] != edges[i, 0] or edges[start, 1] != edges[i, 1]:
+            _quicksort_edges(edges, start, i - 1, 2, seed)
+            start = i
+    neighbors = np.full((n_tris, 3), -1, dtype=np.int64)
+    for i in range(n_edges):
+        i0 = edges[i, 0]
+        i1 = edges[i, 1]
+        f = edges[i, 2]
+        a0, a1, ea = _edge_of(vertex_ids[f], i0, i1)
+        if neighbors[f, ea] != -1:
+            continue
+        j = i + 1
+        while j < n_edges and edges[j, 0] == i0 and edges[j, 1] == i1:
+            t = edges[j, 2]
+            b1, b0, eb = _edge_of(vertex_ids[t], i0, i1)  # B read backwards
+            if a0 == b0 and a1 == b1 and neighbors[t, eb] == -1:
+                neighbors[f, ea] = t
+                neighbors[t, eb] = f
                 break
-            b += 1
+            j += 1
     return neighbors
 
 
 def _edge_neighbors(vertex_ids: np.ndarray) -> np.ndarray:
-    """Triangle across each edge, where edge ``e`` runs from corner ``e`` to corner ``e+1``.
+    """Triangle across each edge, where edge ``e`` runs from corner ``e`` to corner ``e+1``,
+    paired exactly as mikktspace.c's BuildNeighborsFast pairs them (see `_build_neighbors`).
 
     Parameters
     ----------
     vertex_ids : (T, 3) int64
-        Weld ids of the corners.
+        Weld ids of the corners (mikktspace.c's representatives, `_weld_corners`).
 
     Returns
     -------
     (T, 3) int64
-        Neighbouring triangle index, or -1 on a border (or an unpaired non-manifold edge).
+        Neighbouring triangle index, or -1 on a border (or an edge the reference leaves
+        unpaired).
     """
-    start = vertex_ids.reshape(-1)
-    end = np.roll(vertex_ids, -1, axis=1).reshape(-1)
-    lo = np.minimum(start, end)
-    hi = np.maximum(start, end)
-    half_edge = np.arange(start.shape[0], dtype=np.int64)
-    order = np.lexsort((half_edge, hi, lo))  # triangle order is half-edge order
-    return _pair_sorted_edges(order, lo, hi, start, vertex_ids.shape[0])
+    return _build_neighbors(np.ascontiguousarray(vertex_ids, np.int64), _SORT_SEED)
 
 
 # --------------------------------------------------------------------------------------------
@@ -593,7 +857,8 @@ def corner_tangents(
     Returns
     -------
     tangents : (F, 3, 3) float32
-        Unit tangent per corner, in the corner normal's plane, pointing along +u.
+        Unit tangent per corner, in the corner normal's plane, pointing along +u; (0, 0, 0)
+        where the u-direction is parallel to the normal, as the reference writes.
     signs : (F, 3) float32
         +1 or -1 per corner, so that ``bitangent = sign * cross(normal, tangent)``.
 

@@ -1,0 +1,167 @@
+"""MikkTSpace bit for bit against the reference mikktspace.c itself (issue 13, part 3).
+
+The reference is compiled at test time (tests/mikkref.py, sources in
+tests/mikktspace_ref/). Beyond the shared vectors (test_tangents.py), this checks the
+issue's 5-triangle reproduction, where mikktspace.c leaves an edge of its last edge-sort
+bucket unpaired, and randomised small, nasty meshes: shared fans and non-manifold edges,
+UV seams, mirrored islands, duplicate and flipped triangles, degenerate triangles, and
+1e4 / 1e-4 scales. Equality is of the float32 bit patterns (so -0.0 != 0.0 too).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mikkref import reference_tangents
+
+from bakecli.tangents import _edge_neighbors, _weld_corners, corner_tangents
+
+DATA = Path(__file__).resolve().parent / "data" / "mikktspace"
+FUZZ_SEEDS = range(300)
+
+
+def assert_bits_equal(positions, normals, uvs) -> None:
+    """bakecli's tangents and signs are the reference's, bit for bit."""
+    ref_t, ref_s = reference_tangents(positions, normals, uvs)
+    got_t, got_s = corner_tangents(positions, normals, uvs)
+    bad = np.flatnonzero((got_t.view(np.uint32) != ref_t.view(np.uint32)).any(axis=-1).ravel()
+                         | (got_s.view(np.uint32) != ref_s.view(np.uint32)).ravel())
+    assert bad.size == 0, (f"{bad.size} of {ref_s.size} corners differ, first {bad[:6]}: "
+                           f"{got_t.reshape(-1, 3)[bad[:3]]} vs {ref_t.reshape(-1, 3)[bad[:3]]}")
+
+
+def test_the_reference_build_reproduces_the_shared_vectors():
+    """The compiled reference is the one the shared vectors came from."""
+    for npz in sorted(DATA.glob("*.npz")):
+        d = np.load(npz)
+        t, s = reference_tangents(d["corner_positions"].reshape(-1, 3, 3),
+                                  d["corner_normals"].reshape(-1, 3, 3),
+                                  d["corner_uvs"].reshape(-1, 3, 2))
+        assert np.array_equal(t.reshape(-1, 3).view(np.uint32),
+                              d["tangents"].view(np.uint32)), npz.stem
+        assert np.array_equal(s.reshape(-1), d["bitangent_sign"]), npz.stem
+
+
+def five_triangles() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The issue's reproduction: 7 vertices, triangles ABC, DEG, EHB, GBA, EBG;
+    area-weighted smooth vertex normals; uv = 0.3 (x + 0.2 y^2, y + 0.2 x^2) + 0.5."""
+    names = "ABCDEGH"
+    pos = np.array([(-0.6, 0.7, 0.15), (0, 0, 0), (-0.9, -0.3, 0), (1.2, 1, 0.3),
+                    (1, 0, 0.2), (0.4, 0.9, -0.1), (0.7, -0.8, 0.1)])
+    faces = np.array([[names.index(c) for c in tri] for tri in ("ABC", "DEG", "EHB", "GBA",
+                                                               "EBG")])
+    return _indexed(pos, faces)
+
+
+def _indexed(pos: np.ndarray, faces: np.ndarray, uv: np.ndarray | None = None):
+    """Per-corner float32 arrays with area-weighted smooth normals (and the issue's UVs
+    when `uv` is None)."""
+    face_n = np.cross(pos[faces[:, 1]] - pos[faces[:, 0]], pos[faces[:, 2]] - pos[faces[:, 0]])
+    vn = np.zeros_like(pos, dtype=np.float64)
+    np.add.at(vn, faces, face_n[:, None, :])
+    length = np.linalg.norm(vn, axis=1, keepdims=True)
+    vn = np.where(length > 0, vn / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
+    if uv is None:
+        x, y = pos[:, 0], pos[:, 1]
+        uv = np.stack([0.3 * (x + 0.2 * y ** 2) + 0.5, 0.3 * (y + 0.2 * x ** 2) + 0.5], axis=1)
+    return (pos[faces].astype(np.float32), vn[faces].astype(np.float32),
+            uv[faces].astype(np.float32))
+
+
+def test_five_triangles_bit_for_bit():
+    assert_bits_equal(*five_triangles())
+
+
+def test_five_triangles_weld_ids_and_the_unpaired_edge():
+    """The reference's representatives (MakeIndex(f, k) = 4f + k) and its pairing: E-G
+    (ids 5, 6) between triangles 1 and 4 is left unpaired, as the issue traced."""
+    p, n, uv = five_triangles()
+    ids = _weld_corners(p.reshape(-1, 3), n.reshape(-1, 3), uv.reshape(-1, 2)).reshape(-1, 3)
+    assert ids.tolist() == [[0, 1, 2], [4, 5, 6], [5, 9, 1], [6, 1, 0], [5, 1, 6]]
+    nb = _edge_neighbors(ids)
+    assert nb[1, 1] == -1 and nb[4, 2] == -1  # DEG's edge E->G, EBG's edge G->E
+    assert nb[0, 0] == 3 and nb[3, 1] == 0  # A-B between ABC and GBA pairs as usual
+
+
+def _fuzz_mesh(rng: np.random.Generator):
+    """A small nasty triangle list: a few shared positions (fans, non-manifold edges,
+    duplicate and flipped triangles, degenerate ones), normals smooth or split, UVs with
+    seams, mirrored islands and zero-area triangles, at a random scale."""
+    n_pos = int(rng.integers(4, 14))
+    grid = rng.integers(-3, 4, size=(n_pos, 3)).astype(np.float64)  # coincidences happen
+    pos = grid + rng.choice([0.0, 0.25], size=grid.shape) * rng.random(grid.shape)
+    n_tri = int(rng.integers(3, 40))
+    faces = np.array([rng.choice(n_pos, 3, replace=False) for _ in range(n_tri)])
+    if rng.random() < 0.3:  # duplicate and flipped copies of some triangles
+        dup = faces[rng.choice(n_tri, size=max(1, n_tri // 4))]
+        faces = np.concatenate([faces, dup[:, ::-1] if rng.random() < 0.5 else dup])
+    if rng.random() < 0.3:  # degenerate: two corners on one position
+        k = rng.choice(len(faces), size=max(1, len(faces) // 6))
+        faces[k, 2] = faces[k, 0]
+    uv_vertex = rng.random((n_pos, 2)) if rng.random() < 0.5 else pos[:, :2] * 0.1 + 0.5
+    p, nrm, uv = _indexed(pos, faces, uv_vertex)
+    uv = uv.astype(np.float64)
+    corners = uv.shape[0] * 3
+    if rng.random() < 0.6:  # UV seams: some corners get UVs of their own
+        seam = rng.random(corners) < 0.25
+        uv.reshape(-1, 2)[seam] = rng.random((int(seam.sum()), 2))
+    if rng.random() < 0.5:  # mirrored islands: whole triangles with u -> 1 - u
+        flip = rng.random(len(faces)) < 0.4
+        uv[flip, :, 0] = 1.0 - uv[flip, :, 0]
+    if rng.random() < 0.2:  # zero UV area
+        k = rng.random(len(faces)) < 0.2
+        uv[k] = uv[k, :1]
+    if rng.random() < 0.4:  # hard edges: per-face normals on some triangles
+        face_n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]).astype(np.float64)
+        length = np.linalg.norm(face_n, axis=1, keepdims=True)
+        hard = (rng.random(len(faces)) < 0.5) & (length[:, 0] > 0)
+        nrm[hard] = (face_n[hard] / length[hard])[:, None, :]
+    scale = rng.choice([1.0, 1e4, 1e-4])
+    return (p * np.float32(scale)).astype(np.float32), nrm, uv.astype(np.float32)
+
+
+@pytest.mark.parametrize("block", range(6))
+def test_fuzz_meshes_bit_for_bit(block):
+    """300 randomised meshes (50 per block, fixed seeds) equal the reference bit for bit."""
+    for seed in FUZZ_SEEDS[block * 50:(block + 1) * 50]:
+        p, n, uv = _fuzz_mesh(np.random.default_rng(seed))
+        try:
+            assert_bits_equal(p, n, uv)
+        except AssertionError as exc:
+            raise AssertionError(f"seed {seed}: {exc}") from None
+
+
+def test_fuzz_hits_the_reference_pairing_rule():
+    """The fuzz really exercises what the exact pairing is about: on some meshes the
+    reference's rule leaves a twin edge unpaired that full pairing would pair."""
+    unpaired = 0
+    for seed in FUZZ_SEEDS:
+        p, n, uv = _fuzz_mesh(np.random.default_rng(seed))
+        ids = _weld_corners(p.reshape(-1, 3), n.reshape(-1, 3), uv.reshape(-1, 2)).reshape(-1, 3)
+        healthy = ~((p[:, 0] == p[:, 1]).all(1) | (p[:, 0] == p[:, 2]).all(1)
+                    | (p[:, 1] == p[:, 2]).all(1))
+        vid = ids[healthy]
+        nb = _edge_neighbors(vid)
+        twins = {}
+        for t in range(len(vid)):
+            for e in range(3):
+                twins.setdefault((vid[t, e], vid[t, (e + 1) % 3]), []).append((t, e))
+        for t in range(len(vid)):
+            for e in range(3):
+                if nb[t, e] == -1 and twins.get((vid[t, (e + 1) % 3], vid[t, e])):
+                    unpaired += 1
+    assert unpaired > 0
+
+
+def test_corners_parallel_to_the_normal_get_a_zero_tangent():
+    """As in the reference, a corner whose u-direction is parallel to its normal has
+    nothing left after projection: tangent (0, 0, 0), which the docstring states."""
+    p = np.array([[[0, 0, 0], [1, 0, 0], [0, 1, 0]]], np.float32)
+    n = np.array([[[1, 0, 0]] * 3], np.float32)  # normal along +x = along dP/du
+    uv = p[..., :2].copy()
+    t, _ = corner_tangents(p, n, uv)
+    ref_t, _ = reference_tangents(p, n, uv)
+    assert np.array_equal(t, ref_t)
+    assert np.array_equal(t, np.zeros_like(t))
