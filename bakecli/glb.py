@@ -3,7 +3,11 @@
 trimesh's glTF exporter writes no TANGENT attribute, so this is a minimal writer of its
 own: one mesh, one node, one triangle primitive with POSITION, NORMAL, TEXCOORD_0,
 TANGENT and uint32 indices, all little-endian float32, each buffer view 4-byte aligned
-(glTF 2.0 spec, "Binary glTF Layout" and "Meshes").
+(glTF 2.0 spec, "Binary glTF Layout" and "Meshes"). Given the baked tangent-space map as
+PNG bytes, the primitive also gets a material whose ``normalTexture`` is that PNG,
+embedded in the binary chunk, so a viewer applies the map with exactly these tangents
+(metallic 0, roughness 0.5, light grey base colour: a neutral surface that shows the
+normals; repeat wrapping, trilinear filtering).
 
 Conventions of the file (the glTF spec's):
 - TEXCOORD_0 has its origin at the image's top left, so v is written as 1 - v.
@@ -12,6 +16,13 @@ Conventions of the file (the glTF spec's):
   These are exactly the frames the tangent-space maps were baked with, so an engine
   that reads them instead of generating its own uses the baker's basis verbatim.
 - Positions are object units, unchanged (no axis conversion).
+- The normal texture is glTF's convention: rgb = n * 0.5 + 0.5, green = +V (OpenGL), linear.
+
+Importers that do not shade with TANGENT generate MikkTSpace tangents themselves (the glTF
+spec asks for MikkTSpace when TANGENT is absent). Blender's importer is one: it keeps
+TANGENT only as a custom attribute (glTF-Blender-IO issue 607) and its Normal Map node
+uses Blender's own MikkTSpace. Those frames match the baked ones as far as that
+MikkTSpace matches mikktspace.c, which `bakecli.tangents` reproduces bit for bit.
 """
 
 from __future__ import annotations
@@ -31,12 +42,47 @@ _ELEMENT_ARRAY_BUFFER = 34963
 _FLOAT = 5126
 _UNSIGNED_INT = 5125
 _TRIANGLES = 4
+#: Sampler enums (glTF 2.0 spec, "Samplers"): repeat wrapping, trilinear minification.
+_REPEAT = 10497
+_LINEAR = 9729
+_LINEAR_MIPMAP_LINEAR = 9987
 
 
-def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = "mesh"
-              ) -> bytes:
-    """The GLB file content for `mesh` (positions, faces, normals, uvs) and optional
-    per-vertex `tangents` (V, 4) float32 (see `frames.vertex_tangents`)."""
+def png_bytes(pixels: np.ndarray, text: dict[str, str] | None = None) -> bytes:
+    """A PNG file's bytes for (H, W, 3) uint8 or uint16 RGB pixels (row 0 on top), with
+    `text` as tEXt chunks (Latin-1 keys and values), written in memory for embedding.
+
+    Filter 0 (none) on every row, zlib level 6; 16-bit samples big-endian (PNG spec,
+    "Chunk layouts" and "Filtering"). Deterministic: the same pixels give the same bytes.
+    """
+    import zlib
+
+    pix = np.ascontiguousarray(pixels)
+    if pix.ndim != 3 or pix.shape[2] != 3 or pix.dtype not in (np.uint8, np.uint16):
+        raise ValueError(f"pixels must be (H, W, 3) uint8 or uint16, got {pix.shape} "
+                         f"{pix.dtype}")
+    h, w, _ = pix.shape
+    depth = 8 * pix.dtype.itemsize
+    rows = pix.astype(pix.dtype.newbyteorder(">"), copy=False).reshape(h, -1).view(np.uint8)
+    raw = np.concatenate([np.zeros((h, 1), np.uint8), rows], axis=1).tobytes()
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        body = kind + data
+        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
+
+    out = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, 2, 0, 0, 0))
+    for key, value in (text or {}).items():
+        out += chunk(b"tEXt", key.encode("latin-1") + b"\0" + value.encode("latin-1"))
+    return out + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
+
+
+def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = "mesh",
+              *, normal_png: bytes | None = None, extras: dict | None = None) -> bytes:
+    """The GLB file content for `mesh` (positions, faces, normals, uvs), optional
+    per-vertex `tangents` (V, 4) float32 (see `frames.vertex_tangents`), and optionally
+    the tangent-space normal map as the PNG file's bytes (`normal_png`, OpenGL +Y), which
+    becomes the primitive's material. `extras` go to the document's
+    ``extras.bakecli``."""
     n_vert = len(mesh.positions)
     arrays: list[tuple[str, np.ndarray, str]] = [
         ("POSITION", np.asarray(mesh.positions, "<f4"), "VEC3")]
@@ -57,12 +103,14 @@ def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = 
     accessors: list[dict] = []
     attributes: dict[str, int] = {}
 
-    def add(data: np.ndarray, target: int) -> int:
+    def add(data: np.ndarray | bytes, target: int | None) -> int:
         while len(blob) % 4:
             blob.append(0)
-        raw = np.ascontiguousarray(data).tobytes()
-        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(raw),
-                      "target": target})
+        raw = data if isinstance(data, bytes) else np.ascontiguousarray(data).tobytes()
+        view = {"buffer": 0, "byteOffset": len(blob), "byteLength": len(raw)}
+        if target is not None:  # image data has no target
+            view["target"] = target
+        views.append(view)
         blob.extend(raw)
         return len(views) - 1
 
@@ -78,22 +126,41 @@ def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = 
     view = add(indices, _ELEMENT_ARRAY_BUFFER)
     accessors.append({"bufferView": view, "componentType": _UNSIGNED_INT,
                       "count": int(indices.size), "type": "SCALAR"})
+    material = None
+    if normal_png is not None:
+        material = {
+            "images": [{"bufferView": add(normal_png, None), "mimeType": "image/png",
+                        "name": f"{name}_normal_tangent"}],
+            "samplers": [{"magFilter": _LINEAR, "minFilter": _LINEAR_MIPMAP_LINEAR,
+                          "wrapS": _REPEAT, "wrapT": _REPEAT}],
+            "textures": [{"sampler": 0, "source": 0}],
+            "materials": [{"name": f"{name}_baked", "normalTexture": {"index": 0},
+                           "pbrMetallicRoughness": {
+                               "baseColorFactor": [0.8, 0.8, 0.8, 1.0],
+                               "metallicFactor": 0.0, "roughnessFactor": 0.5}}],
+        }
     while len(blob) % 4:
         blob.append(0)
 
+    primitive = {"attributes": attributes, "indices": len(accessors) - 1, "mode": _TRIANGLES}
+    if material is not None:
+        primitive["material"] = 0
     doc = {
         "asset": {"version": "2.0", "generator": f"bakecli {__version__}"},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0, "name": name}],
-        "meshes": [{"name": name, "primitives": [{
-            "attributes": attributes, "indices": len(accessors) - 1, "mode": _TRIANGLES}]}],
+        "meshes": [{"name": name, "primitives": [primitive]}],
         "accessors": accessors,
         "bufferViews": views,
         "buffers": [{"byteLength": len(blob)}],
+        **(material or {}),
     }
+    bakecli_extras = dict(extras or {})
     if tangents is not None:
-        doc["extras"] = {"bakecli": {"tangent_basis": "mikktspace"}}
+        bakecli_extras.setdefault("tangent_basis", "mikktspace")
+    if bakecli_extras:
+        doc["extras"] = {"bakecli": bakecli_extras}
     text = json.dumps(doc, sort_keys=True, separators=(",", ":")).encode("utf-8")
     text += b" " * (-len(text) % 4)  # the JSON chunk is padded with spaces
     total = 12 + 8 + len(text) + 8 + len(blob)
@@ -103,22 +170,25 @@ def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = 
     return bytes(out)
 
 
-def write_glb(path: str | os.PathLike, mesh: MeshArrays, tangents: np.ndarray | None = None
-              ) -> Path:
-    """Write `glb_bytes(mesh, tangents)` to `path` atomically (temp file, then rename)."""
+def write_glb(path: str | os.PathLike, mesh: MeshArrays, tangents: np.ndarray | None = None,
+              *, normal_png: bytes | None = None, extras: dict | None = None) -> Path:
+    """Write `glb_bytes(mesh, tangents, ...)` to `path` atomically (temp file, then
+    rename)."""
     from .imagefile import atomic_path
 
     p = Path(path)
-    data = glb_bytes(mesh, tangents, name=mesh.name)
+    data = glb_bytes(mesh, tangents, name=mesh.name, normal_png=normal_png, extras=extras)
     with atomic_path(p) as tmp:
         Path(tmp).write_bytes(data)
     return p
 
 
-def read_glb(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
+def read_glb(path: str | os.PathLike
+             ) -> tuple[dict, dict[str, np.ndarray | list[np.ndarray]]]:
     """Parse a GLB written by `write_glb`: (the JSON document, arrays by attribute name
-    plus "indices"), for tests and `bakecli info`. Only float32 / uint32 accessors of
-    the first primitive are decoded."""
+    plus "indices", plus "images": a list of each embedded image's bytes as uint8),
+    for tests and `bakecli info`. Only float32 / uint32 accessors of the first
+    primitive are decoded."""
     data = Path(path).read_bytes()
     magic, version, total = struct.unpack_from("<4sII", data, 0)
     if magic != b"glTF" or version != 2 or total != len(data):
@@ -141,4 +211,10 @@ def read_glb(path: str | os.PathLike) -> tuple[dict, dict[str, np.ndarray]]:
         count = acc["count"] * width[acc["type"]]
         arr = np.frombuffer(blob, dtype, count, view["byteOffset"] + acc.get("byteOffset", 0))
         arrays[semantic] = arr.reshape(acc["count"], -1) if width[acc["type"]] > 1 else arr
+    images = []
+    for image in doc.get("images", []):
+        view = doc["bufferViews"][image["bufferView"]]
+        images.append(np.frombuffer(blob, np.uint8, view["byteLength"],
+                                    view.get("byteOffset", 0)))
+    arrays["images"] = images
     return doc, arrays

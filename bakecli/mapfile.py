@@ -236,6 +236,39 @@ def _height_range(meta: dict[str, str], path: str | os.PathLike) -> tuple[float,
     return lo, hi
 
 
+def encode_map(
+    map_name: str,
+    data: np.ndarray,
+    *,
+    fmt: str,
+    bit_depth: int,
+    settings_json: str,
+    extra: dict[str, Any] | None = None,
+    normal_encoding: str = "encoded",
+    height_range: tuple[float, float] | None = None,
+) -> tuple[np.ndarray, dict[str, str]]:
+    """The stored pixels and the metadata of one map (see `write_map` for the
+    parameters): what `write_map` writes, also for maps that go elsewhere (the texture
+    embedded in an --export-tangents glb)."""
+    extra = dict(extra or {})
+    if map_name == "height":
+        if fmt == "png":
+            if height_range is None:
+                raise ValueError("a PNG height map needs its height_range")
+            lo, hi = height_range
+            extra["height_range"] = [lo, hi]
+            pixels = quantize(data, bit_depth, 1.0 / (hi - lo), -lo / (hi - lo))
+        else:
+            pixels = data.astype(np.float16 if bit_depth == 16 else np.float32, copy=False)
+    else:
+        if fmt == "png" and normal_encoding != "encoded":
+            raise InputError(f"--normal-encoding {normal_encoding} applies to EXR output, "
+                             "and this writes PNG")
+        extra["normal_encoding"] = NORMAL_ENCODING_TAGS[normal_encoding]
+        pixels = encode_normals(data, fmt, bit_depth, normal_encoding)
+    return pixels, bake_metadata(map_name, settings_json, extra)
+
+
 def write_map(
     path: str | os.PathLike,
     map_name: str,
@@ -261,21 +294,7 @@ def write_map(
     height_range : [lo, hi] object units a PNG height map's codes 0 and 1 stand for
         (required for a PNG height map); recorded as ``bakecli:height_range``.
     """
-    extra = dict(extra or {})
-    if map_name == "height":
-        if fmt == "png":
-            if height_range is None:
-                raise ValueError("a PNG height map needs its height_range")
-            lo, hi = height_range
-            extra["height_range"] = [lo, hi]
-            pixels = quantize(data, bit_depth, 1.0 / (hi - lo), -lo / (hi - lo))
-        else:
-            pixels = data.astype(np.float16 if bit_depth == 16 else np.float32, copy=False)
-    else:
-        if fmt == "png" and normal_encoding != "encoded":
-            raise InputError(f"--normal-encoding {normal_encoding} applies to EXR output, "
-                             "and this writes PNG", path)
-        extra["normal_encoding"] = NORMAL_ENCODING_TAGS[normal_encoding]
-        pixels = encode_normals(data, fmt, bit_depth, normal_encoding)
-    meta = bake_metadata(map_name, settings_json, extra)
+    pixels, meta = encode_map(map_name, data, fmt=fmt, bit_depth=bit_depth,
+                              settings_json=settings_json, extra=extra,
+                              normal_encoding=normal_encoding, height_range=height_range)
     return write_image(path, pixels, meta, compression=compression)

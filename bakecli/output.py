@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .imagefile import bake_metadata, write_image
-from .mapfile import write_map
+from .mapfile import encode_map, write_map
 from .meshio import MeshArrays, write_mesh
 from .settings import BakeSettings, available_cores
 
@@ -84,15 +84,54 @@ def tangents_path(low: MeshArrays, out_dir: Path) -> Path:
     return out_dir / f"{low.name}_tangents.glb"
 
 
-def write_tangent_mesh(low: MeshArrays, path: Path) -> Path:
+def write_tangent_mesh(low: MeshArrays, path: Path, normal_png: bytes | None = None,
+                       extras: dict | None = None) -> Path:
     """Write `low` as GLB with the glTF TANGENT attribute (xyz + w = bitangent sign): the
     exact frames the tangent-space maps were baked in, vertices split where corners of
-    one vertex got different tangents (see frames.vertex_tangents and glb.py)."""
+    one vertex got different tangents (see frames.vertex_tangents and glb.py); with
+    `normal_png` (the tangent map's PNG bytes, OpenGL +Y) also a material that applies it."""
     from .frames import low_frames, vertex_tangents
     from .glb import write_glb
 
     mesh, tangents = vertex_tangents(low, low_frames(low))
-    return write_glb(path, mesh, tangents)
+    return write_glb(path, mesh, tangents, normal_png=normal_png, extras=extras)
+
+
+def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
+    """The baked tangent-space map as the PNG a glTF material references, and what the
+    glb's extras say about it.
+
+    glTF decodes normal textures as rgb = n * 0.5 + 0.5 with green = +V (OpenGL), so a
+    --y-down bake's green is flipped back; the PNG is the bake's own when it wrote PNG
+    (same bit depth), else 16-bit; encoded by `mapfile.encode_map` with the bake
+    metadata as PNG text chunks, in memory. None, with a warning, when the bake made no
+    tangent-space map.
+    """
+    import json
+
+    from .glb import png_bytes
+
+    st = result.settings
+    if "normal-tangent" not in st.maps:
+        log.warning("--export-tangents without the normal-tangent map: the glb has no "
+                    "material")
+        return None, {}
+    data = result.maps["normal-tangent"]
+    if st.y_down:
+        data = data * np.float32([1.0, -1.0, 1.0])
+    depth = st.bit_depth if st.format == "png" else 16
+    settings = json.loads(st.to_json())
+    settings.update({"y_down": False, "format": "png", "bit_depth": depth,
+                     "exr_compression": "zip", "normal_encoding": "encoded"})
+    extra = {"tangent_basis": "mikktspace", "convention": "opengl-y-up",
+             "bitangent": st.bitangent}
+    pixels, meta = encode_map(
+        "normal-tangent", data, fmt="png", bit_depth=depth, extra=extra,
+        settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")))
+    content = png_bytes(pixels, meta)
+    return content, {"normal_texture": {"map": "normal-tangent", "convention": "opengl-y-up",
+                                        "encoding": "n*0.5+0.5", "bit_depth": depth,
+                                        "bitangent": st.bitangent}}
 
 
 def planned_outputs(low: MeshArrays, out_dir: Path, settings: BakeSettings) -> list[Path]:
@@ -150,7 +189,9 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[st
                     raise
                 log.warning("%s: not written (%s)", path, exc)
     if st.extra.get("export_tangents"):
-        files.append(str(write_tangent_mesh(result.low, tangents_path(result.low, out_dir))))
+        png, extras = gltf_normal_texture(result)
+        files.append(str(write_tangent_mesh(result.low, tangents_path(result.low, out_dir),
+                                            png, extras)))
     result.stats["files"] = files
     if st.format == "png" and "height" in st.maps:
         result.stats["height_range"] = list(height_range(result))

@@ -77,7 +77,8 @@ from .options import (
               "when the bake fails for misses.")
 @click.option("--export-tangents", is_flag=True, help="Also write <low>_tangents.glb: the "
               "low-poly as baked with its MikkTSpace tangents (glTF TANGENT, w = bitangent "
-              "sign), so an engine can use the baker's basis verbatim.")
+              "sign), so an engine can use the baker's basis verbatim, and a material with "
+              "the baked normal-tangent map embedded as PNG (glTF's +Y convention).")
 @click.option("--threads", type=int, default=None, help="Worker threads (default: all cores). "
               "Results are identical for any count.")
 @click.option("--depfile", type=click.Path(dir_okay=False), default=None,
