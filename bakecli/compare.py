@@ -57,6 +57,8 @@ class MapData:
     path : the file.
     backgrounds : the values a texel no UV triangle covers decodes to in this file
         (after the file's quantisation), (3,) or () float32 each.
+    encoding : how a normal map's vectors were decoded, "encoded" or "raw" (see
+        `mapfile.normal_encoding`); None for height maps.
     """
 
     values: np.ndarray
@@ -65,6 +67,7 @@ class MapData:
     meta: dict[str, str]
     path: str
     backgrounds: list[np.ndarray] = field(default_factory=list)
+    encoding: str | None = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -115,7 +118,7 @@ def load_map(path: str | os.PathLike) -> MapData:
             log.warning("%s: no bakecli:height_range metadata; heights read as codes in "
                         "[0, 1]", path)
         backgrounds = [m.stored(0.0)]
-    return MapData(m.values, m.kind, m.map_name, m.meta, str(path), backgrounds)
+    return MapData(m.values, m.kind, m.map_name, m.meta, str(path), backgrounds, m.encoding)
 
 
 def angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -279,6 +282,7 @@ def describe_map(path: str | os.PathLike) -> dict[str, Any]:
         v = decoded.values.reshape(-1, 3 if decoded.kind == "normal" else 1)
         info["kind"] = decoded.kind
         if decoded.kind == "normal":
+            info["normal_encoding"] = decoded.encoding
             info["decoded_ranges"] = {a: [float(v[:, i].min()), float(v[:, i].max())]
                                       for i, a in enumerate("xyz")}
         else:

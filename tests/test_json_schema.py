@@ -32,7 +32,7 @@ def pair(tmp_path_factory):
             write_mesh(far, folder / "far_high.ply"))
 
 
-@pytest.mark.parametrize("name", ["bake", "check", "batch"])
+@pytest.mark.parametrize("name", ["bake", "check", "batch", "info"])
 def test_schemas_are_valid_draft_2020_12(name):
     jsonschema.Draft202012Validator.check_schema(schema(name))
 
@@ -124,3 +124,25 @@ def test_progress_bar_on_a_terminal(pair, tmp_path, capsys, monkeypatch):
     code, out, err = run_main(["bake", low, high, "-o", tmp_path, "--size", 16, "--samples",
                                1, "--json"], capsys)
     assert code == 0 and "tile" not in err  # --json: no bar
+
+
+@pytest.mark.parametrize("args", [(), ("--format", "png"), ("--normal-encoding", "raw")],
+                         ids=["exr", "png", "raw"])
+def test_info_json_validates_with_the_normal_encoding(pair, tmp_path, capsys, args):
+    low, high, _ = pair
+    code, _, err = run_main(["bake", low, high, "-o", tmp_path, "--size", 16, "--samples", 1,
+                             "--maps", "normal-object,height", *args], capsys)
+    assert code == 0, err
+    ext = "png" if "png" in args else "exr"
+    for name in ("normal_object", "height"):
+        code, out, err = run_main(["info", tmp_path / f"quad_low_{name}.{ext}", "--json"],
+                                  capsys)
+        assert code == 0, err
+        doc = json.loads(out)
+        jsonschema.validate(doc, schema("info"))
+        if name == "height":
+            assert "normal_encoding" not in doc and "normal_encoding" not in doc["bakecli"]
+        else:
+            raw = "raw" in args
+            assert doc["normal_encoding"] == ("raw" if raw else "encoded")
+            assert doc["bakecli"]["normal_encoding"] == ("raw" if raw else "n*0.5+0.5")

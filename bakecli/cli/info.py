@@ -27,6 +27,11 @@ def command(map_path, as_json) -> None:
         f"({','.join(info['channels'])}), {info['dtype']}")
     for name, (lo, hi) in info["ranges"].items():
         say(f"  {name}: stored values {lo:.6g} .. {hi:.6g}")
+    if "normal_encoding" in info:
+        how = {"encoded": "rgb = n*0.5+0.5", "raw": "raw vector"}[info["normal_encoding"]]
+        recorded = "" if "normal_encoding" in info["bakecli"] else (
+            " (no bakecli:normal_encoding: read as maps of this type were written before it)")
+        say(f"  normal encoding: {how}{recorded}")
     if "kind" in info:
         for name, (lo, hi) in info["decoded_ranges"].items():
             unit = " object units" if info["kind"] == "height" else ""
