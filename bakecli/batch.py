@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import BakeError, InputError
-from .settings import TARGETS, BakeSettings, available_cores, read_toml
+from .settings import TARGET_TANGENT_BASES, TARGETS, BakeSettings, available_cores, read_toml
 
 log = logging.getLogger("bakecli")
 
@@ -50,6 +50,7 @@ SETTING_KEYS = {
     "cage": "cage", "padding": "padding", "format": "format", "bit_depth": "bit_depth",
     "exr_compression": "exr_compression", "normal_encoding": "normal_encoding",
     "unwrap": "unwrap", "y_down": "y_down", "bitangent": "bitangent",
+    "tangent_basis": "tangent_basis",
     "ray_normals": "ray_normals", "hit": "hit", "ignore_backfaces": "ignore_backfaces",
     "max_miss": "max_miss", "height_range": "height_range", "debug_rays": "debug_rays",
     "threads": "threads",
@@ -150,6 +151,7 @@ def _job(defaults: dict, entry: dict, base: Path, where: str, label: str) -> Job
         preset_y, preset_b = TARGETS[target]
         fields.setdefault("y_down", preset_y)
         fields.setdefault("bitangent", preset_b)
+        fields.setdefault("tangent_basis", TARGET_TANGENT_BASES.get(target, "mikktspace"))
     if merged.get("no_groups"):
         fields["groups"] = False
     for key in ("size", "height_range"):

@@ -53,13 +53,15 @@ def shading_normals(mesh: MeshArrays) -> np.ndarray:
     return vertex_normals(mesh.positions, mesh.faces, mesh.normals)
 
 
-def low_frames(mesh: MeshArrays, normals: np.ndarray | None = None) -> CornerFrames:
+def low_frames(mesh: MeshArrays, normals: np.ndarray | None = None, *,
+               basis: str = "mikktspace") -> CornerFrames:
     """MikkTSpace frames of every corner of `mesh` (which must have UVs).
 
     Parameters
     ----------
     mesh : the low-poly, triangles as baked (same faces, same corner order).
     normals : (V, 3) shading normals; default `shading_normals(mesh)`.
+    basis : "mikktspace" or "mikktspace-blender" (`tangents.corner_tangents`).
     """
     if mesh.uvs is None:
         raise InputError("low-poly has no UVs: a tangent frame needs them",
@@ -71,7 +73,7 @@ def low_frames(mesh: MeshArrays, normals: np.ndarray | None = None) -> CornerFra
     f = mesh.faces
     n = np.ascontiguousarray(normals[f], np.float32)
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # repaired below
-        t, s = corner_tangents(mesh.positions[f], n, mesh.uvs[f])
+        t, s = corner_tangents(mesh.positions[f], n, mesh.uvs[f], basis=basis)
     tangent = _repair_tangents(np.ascontiguousarray(t, np.float32), n)
     sign = np.ascontiguousarray(s, np.float32)[..., None]
     bitangent = (np.cross(n, tangent) * sign).astype(np.float32)

@@ -39,7 +39,7 @@ import numpy as np
 
 from .errors import InputError
 from .imagefile import bake_metadata, quantize, read_image, stored_settings, write_image
-from .settings import NORMAL_ENCODINGS
+from .settings import NORMAL_ENCODINGS, TANGENT_BASES
 
 log = logging.getLogger("bakecli")
 
@@ -128,6 +128,8 @@ class MapFile:
     space : "tangent" or "object" (normal maps; "tangent" when the metadata does not say).
     y_down, bitangent : the tangent-space conventions the metadata records (OpenGL and
         per-pixel when it records none).
+    tangent_basis : ``bakecli:tangent_basis`` when it names one of
+        `settings.TANGENT_BASES`, else "mikktspace".
     """
 
     values: np.ndarray
@@ -143,6 +145,7 @@ class MapFile:
     space: str = "tangent"
     y_down: bool = False
     bitangent: str = "per-pixel"
+    tangent_basis: str = "mikktspace"
     settings: dict[str, Any] = field(default_factory=dict)
 
     def stored(self, value: np.ndarray | float) -> np.ndarray:
@@ -199,12 +202,14 @@ def read_map(path: str | os.PathLike, kind: str | None = None) -> MapFile:
         conv = meta.get("bakecli:convention", "")
         y_down = settings.get("y_down")
         bitangent = meta.get("bakecli:bitangent", settings.get("bitangent"))
+        basis = meta.get("bakecli:tangent_basis", settings.get("tangent_basis"))
         return MapFile(
             decode_normals(pixels, is_float, encoding), "normal", map_name, meta, str(path),
             is_float, bits, encoding=encoding,
             space="object" if map_name == "normal-object" else "tangent",
             y_down=bool(y_down) if isinstance(y_down, bool) else conv.startswith("directx"),
             bitangent=bitangent if bitangent in ("per-pixel", "per-vertex") else "per-pixel",
+            tangent_basis=basis if basis in TANGENT_BASES else "mikktspace",
             settings=settings)
     plane = pixels[..., 0]
     height_range = None

@@ -85,16 +85,18 @@ def tangents_path(low: MeshArrays, out_dir: Path) -> Path:
 
 
 def write_tangent_mesh(low: MeshArrays, path: Path, normal_png: bytes | None = None,
-                       extras: dict | None = None) -> Path:
+                       extras: dict | None = None, basis: str = "mikktspace") -> Path:
     """Write `low` as GLB with the glTF TANGENT attribute (xyz + w = bitangent sign): the
     exact frames the tangent-space maps were baked in, vertices split where corners of
     one vertex got different tangents (see frames.vertex_tangents and glb.py); with
-    `normal_png` (the tangent map's PNG bytes, OpenGL +Y) also a material that applies it."""
+    `normal_png` (the tangent map's PNG bytes, OpenGL +Y) also a material that applies it.
+    `basis` is the bake's tangent basis (`tangents.corner_tangents`)."""
     from .frames import low_frames, vertex_tangents
     from .glb import write_glb
 
-    mesh, tangents = vertex_tangents(low, low_frames(low))
-    return write_glb(path, mesh, tangents, normal_png=normal_png, extras=extras)
+    mesh, tangents = vertex_tangents(low, low_frames(low, basis=basis))
+    return write_glb(path, mesh, tangents, normal_png=normal_png,
+                     extras={"tangent_basis": basis, **(extras or {})})
 
 
 def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
@@ -123,7 +125,7 @@ def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
     settings = json.loads(st.to_json())
     settings.update({"y_down": False, "format": "png", "bit_depth": depth,
                      "exr_compression": "zip", "normal_encoding": "encoded"})
-    extra = {"tangent_basis": "mikktspace", "convention": "opengl-y-up",
+    extra = {"tangent_basis": st.tangent_basis, "convention": "opengl-y-up",
              "bitangent": st.bitangent}
     pixels, meta = encode_map(
         "normal-tangent", data, fmt="png", bit_depth=depth, extra=extra,
@@ -161,7 +163,7 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[st
     st = result.settings
     settings_json = st.to_json()
     common = {
-        "tangent_basis": "mikktspace",
+        "tangent_basis": st.tangent_basis,
         "convention": "directx-y-down" if st.y_down else "opengl-y-up",
         "bitangent": st.bitangent,
         "front": result.stats["front"],
@@ -191,7 +193,7 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[st
     if st.extra.get("export_tangents"):
         png, extras = gltf_normal_texture(result)
         files.append(str(write_tangent_mesh(result.low, tangents_path(result.low, out_dir),
-                                            png, extras)))
+                                            png, extras, st.tangent_basis)))
     result.stats["files"] = files
     if st.format == "png" and "height" in st.maps:
         result.stats["height_range"] = list(height_range(result))

@@ -689,7 +689,7 @@ def _low_frames(low: MeshArrays, cage: MeshArrays | None, settings: BakeSettings
         frames.cage = cage.positions[f].astype(np.float32)
     if "normal-tangent" in settings.maps:
         # the MikkTSpace frames that `bakecli convert` and --export-tangents also use
-        tf = low_frames(low, normals)
+        tf = low_frames(low, normals, basis=settings.tangent_basis)
         frames.tangent, frames.sign, frames.bitangent = tf.tangent, tf.sign, tf.bitangent
     return frames
 

@@ -235,6 +235,7 @@ class PreviewMaps:
     bitangent : "per-pixel" (B = sign * cross(N, T)) or "per-vertex", as baked.
     height : (H, W) float32, object units, positive outward, or None.
     ray_normals : "averaged" or "mesh": the direction the heights were measured along.
+    tangent_basis : "mikktspace" or "mikktspace-blender", as baked (`tangents`).
     """
 
     normal: np.ndarray | None = None
@@ -243,6 +244,7 @@ class PreviewMaps:
     bitangent: str = "per-pixel"
     height: np.ndarray | None = None
     ray_normals: str = "averaged"
+    tangent_basis: str = "mikktspace"
 
 
 def read_maps(normal_path: str | os.PathLike | None,
@@ -268,6 +270,7 @@ def read_maps(normal_path: str | os.PathLike | None,
         maps.normal_space = space or m.space
         maps.y_down = m.y_down if y_down is None else bool(y_down)
         maps.bitangent = m.bitangent
+        maps.tangent_basis = m.tangent_basis
         maps.ray_normals = str(m.settings.get("ray_normals", "averaged"))
     if height_path is not None:
         height, info = read_height_map(height_path)
@@ -314,7 +317,7 @@ class _LowSurface:
     """Per-corner float32 arrays of the low-poly, (F, 3, C), and per-face UV geometry."""
 
     def __init__(self, low: MeshArrays, ray_normals: str, need_tangents: bool,
-                 bitangent: str) -> None:
+                 bitangent: str, tangent_basis: str = "mikktspace") -> None:
         from .normals import averaged_normals, vertex_normals
 
         if low.uvs is None:
@@ -334,7 +337,8 @@ class _LowSurface:
             from .tangents import corner_tangents
 
             # the bake's exact inputs (float64 positions, normalised normals, UVs)
-            t, s = corner_tangents(low.positions[f], normals[f], low.uvs[f])
+            t, s = corner_tangents(low.positions[f], normals[f], low.uvs[f],
+                                   basis=tangent_basis)
             self.tangent = np.ascontiguousarray(t, np.float32)
             self.sign = np.ascontiguousarray(s, np.float32)[..., None]
             if bitangent == "per-vertex":
@@ -451,7 +455,7 @@ class Previewer:
             self._surface = _LowSurface(
                 self.low, m.ray_normals,
                 need_tangents=m.normal is not None and m.normal_space == "tangent",
-                bitangent=m.bitangent)
+                bitangent=m.bitangent, tangent_basis=m.tangent_basis)
             self._low_hits = self._cast(self.low)
         return self._low_hits
 

@@ -37,6 +37,12 @@ BITANGENT_MODES = ("per-pixel", "per-vertex")
 #: blocks of 16 rows), zips (single rows), piz (wavelet: small files for noisy data), rle
 #: and none (the fastest to write, the largest files).
 EXR_COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
+#: Tangent bases: "mikktspace" is mikktspace.c bit for bit (Unity, Unreal, Godot and most
+#: tools); "mikktspace-blender" pairs every twin edge, as Blender's own MikkTSpace does
+#: (the two differ only where mikktspace.c's edge sort leaves a twin unpaired).
+TANGENT_BASES = ("mikktspace", "mikktspace-blender")
+#: The basis each --target preset decodes with (others: "mikktspace").
+TARGET_TANGENT_BASES = {"blender": "mikktspace-blender"}
 #: How normal maps store their vectors: encoded rgb = n * 0.5 + 0.5 (the default, in every
 #: format, as engines and Blender decode any image) or the raw vector (EXR only).
 NORMAL_ENCODINGS = ("encoded", "raw")
@@ -187,6 +193,7 @@ class BakeSettings:
     unwrap: str = "auto"  # auto: xatlas only when the low-poly has no UVs
     y_down: bool = False  # DirectX convention: green = -V
     bitangent: str = "per-pixel"  # MikkTSpace default; per-vertex interpolates B instead
+    tangent_basis: str = "mikktspace"  # TANGENT_BASES: mikktspace.c, or Blender's pairing
     ray_normals: str = "averaged"  # ray directions from position-welded averaged normals
     hit: str = "first"  # first hit from the front (outermost), or nearest to the low-poly
     ignore_backfaces: bool = False  # skip hits on high-poly faces facing away from the ray
@@ -207,6 +214,7 @@ class BakeSettings:
         _check_choice(self.format, FORMATS, "--format")
         _check_choice(self.unwrap, UNWRAP_MODES, "--unwrap")
         _check_choice(self.bitangent, BITANGENT_MODES, "--bitangent")
+        _check_choice(self.tangent_basis, TANGENT_BASES, "--tangent-basis")
         _check_choice(self.ray_normals, RAY_NORMALS, "--ray-normals")
         _check_choice(self.hit, HIT_MODES, "--hit")
         object.__setattr__(self, "bit_depth", resolve_bit_depth(self.format, self.bit_depth))

@@ -63,6 +63,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._numba import numba_module
+from .settings import TANGENT_BASES
 
 numba = numba_module()
 
@@ -531,27 +532,14 @@ def _edge_of(ids, a, b):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _build_neighbors(vertex_ids, seed):  # pragma: no cover - compiled
-    """mikktspace.c's BuildNeighborsFast, step for step.
+def _sort_edges_like_the_reference(edges, seed):  # pragma: no cover - compiled
+    """mikktspace.c's BuildNeighborsFast edge sort, in place on rows (min id, max id, f).
 
-    Edges (min id, max id, triangle) are quicksorted by the smaller id; each run of equal
-    smaller ids is then sorted by the larger id *when the next run starts*, so the last
-    run is never sorted (likewise the sort by triangle within equal id pairs). Walking
-    the list, an edge not yet paired looks for its twin (same ids, the other direction,
-    not yet paired) only among the *directly following* entries with the same id pair;
-    a twin separated from it by another pair, as can happen in the unsorted last run,
-    is not found and both edges stay borders there.
+    Edges are quicksorted by the smaller id; each run of equal smaller ids is then sorted
+    by the larger id *when the next run starts*, so the last run is never sorted
+    (likewise the sort by triangle within equal id pairs).
     """
-    n_tris = vertex_ids.shape[0]
-    n_edges = 3 * n_tris
-    edges = np.empty((n_edges, 3), np.int64)
-    for f in range(n_tris):
-        for i in range(3):
-            i0 = vertex_ids[f, i]
-            i1 = vertex_ids[f, (i + 1) % 3]
-            edges[3 * f + i, 0] = min(i0, i1)
-            edges[3 * f + i, 1] = max(i0, i1)
-            edges[3 * f + i, 2] = f
+    n_edges = edges.shape[0]
     _quicksort_edges(edges, 0, n_edges - 1, 0, seed)
     start = 0
     for i in range(1, n_edges):
@@ -563,6 +551,20 @@ def _build_neighbors(vertex_ids, seed):  # pragma: no cover - compiled
         if edges[start, 0] != edges[i, 0] or edges[start, 1] != edges[i, 1]:
             _quicksort_edges(edges, start, i - 1, 2, seed)
             start = i
+
+
+@numba.njit(cache=True)
+def _pair_edges(edges, vertex_ids):  # pragma: no cover - compiled
+    """mikktspace.c's BuildNeighborsFast pairing over sorted rows (min id, max id, f).
+
+    Walking the list, an edge not yet paired looks for its twin (same ids, the other
+    direction, not yet paired) only among the *directly following* entries with the same
+    id pair; after the reference's sort, a twin separated from it by another pair (in the
+    unsorted last run) is not found and both edges stay borders there. After a full sort
+    every twin is found.
+    """
+    n_tris = vertex_ids.shape[0]
+    n_edges = edges.shape[0]
     neighbors = np.full((n_tris, 3), -1, dtype=np.int64)
     for i in range(n_edges):
         i0 = edges[i, 0]
@@ -583,22 +585,36 @@ def _build_neighbors(vertex_ids, seed):  # pragma: no cover - compiled
     return neighbors
 
 
-def _edge_neighbors(vertex_ids: np.ndarray) -> np.ndarray:
-    """Triangle across each edge, where edge ``e`` runs from corner ``e`` to corner ``e+1``,
-    paired exactly as mikktspace.c's BuildNeighborsFast pairs them (see `_build_neighbors`).
+def _edge_neighbors(vertex_ids: np.ndarray, basis: str = "mikktspace") -> np.ndarray:
+    """Triangle across each edge, where edge ``e`` runs from corner ``e`` to corner ``e+1``.
 
     Parameters
     ----------
     vertex_ids : (T, 3) int64
         Weld ids of the corners (mikktspace.c's representatives, `_weld_corners`).
+    basis : "mikktspace": paired exactly as mikktspace.c's BuildNeighborsFast pairs them
+        (`_sort_edges_like_the_reference`, `_pair_edges`); "mikktspace-blender": edges
+        fully sorted by (min id, max id, triangle), so every edge with a free twin pairs
+        (the lowest-numbered free triangles first where more than two share it), as
+        Blender's MikkTSpace pairs them.
 
     Returns
     -------
     (T, 3) int64
-        Neighbouring triangle index, or -1 on a border (or an edge the reference leaves
-        unpaired).
+        Neighbouring triangle index, or -1 on a border (or an edge left unpaired).
     """
-    return _build_neighbors(np.ascontiguousarray(vertex_ids, np.int64), _SORT_SEED)
+    ids = np.ascontiguousarray(vertex_ids, np.int64)
+    start = ids.reshape(-1)
+    end = np.roll(ids, -1, axis=1).reshape(-1)
+    edges = np.stack([np.minimum(start, end), np.maximum(start, end),
+                      np.repeat(np.arange(ids.shape[0], dtype=np.int64), 3)], axis=1)
+    if basis == "mikktspace":
+        _sort_edges_like_the_reference(edges, _SORT_SEED)
+    elif basis == "mikktspace-blender":
+        edges = edges[np.lexsort((edges[:, 2], edges[:, 1], edges[:, 0]))]
+    else:
+        raise ValueError(f"basis must be one of {TANGENT_BASES}, got {basis!r}")
+    return _pair_edges(np.ascontiguousarray(edges), ids)
 
 
 # --------------------------------------------------------------------------------------------
@@ -841,7 +857,8 @@ def _check_corner_array(name: str, array: np.ndarray, width: int) -> np.ndarray:
 
 
 def corner_tangents(
-    positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray
+    positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray, *,
+    basis: str = "mikktspace",
 ) -> tuple[np.ndarray, np.ndarray]:
     """MikkTSpace tangent and bitangent sign for every face corner.
 
@@ -853,6 +870,11 @@ def corner_tangents(
         Corner normals, unit length (as MikkTSpace expects).
     uvs : (F, 3, 2) float
         Corner texture coordinates.
+    basis : "mikktspace" (default): bit for bit mikktspace.c, as Unity, Unreal, Godot and
+        most tools compute it. "mikktspace-blender": the same but with every twin edge
+        paired (see `_edge_neighbors`), as Blender's own MikkTSpace (``Mesh.calc_tangents``,
+        tested with Blender 5.0.1) pairs them; the two differ only where mikktspace.c's
+        edge sort leaves a twin unpaired.
 
     Returns
     -------
@@ -904,7 +926,9 @@ def corner_tangents(
     nrm = normals[healthy]
     vid = weld_ids[healthy]
     v_os, v_ot, orient, any_group = _triangle_derivatives(pos, uvs[healthy])
-    neighbors = _edge_neighbors(vid)
+    if basis not in TANGENT_BASES:
+        raise ValueError(f"basis must be one of {TANGENT_BASES}, got {basis!r}")
+    neighbors = _edge_neighbors(vid, basis)
     corner_group, group_start, group_size, group_corners, group_orient = _build_vertex_groups(
         vid, neighbors, orient, any_group
     )
@@ -938,7 +962,8 @@ def corner_tangents(
 
 
 def mesh_tangents(
-    vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, uvs: np.ndarray
+    vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, uvs: np.ndarray, *,
+    basis: str = "mikktspace",
 ) -> tuple[np.ndarray, np.ndarray]:
     """MikkTSpace tangents for an indexed mesh, returned per face corner.
 
@@ -951,6 +976,7 @@ def mesh_tangents(
         Unit vertex normals.
     uvs : (V, 2) float
         Vertex texture coordinates.
+    basis : "mikktspace" or "mikktspace-blender", as in :func:`corner_tangents`.
 
     Returns
     -------
@@ -962,5 +988,5 @@ def mesh_tangents(
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
     return corner_tangents(
-        np.asarray(vertices)[faces], np.asarray(normals)[faces], np.asarray(uvs)[faces]
-    )
+        np.asarray(vertices)[faces], np.asarray(normals)[faces], np.asarray(uvs)[faces],
+        basis=basis)

@@ -310,9 +310,11 @@ def test_target_presets_write_documented_flags(tiny_pair, tmp_path, target):
     convention, bitangent = DOCUMENTED_TARGETS[target]
     assert meta["bakecli:convention"] == convention
     assert meta["bakecli:bitangent"] == bitangent
-    assert meta["bakecli:tangent_basis"] == "mikktspace"
+    basis = "mikktspace-blender" if target == "blender" else "mikktspace"
+    assert meta["bakecli:tangent_basis"] == basis
     stored = json.loads(meta["bakecli:settings"])
     assert (stored["y_down"], stored["bitangent"]) == TARGETS[target]
+    assert stored["tangent_basis"] == basis
     assert TARGETS[target] == (convention == "directx-y-down", bitangent)
 
 

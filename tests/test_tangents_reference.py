@@ -165,3 +165,118 @@ def test_corners_parallel_to_the_normal_get_a_zero_tangent():
     ref_t, _ = reference_tangents(p, n, uv)
     assert np.array_equal(t, ref_t)
     assert np.array_equal(t, np.zeros_like(t))
+
+
+# ---------------------------------------------------------------- Blender's basis
+
+BLENDER = Path(__file__).resolve().parent / "data" / "blender"
+
+
+def _blender_five() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Blender 5.0.1's calc_tangents on the five triangles (tests/data/blender/README.md):
+    tangents (5, 3, 3), signs (5, 3), its loop normals (5, 3, 3)."""
+    import json
+
+    doc = json.loads((BLENDER / "five_triangles_calc_tangents.json").read_text())
+    return (np.array(doc["tangent"], np.float32).reshape(5, 3, 3),
+            np.array(doc["bitangent_sign"], np.float32).reshape(5, 3),
+            np.array(doc["loop_normal"], np.float32).reshape(5, 3, 3))
+
+
+def test_blender_basis_pairs_every_twin_and_matches_blender():
+    from bakecli.compare import angle_error
+
+    p, _, uv = five_triangles()
+    bt, bs, bn = _blender_five()
+    ids = _weld_corners(p.reshape(-1, 3), bn.reshape(-1, 3), uv.reshape(-1, 2)).reshape(-1, 3)
+    nb = _edge_neighbors(ids, "mikktspace-blender")
+    assert nb[1, 1] == 4 and nb[4, 2] == 1  # E-G pairs here
+    t, s = corner_tangents(p, bn, uv, basis="mikktspace-blender")
+    assert np.array_equal(s, bs)
+    assert angle_error(t, bt).max() < 1e-3
+    ref, _ = corner_tangents(p, bn, uv)  # mikktspace.c: far from Blender at 6 corners
+    err = angle_error(ref, bt)
+    assert (err > 1.0).sum() == 6 and err.max() > 8.0
+
+
+def test_blender_basis_equals_the_reference_where_nothing_is_left_unpaired():
+    """On the shared vectors (no unpaired twins there) both bases are mikktspace.c."""
+    for npz in sorted(DATA.glob("*.npz")):
+        d = np.load(npz)
+        args = (d["corner_positions"].reshape(-1, 3, 3), d["corner_normals"].reshape(-1, 3, 3),
+                d["corner_uvs"].reshape(-1, 3, 2))
+        t, s = corner_tangents(*args, basis="mikktspace-blender")
+        assert np.array_equal(t.reshape(-1, 3).view(np.uint32), d["tangents"].view(np.uint32))
+        assert np.array_equal(s.reshape(-1), d["bitangent_sign"])
+
+
+def test_unknown_basis_is_refused():
+    with pytest.raises(ValueError, match="basis"):
+        corner_tangents(*five_triangles(), basis="blender")
+
+
+def test_target_blender_bakes_and_converts_in_blenders_basis(tmp_path, capsys):
+    """Through the CLI on the five triangles (a wavy-normal high-poly on the same
+    surface): --target blender records mikktspace-blender, its tangent map differs from
+    the mikktspace.c one where the bases differ, and `convert` (basis from the metadata)
+    brings each back to the bake's object-space map."""
+    from clitools import run_main
+
+    from bakecli.compare import angle_error
+    from bakecli.mapfile import read_map
+    from bakecli.meshio import MeshArrays, write_mesh
+
+    p, n, uv = five_triangles()
+    low = MeshArrays(p.reshape(-1, 3).astype(np.float64), np.arange(15).reshape(5, 3),
+                     n.reshape(-1, 3).astype(np.float64), uv.reshape(-1, 2).astype(np.float64))
+    low_path = write_mesh(low, tmp_path / "five_low.obj")
+    verts, faces, attrs = low.positions, low.faces, low.normals
+    for _ in range(5):
+        verts, faces, attrs = _subdivide(verts, faces, attrs)
+    wave = np.stack([np.sin(9 * verts[:, 0]), np.cos(7 * verts[:, 1]), 0 * verts[:, 0]], 1)
+    hn = attrs + 0.25 * wave
+    hn /= np.linalg.norm(hn, axis=1, keepdims=True)
+    high_path = write_mesh(MeshArrays(verts, faces, hn), tmp_path / "five_high.ply")
+    maps = {}
+    for label, extra in (("c", []), ("blender", ["--target", "blender"])):
+        code, _, err = run_main(["bake", low_path, high_path, "-o", tmp_path / label,
+                                 "--size", "64", "--samples", "1", "--padding", "0",
+                                 "--maps", "normal-object,normal-tangent", *extra], capsys)
+        assert code == 0, err
+        maps[label] = {k: read_map(tmp_path / label / f"five_low_normal_{k}.exr")
+                       for k in ("object", "tangent")}
+    assert maps["c"]["tangent"].meta["bakecli:tangent_basis"] == "mikktspace"
+    assert maps["blender"]["tangent"].meta["bakecli:tangent_basis"] == "mikktspace-blender"
+    obj = maps["c"]["object"].values
+    covered = np.linalg.norm(obj, axis=-1) > 0.5
+    np.testing.assert_array_equal(maps["blender"]["object"].values, obj)  # same rays
+    diff = angle_error(maps["c"]["tangent"].values[covered],
+                       maps["blender"]["tangent"].values[covered])
+    assert diff.max() > 1.0  # the bases differ around E and G
+    for label, forced, close in (("c", [], True), ("blender", [], True),
+                                 ("blender", ["--tangent-basis", "mikktspace"], False)):
+        out = tmp_path / f"{label}{len(forced)}_object.exr"
+        code, _, err = run_main(["convert", tmp_path / label / "five_low_normal_tangent.exr",
+                                 low_path, "-o", out, "--to", "object", *forced], capsys)
+        assert code == 0, err
+        back = angle_error(read_map(out).values[covered], obj[covered])
+        if close:
+            assert back.max() < 0.01, (label, back.max())
+        else:
+            assert back.max() > 1.0 and "differs from the map's metadata" in err
+
+
+def _subdivide(verts, faces, attrs):
+    """One linear 1-to-4 split of every triangle, midpoints shared, attributes averaged."""
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]),
+                    axis=1)
+    uniq, inv = np.unique(edges, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    mid = len(verts) + inv.reshape(3, -1).T  # (F, 3): midpoints of edges 01, 12, 20
+    verts = np.concatenate([verts, verts[uniq].mean(axis=1)])
+    attrs = np.concatenate([attrs, attrs[uniq].mean(axis=1)])
+    a, b, c = faces.T
+    ab, bc, ca = mid.T
+    faces = np.concatenate([np.stack([a, ab, ca], 1), np.stack([ab, b, bc], 1),
+                            np.stack([ca, bc, c], 1), np.stack([ab, bc, ca], 1)])
+    return verts, faces, attrs

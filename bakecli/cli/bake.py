@@ -7,7 +7,13 @@ from pathlib import Path
 
 import click
 
-from ..settings import SAMPLE_COUNTS, TARGETS, check_exr_compression, check_normal_encoding
+from ..settings import (
+    SAMPLE_COUNTS,
+    TARGET_TANGENT_BASES,
+    TARGETS,
+    check_exr_compression,
+    check_normal_encoding,
+)
 from .options import (
     bit_depth_option,
     config_option,
@@ -18,6 +24,7 @@ from .options import (
     normal_encoding_option,
     parse_pair,
     size_option,
+    tangent_basis_option,
     y_down_option,
 )
 
@@ -57,6 +64,7 @@ from .options import (
 @click.option("--bitangent", type=click.Choice(["per-pixel", "per-vertex"]), default=None,
               help="Bitangent as the shader builds it: per-pixel sign*cross(N,T) (MikkTSpace "
               "default) or an interpolated per-vertex bitangent.")
+@tangent_basis_option
 @click.option("--ray-normals", type=click.Choice(["averaged", "mesh"]), default="averaged",
               show_default=True, help="Ray directions: normals averaged over split vertices "
               "(no gaps at hard edges) or the mesh's own normals.")
@@ -87,8 +95,9 @@ from .options import (
 @click.pass_context
 def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, rear, cage,
             padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down, target,
-            bitangent, ray_normals, hit, ignore_backfaces, max_miss, height_range, no_groups,
-            debug_rays, export_tangents, threads, depfile, as_json) -> None:
+            bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, max_miss,
+            height_range, no_groups, debug_rays, export_tangents, threads, depfile,
+            as_json) -> None:
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
 
     Rays start --front outside the low-poly surface (or at the --cage), travel inward
@@ -106,7 +115,9 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         exr_compression=check_exr_compression(fmt, exr_compression),
         normal_encoding=check_normal_encoding(fmt, normal_encoding), unwrap=unwrap,
         y_down=preset_y if y_down is None else bool(y_down),
-        bitangent=bitangent or preset_b, ray_normals=ray_normals, hit=hit,
+        bitangent=bitangent or preset_b,
+        tangent_basis=tangent_basis or TARGET_TANGENT_BASES.get(target, "mikktspace"),
+        ray_normals=ray_normals, hit=hit,
         ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss,
         height_range=parse_pair(height_range, "--height-range"), threads=threads,
         groups=not no_groups, debug_rays=debug_rays,

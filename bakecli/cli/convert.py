@@ -9,7 +9,13 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from ..settings import TARGETS, check_exr_compression, check_normal_encoding, resolve_bit_depth
+from ..settings import (
+    TARGET_TANGENT_BASES,
+    TARGETS,
+    check_exr_compression,
+    check_normal_encoding,
+    resolve_bit_depth,
+)
 from .options import (
     bit_depth_option,
     echo_json,
@@ -17,6 +23,7 @@ from .options import (
     json_option,
     normal_encoding_option,
     output_format,
+    tangent_basis_option,
     y_down_option,
 )
 
@@ -38,7 +45,9 @@ _MAP_OF_SPACE = {"tangent": "normal-tangent", "object": "normal-object"}
               help="Bitangent of the tangent-space side: per-pixel sign*cross(N,T) "
               "(MikkTSpace default) or an interpolated per-vertex bitangent.")
 @click.option("--target", type=click.Choice(sorted(TARGETS)), default=None,
-              help="Engine preset for the tangent-space side: sets --y-down and --bitangent.")
+              help="Engine preset for the tangent-space side: sets --y-down, --bitangent "
+              "and --tangent-basis.")
+@tangent_basis_option
 @click.option("--padding", type=int, default=None, metavar="PX",
               help="Texels around the UV islands converted with the nearest island texel's "
               "frame. Default: the map's bake padding (metadata), else width/128.")
@@ -49,14 +58,15 @@ _MAP_OF_SPACE = {"tangent": "normal-tangent", "object": "normal-object"}
 @exr_compression_option
 @normal_encoding_option
 @json_option
-def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt,
-            bit_depth, exr_compression, normal_encoding, as_json) -> None:
+def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basis, padding,
+            fmt, bit_depth, exr_compression, normal_encoding, as_json) -> None:
     """Convert the normal map MAP between object space and LOW's tangent space.
 
     LOW is the low-poly the map was baked on, with the same UVs and normals (after a bake
     that unwrapped, <low>_unwrapped.obj). Each texel uses LOW's MikkTSpace frame at its
     centre; padding texels use their nearest island texel's frame. When MAP is a
-    tangent-space bakecli map, its metadata gives --y-down and --bitangent unless set.
+    tangent-space bakecli map, its metadata gives --y-down, --bitangent and
+    --tangent-basis unless set.
     MAP is decoded by its bakecli:normal_encoding (maps without it: EXR raw, PNG
     rgb = n*0.5+0.5).
 
@@ -67,6 +77,7 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
       bakecli convert wrong_space.png crate_low.obj -o object.exr --to object
     """
     from ..convert import convert_normal_map, default_radius
+    from ..frames import low_frames
     from ..mapfile import read_map, write_map
     from ..meshio import load_mesh
 
@@ -87,6 +98,7 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
     source_settings = source.settings
     y_down, bitangent = _tangent_conventions(to, y_down, bitangent, target, source,
                                              map_path)
+    basis = _tangent_basis(to, tangent_basis, target, source, map_path)
     h, w = source.values.shape[:2]
     if padding is None:
         padding = source_settings.get("padding") if isinstance(
@@ -94,7 +106,8 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
 
     low_mesh = load_mesh(low, role="low-poly")
     converted, report = convert_normal_map(source.values, low_mesh, to, y_down=y_down,
-                                           bitangent=bitangent, radius=padding)
+                                           bitangent=bitangent, radius=padding,
+                                           frames=low_frames(low_mesh, basis=basis))
     if report.covered == 0:
         raise InputError(f"the low-poly's UVs cover no texel of this {w}x{h} map; is it "
                          "the mesh the map was baked on?", low)
@@ -104,13 +117,13 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
                      "bit_depth": depth, "exr_compression": compression,
                      "normal_encoding": encoding, "padding": padding})
     if to == "tangent":
-        settings.update({"y_down": y_down, "bitangent": bitangent})
+        settings.update({"y_down": y_down, "bitangent": bitangent, "tangent_basis": basis})
     extra = {
         "converted_from": str(map_path),
         "low_poly": str(low),
     }
     if to == "tangent":
-        extra.update({"tangent_basis": "mikktspace", "bitangent": bitangent,
+        extra.update({"tangent_basis": basis, "bitangent": bitangent,
                       "convention": "directx-y-down" if y_down else "opengl-y-up"})
     write_map(out, _MAP_OF_SPACE[to], converted, fmt=fmt, bit_depth=depth,
               settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")),
@@ -122,6 +135,20 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
     else:
         click.echo(f"bakecli: wrote {out} ({w}x{h}, {to} space, {report.covered:,} texels "
                    f"on the UVs, {report.padded:,} padding texels)", err=True)
+
+
+def _tangent_basis(to, given, target, source, map_path) -> str:
+    """--tangent-basis of the tangent-space side: the flag, else --target's, else (when
+    reading a tangent-space map) the basis its metadata records, else mikktspace."""
+    preset = TARGET_TANGENT_BASES.get(target, "mikktspace") if target else None
+    basis = given or preset
+    if to == "object" and ("bakecli:tangent_basis" in source.meta
+                           or "tangent_basis" in source.settings):
+        if basis is not None and basis != source.tangent_basis:
+            log.warning("%s: --tangent-basis %s differs from the map's metadata (%s)",
+                        map_path, basis, source.tangent_basis)
+        basis = basis or source.tangent_basis
+    return basis or "mikktspace"
 
 
 def _tangent_conventions(to, y_down, bitangent, target, source, map_path

@@ -8,6 +8,7 @@
 | --bit-depth      | bake, convert, height2normal    | png 8/16, exr 16 (half)/32 (float)   |
 | --exr-compression| bake, convert, height2normal    | lossless EXR codec (default zip)     |
 | --normal-encoding| bake, convert, height2normal    | EXR normals n*0.5+0.5 (default) / raw|
+| --tangent-basis  | bake, convert                   | mikktspace.c or Blender's pairing    |
 | --json           | bake, check, info, batch        | one JSON document on stdout          |
 | --config         | bake                            | TOML file of option defaults         |
 """
@@ -54,6 +55,12 @@ normal_encoding_option = click.option(
     "--normal-encoding", type=click.Choice(["encoded", "raw"]), default=None,
     help="Normal maps: encoded rgb = n*0.5+0.5 (default, as engines and Blender's Normal "
     "Map node decode any image) or raw: the unit vector itself (EXR only).",
+)
+tangent_basis_option = click.option(
+    "--tangent-basis", type=click.Choice(["mikktspace", "mikktspace-blender"]), default=None,
+    help="Tangent basis: mikktspace (mikktspace.c bit for bit: Unity, Unreal, Godot, most "
+    "tools) or mikktspace-blender (every twin edge paired, as Blender's MikkTSpace). "
+    "Default: --target blender's, else mikktspace.",
 )
 json_option = click.option(
     "--json", "as_json", is_flag=True, help="Print one JSON document on stdout (sorted keys).",
