@@ -3,8 +3,11 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# Blender (PyPI bpy) lives in a venv of its own: it needs numpy < 2 (see tests_blender/)
+BLENDER_VENV := .venv-blender
+BLENDER_STAMP := $(BLENDER_VENV)/.installed
 
-.PHONY: demo test bench lint venv clean
+.PHONY: demo test test-blender bench lint venv clean
 
 venv: $(STAMP)
 
@@ -21,11 +24,24 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# Blender as the consumer: renders our maps beside Blender's own bake (tests_blender/).
+# Fails, never skips, when bpy cannot be installed or imported.
+$(BLENDER_STAMP): tests_blender/requirements.txt
+	test -x $(BLENDER_VENV)/bin/python || $(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(BLENDER_VENV)/bin/python -m pip install --quiet -r tests_blender/requirements.txt
+	$(BLENDER_VENV)/bin/python -c "import bpy; print('bpy', bpy.app.version_string)"
+	touch $(BLENDER_STAMP)
+
+test-blender: $(STAMP) $(BLENDER_STAMP)
+	BAKECLI_BPY_PYTHON=$(BLENDER_VENV)/bin/python $(BIN)/python -m pytest -q tests_blender
+	@cat out/test-blender/psnr.md
+
 bench: $(STAMP)
 	$(BIN)/python bench/bench.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check bakecli tests bench sample_assets
+	$(BIN)/ruff check bakecli tests tests_blender bench sample_assets
 
 clean:
 	rm -rf out .pytest_cache

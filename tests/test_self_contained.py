@@ -11,7 +11,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Folders whose files run at test, demo or bench time.
-RUN_TIME = ("bakecli", "tests", "sample_assets", "bench", "docs", ".ci")
+RUN_TIME = ("bakecli", "tests", "tests_blender", "sample_assets", "bench", "docs", ".ci")
 #: "../shared", a "shared" path component next to a parent reference, or parents[..] / "shared".
 SHARED_PATTERN = re.compile(r"""\.\./shared|parent\S*\s*/\s*["']shared["']""")
 
