@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 BLENDER_VENV := .venv-blender
 BLENDER_STAMP := $(BLENDER_VENV)/.installed
 
-.PHONY: demo test test-blender bench lint venv clean
+.PHONY: demo test test-blender bench skew lint venv clean
 
 venv: $(STAMP)
 
@@ -36,6 +36,11 @@ $(BLENDER_STAMP): tests_blender/requirements.txt
 test-blender: $(STAMP) $(BLENDER_STAMP)
 	BAKECLI_BPY_PYTHON=$(BLENDER_VENV)/bin/python $(BIN)/python -m pytest -q tests_blender
 	@cat out/test-blender/psnr.md
+
+# The --ray-normals choices measured on hard-edged pairs (README: Ray directions at hard
+# edges); rewrites docs/skew.png.
+skew: $(STAMP) $(BLENDER_STAMP)
+	$(BIN)/python bench/skew.py
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench.py

@@ -9,8 +9,9 @@ Conventions: UV u right, v up, image row 0 = v = 1; texel (i, j) has its centre 
 u = (j + 0.5) / W, v = 1 - (i + 0.5) / H. Heights are object units, positive outward.
 
 Stages of `displace_mesh`:
-1. ray normals of the low-poly (by default averaged over split vertices, as the bake's
-   ``--ray-normals averaged``), so the displacement direction is the bake's ray direction;
+1. ray normals of the low-poly (`normals.ray_normals`, the bake's ``--ray-normals``: pass
+   the one the height map was baked with), so the displacement direction is the bake's
+   ray direction;
 2. subdivision, uniform (`subdivide`) or adaptive (`subdivide_to_edge`), interpolating
    positions, normals and UVs linearly (normals renormalised once at the end, which is
    exactly the bake's normalize(barycentric interpolation));
@@ -28,13 +29,14 @@ import numpy as np
 from .errors import InputError
 from .meshio import MeshArrays
 from .normals import (
-    averaged_normals,
     normalize,
     smooth_normals,
     sum_by_key,
     vertex_normals,
     weld_positions,
 )
+from .normals import ray_normals as ray_normals_of
+from .settings import RAY_NORMALS, BakeSettings
 
 #: Refuse tessellations above this many triangles (about 1.5 GB of arrays).
 MAX_FACES = 20_000_000
@@ -143,7 +145,7 @@ def displace_mesh(
     level: int | None = None,
     max_edge: float | None = None,
     strength: float = 1.0,
-    ray_normals: str = "averaged",
+    ray_normals: str = BakeSettings.ray_normals,
     wrap: bool = True,
 ) -> MeshArrays:
     """The low-poly tessellated and displaced by `height` along its normals.
@@ -156,9 +158,9 @@ def displace_mesh(
     max_edge : adaptive subdivision until every edge is at most this long (object units);
         exactly one of `level` and `max_edge`.
     strength : scale of the heights.
-    ray_normals : "averaged" (default; the bake's default ray directions: normals averaged
-        over split vertices) or "mesh" (the mesh's own normals). Missing normals are
-        angle-weighted smooth normals, as in the bake.
+    ray_normals : the bake's `--ray-normals` choice (`normals.ray_normals`; default the
+        bake's default, "mesh"). Missing normals are angle-weighted smooth normals, as in
+        the bake.
     wrap : repeat (True) or clamp-to-edge (False) texture addressing.
 
     Returns
@@ -179,11 +181,11 @@ def displace_mesh(
         h = h[..., 0]
     if h.ndim != 2 or h.size == 0:
         raise InputError(f"height map must be an (H, W) array, got shape {h.shape}")
-    if ray_normals not in ("averaged", "mesh"):
-        raise InputError(f"unknown ray normals {ray_normals!r}; choose averaged or mesh")
-    n = vertex_normals(low.positions, low.faces, low.normals)
-    if ray_normals == "averaged":
-        n = averaged_normals(low.positions, n)
+    if ray_normals not in RAY_NORMALS:
+        raise InputError(f"unknown ray normals {ray_normals!r}; choose one of "
+                         f"{', '.join(RAY_NORMALS)}")
+    n = ray_normals_of(low.positions, low.uvs,
+                       vertex_normals(low.positions, low.faces, low.normals), ray_normals)
     base = MeshArrays(low.positions, low.faces, n, low.uvs, low.face_part,
                       list(low.part_names), low.path)
     fine = subdivide(base, level) if level is not None else subdivide_to_edge(base, max_edge)

@@ -1,4 +1,4 @@
-"""normals.py: vertex normals of the low- and high-poly, and the averaged ray normals.
+"""normals.py: vertex normals of the low- and high-poly, and the ray normals.
 
 All normals are unit vectors in object space, pointing out of the surface (faces are
 counter-clockwise seen from outside).
@@ -207,12 +207,56 @@ def averaged_normals(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
 
     For a hard-edged low-poly this turns the split face normals at an edge into one
     direction between them, so rays from both faces meet without a gap (the
-    `--ray-normals averaged` default).
+    `--ray-normals averaged` choice).
     """
-    key = weld_positions(positions)
+    return _mean_by_key(weld_positions(positions), normals)
+
+
+def uv_welded_normals(positions: np.ndarray, uvs: np.ndarray | None,
+                      normals: np.ndarray) -> np.ndarray:
+    """(V, 3): the mean of the given normals over the vertices at one position with one
+    UV (the `--ray-normals hybrid` choice).
+
+    At a hard edge whose UVs are continuous (one texel row sees both faces), the two sides
+    get one direction between them, as `averaged_normals`, so the texture has no gap
+    there. At a hard edge where the UVs are split too, each side keeps its own normal, as
+    `--ray-normals mesh`: rays go straight into each face (no sideways skew of the detail
+    on flat faces), and the texels past the island border, which no ray reaches, are
+    covered by the padding. The choice is per vertex: where a split edge ends at a corner
+    whose UV the faces around it share (a net's corner), that end is averaged. Without UVs,
+    this is `averaged_normals`.
+    """
+    if uvs is None:
+        return averaged_normals(positions, normals)
+    point = weld_positions(positions).astype(np.float64)
+    # one id per distinct (position, u, v): the weld's hash over (position id, u, v) bits
+    key = weld_positions(np.column_stack([point, np.asarray(uvs, np.float64)]))
+    return _mean_by_key(key, normals)
+
+
+def ray_normals(positions: np.ndarray, uvs: np.ndarray | None, normals: np.ndarray,
+                mode: str) -> np.ndarray:
+    """(V, 3) unit ray normals for `--ray-normals MODE`: rays are cast along minus these,
+    and displacement moves along them. `normals` are the (V, 3) unit shading normals.
+
+    mode : "averaged" (`averaged_normals`: over all vertices at a position), "hybrid"
+        (`uv_welded_normals`: over the vertices at a position with one UV) or "mesh"
+        (`normals` themselves).
+    """
+    if mode == "averaged":
+        return averaged_normals(positions, normals)
+    if mode == "hybrid":
+        return uv_welded_normals(positions, uvs, normals)
+    if mode == "mesh":
+        return normals
+    raise ValueError(f"unknown ray normals {mode!r}")
+
+
+def _mean_by_key(key: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(V, 3): the normalised sum of `normals` over the vertices with one `key`; where
+    opposite normals cancel, each vertex keeps its own."""
     acc = sum_by_key(key, normals, len(key))
     out = normalize(acc[key])
-    # where opposite normals cancel, keep the vertex's own normal
     bad = np.linalg.norm(acc[key], axis=1) < 1e-8
     out[bad] = normals[bad]
     return out

@@ -33,9 +33,9 @@ from .errors import BakeFailed, InputError
 from .groups import faces_of_parts, match_groups
 from .meshio import MeshArrays, combine, load_mesh, validate_mesh
 from .normals import (
-    averaged_normals,
     face_corner_normals,
     faces_with_area,
+    ray_normals,
     vertex_normals,
 )
 from .rasterize import TriangleIndex, rasterize_tile, ray_order, sample_offsets, uv_to_texel
@@ -671,13 +671,12 @@ def _low_frames(low: MeshArrays, cage: MeshArrays | None, settings: BakeSettings
     from .frames import low_frames, shading_normals
 
     normals = shading_normals(low)
-    ray_normals = averaged_normals(low.positions, normals) if (
-        settings.ray_normals == "averaged") else normals
+    ray_n = ray_normals(low.positions, low.uvs, normals, settings.ray_normals)
     f = low.faces
     frames = LowFrames(
         position=low.positions[f].astype(np.float32),
         normal=normals[f].astype(np.float32),
-        ray_normal=ray_normals[f].astype(np.float32),
+        ray_normal=ray_n[f].astype(np.float32),
     )
     if cage is not None:
         if cage.positions.shape != low.positions.shape or not np.array_equal(

@@ -35,7 +35,7 @@ high
     The high-poly with its own normals, the reference the other modes approximate.
 
 Heights are object units, positive outward, measured from the low-poly along its
-(averaged, by default) ray normal, exactly as the bake stores them: an EXR holds them raw,
+ray normal (the map's ``--ray-normals``), exactly as the bake stores them: an EXR holds them raw,
 a PNG is mapped back through its ``bakecli:height_range`` metadata. Height scale 1 and
 bias 0 are therefore the geometrically right values; `height_scale` (``--parallax-scale``)
 only exaggerates or flattens them, in the parallax, pom and displacement modes alike.
@@ -79,6 +79,7 @@ import numpy as np
 from .errors import InputError
 from .imagefile import stored_settings
 from .meshio import MeshArrays
+from .settings import BakeSettings
 
 MODES = ("flat", "normal", "parallax", "pom", "displacement", "high")
 #: Modes that need a height map.
@@ -234,7 +235,7 @@ class PreviewMaps:
     y_down : the tangent map's green points down (DirectX).
     bitangent : "per-pixel" (B = sign * cross(N, T)) or "per-vertex", as baked.
     height : (H, W) float32, object units, positive outward, or None.
-    ray_normals : "averaged" or "mesh": the direction the heights were measured along.
+    ray_normals : a `--ray-normals` choice: the direction the heights were measured along.
     """
 
     normal: np.ndarray | None = None
@@ -242,7 +243,7 @@ class PreviewMaps:
     y_down: bool = False
     bitangent: str = "per-pixel"
     height: np.ndarray | None = None
-    ray_normals: str = "averaged"
+    ray_normals: str = BakeSettings.ray_normals
 
 
 def read_maps(normal_path: str | os.PathLike | None,
@@ -281,7 +282,7 @@ def read_maps(normal_path: str | os.PathLike | None,
         maps.y_down = bool(y_down)
         maps.bitangent = str(meta.get("bakecli:bitangent", settings.get("bitangent",
                                                                         "per-pixel")))
-        maps.ray_normals = str(settings.get("ray_normals", "averaged"))
+        maps.ray_normals = str(settings.get("ray_normals", BakeSettings.ray_normals))
     if height_path is not None:
         height, info = read_height_map(height_path)
         if info.units != "object":
@@ -328,7 +329,8 @@ class _LowSurface:
 
     def __init__(self, low: MeshArrays, ray_normals: str, need_tangents: bool,
                  bitangent: str) -> None:
-        from .normals import averaged_normals, vertex_normals
+        from .normals import ray_normals as ray_normals_of
+        from .normals import vertex_normals
 
         if low.uvs is None:
             raise InputError("low-poly has no UVs; preview the low-poly the maps were baked "
@@ -339,8 +341,7 @@ class _LowSurface:
         self.position = low.positions[f].astype(np.float32)
         self.normal = normals[f].astype(np.float32)
         self.uv = low.uvs[f].astype(np.float32)
-        ray_n = averaged_normals(low.positions, normals) if ray_normals == "averaged" \
-            else normals
+        ray_n = ray_normals_of(low.positions, low.uvs, normals, ray_normals)
         self.ray_normal = ray_n[f].astype(np.float32)
         self.tangent = self.sign = self.bitangent = None
         if need_tangents:

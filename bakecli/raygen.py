@@ -1,9 +1,9 @@
 """raygen.py: one ray per covered sample, from outside the low-poly inward.
 
 Without a cage a ray starts at ``P + front * n`` (P the sample's point on the low-poly,
-n its interpolated, renormalised ray normal: the position-welded averaged normal by
-default), points along ``-n`` and reaches ``front + rear``: the automatic cage is the
-low-poly pushed out by `front` along the averaged normals. With a cage it starts at the
+n its interpolated, renormalised ray normal: by default the low-poly's own shading normal,
+see `normals.ray_normals`), points along ``-n`` and reaches ``front + rear``: the automatic
+cage is the low-poly pushed out by `front` along the ray normals. With a cage it starts at the
 cage point C, points at P and reaches ``|P - C| + rear``. `surface_t` is the distance
 along the ray at which it crosses the low-poly: height = surface_t - t_hit.
 

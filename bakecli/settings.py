@@ -29,7 +29,7 @@ MAX_SIZE = 16384
 FORMATS = ("exr", "png")
 BIT_DEPTHS = {"exr": (16, 32), "png": (8, 16)}
 UNWRAP_MODES = ("auto", "always", "never")
-RAY_NORMALS = ("averaged", "mesh")
+RAY_NORMALS = ("averaged", "hybrid", "mesh")  # see normals.ray_normals
 HIT_MODES = ("first", "nearest")
 BITANGENT_MODES = ("per-pixel", "per-vertex")
 #: EXR compressions, all lossless and opened by every OpenEXR reader: zip (the default,
@@ -182,7 +182,7 @@ class BakeSettings:
     unwrap: str = "auto"  # auto: xatlas only when the low-poly has no UVs
     y_down: bool = False  # DirectX convention: green = -V
     bitangent: str = "per-pixel"  # MikkTSpace default; per-vertex interpolates B instead
-    ray_normals: str = "averaged"  # ray directions from position-welded averaged normals
+    ray_normals: str = "mesh"  # ray directions: the shading normals (see normals.ray_normals)
     hit: str = "first"  # first hit from the front (outermost), or nearest to the low-poly
     ignore_backfaces: bool = False  # skip hits on high-poly faces facing away from the ray
     cage: str | None = None  # path of a cage mesh with the low-poly's topology

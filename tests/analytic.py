@@ -213,3 +213,31 @@ def rounded_box_pair(half: float = 1.0, inset: float = 0.025, radius: float = 0.
     low = MeshArrays(np.concatenate(pos), np.concatenate(tris), np.concatenate(nrm),
                      np.concatenate(uvs))
     return low, high, distance, normal
+
+
+def box_net_uvs(positions: np.ndarray, normals: np.ndarray, margin: float = 0.02
+                ) -> np.ndarray:
+    """(V, 2) UVs of an axis-aligned box centred at 0 (vertices split per face, `normals`
+    the face normals) as one cross-shaped net: the faces -y, +z, +y, -z in a strip around
+    the x axis (u along x, v around), the two x caps hinged onto the +z face.
+
+    Unfolding keeps every face's orientation, so the UVs run on across the strip's three
+    inner edges and the two hinges and are split across the other seven hard edges; the
+    net (2 hx + 4 hz by 4 hz + 4 hy) is scaled uniformly into [margin, 1 - margin].
+    """
+    hx, hy, hz = np.abs(positions).max(axis=0)
+    x, y, z = positions.T
+    axis = np.argmax(np.abs(normals), axis=1)
+    side = normals[np.arange(len(normals)), axis] > 0
+    face = axis * 2 + side  # 0: -x, 1: +x, 2: -y, 3: +y, 4: -z, 5: +z
+    layout = {
+        0: (z - hz, y + hy + 2 * hz), 1: (2 * hx + hz - z, y + hy + 2 * hz),
+        2: (x + hx, z + hz), 5: (x + hx, y + hy + 2 * hz),
+        3: (x + hx, 3 * hz + 2 * hy - z), 4: (x + hx, 4 * hz + 3 * hy - y),
+    }
+    uv = np.zeros((len(positions), 2))
+    for key, (u, v) in layout.items():
+        sel = face == key
+        uv[sel, 0], uv[sel, 1] = u[sel] + 2 * hz, v[sel]
+    extent = max(2 * hx + 4 * hz, 4 * hz + 4 * hy)
+    return margin + (1 - 2 * margin) * uv / extent

@@ -43,7 +43,9 @@ def sample(request, tmp_path_factory):
     name = request.param
     out = tmp_path_factory.mktemp(name)
     result = bake(ASSETS / f"{name}_low.obj", ASSETS / f"{name}_high.ply",
-                  BakeSettings(size=SIZE, samples=1, maps=("normal-object", "normal-tangent")),
+                  # averaged rays: no misses, so every covered texel is its own bake
+                  BakeSettings(size=SIZE, samples=1, ray_normals="averaged",
+                               maps=("normal-object", "normal-tangent")),
                   out_dir=out)
     low_file = out / f"{name}_low_unwrapped.obj" if result.stats["unwrapped"] else \
         ASSETS / f"{name}_low.obj"

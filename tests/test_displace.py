@@ -308,3 +308,31 @@ def test_cli_missing_files_exit_2_one_line(tmp_path: Path) -> None:
         assert not out.exists()
     res = _run("displace", str(low), str(h), "-o", str(out), "--level", "2", "--max-edge", "1")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_cli_displace_follows_the_maps_ray_normals(tmp_path: Path) -> None:
+    """Without --ray-normals, displace moves along the directions the height map was baked
+    with (its metadata): a map baked with averaged rays displaces like --ray-normals
+    averaged, not like the default mesh; --ray-normals still overrides it."""
+    from analytic import rounded_box_pair
+
+    low, high, _, _ = rounded_box_pair()
+    low_path, high_path = tmp_path / "box_low.obj", tmp_path / "box_high.ply"
+    write_mesh(low, low_path)
+    write_mesh(high, high_path)
+    baked = _run("-q", "bake", str(low_path), str(high_path), "-o", str(tmp_path),
+                 "--size", "64", "--samples", "1", "--maps", "height", "--ray-normals",
+                 "averaged")
+    assert baked.returncode == 0, baked.stderr
+    h = tmp_path / "box_low_height.exr"
+    outputs = {}
+    for name, extra in {"stored": [], "averaged": ["--ray-normals", "averaged"],
+                        "mesh": ["--ray-normals", "mesh"]}.items():
+        out = tmp_path / f"disp_{name}.obj"
+        res = _run("-q", "displace", str(low_path), str(h), "-o", str(out), "--level", "2",
+                   *extra)
+        assert res.returncode == 0, res.stderr
+        outputs[name] = load_mesh(out).positions
+    assert BakeSettings().ray_normals == "mesh"
+    np.testing.assert_array_equal(outputs["stored"], outputs["averaged"])
+    assert np.abs(outputs["stored"] - outputs["mesh"]).max() > 1e-3

@@ -1,11 +1,12 @@
 """Rays that neither miss nor skew (issue 4), each case against closed-form truth.
 
-- A hard-edged cube (24 vertices, split normals) against a rounded box: with the default
-  averaged ray normals every UV-covered texel is hit and the normals match the analytic
-  rounded box at the analytic ray hit; with the mesh's split normals exactly the texels
-  whose rays pass beside the high-poly miss.
+- A hard-edged cube (24 vertices, split normals) against a rounded box: with averaged
+  ray normals every UV-covered texel is hit and the normals match the analytic rounded
+  box at the analytic ray hit; with the mesh's split normals (the default) exactly the
+  texels whose rays pass beside the high-poly miss; hybrid rays (averaged where the UVs
+  run on across a hard edge) miss exactly where their analytic rays do.
 - An explicit cage equal to the low-poly pushed out by --front along the averaged normals
-  bakes the same maps as no cage (the automatic cage).
+  bakes the same maps as averaged rays without a cage (the automatic cage).
 - Bake groups: two interpenetrating parts, in one GLB or in one file per part, each see
   only their own high-poly.
 - A floating detail, --hit nearest, --ignore-backfaces, --debug-rays, the miss policy
@@ -21,19 +22,28 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from analytic import angle_deg, grid_mesh, heightfield_pair, rounded_box_pair, unit_quad
+from analytic import (
+    angle_deg,
+    box_net_uvs,
+    grid_mesh,
+    heightfield_pair,
+    rounded_box_pair,
+    unit_quad,
+)
 
 from bakecli import BakeSettings, bake
 from bakecli.errors import BakeFailed
 from bakecli.imagefile import read_image
 from bakecli.meshio import MeshArrays, combine, load_mesh, write_mesh
-from bakecli.normals import averaged_normals, normalize
+from bakecli.normals import averaged_normals, normalize, uv_welded_normals
 from bakecli.output import DEBUG_RAY_COLOURS
 from bakecli.rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
 from bakecli.shading import interpolate
 
 BOX_SIZE = 256
-BOX_SETTINGS = BakeSettings(size=BOX_SIZE, samples=1,
+#: the box tests measure the averaged ray normals against the analytic truth; the default
+#: (mesh) and hybrid have their own tests below
+BOX_SETTINGS = BakeSettings(size=BOX_SIZE, samples=1, ray_normals="averaged",
                             maps=("normal-object", "normal-tangent", "height"))
 QUAD_SETTINGS = BakeSettings(size=128, samples=1, maps=("normal-object", "height"))
 BAKECLI = Path(sys.executable).with_name("bakecli")
@@ -77,16 +87,16 @@ def box():
 
 
 @pytest.fixture(scope="module")
-def box_default(box):
+def box_averaged(box):
     low, high, _, _ = box
     return bake(low, high, BOX_SETTINGS)
 
 
 @pytest.fixture(scope="module")
-def box_truth(box, box_default):
+def box_truth(box, box_averaged):
     """The analytic first hit of every texel's default ray on the rounded box."""
     low, _, distance, normal = box
-    front, rear = box_default.stats["front"], box_default.stats["rear"]
+    front, rear = box_averaged.stats["front"], box_averaged.stats["rear"]
     rows, cols, face, pos, n = texel_rays(low, BOX_SETTINGS.size,
                                           averaged_normals(low.positions, low.normals))
     t = sphere_trace(pos + front * n, -n, distance, front + rear)
@@ -106,39 +116,39 @@ def test_cube_is_hard_edged_with_uv_gaps(box):
     assert np.allclose(np.ptp(uv, axis=1), 0.3)
 
 
-def test_default_rays_hit_every_covered_texel(box_default, box_truth):
-    st = box_default.stats
+def test_averaged_rays_hit_every_covered_texel(box_averaged, box_truth):
+    st = box_averaged.stats
     assert st["texels_missed"] == 0 and st["rays_missed"] == 0
-    assert np.array_equal(box_default.hit, box_default.covered)
+    assert np.array_equal(box_averaged.hit, box_averaged.covered)
     assert st["texels_covered"] == len(box_truth["rows"])
     # and the analytic rays all reach the rounded box within front + rear too
     assert np.isfinite(box_truth["height"]).all()
 
 
-def test_default_rays_bake_the_rounded_edges(box, box_default, box_truth):
+def test_averaged_rays_bake_the_rounded_edges(box, box_averaged, box_truth):
     """Object-space normals against the analytic normal at the analytic hit; the height
     against the analytic hit distance."""
     tr = box_truth
     rows, cols = tr["rows"], tr["cols"]
-    height = box_default.maps["height"][rows, cols]
+    height = box_averaged.maps["height"][rows, cols]
     h_err = np.abs(height - tr["height"])
     assert h_err.max() < 2e-4, h_err.max()  # chord sag of the tessellation is ~5e-5
     # reconstructed from the bake alone (P + height * n) the hit lies on the surface
     baked_hit = tr["pos"] + height[:, None] * tr["n"]
     assert np.abs(box[2](baked_hit)).max() < 2e-4
-    err = angle_deg(box_default.maps["normal-object"][rows, cols], tr["normal"])
+    err = angle_deg(box_averaged.maps["normal-object"][rows, cols], tr["normal"])
     on_bend = np.sort(np.abs(tr["point"]), axis=1)[:, 1] > 0.95 - 1e-9  # rounded part
     assert on_bend.sum() > 1500  # the case does test the edges: ~5% of the texels
     assert np.percentile(err, 99) < 0.05, np.percentile(err, 99)  # issue floor 2 deg
     assert np.percentile(err[on_bend], 99) < 0.05, np.percentile(err[on_bend], 99)
 
 
-def test_tangent_space_uses_the_low_polys_own_frame(box, box_default, box_truth):
+def test_tangent_space_uses_the_low_polys_own_frame(box, box_averaged, box_truth):
     """Rays follow the averaged normals, but the tangent-space map is expressed in the
     cube's split face normals and UV axes: flat parts are exactly (0, 0, 1)."""
     low = box[0]
     tr = box_truth
-    tan = box_default.maps["normal-tangent"][tr["rows"], tr["cols"]]
+    tan = box_averaged.maps["normal-tangent"][tr["rows"], tr["cols"]]
     # each face's frame: T and B the directions in which u and v grow, N its face normal
     p = low.positions[low.faces[tr["face"]]]
     uv = low.uvs[low.faces[tr["face"]]]
@@ -154,7 +164,7 @@ def test_tangent_space_uses_the_low_polys_own_frame(box, box_default, box_truth)
     assert np.percentile(err, 99) < 0.05, np.percentile(err, 99)
 
 
-def test_mesh_ray_normals_miss_beside_hard_edges(box, box_default):
+def test_mesh_ray_normals_miss_beside_hard_edges(box, box_averaged):
     """With the split normals, rays within `inset` of an edge run parallel past the
     high-poly: exactly those texels miss (about 5%), which the averaged default fills."""
     low, high, _, _ = box
@@ -167,21 +177,109 @@ def test_mesh_ray_normals_miss_beside_hard_edges(box, box_default):
     st = result.stats
     assert st["texels_missed"] == beside.sum()
     assert 0.04 < st["miss_fraction"] < 0.06, st["miss_fraction"]  # 1 - 0.975^2 = 4.9%
-    assert box_default.stats["miss_fraction"] == 0.0
+    assert box_averaged.stats["miss_fraction"] == 0.0
     # the missed texels are filled by padding from their hit neighbours, not left at 0
     filled = result.maps["height"][rows[missed], cols[missed]]
     assert (filled >= st["height_min"]).all() and (filled <= st["height_max"]).all()
     assert st["height_max"] < -0.02  # every hit is >= inset below the cube: 0 is not one
 
 
+def test_default_ray_normals_are_the_mesh_normals(box):
+    """No --ray-normals bakes what --ray-normals mesh bakes (issue 13: the choice measured
+    closest to the high-poly and to Blender's bake)."""
+    low, high, _, _ = box
+    settings = BOX_SETTINGS.replace(size=64, maps=("height",))
+    default = bake(low, high, BakeSettings(size=64, samples=1, maps=("height",)))
+    mesh = bake(low, high, settings, ray_normals="mesh")
+    assert BakeSettings().ray_normals == "mesh"
+    assert np.array_equal(default.hit, mesh.hit)
+    assert np.array_equal(default.maps["height"], mesh.maps["height"])
+
+
+def test_hybrid_rays_are_the_mesh_rays_where_every_hard_edge_is_uv_split(box):
+    """The cube's faces are separate UV islands: hybrid bakes what mesh bakes, bit for bit
+    (misses beside the edges included)."""
+    low, high, _, _ = box
+    hybrid = bake(low, high, BOX_SETTINGS, ray_normals="hybrid", maps=("height",))
+    mesh = bake(low, high, BOX_SETTINGS, ray_normals="mesh", maps=("height",))
+    assert np.array_equal(hybrid.hit, mesh.hit)
+    assert np.array_equal(hybrid.maps["height"], mesh.maps["height"])
+
+
+def test_hybrid_rays_average_across_uv_continuous_hard_edges(box):
+    """The cube unwrapped as one net (UVs continuous across 5 hard edges, split across
+    7): the bake misses exactly the texels whose analytic hybrid ray (directions welded by
+    position and UV) passes beside the rounded box, which are fewer than with mesh rays
+    and lie only beside split edges; hit texels get the analytic height."""
+    low, high, distance, _ = box
+    net = MeshArrays(low.positions, low.faces, low.normals,
+                     box_net_uvs(low.positions, low.normals))
+    result = bake(net, high, BOX_SETTINGS, ray_normals="hybrid", maps=("height",))
+    front, rear = result.stats["front"], result.stats["rear"]
+    rows, cols, _, pos, n = texel_rays(net, BOX_SETTINGS.size,
+                                       uv_welded_normals(net.positions, net.uvs, net.normals))
+    t = sphere_trace(pos + front * n, -n, distance, front + rear)
+    missed = ~result.hit[rows, cols]
+    assert np.array_equal(missed, ~np.isfinite(t))
+    mesh = bake(net, high, BOX_SETTINGS, ray_normals="mesh", maps=("height",))
+    assert 0 < missed.sum() < (~mesh.hit[rows, cols]).sum()
+    height = result.maps["height"][rows, cols]
+    assert np.abs(height - (front - t))[~missed].max() < 2e-4
+
+
+def test_cli_bakes_hybrid_rays_and_records_them(box, tmp_path):
+    """`bakecli bake --ray-normals hybrid` writes the library's hybrid bake and says so
+    in the map's metadata (what preview and displace read back); a bake without the
+    option records the default, mesh."""
+    import json
+
+    low, high, _, _ = box
+    net = MeshArrays(low.positions, low.faces, low.normals,
+                     box_net_uvs(low.positions, low.normals))
+    write_mesh(net, tmp_path / "net_low.obj")
+    write_mesh(high, tmp_path / "net_high.ply")
+    for mode in ("hybrid", None):
+        out = tmp_path / str(mode)
+        args = [str(BAKECLI), "-q", "bake", str(tmp_path / "net_low.obj"),
+                str(tmp_path / "net_high.ply"), "-o", str(out), "--size", "64", "--samples",
+                "1", "--maps", "height"] + (["--ray-normals", mode] if mode else [])
+        assert subprocess.run(args, capture_output=True).returncode == 0
+        info = subprocess.run([str(BAKECLI), "info", str(out / "net_low_height.exr"),
+                               "--json"], capture_output=True, text=True)
+        assert json.loads(info.stdout)["bakecli"]["settings"]["ray_normals"] == (mode or "mesh")
+    lib = bake(load_mesh(tmp_path / "net_low.obj"), load_mesh(tmp_path / "net_high.ply"),
+               BakeSettings(size=64, samples=1, maps=("height",), ray_normals="hybrid"))
+    written = read_image(tmp_path / "hybrid" / "net_low_height.exr")[0][..., 0]
+    np.testing.assert_array_equal(written, lib.maps["height"])
+    default = read_image(tmp_path / "None" / "net_low_height.exr")[0][..., 0]
+    assert not np.array_equal(written, default)  # net UVs: hybrid differs from mesh
+
+
+def test_uv_welded_normals_match_a_per_vertex_reference():
+    """Against the definition, one vertex at a time: the normalised mean of the normals
+    of the vertices with exactly its position and UV (fixed seed; ties and -0.0 too)."""
+    rng = np.random.default_rng(13)
+    positions = rng.integers(0, 4, (300, 3)).astype(np.float64) * 0.5
+    positions[rng.random(300) < 0.1, 0] = -0.0
+    uvs = rng.integers(0, 3, (300, 2)).astype(np.float64) / 3
+    normals = normalize(rng.normal(size=(300, 3)))
+    got = uv_welded_normals(positions, uvs, normals)
+    for i in range(len(positions)):
+        same = (positions == positions[i]).all(axis=1) & (uvs == uvs[i]).all(axis=1)
+        mean = normals[same].sum(axis=0)
+        np.testing.assert_allclose(got[i], mean / np.linalg.norm(mean), atol=1e-12)
+    assert np.array_equal(uv_welded_normals(positions, None, normals),
+                          averaged_normals(positions, normals))
+
+
 # --- cages --------------------------------------------------------------------------------
 
 
 @pytest.fixture(scope="module")
-def cage_file(box, box_default, tmp_path_factory):
+def cage_file(box, box_averaged, tmp_path_factory):
     """The cube pushed out by the default front distance along its averaged normals."""
     low = box[0]
-    front = box_default.stats["front"]
+    front = box_averaged.stats["front"]
     cage = MeshArrays(low.positions + front * averaged_normals(low.positions, low.normals),
                       low.faces, low.normals, low.uvs)
     path = tmp_path_factory.mktemp("cage") / "cube_cage.obj"
@@ -189,17 +287,17 @@ def cage_file(box, box_default, tmp_path_factory):
     return path
 
 
-def test_explicit_cage_bakes_like_the_automatic_one(box, box_default, cage_file):
+def test_explicit_cage_bakes_like_the_automatic_one(box, box_averaged, cage_file):
     low, high, _, _ = box
     caged = bake(low, high, BOX_SETTINGS, cage=str(cage_file))
     assert caged.stats["texels_missed"] == 0
-    assert np.array_equal(caged.hit, box_default.hit)
+    assert np.array_equal(caged.hit, box_averaged.hit)
     cov = caged.covered
     # same ray lines, same far end (P - rear n): the same hits
-    h_diff = np.abs(caged.maps["height"] - box_default.maps["height"])[cov]
+    h_diff = np.abs(caged.maps["height"] - box_averaged.maps["height"])[cov]
     assert h_diff.max() < 1e-5, h_diff.max()
     for name in ("normal-object", "normal-tangent"):
-        err = angle_deg(caged.maps[name][cov], box_default.maps[name][cov])
+        err = angle_deg(caged.maps[name][cov], box_averaged.maps[name][cov])
         assert err.max() < 0.01, (name, err.max())
 
 

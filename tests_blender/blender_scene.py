@@ -143,7 +143,8 @@ def _blender_bake(scene, low, high, job: dict) -> bpy.types.Image:
     """Blender's own tangent-space bake of `high` onto `low` (selected to active), with
     the bake's ray reach: extrusion `front`, ray length `front + rear` (object units),
     `bake_samples` samples per texel and the bake's padding as margin. Saved as
-    `out/blender_bake.exr` (float, as Blender writes normal maps: n/2 + 1/2)."""
+    `out/blender_bake.exr` (float, as Blender writes normal maps: n/2 + 1/2) and
+    `out/blender_bake.png` (16-bit)."""
     width, height = job["bake_size"]
     image = bpy.data.images.new("blender_bake", width, height, float_buffer=True,
                                 alpha=False)
@@ -170,6 +171,11 @@ def _blender_bake(scene, low, high, job: dict) -> bpy.types.Image:
     image.filepath_raw = str(Path(job["out"]) / "blender_bake.exr")
     image.file_format = "OPEN_EXR"
     image.save()
+    # and as a 16-bit PNG, which `bakecli check` reads as a normal map (rgb = n/2 + 1/2)
+    settings = scene.render.image_settings
+    settings.file_format, settings.color_mode, settings.color_depth = "PNG", "RGB", "16"
+    image.save_render(str(Path(job["out"]) / "blender_bake.png"), scene=scene)
+    settings.file_format, settings.color_mode, settings.color_depth = "PNG", "RGBA", "8"
     scene.cycles.samples = int(job.get("samples", 16))
     return image
 

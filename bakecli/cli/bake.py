@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from ..settings import SAMPLE_COUNTS, TARGETS, check_exr_compression
+from ..settings import RAY_NORMALS, SAMPLE_COUNTS, TARGETS, BakeSettings, check_exr_compression
 from .options import (
     bit_depth_option,
     config_option,
@@ -55,9 +55,14 @@ from .options import (
 @click.option("--bitangent", type=click.Choice(["per-pixel", "per-vertex"]), default=None,
               help="Bitangent as the shader builds it: per-pixel sign*cross(N,T) (MikkTSpace "
               "default) or an interpolated per-vertex bitangent.")
-@click.option("--ray-normals", type=click.Choice(["averaged", "mesh"]), default="averaged",
-              show_default=True, help="Ray directions: normals averaged over split vertices "
-              "(no gaps at hard edges) or the mesh's own normals.")
+@click.option("--ray-normals", type=click.Choice(RAY_NORMALS),
+              default=BakeSettings.ray_normals, show_default=True,
+              help="Ray directions: mesh (the low-poly's own normals, as Blender bakes: "
+              "straight into each face; beside a hard edge a few rays may miss, and padding "
+              "fills them), averaged (normals averaged over split vertices: no gaps at hard "
+              "edges, but rays slant across flat faces and detail shifts sideways) or hybrid "
+              "(averaged where the UVs run on across a hard edge, the mesh's own where they "
+              "are split). README: the measured trade-off.")
 @click.option("--hit", type=click.Choice(["first", "nearest"]), default="first",
               show_default=True, help="first: the outermost surface the ray meets from the "
               "front; nearest: the hit nearest the low-poly surface.")
@@ -89,9 +94,9 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
 
     Rays start --front outside the low-poly surface (or at the --cage), travel inward
-    along the averaged normal and reach --rear inside it; the first surface they meet is
-    baked. Height is the signed distance from the low-poly to that hit, object units,
-    positive outward.
+    along the low-poly's normal (--ray-normals) and reach --rear inside it; the first
+    surface they meet is baked. Height is the signed distance from the low-poly to that
+    hit, object units, positive outward.
     """
     from ..pipeline import bake
     from ..settings import BakeSettings

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
+from ..settings import RAY_NORMALS, BakeSettings
 from .options import echo_json, json_option
 
 
@@ -24,9 +25,10 @@ from .options import echo_json, json_option
 @click.option("--strength", type=float, default=1.0, show_default=True,
               help="Height scale (EXR heights are object units; a plain 8/16-bit PNG reads "
               "as 0..1).")
-@click.option("--ray-normals", type=click.Choice(["averaged", "mesh"]), default="averaged",
-              show_default=True, help="Displacement directions, as the bake's --ray-normals: "
-              "normals averaged over split vertices, or the mesh's own.")
+@click.option("--ray-normals", type=click.Choice(RAY_NORMALS), default=None,
+              help="Displacement directions, as the bake's --ray-normals (default: what the "
+              "height map's metadata says it was baked with, else "
+              f"{BakeSettings.ray_normals}).")
 @click.option("--wrap/--clamp", default=True, show_default=True,
               help="Texture addressing at the map's borders: repeat, or clamp to the edge.")
 @click.option("--compare", "high", type=click.Path(), default=None,
@@ -49,6 +51,7 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     """
     from ..displace import compare_to, displace_mesh
     from ..heightmap import read_height_map
+    from ..imagefile import stored_settings
     from ..meshio import MESH_EXTENSIONS, load_mesh, write_mesh
 
     if level is not None and max_edge is not None:
@@ -66,7 +69,10 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     t0 = time.perf_counter()
     low_mesh = load_mesh(low, role="low-poly")
     high_mesh = load_mesh(high, role="high-poly") if high else None
-    h, _info = read_height_map(height)
+    h, info = read_height_map(height)
+    if ray_normals is None:
+        ray_normals = str(stored_settings(info.metadata).get("ray_normals",
+                                                             BakeSettings.ray_normals))
     if low_mesh.uvs is None:
         raise InputError("low-poly has no UVs; displace needs the UVs the height map was "
                          "baked for (bake writes <low>_unwrapped.obj when it unwraps)", low)
