@@ -289,12 +289,21 @@ def _unpaired_edge_mesh():
 
 def test_blender_pairs_the_edge_mikktspace_c_leaves_unpaired(tmp_path):
     """On issue 13's reproduction, Blender's MikkTSpace (its C++ port) gives bakecli's
-    fully paired tangents, not mikktspace.c's (which differ by up to 8.7 degrees on 6
-    corners): so `--target blender` is right to pair every edge."""
+    fully paired tangents, not mikktspace.c's (data/unpaired_edge_mikktspace_c.npz, which
+    differ from ours by up to 8.7 degrees on 6 corners): so `--target blender` is right to
+    pair every edge."""
     from bakecli.meshio import write_mesh
 
     path = write_mesh(_unpaired_edge_mesh(), tmp_path / "unpaired_edge.obj")
     theirs, ours = _blender_and_our_tangents(path, tmp_path)
+    reference = np.load(Path(__file__).with_name("data") / "unpaired_edge_mikktspace_c.npz")
+    np.testing.assert_array_equal(reference["corner_positions"],
+                                  ours["corner_positions"].astype(np.float32))
+    apart = _angles_deg(reference["tangents"], ours["tangents"]) > 1.0
+    assert apart.sum() == 6  # the case does separate the two pairings
     report = _tangent_report("unpaired_edge", theirs, ours)
+    report["blender_vs_mikktspace_c_max_deg"] = float(
+        _angles_deg(theirs["tangents"], reference["tangents"]).max())
     assert report["sign_mismatches"] == 0, report
     assert report["tangent_max_deg"] <= TANGENT_TOLERANCE_DEG, report
+    assert report["blender_vs_mikktspace_c_max_deg"] > 1.0, report
