@@ -145,22 +145,8 @@ def _write_table(table: dict) -> None:
     (RESULTS / "psnr.md").write_text("\n".join(lines) + "\n")
 
 
-def _exr_is_encoded() -> bool:
-    """Whether this bakecli writes EXR normal maps encoded n * 0.5 + 0.5 (the
-    `--normal-encoding` option of issue 13 part 1; before it, EXRs hold raw vectors)."""
-    proc = subprocess.run([BAKECLI, "bake", "--help"],
-                          capture_output=True, text=True, timeout=120)
-    return "--normal-encoding" in proc.stdout
-
-
 @pytest.mark.parametrize("pair", PAIRS)
-@pytest.mark.parametrize("fmt", [
-    "png",
-    pytest.param("exr", marks=pytest.mark.xfail(
-        not _exr_is_encoded(), strict=True,
-        reason="EXR normal maps hold raw vectors until issue 13 part 1 (branch maps): "
-               "Blender's Normal Map node decodes 2 * colour - 1")),
-])
+@pytest.mark.parametrize("fmt", ["png", "exr"])
 def test_render_as_close_as_blenders_bake(renders, pair, fmt):
     """Our map in a Normal Map node renders as close to the high-poly as Blender's own
     bake does (PSNR within 0.5 dB on every view), and a map matters at all (Blender's
@@ -196,9 +182,11 @@ def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(cross, np.sum(a * b, axis=1)))
 
 
-def _blender_and_our_tangents(low_path: Path, out: Path) -> tuple[dict, dict]:
-    """Blender's per-corner arrays (tangents.npz) and ours, for the OBJ at `low_path`,
-    in the same corner order (checked: Blender keeps the file's faces and corners)."""
+def _blender_and_our_tangents(low_path: Path, out: Path,
+                              basis: str = "mikktspace-blender") -> tuple[dict, dict]:
+    """Blender's per-corner arrays (tangents.npz) and ours in `basis` (default the one
+    `--target blender` bakes with), for the OBJ at `low_path`, in the same corner order
+    (checked: Blender keeps the file's faces and corners)."""
     from bakecli.frames import low_frames
     from bakecli.meshio import load_mesh
     from bakecli.tangents import corner_tangents
@@ -208,12 +196,12 @@ def _blender_and_our_tangents(low_path: Path, out: Path) -> tuple[dict, dict]:
     low = load_mesh(low_path, role="low-poly")
     assert np.array_equal(theirs["face_loop_total"], np.full(len(low.faces), 3))
     assert np.array_equal(theirs["face_loop_start"], 3 * np.arange(len(low.faces)))
-    frames = low_frames(low)
+    frames = low_frames(low, basis=basis)
     f = len(low.faces)
     # our MikkTSpace on exactly Blender's corner arrays (so that only the algorithm differs)
     same_input, same_input_sign = corner_tangents(
         theirs["corner_positions"].reshape(f, 3, 3), theirs["corner_normals"].reshape(f, 3, 3),
-        theirs["corner_uvs"].reshape(f, 3, 2))
+        theirs["corner_uvs"].reshape(f, 3, 2), basis=basis)
     ours = {"corner_positions": low.positions[low.faces].reshape(-1, 3),
             "corner_uvs": low.uvs[low.faces].reshape(-1, 2),
             "corner_normals": frames.normal.reshape(-1, 3),
@@ -289,10 +277,11 @@ def _unpaired_edge_mesh():
 
 def test_blender_pairs_the_edge_mikktspace_c_leaves_unpaired(tmp_path):
     """On issue 13's reproduction, Blender's MikkTSpace (its C++ port) gives bakecli's
-    fully paired tangents, not mikktspace.c's (data/unpaired_edge_mikktspace_c.npz, which
-    differ from ours by up to 8.7 degrees on 6 corners): so `--target blender` is right to
-    pair every edge."""
-    from bakecli.meshio import write_mesh
+    fully paired tangents (the `--target blender` basis), not mikktspace.c's
+    (data/unpaired_edge_mikktspace_c.npz, which differ from those by up to 8.7 degrees on 6
+    corners), while bakecli's default basis is mikktspace.c's, bit for bit."""
+    from bakecli.frames import low_frames
+    from bakecli.meshio import load_mesh, write_mesh
 
     path = write_mesh(_unpaired_edge_mesh(), tmp_path / "unpaired_edge.obj")
     theirs, ours = _blender_and_our_tangents(path, tmp_path)
@@ -301,6 +290,9 @@ def test_blender_pairs_the_edge_mikktspace_c_leaves_unpaired(tmp_path):
                                   ours["corner_positions"].astype(np.float32))
     apart = _angles_deg(reference["tangents"], ours["tangents"]) > 1.0
     assert apart.sum() == 6  # the case does separate the two pairings
+    default_basis = low_frames(load_mesh(path, role="low-poly"))
+    np.testing.assert_array_equal(default_basis.tangent.reshape(-1, 3).astype(np.float32),
+                                  reference["tangents"])
     report = _tangent_report("unpaired_edge", theirs, ours)
     report["blender_vs_mikktspace_c_max_deg"] = float(
         _angles_deg(theirs["tangents"], reference["tangents"]).max())
