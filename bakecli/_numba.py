@@ -3,60 +3,144 @@
 Kernels are compiled with ``cache=True`` (compiled once per machine) and ``nogil=True``
 so tiles run in parallel threads.
 
-The compiled cache lives in a folder named for the state of bakecli's sources
-(`cache_dir`). numba checks a cached kernel only against its own source file, but
-kernels inline device functions from other modules (barycentric.lerp3 into the shading
-kernel, say): after an edit to one of those, numba's own cache would keep running the
-old code. A new folder per source state rules that out. NUMBA_CACHE_DIR, when set,
-wins.
+The compiled cache lives in one folder per *content* of bakecli's sources and the
+numba / llvmlite / Python versions (`cache_dir`), under the user's cache folder, so any
+clone, CI checkout or non-editable install of the same code reuses it, whatever its path
+and file times. Two reasons for a folder per source state: numba checks a cached kernel
+only against its own source file, but kernels inline device functions from other
+modules (barycentric.lerp3 into the shading kernel, say), so after an edit to one of
+those numba's own check would keep running the old code; and numba files a kernel under
+a hash of its file's absolute folder, which differs per clone. bakecli's kernels are
+therefore located by `_PackageLocator` (the folder below, keyed by content, not by path).
+
+Where: ``$BAKECLI_CACHE_DIR``, else ``$NUMBA_CACHE_DIR``, else
+``$XDG_CACHE_HOME/bakecli`` (default ``~/.cache/bakecli``); inside it ``numba-<key>``.
+`bakecli warmup` compiles every kernel into it (for CI images).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
+import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 _PACKAGE = Path(__file__).resolve().parent
+#: Folders of other source states unused for this long are removed (seconds).
+STALE_AFTER_S = 7 * 24 * 3600
 _configured = False
 
 
-def cache_dir() -> Path:
-    """Where bakecli's compiled kernels are cached: ``bakecli/__pycache__/numba-<key>``
-    (or ``$XDG_CACHE_HOME/bakecli/numba-<key>`` when the package folder is read-only),
-    the key a hash of the names, sizes and mtimes of bakecli's source files."""
-    digest = hashlib.sha1()
+def cache_root() -> Path:
+    """The folder holding one ``numba-<key>`` folder per source state (see module doc)."""
+    for var in ("BAKECLI_CACHE_DIR", "NUMBA_CACHE_DIR"):
+        if os.environ.get(var):
+            return Path(os.environ[var])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache")
+    return Path(base) / "bakecli"
+
+
+@functools.cache
+def source_key() -> str:
+    """16 hex digits: a hash of the relative paths and contents of bakecli's source
+    files, and of the numba, llvmlite and Python versions (not of paths or mtimes)."""
+    import llvmlite
+    import numba
+
+    digest = hashlib.sha256()
+    digest.update(f"numba={numba.__version__};llvmlite={llvmlite.__version__};".encode())
+    digest.update(f"python={sys.version_info[:3]}{getattr(sys, 'abiflags', '')};".encode())
     for path in sorted(_PACKAGE.rglob("*.py")):
-        st = path.stat()
-        digest.update(f"{path.relative_to(_PACKAGE)}:{st.st_size}:{st.st_mtime_ns};".encode())
-    root = _PACKAGE / "__pycache__"
-    if not os.access(_PACKAGE, os.W_OK) or (root.exists() and not os.access(root, os.W_OK)):
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache")
-        root = Path(base) / "bakecli"
-    return root / f"numba-{digest.hexdigest()[:16]}"
+        digest.update(f"{path.relative_to(_PACKAGE).as_posix()}:".encode())
+        digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """Where bakecli's compiled kernels are cached: ``cache_root() / numba-<source_key>``."""
+    return cache_root() / f"numba-{source_key()}"
 
 
 def numba_module() -> Any:
-    """numba, imported with bakecli's kernel cache folder set (once per process); the
-    folders of earlier source states are removed."""
+    """numba, with bakecli's kernels located in `cache_dir` (set up once per process);
+    folders of other source states left unused for `STALE_AFTER_S` are removed."""
     global _configured
     import numba
 
     if not _configured:
         _configured = True
-        if not os.environ.get("NUMBA_CACHE_DIR"):
-            from numba.core import config
-
-            folder = cache_dir()
-            config.CACHE_DIR = str(folder)
-            if not folder.exists():
-                for old in folder.parent.glob("numba-*"):
-                    if old.name != folder.name:  # another process may be filling it
-                        shutil.rmtree(old, ignore_errors=True)
+        _install_locator()
+        folder = cache_dir()
+        if folder.exists():
+            with _suppress_os_error():
+                os.utime(folder)  # "last used", for the sweep of other processes
+        else:
+            _sweep_stale(folder)
     return numba
+
+
+def _sweep_stale(keep: Path) -> None:
+    """Remove ``numba-*`` folders beside `keep` that nobody used for `STALE_AFTER_S`
+    (recent ones may belong to another clone or a process filling them)."""
+    if not keep.parent.is_dir():
+        return
+    now = time.time()
+    for old in keep.parent.glob("numba-*"):
+        with _suppress_os_error():
+            if old.name != keep.name and now - old.stat().st_mtime > STALE_AFTER_S:
+                shutil.rmtree(old, ignore_errors=True)
+
+
+def _suppress_os_error() -> Any:
+    import contextlib
+
+    return contextlib.suppress(OSError)
+
+
+def _install_locator() -> None:
+    """Put `_PackageLocator` first in numba's list of cache locators (it answers only
+    for bakecli's own source files; any other function is located as numba does)."""
+    from numba.core import caching
+
+    class _PackageLocator(caching._CacheLocator):
+        """A bakecli kernel's cache: `cache_dir()` / the module's subfolder in the
+        package; fresh while the package's `source_key` is the same."""
+
+        def __init__(self, py_func: Callable, py_file: str) -> None:
+            self._lineno = py_func.__code__.co_firstlineno
+            rel = Path(py_file).resolve().relative_to(_PACKAGE).parent
+            self._cache_path = str(cache_dir() / rel)
+
+        def get_cache_path(self) -> str:
+            return self._cache_path
+
+        def get_source_stamp(self) -> str:
+            return source_key()
+
+        def get_disambiguator(self) -> str:
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func: Callable, py_file: str) -> Any:
+            try:
+                Path(py_file).resolve().relative_to(_PACKAGE)
+            except (ValueError, OSError):
+                return None
+            self = cls(py_func, py_file)
+            try:
+                self.ensure_cache_path()
+            except OSError:  # not writable: numba's own locators take over
+                return None
+            return self
+
+    impl = caching.CacheImpl
+    impl._locator_classes = [_PackageLocator] + [
+        c for c in impl._locator_classes if c.__name__ != "_PackageLocator"]
 
 
 def njit(*args: Any, **kwargs: Any) -> Callable:
@@ -65,14 +149,18 @@ def njit(*args: Any, **kwargs: Any) -> Callable:
     def wrap(fn: Callable) -> Callable:
         compiled: list[Callable] = []
 
-        def call(*a: Any) -> Any:
+        def dispatcher() -> Any:
             if not compiled:
                 compiled.append(numba_module().njit(*args, **kwargs)(fn))
-            return compiled[0](*a)
+            return compiled[0]
+
+        def call(*a: Any) -> Any:
+            return dispatcher()(*a)
 
         call.__name__ = fn.__name__
         call.__doc__ = fn.__doc__
         call.py_func = fn  # type: ignore[attr-defined]
+        call.dispatcher = dispatcher  # type: ignore[attr-defined]
         return call
 
     return wrap

@@ -1,37 +1,103 @@
-"""The compiled-kernel cache folder follows the state of bakecli's sources (_numba.py).
+"""The compiled-kernel cache is keyed by the *contents* of bakecli's sources (_numba.py).
 
 numba checks a cached kernel only against its own source file; kernels inline device
-functions from other modules, so the folder must change when any source file does.
+functions from other modules, so the key must change when any source file does. It must
+not change with paths or file times: another clone, a CI checkout or a non-editable
+install of the same code reuses the cache.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 from bakecli import _numba
 
+PACKAGE = Path(_numba.__file__).resolve().parent
 
-def test_cache_folder_changes_when_any_source_changes(tmp_path, monkeypatch):
+
+def _key_of(pkg: Path, monkeypatch) -> str:
+    monkeypatch.setattr(_numba, "_PACKAGE", pkg)
+    _numba.source_key.cache_clear()
+    try:
+        return _numba.source_key()
+    finally:
+        _numba.source_key.cache_clear()
+
+
+def test_key_follows_contents_not_paths_or_times(tmp_path, monkeypatch):
     pkg = tmp_path / "pkg"
     (pkg / "sub").mkdir(parents=True)
     (pkg / "kernel.py").write_text("x = 1\n")
     (pkg / "sub" / "helper.py").write_text("y = 1\n")
-    monkeypatch.setattr(_numba, "_PACKAGE", pkg)
-    first = _numba.cache_dir()
-    assert first == _numba.cache_dir()  # stable while nothing changes
-    assert first.parent == pkg / "__pycache__" and first.name.startswith("numba-")
-    (pkg / "sub" / "helper.py").write_text("y = 22\n")  # a module the kernel inlines from
-    second = _numba.cache_dir()
-    assert second != first and second.parent == first.parent
+    first = _key_of(pkg, monkeypatch)
+    assert first == _key_of(pkg, monkeypatch)  # stable while nothing changes
+    os.utime(pkg / "kernel.py", (1, 1))  # another mtime: same key
+    other = tmp_path / "elsewhere" / "pkg"
+    shutil.copytree(pkg, other)  # another clone, same contents: same key
+    assert _key_of(pkg, monkeypatch) == first == _key_of(other, monkeypatch)
+    (pkg / "sub" / "helper.py").write_text("y = 2\n")  # a module the kernel inlines from
+    assert _key_of(pkg, monkeypatch) != first
 
 
-def test_read_only_package_caches_under_the_user_cache(tmp_path, monkeypatch):
-    pkg = tmp_path / "pkg"
-    pkg.mkdir()
-    (pkg / "kernel.py").write_text("x = 1\n")
-    monkeypatch.setattr(_numba, "_PACKAGE", pkg)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    real_access = os.access
-    monkeypatch.setattr(os, "access", lambda p, mode: False if str(p).startswith(str(pkg))
-                        else real_access(p, mode))
-    assert _numba.cache_dir().parent == tmp_path / "cache" / "bakecli"
+def test_cache_root_from_the_environment(tmp_path, monkeypatch):
+    for var in ("BAKECLI_CACHE_DIR", "NUMBA_CACHE_DIR"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert _numba.cache_root() == tmp_path / "xdg" / "bakecli"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    assert _numba.cache_root() == tmp_path / "numba"
+    monkeypatch.setenv("BAKECLI_CACHE_DIR", str(tmp_path / "ours"))
+    assert _numba.cache_root() == tmp_path / "ours"
+    assert _numba.cache_dir().parent == tmp_path / "ours"
+
+
+#: Compile (or load) one small kernel of the package on sys.path[0]; numba's cache log
+#: (NUMBA_DEBUG_CACHE) says whether it was loaded or compiled and saved.
+_ONE_KERNEL = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import bakecli.normals as normals
+assert normals.__file__.startswith(sys.argv[1]), normals.__file__
+tri = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2], [0, 0, 1]])
+print(normals.faces_with_area(*tri).tolist())
+"""
+
+
+def _run_copy(root: Path, cache: Path) -> str:
+    env = dict(os.environ, BAKECLI_CACHE_DIR=str(cache), NUMBA_DEBUG_CACHE="1")
+    proc = subprocess.run([sys.executable, "-c", _ONE_KERNEL, str(root)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "[True, False]" in proc.stdout
+    return proc.stdout
+
+
+def _copy_package(dest: Path) -> Path:
+    shutil.copytree(PACKAGE, dest / "bakecli",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    return dest
+
+
+def test_another_clone_reuses_the_cache_and_an_edit_does_not(tmp_path):
+    """Two copies of the package at different paths with different file times: the
+    second loads the first one's kernel; after an edit to an unrelated module it
+    compiles afresh."""
+    cache = tmp_path / "cache"
+    one = _copy_package(tmp_path / "one")
+    log = _run_copy(one, cache)
+    assert "data saved" in log and "_area_kernel" in log
+    two = _copy_package(tmp_path / "two")
+    for path in (two / "bakecli").rglob("*.py"):
+        os.utime(path, (2_000_000_000, 2_000_000_000))
+    log = _run_copy(two, cache)
+    assert "data loaded" in log and "data saved" not in log, log
+    with open(two / "bakecli" / "groups.py", "a") as f:
+        f.write("\n# an edit\n")
+    log = _run_copy(two, cache)
+    assert "data saved" in log, log
+    assert len(list(cache.glob("numba-*"))) == 2
