@@ -57,6 +57,8 @@ SETTING_KEYS = {
 #: Keys with a meaning of their own: `target` (engine preset), `no_groups`.
 SPECIAL_KEYS = ("target", "no_groups")
 JOB_KEYS = ("name", "low", "high", "out")
+#: Seconds a job process gets to remove its temp files after a SIGTERM, before SIGKILL.
+WORKER_STOP_S = 0.6
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 20
 
@@ -191,6 +193,27 @@ def run_job(job: Job) -> dict[str, Any]:
     return report
 
 
+def _run_job_in_worker(job: Job) -> dict[str, Any]:
+    """`run_job` in a pool process: a SIGTERM / SIGINT (from `run_local`'s stop, or a
+    Ctrl-C to the process group) ends it within a fraction of a second, its temp files
+    removed, silently (the parent reports the interruption)."""
+    from .interrupts import call_interruptibly
+
+    return call_interruptibly(run_job, job, message=lambda name: None)
+
+
+def _stop_workers(processes: list[Any]) -> None:
+    """SIGTERM to the pool's processes; after `WORKER_STOP_S` a SIGKILL to any left."""
+    for proc in processes:
+        proc.terminate()
+    deadline = time.monotonic() + WORKER_STOP_S
+    for proc in processes:
+        proc.join(max(0.0, deadline - time.monotonic()))
+    for proc in processes:
+        if proc.is_alive():
+            proc.kill()
+
+
 def _failed(job: Job, message: str) -> dict[str, Any]:
     return {"name": job.name, "low": job.low, "high": list(job.high), "out": job.out,
             "ok": False, "error": message, "exit_code": 1, "seconds": 0.0}
@@ -209,6 +232,9 @@ def run_local(jobs: list[Job], workers: int = 1,
 
     A job without an explicit `threads` setting gets cpu_count / workers threads, so the
     pool does not oversubscribe the machine (the thread count never changes the maps).
+    When a signal ends the run (interrupts.py), the running jobs are stopped with it, not
+    waited for: each removes its temp files, and the maps it had not committed are not
+    replaced.
     """
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -225,12 +251,15 @@ def run_local(jobs: list[Job], workers: int = 1,
             if on_done:
                 on_done(reports[i])
         return reports  # type: ignore[return-value]
+    from .interrupts import on_interrupt
+
     method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
                              initializer=_init_worker,
                              initargs=(logging.getLogger("bakecli").getEffectiveLevel(),)
                              ) as pool:
-        futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+        futures = {pool.submit(_run_job_in_worker, job): i for i, job in enumerate(jobs)}
+        forget = on_interrupt(lambda: _stop_workers(mp.active_children()))
         try:
             for fut in as_completed(futures):
                 i = futures[fut]
@@ -243,6 +272,8 @@ def run_local(jobs: list[Job], workers: int = 1,
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
+        finally:
+            forget()
     return reports  # type: ignore[return-value]
 
 

@@ -5,11 +5,8 @@ triangles): the CLI prints its message on one line and exits 2. `BakeFailed` is 
 that ran but did not meet its own checks (too many rays missed, a memory estimate over
 the limit): exit 1. Anything else is a bug and exits 1 with a traceback only at -vv.
 
-`Interrupted` is what the CLI's SIGINT/SIGTERM handlers raise: a `BaseException`, so
-that no ``except Exception`` on the way (in trimesh, in click, in bakecli) swallows it,
-and not a `KeyboardInterrupt`, which click would turn into a bare ``Aborted!``. It
-unwinds every `bakecli.imagefile.atomic_path`, removing the temp files, and the CLI exits
-128 + the signal number (130 for SIGINT, 143 for SIGTERM), the shell convention.
+SIGINT and SIGTERM are handled by `bakecli.interrupts` (exit 128 + the signal number:
+130 for SIGINT, 143 for SIGTERM, the shell convention).
 """
 
 from __future__ import annotations
@@ -39,14 +36,3 @@ class BakeFailed(BakeError):
     """The bake ran but failed its own checks (exit code 1)."""
 
     exit_code = EXIT_BAKE_FAILED
-
-
-class Interrupted(BaseException):
-    """SIGINT or SIGTERM arrived: unwind, remove temp files, exit 128 + signum."""
-
-    def __init__(self, signum: int) -> None:
-        import signal
-
-        self.signum = int(signum)
-        self.exit_code = 128 + self.signum
-        super().__init__(signal.Signals(self.signum).name)

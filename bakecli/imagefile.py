@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import BakeFailed, InputError
+from .interrupts import commit_guard, committed
 
 IMAGE_EXTENSIONS = (".exr", ".png", ".tif", ".tiff")
 #: Temp files an unfinished `atomic_path` holds, for `remove_temp_files` (signal handlers).
@@ -53,14 +54,15 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
     """
     dest = Path(dest)
     folder = dest.parent if str(dest.parent) else Path(".")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.stem}.", suffix=f".tmp{dest.suffix}",
-                                   dir=folder)
-    except OSError as exc:
-        raise InputError(f"cannot write to output folder ({exc.strerror or exc})",
-                         folder) from None
-    _live_temp_files.add(tmp)
+    with commit_guard:  # a signal's cleanup sees every temp file created (interrupts.py)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{dest.stem}.", suffix=f".tmp{dest.suffix}",
+                                       dir=folder)
+        except OSError as exc:
+            raise InputError(f"cannot write to output folder ({exc.strerror or exc})",
+                             folder) from None
+        _live_temp_files.add(tmp)
     try:
         with contextlib.suppress(OSError):
             os.fchmod(fd, 0o666 & ~_umask())
@@ -69,7 +71,9 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
             yield tmp
             _fsync(tmp)
             if not _batches:
-                os.replace(tmp, dest)
+                with commit_guard:
+                    os.replace(tmp, dest)
+                    committed.append(str(dest))
         except OSError as exc:  # ENOSPC, EFBIG, EIO...: name the destination, not the temp
             raise BakeFailed(f"{dest}: writing failed ({exc.strerror or exc})") from None
         if _batches:
@@ -91,7 +95,7 @@ def atomic_batch() -> Iterator[None]:
     two must not replace the maps of an earlier bake either, or a build would pair a new
     normal map with an old height map. Inside the block each file is written completely to
     its temp file; the renames happen together when the block ends without an exception,
-    with SIGINT/SIGTERM held back for those few system calls (a signal then arrives just
+    with a SIGINT/SIGTERM waiting for those few system calls (the run then ends just
     after the commit). On an exception every temp file of the batch is removed and no
     destination is touched.
     """
@@ -108,12 +112,13 @@ def atomic_batch() -> Iterator[None]:
         raise
     _batches.remove(batch)
     pending = list(batch)
-    with _signals_held():
+    with commit_guard:  # a signal waits for the whole set (interrupts.py)
         try:
             while pending:
                 tmp, dest = pending[0]
                 os.replace(tmp, dest)
                 _live_temp_files.discard(tmp)
+                committed.append(str(dest))
                 pending.pop(0)
         except OSError as exc:  # rare (the files are written): drop what was not renamed
             for tmp, _ in pending:
@@ -191,23 +196,6 @@ def _fsync(path: str) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
-
-
-@contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """Block SIGINT and SIGTERM around a few system calls (main thread only)."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    held = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def encode_normals(normals: np.ndarray, fmt: str, bit_depth: int) -> np.ndarray:

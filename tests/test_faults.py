@@ -165,13 +165,14 @@ def _handler_installed(pid: int, sig: int) -> bool:
     return bool(caught >> (sig - 1) & 1)
 
 
-def _start(cmd: list[str], sig: int) -> subprocess.Popen:
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _start(cmd: list[str], sig: int, env: dict | None = None) -> subprocess.Popen:
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
     deadline = time.monotonic() + 30
     while not _handler_installed(proc.pid, sig):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline, "bakecli never installed its signal handler"
-        time.sleep(0.02)
+        time.sleep(0.005)
     return proc
 
 
@@ -188,22 +189,135 @@ def _interrupt(proc: subprocess.Popen, sig: int) -> tuple[int, str, float]:
     return proc.returncode, err, time.monotonic() - t0
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_signal_during_the_bake(meshes, earlier, sig):
-    """A 2048 px, 16-sample bake (tens of seconds) interrupted after 1.5 s: it ends within
-    3 s with 128 + signum, says so on one line, and leaves the earlier maps as they were."""
+#: A signal must end the run within this many seconds, at any moment (issue 14/15).
+SIGNAL_DEADLINE_S = 1.0
+#: Seconds after the process started: in Python's start-up and imports (trimesh, scipy:
+#: 1.05-1.4 s was where signals used to be swallowed), and, cold, in the kernel compiles.
+DELAYS = (0.0, 0.3, 0.7, 1.1, 1.3, 2.0, 4.0)
+
+
+@pytest.mark.parametrize("cache", ["cold", "warm"])
+def test_signal_at_any_moment(meshes, earlier, tmp_path, cache):
+    """A 2048 px, 16-sample bake (tens of seconds), SIGTERM and SIGINT in turn at swept
+    moments: with an empty kernel cache (imports, then numba compiling) and with a warm
+    one. Each ends within SIGNAL_DEADLINE_S with 128 + signum and one line, and leaves
+    the earlier maps as they were."""
     low, high = meshes
     out, before = earlier
-    proc = _start([BAKECLI, "bake", str(low), str(high), "-o", str(out), "--size", "2048",
-                   "--samples", "16"], sig)
-    time.sleep(1.5)
-    code, err, seconds = _interrupt(proc, sig)
-    assert code == 128 + sig, err
-    assert seconds < 3.0
-    assert "Traceback" not in err
-    assert err.splitlines() == [f"bakecli: interrupted ({signal.Signals(sig).name}); no "
+    cmd = [BAKECLI, "bake", str(low), str(high), "-o", str(out), "--size", "2048",
+           "--samples", "16"]
+    seen = []
+    for n, delay in enumerate(DELAYS):
+        sig = (signal.SIGTERM, signal.SIGINT)[n % 2]
+        env = dict(os.environ)
+        if cache == "cold":
+            env["BAKECLI_CACHE_DIR"] = str(tmp_path / f"cache{n}")
+        t0 = time.monotonic()
+        proc = _start(cmd, sig, env)
+        time.sleep(max(0.0, delay - (time.monotonic() - t0)))
+        code, err, seconds = _interrupt(proc, sig)
+        seen.append((delay, signal.Signals(sig).name, round(seconds, 3)))
+        assert code == 128 + sig, (delay, err)
+        assert seconds < SIGNAL_DEADLINE_S, seen
+        assert err.splitlines() == [f"bakecli: interrupted ({signal.Signals(sig).name}); "
+                                    "no partial files left"], (delay, err)
+        assert_untouched(out, before)
+    sys.stderr.write(f"{cache}: (delay s, signal, seconds to exit) {seen}\n")  # with -s
+
+
+#: bakecli's main() holding still for a minute just after the maps were renamed into
+#: place (the renames are the last thing a bake does to the output folder).
+_AFTER_COMMIT = """
+import contextlib, sys, time
+import bakecli.imagefile as imagefile
+real = imagefile.atomic_batch
+@contextlib.contextmanager
+def then_wait():
+    with real():
+        yield
+    time.sleep(60)
+imagefile.atomic_batch = then_wait
+from bakecli.cli.main import main
+sys.argv[0] = "bakecli"
+main()
+"""
+
+
+def test_sigterm_after_the_final_renames(meshes, earlier):
+    """The new maps are in place: SIGTERM still ends the run with 143 and one line that
+    says the files were written (not a silent exit), and the maps are the new ones."""
+    low, high = meshes
+    out, before = earlier
+    proc = _start([sys.executable, "-c", _AFTER_COMMIT, "bake", str(low), str(high), "-o",
+                   str(out), "--size", "32", "--samples", "1"], signal.SIGTERM)
+    deadline = time.monotonic() + 120
+    while snapshot(out) == before or temp_files(out):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    time.sleep(0.1)
+    code, err, seconds = _interrupt(proc, signal.SIGTERM)
+    assert code == 143, err
+    assert seconds < SIGNAL_DEADLINE_S
+    assert err.splitlines() == ["bakecli: interrupted (SIGTERM) after writing 3 files; no "
                                 "partial files left"]
-    assert_untouched(out, before)
+    after = snapshot(out)
+    assert sorted(after) == MAPS and temp_files(out) == []
+    assert all(after[name] != before[name] for name in MAPS)  # 32 px maps, not 16 px
+
+
+def _descendants(pid: int) -> list[int]:
+    """Process ids of every descendant of `pid` (Linux /proc)."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(entry.name))
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
+def test_sigterm_stops_the_running_jobs_of_batch(meshes, tmp_path):
+    """`batch -j 2` with two long jobs, SIGTERM once both run: the job processes are
+    stopped, not waited for; exit 143 within the deadline plus the jobs' stop time, one
+    line, the earlier maps of both jobs untouched, no temp file, no process left."""
+    import bakecli.batch
+
+    low, high = meshes
+    outs = [tmp_path / "a", tmp_path / "b"]
+    for out in outs:
+        assert run_bake(low, high, "-o", out, *SMALL).returncode == 0
+    before = [snapshot(out) for out in outs]
+    manifest = tmp_path / "m.toml"
+    manifest.write_text("[defaults]\nsize = 2048\nsamples = 16\n" + "".join(
+        f'[[job]]\nname = "{out.name}"\nlow = "{low}"\nhigh = "{high}"\nout = "{out}"\n'
+        for out in outs))
+    proc = _start([BAKECLI, "batch", str(manifest), "-j", "2"], signal.SIGTERM)
+    deadline = time.monotonic() + 60
+    while len([p for p in _descendants(proc.pid) if _handler_installed(p, signal.SIGTERM)
+               ]) < 2:  # both job processes inside their bake
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the jobs never started"
+        time.sleep(0.05)
+    time.sleep(1.0)
+    family = _descendants(proc.pid)
+    code, err, seconds = _interrupt(proc, signal.SIGTERM)
+    assert code == 143, err
+    assert seconds < SIGNAL_DEADLINE_S + bakecli.batch.WORKER_STOP_S
+    assert err.splitlines() == ["bakecli: interrupted (SIGTERM); no partial files left"]
+    deadline = time.monotonic() + 5  # multiprocessing's helpers exit on their own
+    while [p for p in family if Path(f"/proc/{p}").exists()]:
+        assert time.monotonic() < deadline, "processes left running"
+        time.sleep(0.05)
+    for out, earlier_maps in zip(outs, before, strict=True):
+        assert_untouched(out, earlier_maps)
 
 
 #: bakecli's main() with the second map's flush slowed down to a minute: the signal lands

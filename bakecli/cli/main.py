@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import importlib
 import logging
-import signal
 import sys
 
 import click
@@ -82,33 +81,6 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
     configure_logging(level)
 
 
-def _on_signal(signum: int, frame: object) -> None:
-    """SIGINT / SIGTERM: raise `Interrupted` in the main thread, once.
-
-    Embree and the numba kernels run with the GIL released in worker threads; the main
-    thread waits on their futures, which a signal interrupts, so the bake stops within
-    one tile. Later signals are ignored while the first one unwinds (a second Ctrl-C or
-    a build system's repeated SIGTERM must not cut the temp-file cleanup short; SIGKILL
-    still works).
-    """
-    from ..errors import Interrupted
-
-    for sig in _HANDLED_SIGNALS:
-        signal.signal(sig, signal.SIG_IGN)
-    raise Interrupted(signum)
-
-
-_HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-def _install_signal_handlers() -> None:
-    """Route SIGINT and SIGTERM to `_on_signal`, except where the parent ignores them
-    (``nohup``, a background job of a non-interactive shell): that choice is kept."""
-    for sig in _HANDLED_SIGNALS:
-        if signal.getsignal(sig) is not signal.SIG_IGN:
-            signal.signal(sig, _on_signal)
-
-
 def _one_line(text: str) -> str:
     return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
@@ -121,67 +93,61 @@ def main(argv: list[str] | None = None) -> None:
     three-line "Usage: ... Try ... Error: ..." block is folded into one line), 1 for a bake
     that failed its checks or any other failure, 128 + N for signal N (130 SIGINT, 143
     SIGTERM) after the temp files of unfinished writes are removed. Tracebacks only at -vv.
+
+    The command runs in a worker thread while the main thread waits for signals, so
+    SIGINT / SIGTERM end the run within a fraction of a second even during imports or
+    kernel compilation (interrupts.py).
     """
-    from ..errors import EXIT_BAKE_FAILED, EXIT_INPUT_ERROR, BakeError, Interrupted
+    from ..interrupts import call_interruptibly, until_exit
 
     args = sys.argv[1:] if argv is None else list(argv)
+    code = call_interruptibly(_run, args)
+    until_exit()
+    sys.exit(code)
+
+
+def _run(args: list[str]) -> int:
+    """The CLI on `args` behind the error boundary of `main`; the exit code."""
+    from ..errors import EXIT_BAKE_FAILED, EXIT_INPUT_ERROR, BakeError
+
     debug = "-vv" in args or args.count("-v") >= 2 or "--verbose=2" in args
-    _install_signal_handlers()
     try:
         cli.main(args=args, prog_name="bakecli", standalone_mode=False)
     except click.exceptions.Exit as exc:
-        sys.exit(exc.exit_code)
+        return exc.exit_code
     except click.exceptions.NoArgsIsHelpError as exc:  # `bakecli` alone: the help
         exc.show()
-        sys.exit(exc.exit_code)
+        return exc.exit_code
     except click.ClickException as exc:
         hint = ""
         if isinstance(exc, click.UsageError) and exc.ctx is not None:
             hint = f" (see '{exc.ctx.command_path} --help')"
         click.echo(f"bakecli: error: {_one_line(exc.format_message())}{hint}", err=True)
-        sys.exit(exc.exit_code)
-    except click.Abort as exc:  # click's wrapper of a KeyboardInterrupt or EOF at a prompt
-        from ..imagefile import remove_temp_files
-
-        remove_temp_files()
-        if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
-            click.echo("bakecli: interrupted (SIGINT); no partial files left", err=True)
-        else:
-            click.echo("bakecli: aborted", err=True)
-        sys.exit(130)
-    except Interrupted as exc:
-        from ..imagefile import remove_temp_files
-
-        remove_temp_files()
-        click.echo(f"bakecli: interrupted ({exc}); no partial files left", err=True)
-        sys.exit(exc.exit_code)
-    except KeyboardInterrupt:
-        from ..imagefile import remove_temp_files
-
-        remove_temp_files()
-        click.echo("bakecli: interrupted (SIGINT); no partial files left", err=True)
-        sys.exit(130)
+        return exc.exit_code
+    except click.Abort:  # click's wrapper of an EOF at a prompt
+        click.echo("bakecli: aborted", err=True)
+        return 130
     except BakeError as exc:
         click.echo(f"bakecli: error: {_one_line(str(exc))}", err=True)
-        sys.exit(exc.exit_code)
+        return exc.exit_code
     except MemoryError:
         click.echo("bakecli: error: out of memory; try a smaller --size", err=True)
-        sys.exit(EXIT_BAKE_FAILED)
+        return EXIT_BAKE_FAILED
     except OSError as exc:
         if debug:
             raise
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         click.echo(f"bakecli: error: {where}{_one_line(exc.strerror or str(exc))}", err=True)
-        sys.exit(EXIT_INPUT_ERROR if isinstance(exc, (FileNotFoundError, PermissionError,
-                                                      IsADirectoryError)) else
-                 EXIT_BAKE_FAILED)
+        return (EXIT_INPUT_ERROR if isinstance(exc, (FileNotFoundError, PermissionError,
+                                                     IsADirectoryError)) else
+                EXIT_BAKE_FAILED)
     except Exception as exc:  # a bug: one line unless -vv
         if debug:
             raise
         click.echo(f"bakecli: internal error: {type(exc).__name__}: {_one_line(str(exc))} "
                    "(run with -vv for the traceback)", err=True)
-        sys.exit(EXIT_BAKE_FAILED)
-    sys.exit(0)
+        return EXIT_BAKE_FAILED
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,162 @@
+"""interrupts.py: SIGINT and SIGTERM end a run within a fraction of a second, at any moment.
+
+Python runs a signal handler only in the main thread, between bytecodes: a main thread
+inside an import, a numba compile (seconds in LLVM) or a library call that swallows
+exceptions (``except BaseException`` in an import) would postpone or lose the signal.
+So the work runs in a worker thread (`call_interruptibly`) and the main thread only waits,
+waking every `POLL_S` (the kernel may deliver the signal to any thread; the main thread's
+wait is not always interrupted). On the first signal the main thread:
+
+1. takes `commit_guard`: a commit in progress (the renames of a map set, a few system
+   calls) ends first, and no temp file or rename starts after this point;
+2. runs the `on_interrupt` callbacks (e.g. batch stops its job processes);
+3. removes the temp files of unfinished writes (`imagefile.remove_temp_files`);
+4. prints one line and ends the process with 128 + signum (`os._exit`: the worker thread,
+   perhaps in the middle of a compile or a tile, is not waited for).
+
+Maps already renamed into place by this run stay (each set is complete); the message says
+how many files were written when there were any.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from typing import Any
+
+#: How often (seconds) the waiting main thread wakes to run pending signal handlers.
+POLL_S = 0.05
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+
+#: Held around every temp-file creation and rename of `imagefile`, and by the main thread
+#: from a signal until the process ends.
+commit_guard = threading.RLock()
+#: Destinations renamed into place by this process (for the interrupt message).
+committed: list[str] = []
+_callbacks: list[Callable[[], None]] = []
+
+
+class _Signalled(BaseException):
+    """Raised in the main thread by the handler; carries the signal number."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def on_interrupt(callback: Callable[[], None]) -> Callable[[], None]:
+    """Run `callback` (in the main thread, `commit_guard` held) when a signal ends the
+    run; returns a function that unregisters it."""
+    _callbacks.append(callback)
+    return lambda: _callbacks.remove(callback) if callback in _callbacks else None
+
+
+def _handler(signum: int, frame: object) -> None:
+    """First signal: raise in the main thread's wait; later ones are ignored (the exit
+    that the first one started takes milliseconds)."""
+    for sig in HANDLED:
+        signal.signal(sig, signal.SIG_IGN)
+    raise _Signalled(signum)
+
+
+def call_interruptibly(fn: Callable[..., Any], *args: Any,
+                       message: Callable[[str], str | None] | None = None) -> Any:
+    """``fn(*args)`` in a worker thread, with SIGINT / SIGTERM ending the process within
+    about `POLL_S` (see the module docstring); its result, or its exception re-raised.
+
+    Signals the parent set to be ignored (``nohup``, a background job of a
+    non-interactive shell) stay ignored. Called off the main thread (no handlers can be
+    installed there) it simply calls `fn`. `message` turns the signal name into the line
+    printed on stderr (default: `interrupted_message`; None prints nothing).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return fn(*args)
+    outcome: dict[str, Any] = {}
+
+    def work() -> None:
+        try:
+            outcome["value"] = fn(*args)
+        except BaseException as exc:  # handed to the main thread, raised there
+            outcome["error"] = exc
+
+    saved = {sig: signal.getsignal(sig) for sig in HANDLED}
+    worker = threading.Thread(target=work, name="bakecli-work", daemon=True)
+    try:
+        for sig, old in saved.items():
+            if old is not signal.SIG_IGN:
+                signal.signal(sig, _handler)
+        worker.start()
+        while worker.is_alive():
+            worker.join(POLL_S)
+    except (_Signalled, KeyboardInterrupt) as exc:
+        signum = exc.signum if isinstance(exc, _Signalled) else signal.SIGINT
+        _stop(signum, message or interrupted_message)
+    finally:
+        for sig, old in saved.items():
+            if old is not None:
+                signal.signal(sig, old)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome.get("value")
+
+
+def until_exit() -> None:
+    """After `call_interruptibly` returned: a signal while the process shuts down still
+    ends it the same way (one line, 128 + signum), not by the default action."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in HANDLED:
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, _late_handler)
+
+
+def _late_handler(signum: int, frame: object) -> None:
+    _stop(signum, interrupted_message)
+
+
+def interrupted_message(name: str) -> str:
+    """The one line for a run ended by signal `name` (e.g. "SIGTERM")."""
+    written = len(committed)
+    after = f" after writing {written} file{'s' * (written != 1)}" if written else ""
+    return f"bakecli: interrupted ({name}){after}; no partial files left"
+
+
+def _stop(signum: int, message: Callable[[str], str | None]) -> None:
+    """Steps 1-4 of the module docstring; never returns."""
+    code = 128 + int(signum)
+    err = sys.stderr
+    try:
+        commit_guard.acquire()  # held until the process ends
+        _silence_the_worker()
+        for callback in list(_callbacks):
+            try:
+                callback()
+            except Exception:  # one failed callback must not keep the process alive
+                pass
+        from .imagefile import remove_temp_files
+
+        remove_temp_files()
+        line = message(signal.Signals(signum).name)
+        if line is not None:
+            err.write(line + "\n")
+            err.flush()
+    finally:
+        os._exit(code)
+
+
+def _silence_the_worker() -> None:
+    """From here on the worker thread's messages go nowhere: a job that the stop made
+    fail must not report a failure of its own. What it printed before is flushed."""
+    import logging
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    logging.disable(logging.CRITICAL)
+    sink = open(os.devnull, "w")  # noqa: SIM115 - open until the process ends
+    sys.stdout = sys.stderr = sink
