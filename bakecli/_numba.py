@@ -112,6 +112,7 @@ def _install_locator() -> None:
         package; fresh while the package's `source_key` is the same."""
 
         def __init__(self, py_func: Callable, py_file: str) -> None:
+            self._py_file = py_file  # numba's warnings name it
             self._lineno = py_func.__code__.co_firstlineno
             rel = Path(py_file).resolve().relative_to(_PACKAGE).parent
             self._cache_path = str(cache_dir() / rel)

@@ -431,7 +431,8 @@ def _build_vertex_groups(vertex_ids, neighbors, orient, any_group):  # pragma: n
 
 @numba.njit(cache=True)
 def _accumulate_group_tangents(
-    group_start, group_size, group_corners, proj_os, proj_ot, angles, any_group, threshold
+    group_start, group_size, group_corners, proj_os, proj_ot, angles, any_group, threshold,
+    out
 ):  # pragma: no cover - compiled
     """Angle-weighted mean of the projected u-directions, per sub-group of each group.
 
@@ -446,28 +447,35 @@ def _accumulate_group_tangents(
     proj_os, proj_ot : (3T, 3) float32, derivatives projected to each corner's normal plane
     angles : (3T,) float32, corner angles
     any_group : (T,) bool
+    out : (3T, 3) float32, zeros
+        Filled with the tangent per flat corner; rows of corners in no group stay zero.
 
-    Returns
-    -------
-    (3T, 3) float32
-        Tangent per flat corner; rows of corners in no group are left zero.
+    Only element-wise loops and 1-D allocations, no numpy sort or array expression: those
+    would each compile a numba implementation of their own (measured: the argsort, the
+    ``//`` and the row copies took 2.5-4 s of this kernel's 4-7.6 s first compile).
     """
-    n_corners = proj_os.shape[0]
-    out = np.zeros((n_corners, 3), dtype=np.float32)
     zero = np.float32(0.0)
     one = np.float32(1.0)
     flt_min = np.float32(1.1754943508222875e-38)
     for g in range(group_start.shape[0]):
         m = group_size[g]
-        members = group_corners[group_start[g] : group_start[g] + m]
         # Sub-group members are summed in increasing triangle order, as the reference sorts.
-        members = members[np.argsort(members // 3)]
-        masks = np.zeros((m, m), dtype=np.bool_)
-        tangents = np.zeros((m, 3), dtype=np.float32)
+        # A group holds one corner per (healthy) triangle, so sorting the corner indices
+        # sorts the triangles, and the order of equal keys cannot arise (insertion sort).
+        members = group_corners[group_start[g] : group_start[g] + m].copy()
+        for a in range(1, m):
+            ca = members[a]
+            b = a - 1
+            while b >= 0 and members[b] // 3 > ca // 3:
+                members[b + 1] = members[b]
+                b -= 1
+            members[b + 1] = ca
+        masks = np.zeros(m * m, dtype=np.bool_)  # row u: the members of sub-group u
+        tangents = np.zeros(m * 3, dtype=np.float32)
+        mask = np.zeros(m, dtype=np.bool_)
         n_unique = 0
         for a in range(m):
             ca = members[a]
-            mask = np.zeros(m, dtype=np.bool_)
             for b in range(m):
                 cb = members[b]
                 cos_s = (
@@ -491,7 +499,7 @@ def _accumulate_group_tangents(
             for u in range(n_unique):
                 same = True
                 for b in range(m):
-                    if masks[u, b] != mask[b]:
+                    if masks[u * m + b] != mask[b]:
                         same = False
                         break
                 if same:
@@ -515,12 +523,14 @@ def _accumulate_group_tangents(
                     sy = sy * inv_len
                     sz = sz * inv_len
                 found = n_unique
-                masks[found] = mask
-                tangents[found, 0] = sx
-                tangents[found, 1] = sy
-                tangents[found, 2] = sz
+                for b in range(m):
+                    masks[found * m + b] = mask[b]
+                tangents[found * 3] = sx
+                tangents[found * 3 + 1] = sy
+                tangents[found * 3 + 2] = sz
                 n_unique += 1
-            out[ca] = tangents[found]
+            for i in range(3):
+                out[ca, i] = tangents[found * 3 + i]
     return out
 
 
@@ -657,6 +667,7 @@ def corner_tangents(
         angles,
         any_group,
         _THRESHOLD_COS,
+        np.zeros((proj_os.shape[0], 3), np.float32),
     ).reshape(-1, 3, 3)
 
     # Corners no group reached (only "group with anything" triangles) keep the default frame.

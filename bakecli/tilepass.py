@@ -102,8 +102,9 @@ def _tile_kernel(face_img, bary_img, block, W, handle, face_ids, identity, posit
                                 frame_s, frame_b, want_obj, want_tan, want_h,
                                 per_vertex_b, y_down, sum_obj, sum_tan, sum_h, count)
                             j = 0
-    if j > 0:
-        _trace_and_shade(j, handle, W, rf, ru, valid, args, clock, stats, face_ids,
+    if j > 0:  # j + 0: for j itself numba also compiles a copy of _trace_and_shade for
+        # the literal type of `j = 0` (Literal[int](0)), +1.2-2.9 s of first compile
+        _trace_and_shade(j + 0, handle, W, rf, ru, valid, args, clock, stats, face_ids,
                          identity, lane_texel, lane_face, lane_b1, lane_b2, lane_surface,
                          high_normals, frame_n, frame_t, frame_s, frame_b, want_obj,
                          want_tan, want_h, per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
