@@ -27,6 +27,7 @@ COMMANDS = {
     "check": ("bakecli.cli.check", "Compare a baked map with a reference map (CI checks)."),
     "info": ("bakecli.cli.info", "Show a map's size, format, value ranges and bake settings."),
     "batch": ("bakecli.cli.batch", "Run the bake jobs of a TOML manifest, in parallel."),
+    "warmup": ("bakecli.cli.warmup", "Compile every kernel into the kernel cache (CI images)."),
 }
 
 
