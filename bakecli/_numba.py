@@ -66,6 +66,14 @@ def cache_dir() -> Path:
     return cache_root() / f"numba-{source_key()}"
 
 
+def _fallback_dir() -> Path:
+    """Where kernels are cached when `cache_dir` cannot be written (e.g. a read-only
+    home in a container): a per-user folder in the system's temp folder, same key."""
+    import tempfile
+
+    return Path(tempfile.gettempdir()) / f"bakecli-{os.getuid()}" / f"numba-{source_key()}"
+
+
 def numba_module() -> Any:
     """numba, with bakecli's kernels located in `cache_dir` (set up once per process);
     folders of other source states left unused for `STALE_AFTER_S` are removed."""
@@ -111,11 +119,11 @@ def _install_locator() -> None:
         """A bakecli kernel's cache: `cache_dir()` / the module's subfolder in the
         package; fresh while the package's `source_key` is the same."""
 
-        def __init__(self, py_func: Callable, py_file: str) -> None:
+        def __init__(self, py_func: Callable, py_file: str, root: Path) -> None:
             self._py_file = py_file  # numba's warnings name it
             self._lineno = py_func.__code__.co_firstlineno
             rel = Path(py_file).resolve().relative_to(_PACKAGE).parent
-            self._cache_path = str(cache_dir() / rel)
+            self._cache_path = str(root / rel)
 
         def get_cache_path(self) -> str:
             return self._cache_path
@@ -132,12 +140,14 @@ def _install_locator() -> None:
                 Path(py_file).resolve().relative_to(_PACKAGE)
             except (ValueError, OSError):
                 return None
-            self = cls(py_func, py_file)
-            try:
-                self.ensure_cache_path()
-            except OSError:  # not writable: numba's own locators take over
-                return None
-            return self
+            for root in (cache_dir(), _fallback_dir()):
+                self = cls(py_func, py_file, root)
+                try:
+                    self.ensure_cache_path()
+                except OSError:  # not writable (a read-only home): the next one
+                    continue
+                return self
+            return None  # numba's own locators take over
 
     impl = caching.CacheImpl
     impl._locator_classes = [_PackageLocator] + [

@@ -101,3 +101,19 @@ def test_another_clone_reuses_the_cache_and_an_edit_does_not(tmp_path):
     log = _run_copy(two, cache)
     assert "data saved" in log, log
     assert len(list(cache.glob("numba-*"))) == 2
+
+
+def test_unwritable_cache_root_falls_back_to_the_temp_folder(tmp_path):
+    """A cache root that cannot be created (a file in the way, like a read-only home):
+    the kernels are cached in a per-user folder of the temp folder, same key."""
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("")
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    env = dict(os.environ, BAKECLI_CACHE_DIR=str(blocker / "cache"), TMPDIR=str(temp),
+               NUMBA_DEBUG_CACHE="1")
+    proc = subprocess.run([sys.executable, "-c", _ONE_KERNEL, str(PACKAGE.parent)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    saved = list((temp / f"bakecli-{os.getuid()}").glob("numba-*/*.nbi"))
+    assert any(p.name.startswith("normals._area_kernel") for p in saved), proc.stdout
