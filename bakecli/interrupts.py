@@ -63,7 +63,8 @@ def _handler(signum: int, frame: object) -> None:
 
 
 def call_interruptibly(fn: Callable[..., Any], *args: Any,
-                       message: Callable[[str], str | None] | None = None) -> Any:
+                       message: Callable[[str], str | None] | None = None,
+                       until_exit: bool = False) -> Any:
     """``fn(*args)`` in a worker thread, with SIGINT / SIGTERM ending the process within
     about `POLL_S` (see the module docstring); its result, or its exception re-raised.
 
@@ -71,6 +72,9 @@ def call_interruptibly(fn: Callable[..., Any], *args: Any,
     non-interactive shell) stay ignored. Called off the main thread (no handlers can be
     installed there) it simply calls `fn`. `message` turns the signal name into the line
     printed on stderr (default: `interrupted_message`; None prints nothing).
+    `until_exit`: keep handling signals this way after `fn` returned, while the process
+    shuts down (the CLI: a SIGTERM just after the final renames still gets its line and
+    128 + signum, not the default action); otherwise the earlier handlers are put back.
     """
     if threading.current_thread() is not threading.main_thread():
         return fn(*args)
@@ -96,24 +100,17 @@ def call_interruptibly(fn: Callable[..., Any], *args: Any,
         _stop(signum, message or interrupted_message)
     finally:
         for sig, old in saved.items():
-            if old is not None:
+            if until_exit and old is not signal.SIG_IGN:
+                signal.signal(sig, _late_handler)
+            elif old is not None:
                 signal.signal(sig, old)
     if "error" in outcome:
         raise outcome["error"]
     return outcome.get("value")
 
 
-def until_exit() -> None:
-    """After `call_interruptibly` returned: a signal while the process shuts down still
-    ends it the same way (one line, 128 + signum), not by the default action."""
-    if threading.current_thread() is not threading.main_thread():
-        return
-    for sig in HANDLED:
-        if signal.getsignal(sig) is not signal.SIG_IGN:
-            signal.signal(sig, _late_handler)
-
-
 def _late_handler(signum: int, frame: object) -> None:
+    """A signal after the work returned (`until_exit`): the same stop, at once."""
     _stop(signum, interrupted_message)
 
 

@@ -6,9 +6,15 @@ Each workload runs in a fresh child process (so its peak RSS is its own; the 204
 three times, reporting the fastest run and listing all) and prints:
 wall time (loading included), rays, the bake's ray-stage throughput, the raw throughput
 of the same Embree scene on the same rays in the same process, their ratio, the time by
-stage, and peak RSS. Finally it times `bakecli --help`.
+stage, and peak RSS. Finally it times `bakecli --help`, and the cold and warm start of
+a small bake (`start_times`: the sample crate at 256 x 256, 1 sample, whole process wall
+time; cold = a fresh, empty kernel cache folder, warm = the same bake again with that
+cache), alternating cold and warm runs, with the machine's load average beside them.
 
 Usage: python bench/bench.py [--quick]   (--quick: 1024 and 2048 only, for a smoke run)
+       python bench/bench.py --start-only [--runs N] [--compare TREE]
+           (only the start times; --compare: also time the bakecli package in TREE, a
+           checkout's root, alternating with this one)
 """
 
 from __future__ import annotations
@@ -187,13 +193,80 @@ def help_time() -> float:
     return best
 
 
+#: The small bake whose process wall time is the start-time figure.
+START_BAKE = ["bake", "sample_assets/crate_low.obj", "sample_assets/crate_high.ply",
+              "--size", "256", "--samples", "1"]
+
+
+def _timed_bake(tree: Path, cache: Path, out: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds of one `bakecli -q bake` (START_BAKE) process running the
+    package in `tree`, with its kernel cache in `cache` (both the old NUMBA_CACHE_DIR and
+    the new BAKECLI_CACHE_DIR variables, so any version of bakecli uses it). CPU is user +
+    system time of the process: less disturbed than wall time by other work on a shared
+    machine."""
+    env = dict(os.environ, PYTHONPATH=str(tree), BAKECLI_CACHE_DIR=str(cache),
+               NUMBA_CACHE_DIR=str(cache))
+    cmd = [sys.executable, "-c", "from bakecli.cli.main import main; main()", "-q",
+           *START_BAKE, "-o", str(out)]
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT, env=env)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime
+
+
+def start_times(trees: dict[str, Path], runs: int
+                ) -> dict[str, dict[str, list[tuple[float, float]]]]:
+    """Cold and warm start seconds per tree, `runs` of each, alternating (cold, warm, and
+    tree after tree), so that the machine's load falls on all of them alike."""
+    import shutil
+    import tempfile
+
+    times = {name: {"cold": [], "warm": []} for name in trees}
+    for _ in range(runs):
+        for name, tree in trees.items():
+            cache = Path(tempfile.mkdtemp(prefix="bakecli-bench-cache-"))
+            try:
+                times[name]["cold"].append(_timed_bake(tree, cache, WORK / "start"))
+                times[name]["warm"].append(_timed_bake(tree, cache, WORK / "start"))
+            finally:
+                shutil.rmtree(cache, ignore_errors=True)
+    return times
+
+
+def print_start_times(trees: dict[str, Path], runs: int) -> None:
+    load0 = os.getloadavg()
+    times = start_times(trees, runs)
+    load1 = os.getloadavg()
+    print(f"start of a small bake (crate 256x256, 1 spp, whole process; cold: empty kernel "
+          f"cache; {runs} runs each, alternating; load average {load0[0]:.2f} before, "
+          f"{load1[0]:.2f} after, {os.cpu_count()} cores):")
+    for name, t in times.items():
+        for kind in ("cold", "warm"):
+            walls = [w for w, _ in t[kind]]
+            cpus = [c for _, c in t[kind]]
+            print(f"  {name:>8} {kind}-start s: wall best {min(walls):6.2f}, CPU best "
+                  f"{min(cpus):6.2f}  (runs, wall/CPU: "
+                  + ", ".join(f"{w:.2f}/{c:.2f}" for w, c in t[kind]) + ")")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--run-one", nargs=2, type=int, metavar=("SIZE", "SAMPLES"))
+    parser.add_argument("--start-only", action="store_true")
+    parser.add_argument("--runs", type=int, default=2)
+    parser.add_argument("--compare", type=Path, default=None, metavar="TREE")
     args = parser.parse_args()
     if args.run_one:
         print(json.dumps(run_one(*args.run_one)))
+        return 0
+    trees = {"this": ROOT}
+    if args.compare:
+        trees = {"compared": args.compare.resolve(), "this": ROOT}
+    if args.start_only:
+        print_start_times(trees, args.runs)
         return 0
     make_workload()
     # warm the numba cache so compile time is not counted (a user's second bake)
@@ -249,7 +322,8 @@ def main() -> int:
         tm["shading"] = tm.get("shading", 0.0) + tm.pop("raygen", 0.0)
         print(f"{r['size']:>5}x{r['size']:<5} " + " ".join(
             f"{tm.get(s, 0.0):8.3f}" for s in stages))
-    print(f"\nbakecli --help: {help_time() * 1000:.0f} ms (best of 5)")
+    print(f"\nbakecli --help: {help_time() * 1000:.0f} ms (best of 5)\n")
+    print_start_times(trees, 1 if args.quick else args.runs)
     return 0
 
 

@@ -99,12 +99,10 @@ def main(argv: list[str] | None = None) -> None:
     SIGINT / SIGTERM end the run within a fraction of a second even during imports or
     kernel compilation (interrupts.py).
     """
-    from ..interrupts import call_interruptibly, until_exit
+    from ..interrupts import call_interruptibly
 
     args = sys.argv[1:] if argv is None else list(argv)
-    code = call_interruptibly(_run, args)
-    until_exit()
-    sys.exit(code)
+    sys.exit(call_interruptibly(_run, args, until_exit=True))
 
 
 def _run(args: list[str]) -> int:
