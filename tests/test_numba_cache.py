@@ -117,3 +117,19 @@ def test_unwritable_cache_root_falls_back_to_the_temp_folder(tmp_path):
     assert proc.returncode == 0, proc.stderr
     saved = list((temp / f"bakecli-{os.getuid()}").glob("numba-*/*.nbi"))
     assert any(p.name.startswith("normals._area_kernel") for p in saved), proc.stdout
+
+
+def test_folders_of_other_source_states_are_swept_only_when_stale(tmp_path):
+    """A new cache folder removes sibling numba-* folders unused for STALE_AFTER_S; recent
+    ones (another clone's, or one being filled) and other files stay."""
+    import time
+
+    root = tmp_path / "root"
+    stale, recent, other = root / "numba-stale", root / "numba-recent", root / "notes"
+    for folder in (stale, recent, other):
+        folder.mkdir(parents=True)
+    old = time.time() - _numba.STALE_AFTER_S - 60
+    os.utime(stale, (old, old))
+    os.utime(other, (old, old))
+    _numba._sweep_stale(root / "numba-new")
+    assert not stale.exists() and recent.exists() and other.exists()
