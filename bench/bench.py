@@ -239,8 +239,9 @@ def print_start_times(trees: dict[str, Path], runs: int) -> None:
     load0 = os.getloadavg()
     times = start_times(trees, runs)
     load1 = os.getloadavg()
+    each = f"{runs} run{'s' * (runs != 1)} each"
     print(f"start of a small bake (crate 256x256, 1 spp, whole process; cold: empty kernel "
-          f"cache; {runs} runs each, alternating; load average {load0[0]:.2f} before, "
+          f"cache; {each}, alternating; load average {load0[0]:.2f} before, "
           f"{load1[0]:.2f} after, {os.cpu_count()} cores):")
     for name, t in times.items():
         for kind in ("cold", "warm"):
