@@ -38,7 +38,8 @@ def test_warmup_reports_the_cache_it_filled(warmed):
     folder = Path(report["cache_dir"])
     assert folder.parent == work / "cache" and folder.name.startswith("numba-")
     assert report["compiled"] == report["kernels"] > 10 and report["loaded"] == 0
-    assert len(list(folder.rglob("*.nbi"))) >= report["kernels"] - 1  # callees inlined
+    # one .nbc per cached specialisation (several may share a dispatcher's one .nbi)
+    assert len(list(folder.rglob("*.nbc"))) >= report["kernels"] - 1  # callees inlined
     again = json.loads(_run(["warmup", "--json"], env, work).stdout)
     assert again["compiled"] == 0 and again["loaded"] > 10
     assert again["cache_dir"] == report["cache_dir"]
