@@ -10,12 +10,18 @@ loads Embree; if its bundled library cannot be found (another wheel layout), cal
 fall back to embreex's API (`available()` is False).
 
 Rays are traced in packets of W = 16 (`rtcIntersect16`) on CPUs with AVX-512, else 8
-(`rtcIntersect8`), flagged RTC_RAY_QUERY_FLAG_COHERENT: a baker's neighbouring rays start
-side by side and point the same way, and Embree's coherent packet traversal walks the BVH
-once for the whole packet. The packet is RTCRayHitW in structure-of-arrays layout,
-aligned to 4W bytes: field k of lane j is 32-bit word W k + j, with fields 0-2 org,
-3 tnear, 4-6 dir, 7 time, 8 tfar, 9 mask, 10 id, 11 flags, 12-14 Ng, 15 u, 16 v,
-17 primID, 18 geomID, 19 instID[0] (then instPrimID where the library has it).
+(`rtcIntersect8`), without RTC_RAY_QUERY_FLAG_COHERENT. Embree's coherent packet
+traversal loses hits: on a 192-triangle torus baked onto a rippled 262k-triangle torus
+(512x512, 1 sample) 1,572 of 252,004 rays missed with the flag in 16-wide packets and 0
+without it, and with 40% ray distances some coherent rays returned a surface behind the
+one they should have hit (t 2.25 where a ray traced alone hits at t 1.54). A coherent
+hit can be wrong, so re-tracing only the missed lanes would not make it right.
+Incoherent packets hit exactly what `rtcIntersect1` hits, ray by ray (same primitive,
+same t, u, v; tests/test_single_ray.py). The packet is RTCRayHitW in
+structure-of-arrays layout, aligned to 4W bytes: field k of lane j is 32-bit word W k +
+j, with fields 0-2 org, 3 tnear, 4-6 dir, 7 time, 8 tfar, 9 mask, 10 id, 11 flags, 12-14
+Ng, 15 u, 16 v, 17 primID, 18 geomID, 19 instID[0] (then instPrimID where the library has
+it). A single ray's RTCRayHit is the same layout with W = 1.
 """
 
 from __future__ import annotations
@@ -82,8 +88,10 @@ def _load() -> dict | None:
         from numba import types
 
         llvmlite.binding.load_library_permanently(path)
-        global _rtc_intersect8, _rtc_intersect16
+        global _rtc_intersect1, _rtc_intersect8, _rtc_intersect16
         signature = types.void(types.uintp, types.uintp, types.uintp, types.uintp)
+        _rtc_intersect1 = types.ExternalFunction(
+            "rtcIntersect1", types.void(types.uintp, types.uintp, types.uintp))
         _rtc_intersect8 = types.ExternalFunction("rtcIntersect8", signature)
         _rtc_intersect16 = types.ExternalFunction("rtcIntersect16", signature)
         if llvmlite.binding.address_of_symbol("clock_gettime"):  # C library: Linux, macOS
@@ -182,15 +190,24 @@ class Scene:
         """
         _intersect_loop(self.handle, packet_width(), origins, dirs, tnear, tfar, prim, t, u, v)
 
+    def intersect_single(self, origins: np.ndarray, dirs: np.ndarray, tnear: np.ndarray,
+                         tfar: np.ndarray, prim: np.ndarray, t: np.ndarray, u: np.ndarray,
+                         v: np.ndarray) -> None:
+        """`intersect`, each ray traced alone (`rtcIntersect1`): the reference that the
+        packets are tested against. Same arguments."""
+        _intersect_single_loop(self.handle, origins, dirs, tnear, tfar, prim, t, u, v)
 
+
+_rtc_intersect1 = None
 _rtc_intersect8 = None  # numba ExternalFunctions, bound by symbol name in _load()
 _rtc_intersect16 = None
 _clock_gettime = None  # the C library's, for timing the ray stage inside compiled loops
 #: The C library's CLOCK_MONOTONIC (1 on Linux, 6 on macOS).
 _CLOCK_MONOTONIC = getattr(time, "CLOCK_MONOTONIC", 1)
 
-#: RTC_RAY_QUERY_FLAG_COHERENT, in RTCIntersectArguments.flags
-_QUERY_FLAG_COHERENT = 1 << 16
+#: RTCIntersectArguments.flags: RTC_RAY_QUERY_FLAG_INCOHERENT (0). Not
+#: RTC_RAY_QUERY_FLAG_COHERENT (1 << 16), which loses hits (see the module docstring).
+_QUERY_FLAGS = 0
 #: RTC_FEATURE_FLAG_ALL, in RTCIntersectArguments.feature_mask (what
 #: rtcInitIntersectArguments sets)
 _FEATURE_FLAG_ALL = 0xFFFFFFFF
@@ -200,10 +217,12 @@ _FEATURE_FLAG_ALL = 0xFFFFFFFF
 def packet_width() -> int:
     """Rays per Embree packet: 16 where the CPU has AVX-512, else 8.
 
-    Measured on the bench rays (1.3M-triangle high-poly, one thread, AVX-512 CPU):
-    incoherent 8-wide packets 6.2 Mrays/s and coherent ones 8.4 (8x8-texel blocks);
-    coherent 16-wide 12.0 (4x4 blocks). A CPU without AVX-512 has no 16-wide vectors, so
-    it gets 8 (chosen, not measured: the project's machines all have AVX-512).
+    Incoherent packets (see the module docstring), measured on the bench rays at 1024 x
+    1024, 4 samples (1.3M-triangle high-poly, one thread, AVX-512 CPU, a shared machine:
+    best of 5): 16-wide 3.0 Mrays/s, 8-wide 3.3, rays one by one (rtcIntersect1) 3.1;
+    the coherent 16-wide packets used before ran at 4.8 and lost hits. 16 is kept: the
+    widths are within the machine's noise. A CPU without AVX-512 has no 16-wide vectors,
+    so it gets 8.
     """
     try:
         import llvmlite.binding
@@ -230,10 +249,20 @@ def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v):  # pr
             prim[s + j], t[s + j], u[s + j], v[s + j] = lane_hit(rf, ru, W, j)
 
 
+@njit(cache=True, nogil=True)
+def _intersect_single_loop(handle, origins, dirs, tnear, tfar, prim, t, u, v):  # pragma: no cover
+    rf, ru, valid, args = new_packet(1)
+    for i in range(origins.shape[0]):
+        set_ray(rf, ru, valid, 1, 0, origins[i, 0], origins[i, 1], origins[i, 2],
+                dirs[i, 0], dirs[i, 1], dirs[i, 2], tnear[i], tfar[i])
+        trace_single(handle, rf, args)
+        prim[i], t[i], u[i], v[i] = lane_hit(rf, ru, 1, 0)
+
+
 @device
 def new_packet(W):  # pragma: no cover - compiled
     """Buffers for one packet of W rays: the RTCRayHitW (as float32 and uint32 views of
-    the same words), the valid mask and the RTCIntersectArguments.
+    the same words), the valid mask and the RTCIntersectArguments (incoherent).
 
     RTCRayHitW is structure-of-arrays, aligned to 4W bytes: 12 ray fields of W lanes (org
     xyz, tnear, dir xyz, time, tfar, mask, id, flags), then the hit (Ng xyz, u, v, primID,
@@ -248,7 +277,7 @@ def new_packet(W):  # pragma: no cover - compiled
     valid = vbuf[voff: voff + W]  # -1: lane active, 0: lane idle
     # RTCIntersectArguments: flags, feature_mask, then null context/filter/intersect
     args = np.zeros(16, np.uint32)
-    args[0] = _QUERY_FLAG_COHERENT
+    args[0] = _QUERY_FLAGS
     args[1] = _FEATURE_FLAG_ALL
     return rf, ru, valid, args
 
@@ -286,6 +315,13 @@ def trace_packet(handle, W, m, rf, valid, args):  # pragma: no cover
 
 
 @device
+def trace_single(handle, rf, args):  # pragma: no cover
+    """Trace the one ray of a W = 1 packet (`new_packet(1)`: RTCRayHit has the layout of
+    an RTCRayHitW with W = 1) alone, with rtcIntersect1."""
+    _rtc_intersect1(handle, rf.ctypes.data, args.ctypes.data)
+
+
+@device
 def monotonic_seconds(clock):  # pragma: no cover - compiled
     """Seconds on the monotonic clock, read into `clock` (2 int64: s, ns), from a
     compiled loop (numba has no clock of its own); about 20 ns a call."""
@@ -309,4 +345,4 @@ def lane_hit(rf, ru, W, j):  # pragma: no cover
 
 
 __all__ = ["Scene", "available", "clock_available", "lane_hit", "monotonic_seconds",
-           "new_packet", "packet_width", "set_ray", "trace_packet"]
+           "new_packet", "packet_width", "set_ray", "trace_packet", "trace_single"]

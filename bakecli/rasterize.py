@@ -203,10 +203,10 @@ def ray_order(samples: int, rows: int, width: int, block: int = RAY_BLOCK) -> np
 
     Blocks of `block` x `block` texels, left to right and top to bottom; within a block,
     sample pass by sample pass, each in row order. Neighbouring rays then start close
-    together and point almost the same way, so Embree walks the same BVH nodes for them.
-    With 16-ray coherent packets (embree.py) a 4 x 4 block's sample pass is one packet:
-    on the bench rays that traced at 12.0 Mrays/s a thread, against 10.0 for 8 x 8
-    blocks, 7.9 for 16 x 16 and 6.2 for incoherent 8-ray packets in 8 x 8 blocks. The
+    together and point almost the same way, so Embree walks the same BVH nodes for them
+    one after another (warm caches). With 16-ray packets (embree.py) a 4 x 4 block's
+    sample pass is one packet. The packets are traced incoherently: Embree's coherent
+    mode, which this order was first tuned for, loses hits (see embree.py). The
     order is fixed, so bakes stay deterministic.
     """
     s, r, c = np.meshgrid(np.arange(samples), np.arange(rows), np.arange(width), indexing="ij")

@@ -109,12 +109,15 @@ class HighScene:
         return self._face_normals_cache
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray, *,
-             centered: bool = False, backfaces: bool = True) -> Hits:
+             centered: bool = False, backfaces: bool = True, single: bool = False) -> Hits:
         """First hit of each ray within [0, tmax]. origins/dirs (n, 3), dirs unit length.
 
         centered : the origins are already minus `self.center` (float32, as raygen makes
             them), which saves a copy.
         backfaces : compute `Hits.backface` (otherwise all False).
+        single : trace each ray alone (`rtcIntersect1`) instead of in packets: the
+            reference the packets are tested against (the same hits, slower). embreex's
+            own API, the fallback, always traces rays alone.
         """
         n = len(origins)
         face = np.full(n, -1, dtype=np.int64)
@@ -129,7 +132,8 @@ class HighScene:
         tmax32 = np.ascontiguousarray(tmax, dtype=np.float32)
         if self._direct is not None:
             prim = np.empty(n, np.int64)
-            self._direct.intersect(org, dirs32, np.zeros(n, np.float32), tmax32, prim, t, u, v)
+            trace = self._direct.intersect_single if single else self._direct.intersect
+            trace(org, dirs32, np.zeros(n, np.float32), tmax32, prim, t, u, v)
             face = prim if self._identity else np.where(
                 prim >= 0, self.face_ids[np.maximum(prim, 0)], -1)
         else:
