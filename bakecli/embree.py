@@ -182,20 +182,19 @@ class Scene:
 
     def intersect(self, origins: np.ndarray, dirs: np.ndarray, tnear: np.ndarray,
                   tfar: np.ndarray, prim: np.ndarray, t: np.ndarray, u: np.ndarray,
-                  v: np.ndarray) -> None:
-        """First hit of each ray in (tnear, tfar], written into prim (-1 = miss), t, u, v.
+                  v: np.ndarray, back: np.ndarray, *, rule: int = 0, eps: float = 0.0,
+                  single: bool = False) -> int:
+        """The hit of each ray in (tnear, tfar] that `rule` chooses (RULE_FIRST or
+        RULE_FRONT, see `trace_rule`; eps, object units, is how far past a passed back
+        face the ray goes on), written into prim (-1 = miss), t, u, v and back (the hit
+        is on a back face). Returns how many rays met a back face first.
 
-        origins, dirs (n, 3) float32 (dirs unit); tnear, tfar (n,) float32. Runs without
-        the GIL: call it from several threads on disjoint slices.
+        origins, dirs (n, 3) float32 (dirs unit); tnear, tfar (n,) float32. single: each
+        ray traced alone (rtcIntersect1), the reference the packets are tested against.
+        Runs without the GIL: call it from several threads on disjoint slices.
         """
-        _intersect_loop(self.handle, packet_width(), origins, dirs, tnear, tfar, prim, t, u, v)
-
-    def intersect_single(self, origins: np.ndarray, dirs: np.ndarray, tnear: np.ndarray,
-                         tfar: np.ndarray, prim: np.ndarray, t: np.ndarray, u: np.ndarray,
-                         v: np.ndarray) -> None:
-        """`intersect`, each ray traced alone (`rtcIntersect1`): the reference that the
-        packets are tested against. Same arguments."""
-        _intersect_single_loop(self.handle, origins, dirs, tnear, tfar, prim, t, u, v)
+        return _intersect_loop(self.handle, 1 if single else packet_width(), origins, dirs,
+                               tnear, tfar, prim, t, u, v, back, rule, np.float32(eps))
 
 
 _rtc_intersect1 = None
@@ -235,28 +234,26 @@ def packet_width() -> int:
 
 
 @njit(cache=True, nogil=True)
-def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v):  # pragma: no cover
+def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v, back, rule,
+                    eps):  # pragma: no cover
     rf, ru, valid, args = new_packet(W)
+    lane_tmax, kept_words, kept = new_rule_buffers(W)
+    lane_back = np.zeros(W, np.bool_)
     n = origins.shape[0]
+    first_back = 0
     for s in range(0, n, W):
         m = min(W, n - s)
         for j in range(m):
             i = s + j
             set_ray(rf, ru, valid, W, j, origins[i, 0], origins[i, 1], origins[i, 2],
                     dirs[i, 0], dirs[i, 1], dirs[i, 2], tnear[i], tfar[i])
-        trace_packet(handle, W, m, rf, valid, args)
+            lane_tmax[j] = tfar[i]
+        first_back += trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax,
+                                 kept_words, kept, lane_back)
         for j in range(m):
             prim[s + j], t[s + j], u[s + j], v[s + j] = lane_hit(rf, ru, W, j)
-
-
-@njit(cache=True, nogil=True)
-def _intersect_single_loop(handle, origins, dirs, tnear, tfar, prim, t, u, v):  # pragma: no cover
-    rf, ru, valid, args = new_packet(1)
-    for i in range(origins.shape[0]):
-        set_ray(rf, ru, valid, 1, 0, origins[i, 0], origins[i, 1], origins[i, 2],
-                dirs[i, 0], dirs[i, 1], dirs[i, 2], tnear[i], tfar[i])
-        trace_single(handle, rf, args)
-        prim[i], t[i], u[i], v[i] = lane_hit(rf, ru, 1, 0)
+            back[s + j] = lane_back[j]
+    return first_back
 
 
 @device
@@ -307,18 +304,20 @@ def trace_packet(handle, W, m, rf, valid, args):  # pragma: no cover
     """Trace the first m lanes of a packet (the others are switched off)."""
     for j in range(m, W):
         valid[j] = 0
-    vptr, ptr, aptr = valid.ctypes.data, rf.ctypes.data, args.ctypes.data
-    if W == 16:
-        _rtc_intersect16(vptr, handle, ptr, aptr)
-    else:
-        _rtc_intersect8(vptr, handle, ptr, aptr)
+    trace_valid(handle, W, rf, valid, args)
 
 
 @device
-def trace_single(handle, rf, args):  # pragma: no cover
-    """Trace the one ray of a W = 1 packet (`new_packet(1)`: RTCRayHit has the layout of
-    an RTCRayHitW with W = 1) alone, with rtcIntersect1."""
-    _rtc_intersect1(handle, rf.ctypes.data, args.ctypes.data)
+def trace_valid(handle, W, rf, valid, args):  # pragma: no cover
+    """Trace the lanes of a packet that `valid` switches on (-1). A packet of W = 1 is
+    one RTCRayHit, traced alone by rtcIntersect1 when its lane is on."""
+    vptr, ptr, aptr = valid.ctypes.data, rf.ctypes.data, args.ctypes.data
+    if W == 16:
+        _rtc_intersect16(vptr, handle, ptr, aptr)
+    elif W == 8:
+        _rtc_intersect8(vptr, handle, ptr, aptr)
+    elif valid[0] != 0:
+        _rtc_intersect1(handle, ptr, aptr)
 
 
 @device
@@ -344,5 +343,90 @@ def lane_hit(rf, ru, W, j):  # pragma: no cover
         v if hit else zero)
 
 
-__all__ = ["Scene", "available", "clock_available", "lane_hit", "monotonic_seconds",
-           "new_packet", "packet_width", "set_ray", "trace_packet", "trace_single"]
+#: How many surfaces the front rule passes on one ray before it gives up (it then
+#: keeps the ray's first hit). Bounded, so a degenerate scene cannot loop forever.
+MAX_BACK_LAYERS = 8
+#: RULE_FIRST: the first surface the ray meets. RULE_FRONT: the first one it meets from
+#: the front (see `trace_rule`).
+RULE_FIRST = 0
+RULE_FRONT = 1
+
+
+@device
+def lane_backface(rf, ru, W, j):  # pragma: no cover
+    """True when lane j hit a face from behind: Embree's geometric normal Ng (the
+    counter-clockwise normal, unnormalised) points along the ray (dot > 0)."""
+    d = (rf[12 * W + j] * rf[4 * W + j] + rf[13 * W + j] * rf[5 * W + j]
+         + rf[14 * W + j] * rf[6 * W + j])
+    return ru[18 * W + j] != 0xFFFFFFFF and d > 0.0
+
+
+@device
+def new_rule_buffers(W):  # pragma: no cover - compiled
+    """What `trace_rule` keeps per lane: the tmax of each ray, the words of its first
+    (back-face) hit (tfar, Ng xyz, u, v, primID, geomID) and whether it has one."""
+    return np.zeros(W, np.float32), np.zeros((W, 8), np.uint32), np.zeros(W, np.bool_)
+
+
+@device
+def trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax, kept_words,
+               kept, back):  # pragma: no cover
+    """Trace the first m lanes of a packet under a hit rule; afterwards each lane holds
+    the hit the rule chose (read it with `lane_hit`) and back[j] says whether that hit is
+    on a back face. Returns how many rays met a back face first (passed or kept).
+
+    RULE_FIRST: the first hit. RULE_FRONT: the first hit on a front face. A ray whose
+    hit is a back face started inside the high-poly (inside the other lip, the other
+    foot, another shell): it is traced on from the same origin, its tnear just past that
+    hit (t + eps, object units), to its tmax (`lane_tmax`), at most MAX_BACK_LAYERS
+    times. A ray that finds no front face in reach keeps its first hit, a back face
+    (back[j] True), so a high-poly with a few inward-wound faces still bakes there.
+    """
+    trace_packet(handle, W, m, rf, valid, args)
+    first_back = 0
+    for j in range(m):
+        back[j] = lane_backface(rf, ru, W, j)
+        if back[j]:
+            first_back += 1
+    if rule != RULE_FRONT or first_back == 0:
+        return first_back
+    for j in range(W):
+        kept[j] = False
+    for _ in range(MAX_BACK_LAYERS):
+        again = False
+        for j in range(W):
+            valid[j] = 0
+            if j < m and back[j]:
+                if not kept[j]:
+                    kept[j] = True
+                    kept_words[j, 0] = ru[8 * W + j]
+                    for k in range(7):
+                        kept_words[j, 1 + k] = ru[(12 + k) * W + j]
+                rf[3 * W + j] = rf[8 * W + j] + eps  # tnear: just past this hit
+                rf[8 * W + j] = lane_tmax[j]
+                ru[17 * W + j] = 0xFFFFFFFF
+                ru[18 * W + j] = 0xFFFFFFFF
+                ru[19 * W + j] = 0xFFFFFFFF
+                valid[j] = -1
+                again = True
+        if not again:
+            break
+        trace_valid(handle, W, rf, valid, args)
+        for j in range(m):
+            back[j] = valid[j] != 0 and lane_backface(rf, ru, W, j)
+    for j in range(m):
+        # no front face in reach (a miss, or back faces to the last layer): the first hit
+        if kept[j] and (ru[18 * W + j] == 0xFFFFFFFF or lane_backface(rf, ru, W, j)):
+            ru[8 * W + j] = kept_words[j, 0]
+            for k in range(7):
+                ru[(12 + k) * W + j] = kept_words[j, 1 + k]
+            back[j] = True
+        else:
+            back[j] = False
+    return first_back
+
+
+__all__ = ["MAX_BACK_LAYERS", "RULE_FIRST", "RULE_FRONT", "Scene", "available",
+           "clock_available", "lane_backface", "lane_hit", "monotonic_seconds",
+           "new_packet", "new_rule_buffers", "packet_width", "set_ray", "trace_packet",
+           "trace_rule", "trace_valid"]

@@ -39,6 +39,7 @@ from .normals import (
     vertex_normals,
 )
 from .rasterize import TriangleIndex, rasterize_tile, ray_order, sample_offsets, uv_to_texel
+from .raycast import RULES
 from .settings import BakeSettings, available_cores, resolve_distance
 
 log = logging.getLogger("bakecli")
@@ -156,6 +157,12 @@ def bake(
     t0 = lap("frames", t0)
 
     scenes, face_scene = _build_scenes(low_mesh, high_mesh, settings)
+    reversed_winding = False
+    if settings.hit == "front" and _inside_out(low_mesh, frames, scenes, face_scene, front,
+                                               rear, high_mesh.path):
+        high_mesh = replace(high_mesh, faces=np.ascontiguousarray(high_mesh.faces[:, ::-1]))
+        scenes, face_scene = _build_scenes(low_mesh, high_mesh, settings)
+        reversed_winding = True
     high_normals = _high_corner_normals(high_mesh)
     t0 = lap("bvh", t0)
 
@@ -186,6 +193,7 @@ def bake(
     t0 = lap("padding", t0)
 
     stats = _stats(settings, acc, front, rear, diag, uv_report, unwrapped)
+    stats["high_winding_reversed"] = reversed_winding
     result = BakeResult(maps, acc.covered, acc.hit, stats, settings, low_mesh)
     if settings.debug_rays:
         result.debug = {"rays": acc.debug, "ray-length": _ray_lengths(
@@ -202,6 +210,7 @@ def bake(
             failed.stats = stats
             raise failed from None
         raise
+    _warn_rays(stats, settings)  # a bake that failed on its misses has said so already
     if out_dir is not None:
         from .imagefile import atomic_batch
         from .output import write_outputs
@@ -271,6 +280,7 @@ class _Accumulator:
         self.rays = 0
         self.misses = 0
         self.backfaces = 0
+        self.started_inside = 0
         self.overlaps = 0
         self.height_min = math.inf
         self.height_max = -math.inf
@@ -367,15 +377,16 @@ class _TileBaker:
         covered = np.zeros(n_tex, bool)
         res = bake_tile(face_img, bary_img, self.scenes[0], self.frames, self.front,
                         self.rear, self.high_normals, sums, count, covered,
-                        per_vertex_bitangent=st.bitangent == "per-vertex", y_down=st.y_down)
+                        per_vertex_bitangent=st.bitangent == "per-vertex", y_down=st.y_down,
+                        rule=RULES[st.hit])
         elapsed = time.perf_counter() - t0
         self._add("rays", res["ray_seconds"])
         self._add("shading", elapsed - res["ray_seconds"])  # includes making the rays
         t0 = time.perf_counter()
         acc.count[rows] = count.reshape(row1 - row0, w)
         acc.covered[rows] = covered.reshape(row1 - row0, w)
-        self._count(res["rays"], res["misses"], 0, overlaps, res["height_min"],
-                    res["height_max"])
+        self._count(res["rays"], res["misses"], res["backfaces"], res["started_inside"],
+                    overlaps, res["height_min"], res["height_max"])
         self._lap("scatter", t0)
 
     def _tile_sums(self, rows: slice, n_tex: int) -> dict[str, np.ndarray]:
@@ -383,14 +394,15 @@ class _TileBaker:
         return {name: s[rows].reshape(n_tex, -1) if name != "height" else s[rows].reshape(
             n_tex) for name, s in self.acc.sums.items()}
 
-    def _count(self, rays: int, misses: int, backfaces: int, overlaps: int,
-               height_min: float, height_max: float) -> None:
+    def _count(self, rays: int, misses: int, backfaces: int, started_inside: int,
+               overlaps: int, height_min: float, height_max: float) -> None:
         """Add a tile's figures to the bake's."""
         acc = self.acc
         with self._lock:
             acc.rays += rays
             acc.misses += misses
             acc.backfaces += backfaces
+            acc.started_inside += started_inside
             acc.overlaps += overlaps
             if rays > misses:
                 acc.height_min = min(acc.height_min, height_min)
@@ -421,7 +433,6 @@ class _TileBaker:
         t0 = self._lap("raygen", t0)
 
         n = len(face)
-        want_back = st.ignore_backfaces or st.debug_rays
         hit_face = np.empty(n, np.int64)
         hit_t = np.empty(n, np.float32)
         hit_u = np.empty(n, np.float32)
@@ -432,13 +443,19 @@ class _TileBaker:
         else:  # bake groups: each sample's rays see only its group's high-poly parts
             groups = self.face_scene[face]
             parts = [(scene, np.flatnonzero(groups == g)) for g, scene in enumerate(self.scenes)]
+        started_inside = 0
         for scene, sel in parts:
-            hits = scene.cast_selected(
-                origins[sel], dirs[sel], tmax[sel], skip_backfaces=st.ignore_backfaces,
-                nearest_to=surface_t[sel] if st.hit == "nearest" else None, centered=True,
-                backfaces=want_back)
+            if st.hit in RULES and not st.ignore_backfaces:
+                hits = scene.cast(origins[sel], dirs[sel], tmax[sel], centered=True,
+                                  rule=st.hit)
+            else:
+                hits = scene.cast_selected(
+                    origins[sel], dirs[sel], tmax[sel], skip_backfaces=st.ignore_backfaces,
+                    nearest_to=surface_t[sel] if st.hit == "nearest" else None,
+                    centered=True)
             hit_face[sel], hit_t[sel], hit_u[sel], hit_v[sel], back[sel] = (
                 hits.face, hits.t, hits.u, hits.v, hits.backface)
+            started_inside += hits.started_inside
         t0 = self._lap("rays", t0)
 
         # shade the hits and sum them per texel; the division happens in finish()
@@ -461,7 +478,7 @@ class _TileBaker:
             acc.debug[rows] = _debug_codes(texel, ok, back, n_tex).reshape(row1 - row0, w)
         n_hit = int(np.count_nonzero(ok))
         hit_heights = height[ok]
-        self._count(n, n - n_hit, int(np.count_nonzero(back & ok)), overlaps,
+        self._count(n, n - n_hit, int(np.count_nonzero(back & ok)), started_inside, overlaps,
                     float(hit_heights.min()) if n_hit else math.inf,
                     float(hit_heights.max()) if n_hit else -math.inf)
         self._lap("scatter", t0)
@@ -474,7 +491,7 @@ def _fused_pass_applies(scenes: list, settings: BakeSettings) -> bool:
         return False
     from .embree import clock_available
 
-    return (clock_available() and settings.hit == "first" and not settings.ignore_backfaces
+    return (clock_available() and settings.hit in RULES and not settings.ignore_backfaces
             and not settings.debug_rays)
 
 
@@ -720,6 +737,48 @@ def _build_scenes(low: MeshArrays, high: MeshArrays, settings: BakeSettings
     return scenes, face_scene
 
 
+#: Texels per side of the map whose centre rays test the high-poly's winding.
+WINDING_PROBE = 64
+#: Above this fraction of probe hits on back faces the high-poly counts as inside-out.
+INSIDE_OUT_FRACTION = 0.5
+
+
+def _inside_out(low: MeshArrays, frames: LowFrames, scenes: list, face_scene: np.ndarray,
+                front: float, rear: float, high_path: str = "") -> bool:
+    """True (with a warning) when most of the high-poly's faces wind inward, as some
+    exporters write them: of one ray per texel of a WINDING_PROBE-square map, traced
+    under the front rule, more than INSIDE_OUT_FRACTION of those that hit found no front
+    face in reach (they met a back face, passed it, and met no front face). Such a
+    high-poly, baked as it is, would keep those back faces everywhere: with its winding
+    reversed it bakes like an outward one. A back-facing layer with the real surface
+    behind it is not inside-out (its rays go on to that surface), nor are a few inward
+    faces (one flipped shell: the front rule keeps their first hits)."""
+    from .raygen import make_rays
+
+    size = (WINDING_PROBE, WINDING_PROBE)
+    index = TriangleIndex(uv_to_texel(low.uvs[low.faces], size), size)
+    face_img, bary_img, _ = rasterize_tile(index, 0, size[1], sample_offsets(1))
+    flat = face_img.reshape(-1)
+    sidx = np.flatnonzero(flat >= 0)
+    face, bary = flat[sidx], bary_img.reshape(-1, 2)[sidx]
+    origins, dirs, tmax, _ = make_rays(face, bary, frames.position, frames.ray_normal,
+                                       frames.cage, front, rear, scenes[0].center)
+    group = face_scene[face]
+    hits = back = 0
+    for g, scene in enumerate(scenes):
+        sel = np.flatnonzero(group == g)
+        h = scene.cast(origins[sel], dirs[sel], tmax[sel], centered=True, rule="front")
+        hits += int(np.count_nonzero(h.face >= 0))
+        back += int(np.count_nonzero(h.backface))
+    if not hits or back <= INSIDE_OUT_FRACTION * hits:
+        return False
+    log.warning("%s: %.0f%% of probe rays find only back faces: the high-poly's faces "
+                "wind inward (an inside-out export); baking it with the winding reversed "
+                "(export it with outward normals to silence this)",
+                high_path or "high-poly", 100 * back / hits)
+    return True
+
+
 #: Rays per high-poly triangle above which Embree's high-quality BVH build pays off.
 HIGH_QUALITY_RAYS_PER_TRIANGLE = 16
 
@@ -755,6 +814,9 @@ def _stats(settings, acc, front, rear, diag, uv_report, unwrapped) -> dict[str, 
         "rays_missed": int(acc.misses),
         "miss_fraction": (acc.misses / acc.rays) if acc.rays else 0.0,
         "backface_hits": int(acc.backfaces),
+        "backface_fraction": (acc.backfaces / acc.rays) if acc.rays else 0.0,
+        "rays_started_inside": int(acc.started_inside),
+        "hit_rule": settings.hit,
         "texels_covered": covered,
         "texels_hit": hit,
         "texels_missed": covered - hit,
@@ -772,6 +834,31 @@ def _stats(settings, acc, front, rear, diag, uv_report, unwrapped) -> dict[str, 
         log.warning("UV islands overlap: %.1f%% of covered samples lie in more than one "
                     "triangle", 100 * stats["uv_overlap_fraction"])
     return stats
+
+
+#: Fraction of a bake's rays above which misses or back-face hits are warned about.
+WARN_FRACTION = 0.001
+
+
+def _warn_rays(stats: dict[str, Any], settings: BakeSettings) -> None:
+    """Warn when more than WARN_FRACTION of the rays missed or baked a back face, with
+    the fraction and what to do about it (the bake still succeeds: --max-miss decides
+    failure)."""
+    if stats["miss_fraction"] > WARN_FRACTION:
+        log.warning("%.2f%% of rays missed the high-poly (padding fills their texels from "
+                    "their neighbours); give them more reach: larger --front/--rear (now "
+                    "%.4g/%.4g object units) or a --cage", 100 * stats["miss_fraction"],
+                    stats["front"], stats["rear"])
+    if stats["backface_fraction"] > WARN_FRACTION:
+        if settings.hit == "first":
+            remedy = ("rays that start inside the high-poly (closed lips or jaws, touching "
+                      "parts, overlapping shells) meet its inside first; the default "
+                      "--hit front goes on to the surface")
+        else:
+            remedy = ("those rays found no front face in reach: check that the high-poly's "
+                      "faces wind outward there, or give the rays more --rear")
+        log.warning("%.2f%% of rays baked a back face of the high-poly (normals pointing "
+                    "into the surface); %s", 100 * stats["backface_fraction"], remedy)
 
 
 def _check_misses(result: BakeResult, high_path: str = "") -> None:

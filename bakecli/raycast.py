@@ -19,7 +19,7 @@ import numpy as np
 #: to stay in cache and to interleave threads.
 CHUNK = 32768
 #: How many surfaces a ray may pass through when it is looking past back faces or for the
-#: nearest hit. Bounded, so a degenerate scene cannot loop forever.
+#: nearest hit (`cast_selected`). Bounded, so a degenerate scene cannot loop forever.
 MAX_LAYERS = 8
 
 
@@ -31,6 +31,8 @@ class Hits:
     t : (n,) float32 distance from the origin along the unit direction, object units.
     u, v : (n,) float32 Embree barycentrics of the hit.
     backface : (n,) bool, the hit face's geometric normal points along the ray.
+    started_inside : how many rays met a back face first (under the front rule they are
+        traced on past it, so `backface` counts only those that found no front face).
     """
 
     face: np.ndarray
@@ -38,6 +40,11 @@ class Hits:
     u: np.ndarray
     v: np.ndarray
     backface: np.ndarray
+    started_inside: int = 0
+
+
+#: The hit rules `HighScene.cast` applies in one traversal (see embree.trace_rule).
+RULES = {"first": 0, "front": 1}
 
 
 class HighScene:
@@ -66,6 +73,8 @@ class HighScene:
         self.n_faces = len(faces)
         self._verts, self._tris = verts, tris
         self._face_normals_cache: np.ndarray | None = None
+        #: how far past a passed surface a ray goes on, object units
+        self.eps = 1e-5 * max(1.0, float(np.abs(verts).max()) if len(verts) else 1.0)
         self._direct = None
         self._scene = None
         if not len(tris):
@@ -109,12 +118,16 @@ class HighScene:
         return self._face_normals_cache
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray, *,
-             centered: bool = False, backfaces: bool = True, single: bool = False) -> Hits:
-        """First hit of each ray within [0, tmax]. origins/dirs (n, 3), dirs unit length.
+             centered: bool = False, backfaces: bool = True, single: bool = False,
+             rule: str = "first") -> Hits:
+        """The hit of each ray within [0, tmax] that `rule` chooses: "first" (the first
+        surface met) or "front" (the first met from the front; see embree.trace_rule).
+        origins/dirs (n, 3), dirs unit length.
 
         centered : the origins are already minus `self.center` (float32, as raygen makes
             them), which saves a copy.
-        backfaces : compute `Hits.backface` (otherwise all False).
+        backfaces : compute `Hits.backface` (the direct binding always does, from
+            Embree's geometric normal; the embreex fallback only when asked).
         single : trace each ray alone (`rtcIntersect1`) instead of in packets: the
             reference the packets are tested against (the same hits, slower). embreex's
             own API, the fallback, always traces rays alone.
@@ -124,27 +137,67 @@ class HighScene:
         t = np.zeros(n, np.float32)
         u = np.zeros(n, np.float32)
         v = np.zeros(n, np.float32)
+        back = np.zeros(n, bool)
         if self.n_faces == 0 or n == 0:
-            return Hits(face, t, u, v, np.zeros(n, bool))
+            return Hits(face, t, u, v, back)
         org = np.ascontiguousarray(origins if centered else origins - self.center,
                                    dtype=np.float32)
         dirs32 = np.ascontiguousarray(dirs, dtype=np.float32)
         tmax32 = np.ascontiguousarray(tmax, dtype=np.float32)
         if self._direct is not None:
             prim = np.empty(n, np.int64)
-            trace = self._direct.intersect_single if single else self._direct.intersect
-            trace(org, dirs32, np.zeros(n, np.float32), tmax32, prim, t, u, v)
+            inside = self._direct.intersect(org, dirs32, np.zeros(n, np.float32), tmax32,
+                                            prim, t, u, v, back, rule=RULES[rule],
+                                            eps=self.eps, single=single)
             face = prim if self._identity else np.where(
                 prim >= 0, self.face_ids[np.maximum(prim, 0)], -1)
-        else:
-            self._cast_embreex(org, dirs32, tmax32, face, t, u, v)
-        back = np.zeros(n, bool)
-        if backfaces:
-            hit = face >= 0
-            local = face if self._identity else np.searchsorted(self.face_ids, face)
-            fn = self._face_normals[local[hit]]
-            back[hit] = np.einsum("ij,ij->i", fn, dirs32[hit]) > 0
-        return Hits(face, t, u, v, back)
+            return Hits(face, t, u, v, back, inside)
+        self._cast_embreex(org, dirs32, tmax32, face, t, u, v)
+        if not (backfaces or rule == "front"):
+            return Hits(face, t, u, v, back)
+        back = self._backfacing(face, dirs32)
+        if rule != "front":
+            return Hits(face, t, u, v, back, int(back.sum()))
+        return self._front_embreex(org, dirs32, tmax32, Hits(face, t, u, v, back))
+
+    def _backfacing(self, face: np.ndarray, dirs32: np.ndarray) -> np.ndarray:
+        """(n,) bool: the hit face's geometric normal points along the ray."""
+        back = np.zeros(len(face), bool)
+        hit = face >= 0
+        local = face if self._identity else np.searchsorted(self.face_ids, face)
+        fn = self._face_normals[local[hit]]
+        back[hit] = np.einsum("ij,ij->i", fn, dirs32[hit]) > 0
+        return back
+
+    def _front_embreex(self, org, dirs32, tmax32, first: Hits) -> Hits:
+        """The front rule over embreex's API: rays whose hit is a back face are cast on
+        from just past it (embreex has no tnear: from a moved origin), as
+        embree.trace_rule does; those that find no front face keep `first`."""
+        from .embree import MAX_BACK_LAYERS
+
+        out = Hits(first.face.copy(), first.t.copy(), first.u.copy(), first.v.copy(),
+                   first.backface.copy(), int(first.backface.sum()))
+        active = np.flatnonzero(first.backface)
+        start = first.t[active].astype(np.float64) + self.eps
+        for _ in range(MAX_BACK_LAYERS):
+            if not len(active):
+                break
+            o = (org[active] + dirs32[active] * start[:, None]).astype(np.float32)
+            n = len(active)
+            face, t = np.full(n, -1, np.int64), np.zeros(n, np.float32)
+            u, v = np.zeros(n, np.float32), np.zeros(n, np.float32)
+            self._cast_embreex(o, dirs32[active],
+                               np.maximum(tmax32[active] - start, 0).astype(np.float32),
+                               face, t, u, v)
+            back = self._backfacing(face, dirs32[active])
+            front = (face >= 0) & ~back
+            idx = active[front]
+            out.face[idx], out.t[idx] = face[front], (start[front] + t[front]).astype(np.float32)
+            out.u[idx], out.v[idx], out.backface[idx] = u[front], v[front], False
+            go_on = back
+            start = start[go_on] + t[go_on] + self.eps
+            active = active[go_on]
+        return out
 
     def _cast_embreex(self, org, dirs32, tmax32, face, t, u, v) -> None:
         """The fallback: embreex's own API, in chunks; fills face/t/u/v in place."""
@@ -181,7 +234,7 @@ class HighScene:
         best_err = np.full(n, np.inf)
         start = np.zeros(n, np.float64)  # distance already travelled along the ray
         active = np.arange(n)
-        eps = 1e-5 * max(1.0, float(np.abs(self._verts).max()) if len(self._verts) else 1.0)
+        eps = self.eps
         for _ in range(MAX_LAYERS):
             if len(active) == 0:
                 break

@@ -30,7 +30,7 @@ FORMATS = ("exr", "png")
 BIT_DEPTHS = {"exr": (16, 32), "png": (8, 16)}
 UNWRAP_MODES = ("auto", "always", "never")
 RAY_NORMALS = ("averaged", "mesh")
-HIT_MODES = ("first", "nearest")
+HIT_MODES = ("front", "first", "nearest")
 BITANGENT_MODES = ("per-pixel", "per-vertex")
 #: EXR compressions, all lossless and opened by every OpenEXR reader: zip (the default,
 #: blocks of 16 rows), zips (single rows), piz (wavelet: small files for noisy data), rle
@@ -183,7 +183,7 @@ class BakeSettings:
     y_down: bool = False  # DirectX convention: green = -V
     bitangent: str = "per-pixel"  # MikkTSpace default; per-vertex interpolates B instead
     ray_normals: str = "averaged"  # ray directions from position-welded averaged normals
-    hit: str = "first"  # first hit from the front (outermost), or nearest to the low-poly
+    hit: str = "front"  # front: first front-facing hit; first: first hit; nearest (see README)
     ignore_backfaces: bool = False  # skip hits on high-poly faces facing away from the ray
     cage: str | None = None  # path of a cage mesh with the low-poly's topology
     max_miss: float | None = None  # fail (exit 1) when more than this fraction of rays miss

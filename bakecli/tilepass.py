@@ -3,9 +3,9 @@
 The staged path in pipeline.py runs the stages one after another over whole arrays:
 `raygen.make_rays` writes every ray of the tile, `raycast.HighScene.cast` copies them into
 Embree packets and writes every hit back out, and `shading.accumulate_samples` reads
-them all again. For an ordinary bake (one Embree scene, the first hit wins, back faces
-are not skipped, no debug maps) this pass does the same work sample by sample with the
-same compiled functions (`raygen.sample_ray`, the packet helpers of `embree`,
+them all again. For an ordinary bake (one Embree scene, the front or first hit rule,
+back faces not skipped, no debug maps) this pass does the same work sample by sample
+with the same compiled functions (`raygen.sample_ray`, `embree.trace_rule`,
 `shading.sample_normals`), in the same order, so the maps are bit-for-bit those of the
 staged path; only the ~100 bytes a ray of arrays between the stages are gone, and
 each packet is shaded right after it is traced.
@@ -22,7 +22,14 @@ import numpy as np
 
 from . import embree
 from ._numba import njit, subroutine
-from .embree import lane_hit, monotonic_seconds, new_packet, set_ray, trace_packet
+from .embree import (
+    lane_hit,
+    monotonic_seconds,
+    new_packet,
+    new_rule_buffers,
+    set_ray,
+    trace_rule,
+)
 from .rasterize import RAY_BLOCK
 from .raygen import sample_ray
 from .shading import sample_normals, shade_arguments
@@ -31,38 +38,44 @@ from .shading import sample_normals, shade_arguments
 def bake_tile(face_img: np.ndarray, bary_img: np.ndarray, scene, frames, front: float,
               rear: float, high_normals: np.ndarray, sums: dict[str, np.ndarray],
               count: np.ndarray, covered: np.ndarray, *, per_vertex_bitangent: bool,
-              y_down: bool) -> dict[str, float]:
+              y_down: bool, rule: int = 0) -> dict[str, float]:
     """Ray, trace and shade every covered sample of one rasterised tile, in place.
 
     face_img (S, rows, W) int32 and bary_img (S, rows, W, 2) float32 as
     `rasterize.rasterize_tile` returns them; `scene` a `raycast.HighScene` traced
     directly (`scene.direct` is not None); `frames` the low-poly's `pipeline.LowFrames`.
     `sums`, `count` (rows * W,) int32 and `covered` (rows * W,) bool are filled as the
-    staged path fills them. Returns {"rays", "misses", "height_min", "height_max",
-    "ray_seconds"}: ray_seconds is the time spent inside Embree (this thread).
+    staged path fills them; `rule` is embree.RULE_FIRST or RULE_FRONT. Returns {"rays",
+    "misses", "height_min", "height_max", "ray_seconds", "backfaces", "started_inside"}:
+    ray_seconds is the time spent inside Embree (this thread), backfaces the hits on
+    back faces, started_inside the rays that met a back face first.
     """
     direct = scene.direct
     has_cage = frames.cage is not None
-    out = np.zeros(5, np.float64)
+    out = np.zeros(7, np.float64)
     _tile_kernel(
-        face_img, bary_img, RAY_BLOCK, embree.packet_width(), direct.handle,
+        face_img, bary_img, RAY_BLOCK, embree.packet_width(), direct.handle, rule,
+        np.float32(scene.eps),
         scene.face_ids, scene.identity_ids, frames.position, frames.ray_normal,
         frames.cage if has_cage else frames.position, has_cage, float(front), float(rear),
         np.asarray(scene.center, np.float64), covered, out,
         *shade_arguments(high_normals, frames.normal, frames.tangent, frames.sign,
                          frames.bitangent, sums, count, per_vertex_bitangent, y_down))
     return {"rays": int(out[0]), "misses": int(out[1]), "height_min": float(out[2]),
-            "height_max": float(out[3]), "ray_seconds": float(out[4])}
+            "height_max": float(out[3]), "ray_seconds": float(out[4]),
+            "backfaces": int(out[5]), "started_inside": int(out[6])}
 
 
 @njit(cache=True, nogil=True)
-def _tile_kernel(face_img, bary_img, block, W, handle, face_ids, identity, position,
+def _tile_kernel(face_img, bary_img, block, W, handle, rule, eps, face_ids, identity, position,
                  ray_normal, cage, has_cage, front, rear, center, covered, out,
                  high_normals, frame_n, frame_t, frame_s, frame_b, want_obj, want_tan,
                  want_h, per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
                  count):  # pragma: no cover
     n_s, n_r, n_c = face_img.shape
     rf, ru, valid, args = new_packet(W)
+    lane_tmax, kept_words, kept = new_rule_buffers(W)
+    lane_back = np.zeros(W, np.bool_)
     # what each lane's sample needs once its ray has been traced
     lane_texel = np.zeros(W, np.int64)
     lane_face = np.zeros(W, np.int64)
@@ -70,7 +83,8 @@ def _tile_kernel(face_img, bary_img, block, W, handle, face_ids, identity, posit
     lane_b2 = np.zeros(W, np.float32)
     lane_surface = np.zeros(W, np.float32)
     clock = np.zeros(2, np.int64)
-    stats = np.array([0.0, 0.0, math.inf, -math.inf, 0.0])  # rays, misses, h min/max, s
+    # rays, misses, height min/max, seconds, back-face hits, rays started inside
+    stats = np.array([0.0, 0.0, math.inf, -math.inf, 0.0, 0.0, 0.0])
     j = 0
     for br in range(0, n_r, block):
         for bc in range(0, n_c, block):
@@ -88,6 +102,7 @@ def _tile_kernel(face_img, bary_img, block, W, handle, face_ids, identity, posit
                             f, b1, b2, position, ray_normal, cage, has_cage, front, rear,
                             center)
                         set_ray(rf, ru, valid, W, j, ox, oy, oz, dx, dy, dz, 0.0, tmax)
+                        lane_tmax[j] = tmax
                         lane_texel[j] = k
                         lane_face[j] = f
                         lane_b1[j] = b1
@@ -96,32 +111,36 @@ def _tile_kernel(face_img, bary_img, block, W, handle, face_ids, identity, posit
                         j += 1
                         if j == W:
                             _trace_and_shade(
-                                j, handle, W, rf, ru, valid, args, clock, stats,
+                                j, handle, W, rf, ru, valid, args, rule, eps, lane_tmax,
+                                kept_words, kept, lane_back, clock, stats,
                                 face_ids, identity, lane_texel, lane_face, lane_b1,
                                 lane_b2, lane_surface, high_normals, frame_n, frame_t,
                                 frame_s, frame_b, want_obj, want_tan, want_h,
                                 per_vertex_b, y_down, sum_obj, sum_tan, sum_h, count)
                             j = 0
     if j > 0:
-        _trace_and_shade(j, handle, W, rf, ru, valid, args, clock, stats, face_ids,
+        _trace_and_shade(j, handle, W, rf, ru, valid, args, rule, eps, lane_tmax,
+                         kept_words, kept, lane_back, clock, stats, face_ids,
                          identity, lane_texel, lane_face, lane_b1, lane_b2, lane_surface,
                          high_normals, frame_n, frame_t, frame_s, frame_b, want_obj,
                          want_tan, want_h, per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
                          count)
-    for i in range(5):
+    for i in range(7):
         out[i] = stats[i]
 
 
 @subroutine
-def _trace_and_shade(m, handle, W, rf, ru, valid, args, clock, stats, face_ids, identity,
+def _trace_and_shade(m, handle, W, rf, ru, valid, args, rule, eps, lane_tmax, kept_words,
+                     kept, lane_back, clock, stats, face_ids, identity,
                      lane_texel, lane_face, lane_b1, lane_b2, lane_surface, high_normals,
                      frame_n, frame_t, frame_s, frame_b, want_obj, want_tan, want_h,
                      per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
                      count):  # pragma: no cover
-    """Trace the packet's first m lanes and shade their hits into the sums (the staged
-    path's `shading._shade_kernel`, lane by lane)."""
+    """Trace the packet's first m lanes under the hit rule and shade their hits into the
+    sums (the staged path's `shading._shade_kernel`, lane by lane)."""
     t0 = monotonic_seconds(clock)
-    trace_packet(handle, W, m, rf, valid, args)
+    stats[6] += trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax,
+                           kept_words, kept, lane_back)
     stats[4] += monotonic_seconds(clock) - t0
     stats[0] += m
     for j in range(m):
@@ -129,6 +148,8 @@ def _trace_and_shade(m, handle, W, rf, ru, valid, args, clock, stats, face_ids, 
         if prim < 0:
             stats[1] += 1
             continue
+        if lane_back[j]:
+            stats[5] += 1
         hf = prim if identity else face_ids[prim]
         height = lane_surface[j] - t
         stats[2] = min(stats[2], height)

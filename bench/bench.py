@@ -2,8 +2,10 @@
 
 It builds its own workloads in bench/out/ (not timed): a bumpy sphere high-poly of
 1,310,720 triangles written as binary PLY, and an unwrapped 1,280-triangle low-poly OBJ.
-Each workload runs in a fresh child process (so its peak RSS is its own; the 2048 case
-three times, reporting the fastest run and listing all) and prints:
+Each workload runs under both hit rules, the default `--hit front` and the rule before it,
+`--hit first`, alternating, each run in a fresh child process (so its peak RSS is its
+own; the 2048 case three times per rule, reporting the fastest run and listing all), and
+prints:
 wall time (loading included), rays, the bake's ray-stage throughput, the raw throughput
 of the same Embree scene on the same rays in the same process, their ratio, the time by
 stage, and peak RSS. Finally it times `bakecli --help`.
@@ -55,7 +57,11 @@ def make_workload() -> tuple[Path, Path]:
     return low_path, high_path
 
 
-def run_one(size: int, samples: int) -> dict:
+#: The hit rules the bench compares (--hit): the default and the rule before it.
+HIT_RULES = ("front", "first")
+
+
+def run_one(size: int, samples: int, hit: str = "front") -> dict:
     """One bake in this process, plus the raw ray throughput on the same rays."""
     from concurrent.futures import ThreadPoolExecutor
 
@@ -73,7 +79,7 @@ def run_one(size: int, samples: int) -> dict:
     from bakecli.raygen import make_rays
 
     low_path, high_path = WORK / "sphere_low.obj", WORK / "sphere_high.ply"
-    settings = bakecli.BakeSettings(size=size, samples=samples, format="exr")
+    settings = bakecli.BakeSettings(size=size, samples=samples, format="exr", hit=hit)
     out = WORK / f"maps_{size}"
     t0 = time.perf_counter()
     result = bakecli.bake(low_path, [high_path], settings, out_dir=out)
@@ -81,7 +87,8 @@ def run_one(size: int, samples: int) -> dict:
     st = result.stats
     threads = os.cpu_count() or 1
     ray_wall = st["timings"]["rays"]  # CPU seconds of the ray stage / threads
-    doc = {"size": size, "samples": samples, "wall_s": wall, "rays": st["rays"],
+    doc = {"size": size, "samples": samples, "hit": hit, "wall_s": wall, "rays": st["rays"],
+           "started_inside": st["rays_started_inside"], "backface_hits": st["backface_hits"],
            "bake_mrays_s": st["rays"] / ray_wall / 1e6 if ray_wall else 0.0,
            "timings": st["timings"], "threads": threads}
     from bakecli.embree import packet_width
@@ -191,9 +198,10 @@ def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--run-one", nargs=2, type=int, metavar=("SIZE", "SAMPLES"))
+    parser.add_argument("--hit", default="front", choices=HIT_RULES)
     args = parser.parse_args()
     if args.run_one:
-        print(json.dumps(run_one(*args.run_one)))
+        print(json.dumps(run_one(*args.run_one, hit=args.hit)))
         return 0
     make_workload()
     # warm the numba cache so compile time is not counted (a user's second bake)
@@ -205,33 +213,36 @@ def main() -> int:
              [(2048, 4, REPEAT_2048), (8192, 4, 1)])
     rows = []
     for size, samples, runs in cases:
-        docs = []
-        for _ in range(runs):
-            proc = subprocess.run(
-                [sys.executable, __file__, "--run-one", str(size), str(samples)],
-                check=True, capture_output=True, text=True)
-            docs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-        best = min(docs, key=lambda d: d["bake_s"])
-        best["runs"] = runs
-        best["bake_s_all"] = [round(d["bake_s"], 3) for d in docs]
-        rows.append(best)
+        docs: dict[str, list] = {hit: [] for hit in HIT_RULES}
+        for _ in range(runs):  # the rules alternate, so both see the same machine load
+            for hit in HIT_RULES:
+                proc = subprocess.run(
+                    [sys.executable, __file__, "--run-one", str(size), str(samples),
+                     "--hit", hit], check=True, capture_output=True, text=True)
+                docs[hit].append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        for hit in HIT_RULES:
+            best = min(docs[hit], key=lambda d: d["bake_s"])
+            best["runs"] = runs
+            best["bake_s_all"] = [round(d["bake_s"], 3) for d in docs[hit]]
+            rows.append(best)
     print("high-poly: 1,310,720 triangles (binary PLY); low-poly: 1,280 triangles; "
           f"maps: normal-object, normal-tangent, height (EXR float); {rows[0]['threads']} "
           f"threads; Embree packets of {rows[0]['packet']} rays")
-    head = (f"{'size':>11} {'spp':>3} {'wall s':>7} {'bake s':>7} {'rays':>11} "
+    head = (f"{'size':>11} {'spp':>3} {'hit':>5} {'wall s':>7} {'bake s':>7} {'rays':>11} "
             f"{'ray Mr/s':>8} {'raw Mr/s':>8} {'ratio':>5} {'e2e Mr/s':>8} {'e2e Ms/s':>8} "
             f"{'RSS MiB':>7}")
     print(head)
     for r in rows:
         raw = f"{r['raw_mrays_s']:8.2f} {r['ratio']:5.2f}" if "raw_mrays_s" in r else (
             f"{'-':>8} {'-':>5}")
-        print(f"{r['size']:>5}x{r['size']:<5} {r['samples']:>3} {r['wall_s']:7.2f} "
+        print(f"{r['size']:>5}x{r['size']:<5} {r['samples']:>3} {r['hit']:>5} {r['wall_s']:7.2f} "
               f"{r['bake_s']:7.2f} {r['rays']:>11,} {r['bake_mrays_s']:8.2f} {raw} "
               f"{r['rays'] / r['bake_s'] / 1e6:8.2f} "
               f"{r['texel_samples'] / r['bake_s'] / 1e6:8.2f} {r['peak_rss_mb']:7.0f}")
     for r in rows:
         if r["runs"] > 1:
-            print(f"{r['size']}x{r['size']}: fastest of {r['runs']} runs; bake s of each: "
+            print(f"{r['size']}x{r['size']} --hit {r['hit']}: fastest of {r['runs']} runs; "
+                  "bake s of each: "
                   + ", ".join(f"{b:.2f}" for b in r["bake_s_all"]))
     print("wall s: the whole bake, loading included. bake s: after loading and the BVH "
           "(rasterise + rays + shading + padding + write).\nray Mr/s: rays / the ray "
@@ -243,12 +254,15 @@ def main() -> int:
           "making the rays, which the fused tile pass does in the same loop):")
     stages = ["load", "unwrap", "frames", "bvh", "raster", "rays", "shading", "scatter",
               "tiles_wall", "padding", "write"]
-    print(f"{'size':>11} " + " ".join(f"{s:>8}" for s in stages))
+    print(f"{'size':>11} {'hit':>5} " + " ".join(f"{s:>8}" for s in stages))
     for r in rows:
         tm = dict(r["timings"])
         tm["shading"] = tm.get("shading", 0.0) + tm.pop("raygen", 0.0)
-        print(f"{r['size']:>5}x{r['size']:<5} " + " ".join(
+        print(f"{r['size']:>5}x{r['size']:<5} {r['hit']:>5} " + " ".join(
             f"{tm.get(s, 0.0):8.3f}" for s in stages))
+    for r in rows:
+        print(f"{r['size']}x{r['size']} --hit {r['hit']}: {r['started_inside']:,} rays met a "
+              f"back face first, {r['backface_hits']:,} baked one")
     print(f"\nbakecli --help: {help_time() * 1000:.0f} ms (best of 5)")
     return 0
 

@@ -73,10 +73,14 @@ def test_failed_bake_prints_ok_false(pair, tmp_path, capsys):
 def test_schema_rejects_what_it_should():
     s = schema("bake")
     ok_doc = {"ok": True, "version": "0", "size": [1, 1], "samples": 1, "rays": 1,
-              "rays_missed": 0, "miss_fraction": 0.0, "texels_covered": 1, "texels_hit": 1,
+              "rays_missed": 0, "miss_fraction": 0.0, "backface_hits": 0,
+              "backface_fraction": 0.0, "rays_started_inside": 0, "hit_rule": "front",
+              "texels_covered": 1, "texels_hit": 1,
               "front": 0.1, "rear": 0.1, "files": [], "timings": {}, "seconds": 0.1}
     jsonschema.validate(ok_doc, s)
     for broken in ({k: v for k, v in ok_doc.items() if k != "files"},  # ok needs files
+                   {k: v for k, v in ok_doc.items() if k != "backface_hits"},
+                   {**ok_doc, "hit_rule": "last"},
                    {**ok_doc, "miss_fraction": 1.5}, {**ok_doc, "samples": 3},
                    {"ok": False}, {**ok_doc, "size": [0, 4]}):
         with pytest.raises(jsonschema.ValidationError):

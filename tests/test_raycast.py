@@ -78,7 +78,7 @@ def test_tfar_bounds_the_ray_and_tnear_skips_the_first_surface():
     t = np.zeros(n, np.float32)
     u = np.zeros(n, np.float32)
     v = np.zeros(n, np.float32)
-    scene.intersect(o, d, tnear, tfar, prim, t, u, v)
+    scene.intersect(o, d, tnear, tfar, prim, t, u, v, np.zeros(n, bool))
     assert prim[0] in (0, 1) and t[0] == pytest.approx(1.0)  # the upper square
     assert prim[1] == -1  # tfar 0.5 stops short of it
     assert prim[2] in (2, 3) and t[2] == pytest.approx(2.0)  # tnear 1.5 passes the upper

@@ -382,12 +382,18 @@ def test_hit_nearest_picks_the_layer_nearest_the_low_poly(upper, lower, nearest)
 
 
 def test_ignore_backfaces_passes_through_a_back_facing_layer(tmp_path):
-    """A layer facing away from the low-poly above the real surface: baked by default
-    (and shown magenta by --debug-rays), skipped with --ignore-backfaces (green)."""
+    """A layer facing away from the low-poly above the real surface: baked by --hit
+    first (and shown magenta by --debug-rays), skipped with --ignore-backfaces (green)
+    and passed by the default --hit front, which then finds the real surface."""
     high = combine([_plane(0.01, up=False), _plane(-0.005)])
     settings = QUAD_SETTINGS.replace(debug_rays=True)
-    plain = bake(unit_quad(), high, settings, out_dir=tmp_path / "plain")
+    plain = bake(unit_quad(), high, settings, hit="first", out_dir=tmp_path / "plain")
     skip = bake(unit_quad(), high, settings, ignore_backfaces=True, out_dir=tmp_path / "skip")
+    default = bake(unit_quad(), high, QUAD_SETTINGS)
+    for name in default.maps:
+        assert np.array_equal(default.maps[name], skip.maps[name]), name
+    assert default.stats["backface_hits"] == 0
+    assert default.stats["rays_started_inside"] == default.stats["rays"]
     rows, cols, _, _ = _quad_texels(plain)
     assert np.allclose(plain.maps["height"][rows, cols], 0.01, atol=1e-6)
     assert np.allclose(plain.maps["normal-object"][rows, cols], [0, 0, -1], atol=1e-6)

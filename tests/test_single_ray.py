@@ -6,7 +6,7 @@ The pairs in hitpairs.py make such packets (a torus, a saddle, a thin tube, bump
 inside-out spheres); on each, at several map sizes, sample counts and ray lengths:
 
 - the bake's own rays, traced in packets, give exactly the hits of `rtcIntersect1`
-  (same face, t, u and v: zero disagreements);
+  (same face, t, u, v and side: zero disagreements), under both hit rules;
 - a bake through the fused tile pass, and one through the staged path, give bit for bit
   the maps and counts of a bake whose every ray is traced alone;
 - a preview render (primary rays against a mesh) equals its single-ray render.
@@ -69,19 +69,22 @@ def mixed_packets(dirs: np.ndarray, width: int) -> float:
     return float(np.mean(np.any(signs != signs[:, :1], axis=(1, 2))))
 
 
+@pytest.mark.parametrize("rule", ["first", "front"])
 @pytest.mark.parametrize("size,samples,reach", RAYS)
 @pytest.mark.parametrize("name", sorted(PAIRS))
-def test_packets_hit_what_single_rays_hit(name, size, samples, reach, monkeypatch):
+def test_packets_hit_what_single_rays_hit(name, size, samples, reach, rule, monkeypatch):
     low, high = PAIRS[name]
     (origins, dirs, tmax), scene = bake_rays(low, high, size, samples, reach, monkeypatch)
     assert scene.direct is not None  # the direct binding, in packets
     assert mixed_packets(dirs, embree.packet_width()) > 0.01  # the case that lost hits
-    packets = scene.cast(origins, dirs, tmax, centered=True)
-    alone = scene.cast(origins, dirs, tmax, centered=True, single=True)
+    packets = scene.cast(origins, dirs, tmax, centered=True, rule=rule)
+    alone = scene.cast(origins, dirs, tmax, centered=True, single=True, rule=rule)
     assert np.count_nonzero(alone.face >= 0) > 0.5 * len(origins)
     disagree = ((packets.face != alone.face) | (packets.t != alone.t)
-                | (packets.u != alone.u) | (packets.v != alone.v))
+                | (packets.u != alone.u) | (packets.v != alone.v)
+                | (packets.backface != alone.backface))
     assert np.count_nonzero(disagree) == 0
+    assert packets.started_inside == alone.started_inside
 
 
 @pytest.mark.parametrize("fused", [True, False], ids=["fused", "staged"])

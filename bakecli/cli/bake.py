@@ -58,9 +58,11 @@ from .options import (
 @click.option("--ray-normals", type=click.Choice(["averaged", "mesh"]), default="averaged",
               show_default=True, help="Ray directions: normals averaged over split vertices "
               "(no gaps at hard edges) or the mesh's own normals.")
-@click.option("--hit", type=click.Choice(["first", "nearest"]), default="first",
-              show_default=True, help="first: the outermost surface the ray meets from the "
-              "front; nearest: the hit nearest the low-poly surface.")
+@click.option("--hit", type=click.Choice(["front", "first", "nearest"]), default="front",
+              show_default=True, help="front: the first surface the ray meets from the "
+              "front (a ray that starts inside the high-poly goes on past the back face it "
+              "meets; with no front face in reach it keeps that first hit); first: the "
+              "first surface it meets, either side; nearest: the hit nearest the low-poly.")
 @click.option("--ignore-backfaces", is_flag=True, help="Rays pass through high-poly faces "
               "seen from behind.")
 @click.option("--max-miss", type=float, default=None, metavar="FRACTION",
@@ -141,6 +143,7 @@ def _print_summary(result) -> None:
     say(f"rays from {st['front']:.4g} outside to {st['rear']:.4g} inside (object units; "
         f"bbox diagonal {st['bbox_diagonal']:.4g})")
     say(f"{st['rays']:,} rays, {st['rays_missed']:,} missed ({100 * st['miss_fraction']:.2f}%), "
+        f"{st['backface_hits']:,} on back faces ({100 * st['backface_fraction']:.2f}%), "
         f"{st['texels_covered']:,} texels covered, {st['seconds']:.2f} s")
     if "height_range" in st:
         lo, hi = st["height_range"]
