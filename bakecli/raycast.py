@@ -204,7 +204,8 @@ class HighScene:
         n = len(org)
         for s in range(0, n, CHUNK):
             e = min(n, s + CHUNK)
-            r = self._scene.run(org[s:e], dirs32[s:e], dists=tmax32[s:e], output=1)
+            # a copy: embreex writes each ray's tfar back into `dists`
+            r = self._scene.run(org[s:e], dirs32[s:e], dists=tmax32[s:e].copy(), output=1)
             prim = r["primID"]
             hit = prim >= 0
             face[s:e] = np.where(hit, self.face_ids[np.maximum(prim, 0)], -1)

@@ -203,3 +203,20 @@ def test_pack_uvs_keeps_each_mesh_in_its_column():
     a, b = touching_feet()[0], closed_mouth()[0]
     packed = pack_uvs([a, b])
     assert packed.uvs[: len(a.uvs), 0].max() < 0.5 < packed.uvs[len(a.uvs):, 0].min()
+
+
+def test_embreex_fallback_applies_the_front_rule(pairs, monkeypatch):
+    """Without the bundled library (embreex's own API, rays cast from moved origins) the
+    front rule passes the same back faces and bakes the same surface."""
+    from bakecli import embree
+
+    low, high = pairs["closed_mouth"]
+    direct = bakecli.bake(low, high, SETTINGS)
+    monkeypatch.setattr(embree, "available", lambda: False)
+    fallback = bakecli.bake(low, high, SETTINGS)
+    assert fallback.stats["rays_started_inside"] == direct.stats["rays_started_inside"] > 0
+    assert fallback.stats["backface_hits"] == direct.stats["backface_hits"] == 0
+    assert np.array_equal(fallback.hit, direct.hit)
+    assert inward_fraction(fallback) < 0.001
+    for name in direct.maps:
+        assert np.allclose(fallback.maps[name], direct.maps[name], atol=1e-4), name

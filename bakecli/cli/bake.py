@@ -91,9 +91,9 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
 
     Rays start --front outside the low-poly surface (or at the --cage), travel inward
-    along the averaged normal and reach --rear inside it; the first surface they meet is
-    baked. Height is the signed distance from the low-poly to that hit, object units,
-    positive outward.
+    along the averaged normal and reach --rear inside it; the first surface they meet
+    from the front is baked (--hit). Height is the signed distance from the low-poly to
+    that hit, object units, positive outward.
     """
     from ..pipeline import bake
     from ..settings import BakeSettings
