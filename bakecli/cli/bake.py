@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..settings import (
+    HIT_MODES,
     RAY_NORMALS,
     SAMPLE_COUNTS,
     TARGET_TANGENT_BASES,
@@ -75,9 +76,11 @@ from .options import (
               "edges, but rays slant across flat faces and detail shifts sideways) or hybrid "
               "(averaged where the UVs run on across a hard edge, the mesh's own where they "
               "are split). README: the measured trade-off.")
-@click.option("--hit", type=click.Choice(["first", "nearest"]), default="first",
-              show_default=True, help="first: the outermost surface the ray meets from the "
-              "front; nearest: the hit nearest the low-poly surface.")
+@click.option("--hit", type=click.Choice(HIT_MODES), default=BakeSettings.hit,
+              show_default=True, help="front: the first surface the ray meets from the "
+              "front (a ray that starts inside the high-poly goes on past the back face it "
+              "meets; with no front face in reach it keeps that first hit); first: the "
+              "first surface it meets, either side; nearest: the hit nearest the low-poly.")
 @click.option("--ignore-backfaces", is_flag=True, help="Rays pass through high-poly faces "
               "seen from behind.")
 @click.option("--max-miss", type=float, default=None, metavar="FRACTION",
@@ -109,8 +112,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
 
     Rays start --front outside the low-poly surface (or at the --cage), travel inward
     along the low-poly's normal (--ray-normals) and reach --rear inside it; the first
-    surface they meet is baked. Height is the signed distance from the low-poly to that
-    hit, object units, positive outward.
+    surface they meet from the front is baked (--hit). Height is the signed distance from
+    the low-poly to that hit, object units, positive outward.
     """
     from ..pipeline import bake
     from ..settings import BakeSettings
@@ -163,6 +166,7 @@ def _print_summary(result) -> None:
     say(f"rays from {st['front']:.4g} outside to {st['rear']:.4g} inside (object units; "
         f"bbox diagonal {st['bbox_diagonal']:.4g})")
     say(f"{st['rays']:,} rays, {st['rays_missed']:,} missed ({100 * st['miss_fraction']:.2f}%), "
+        f"{st['backface_hits']:,} on back faces ({100 * st['backface_fraction']:.2f}%), "
         f"{st['texels_covered']:,} texels covered, {st['seconds']:.2f} s")
     if "height_range" in st:
         lo, hi = st["height_range"]
