@@ -844,10 +844,16 @@ def _warn_rays(stats: dict[str, Any], settings: BakeSettings) -> None:
     the fraction and what to do about it (the bake still succeeds: --max-miss decides
     failure)."""
     if stats["miss_fraction"] > WARN_FRACTION:
+        # Along split normals (mesh, hybrid) the rays beside a hard edge run parallel to the
+        # neighbouring face and past the high-poly: more reach does not bring those back.
+        edges = ("" if settings.ray_normals == "averaged" or settings.cage else
+                 f"; beside hard edges, rays along split normals (--ray-normals "
+                 f"{settings.ray_normals}) pass the high-poly: --ray-normals averaged "
+                 f"leaves no gap there")
         log.warning("%.2f%% of rays missed the high-poly (padding fills their texels from "
                     "their neighbours); give them more reach: larger --front/--rear (now "
-                    "%.4g/%.4g object units) or a --cage", 100 * stats["miss_fraction"],
-                    stats["front"], stats["rear"])
+                    "%.4g/%.4g object units) or a --cage%s", 100 * stats["miss_fraction"],
+                    stats["front"], stats["rear"], edges)
     if stats["backface_fraction"] > WARN_FRACTION:
         if settings.hit == "first":
             remedy = ("rays that start inside the high-poly (closed lips or jaws, touching "

@@ -199,6 +199,24 @@ def test_misses_above_a_thousandth_are_warned_about(caplog):
     assert len(warned) == 1 and f"{100 * frac:.2f}%" in warned[0] and "--front" in warned[0]
 
 
+@pytest.mark.parametrize("ray_normals", ["mesh", "averaged"])
+def test_hard_edge_misses_name_the_ray_directions(ray_normals, caplog):
+    """The sample crate's hard edges: rays along its split normals (the default) pass the
+    high-poly beside each edge, and the warning names --ray-normals averaged, which more
+    reach would not replace; averaged rays leave no such gap and no warning."""
+    assets = ROOT / "sample_assets"
+    settings = bakecli.BakeSettings(size=256, samples=4, ray_normals=ray_normals)
+    with caplog.at_level(logging.WARNING, logger="bakecli"):
+        result = bakecli.bake(str(assets / "crate_low.obj"), [str(assets / "crate_high.ply")],
+                              settings)
+    warned = [r.getMessage() for r in caplog.records if "missed" in r.getMessage()]
+    if ray_normals == "mesh":
+        assert result.stats["miss_fraction"] > 0.001
+        assert len(warned) == 1 and "--ray-normals averaged" in warned[0]
+    else:
+        assert result.stats["miss_fraction"] <= 0.001 and warned == []
+
+
 def test_pack_uvs_keeps_each_mesh_in_its_column():
     a, b = touching_feet()[0], closed_mouth()[0]
     packed = pack_uvs([a, b])
