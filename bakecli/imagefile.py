@@ -7,17 +7,34 @@ Encodings (the project's conventions):
   range [lo, hi], written into the metadata as ``bakecli:height_range``.
 - Row 0 of every array and file is the top of the texture (v = 1).
 
-Every write goes to a temporary file in the destination folder and is renamed over the
-destination only when complete, so a reader never sees a half-written map.
+Every write goes to a temporary file in the destination folder, is read back and
+checked (`verify_image`: every PNG chunk's CRC, the zlib stream's exact length, the
+pixels equal to what was meant to be written), and is renamed over the destination only
+then, so a reader never sees a half-written map, even where the writer library misses a
+short write (libpng under a full disk or ``ulimit -f``).
+
+A set of files (a bake's maps) is renamed into place under an exclusive lock on their
+folder (`folder_lock`) after a journal listing the renames is on disk; a run killed
+between the renames leaves the journal, and the next bakecli run writing into that
+folder completes the renames (the temp files are complete and verified) before anything
+else. So whenever no ``.bakecli-journal.*`` file is in a folder, its maps are one set.
+The same lock guards the sweep of temp files of bakecli's own pattern left by killed
+runs (`sweep_stale_temp_files`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import functools
 import json
 import os
+import re
+import stat
+import struct
 import tempfile
+import time
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -32,6 +49,15 @@ _live_temp_files: set[str] = set()
 _batches: list[list[tuple[str, Path]]] = []
 #: Temp files are named ``.<stem>.<random>.tmp<ext>``: hidden, and never a valid map name.
 TEMP_GLOB = ".*.tmp*"
+#: The exact pattern of `atomic_path`'s temp names (mkstemp's 8 random characters), so
+#: that the sweep removes only files bakecli made.
+_TEMP_NAME = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp(\.[A-Za-z0-9]+)?$")
+#: Journals of renames in progress: ``.bakecli-journal.<random>.json`` (see the module
+#: docstring).
+_JOURNAL_NAME = re.compile(r"^\.bakecli-journal\.[A-Za-z0-9_]{8}\.json$")
+#: Open, flock-ed file descriptors of live temp files: a sweep skips a temp file whose
+#: lock is held (its writer is alive).
+_temp_locks: dict[str, int] = {}
 
 
 @contextlib.contextmanager
@@ -41,13 +67,16 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
     The temp file lives in the destination folder (a rename is atomic only within one
     file system) and is flushed to disk (fsync) before the rename, so `dest` is at every
     moment either the earlier complete file or the new complete file, even across a crash
-    or a full disk (ENOSPC often surfaces only at flush time). On any exception, or an
-    interrupt, the temp file is removed and `dest` is left as it was; an `OSError` while
-    writing (a full disk: ENOSPC; a file size limit: EFBIG) becomes `BakeFailed` naming
-    `dest`. Inside an `atomic_batch` the rename waits for the batch to end.
+    or a full disk (ENOSPC often surfaces only at flush time). The caller checks what it
+    wrote inside the block (`write_image` reads the image back): an exception there
+    leaves `dest` as it was. On any exception, or an interrupt, the temp file is removed;
+    an `OSError` while writing (a full disk: ENOSPC; a file size limit: EFBIG) becomes
+    `BakeFailed` naming `dest`. Inside an `atomic_batch` the rename waits for the batch
+    to end. The rename itself is `commit_renames` (folder lock, stale temp sweep).
 
-    The file gets the usual mode for new files (0666 less the umask), not mkstemp's 0600,
-    so a build farm's other users can read the maps.
+    While the block runs the temp file is flock-ed, so that a sweep by another process
+    knows its writer is alive. The file gets the usual mode for new files (0666 less the
+    umask), not mkstemp's 0600, so a build farm's other users can read the maps.
 
     Raises `InputError` naming the folder when it cannot be created or written.
     """
@@ -61,26 +90,40 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
         raise InputError(f"cannot write to output folder ({exc.strerror or exc})",
                          folder) from None
     _live_temp_files.add(tmp)
+    _temp_locks[tmp] = fd
     try:
         with contextlib.suppress(OSError):
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with contextlib.suppress(OSError):
             os.fchmod(fd, 0o666 & ~_umask())
-        os.close(fd)
         try:
             yield tmp
             _fsync(tmp)
             if not _batches:
-                os.replace(tmp, dest)
+                commit_renames([(tmp, dest)])
         except OSError as exc:  # ENOSPC, EFBIG, EIO...: name the destination, not the temp
             raise BakeFailed(f"{dest}: writing failed ({exc.strerror or exc})") from None
         if _batches:
             _batches[-1].append((tmp, dest))
-        else:
-            _live_temp_files.discard(tmp)
     except BaseException:
-        _live_temp_files.discard(tmp)
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        _drop_temp(tmp)
         raise
+
+
+def _drop_temp(tmp: str) -> None:
+    """Remove temp file `tmp` (if still there) and release its lock."""
+    with contextlib.suppress(OSError):
+        os.unlink(tmp)
+    _release_temp(tmp)
+
+
+def _release_temp(tmp: str) -> None:
+    """Forget temp file `tmp`: close its flock-ed descriptor."""
+    _live_temp_files.discard(tmp)
+    fd = _temp_locks.pop(tmp, None)
+    if fd is not None:
+        with contextlib.suppress(OSError):
+            os.close(fd)
 
 
 @contextlib.contextmanager
@@ -90,9 +133,10 @@ def atomic_batch() -> Iterator[None]:
     A bake's maps belong together; if the third map fails (full disk, interrupt) the first
     two must not replace the maps of an earlier bake either, or a build would pair a new
     normal map with an old height map. Inside the block each file is written completely to
-    its temp file; the renames happen together when the block ends without an exception,
-    with SIGINT/SIGTERM held back for those few system calls (a signal then arrives just
-    after the commit). On an exception every temp file of the batch is removed and no
+    its temp file; the renames happen together when the block ends without an exception
+    (`commit_renames`: under the folder's lock, after a journal is on disk), with
+    SIGINT/SIGTERM held back for those few system calls (a signal then arrives just after
+    the commit). On an exception every temp file of the batch is removed and no
     destination is touched.
     """
     batch: list[tuple[str, Path]] = []
@@ -102,34 +146,157 @@ def atomic_batch() -> Iterator[None]:
     except BaseException:
         _batches.remove(batch)
         for tmp, _ in batch:
-            _live_temp_files.discard(tmp)
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
+            _drop_temp(tmp)
         raise
     _batches.remove(batch)
-    pending = list(batch)
+    try:
+        commit_renames(batch)
+    except OSError as exc:  # rare (the files are written): drop what was not renamed
+        for tmp, _ in batch:
+            _drop_temp(tmp)
+        dest = next((d for t, d in batch if t == getattr(exc, "filename", None)), batch[0][1])
+        raise BakeFailed(f"{dest}: writing failed ({exc.strerror or exc})") from None
+
+
+def _rename(tmp: str, dest: str | os.PathLike) -> None:
+    """One rename of a commit (a seam for the tests that slow it down)."""
+    os.replace(tmp, dest)
+
+
+def commit_renames(renames: list[tuple[str, Path]]) -> None:
+    """Rename finished temp files onto their destinations, folder by folder, as one set.
+
+    For each folder (in sorted order, so two processes never wait on each other): take
+    its lock (`folder_lock`), finish the renames of any journal a killed run left
+    (`recover_journals`), remove stale temp files (`sweep_stale_temp_files`), then, for
+    more than one file, write and flush a journal of the renames, rename in order, flush
+    the folder and delete the journal. SIGINT/SIGTERM are held back meanwhile. A SIGKILL
+    between two renames leaves the journal, and the next commit into the folder completes
+    the set. Raises OSError (with `filename` set to the temp file) when a rename fails.
+    """
+    by_folder: dict[Path, list[tuple[str, Path]]] = {}
+    for tmp, dest in renames:
+        by_folder.setdefault(Path(tmp).parent, []).append((tmp, Path(dest)))
     with _signals_held():
+        for folder in sorted(by_folder):
+            pending = by_folder[folder]
+            with folder_lock(folder):
+                recover_journals(folder)
+                sweep_stale_temp_files(folder)
+                journal = _write_journal(folder, pending) if len(pending) > 1 else None
+                for tmp, dest in pending:
+                    try:
+                        _rename(tmp, dest)
+                    except OSError as exc:
+                        exc.filename = tmp
+                        raise
+                    _release_temp(tmp)
+                if journal is not None:
+                    _fsync_folder(folder)
+                    os.unlink(journal)
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | os.PathLike) -> Iterator[None]:
+    """Hold an exclusive flock on the folder itself (no lock file is left behind): the
+    commits of two bakes into one folder happen one after the other, never interleaved."""
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
+def _write_journal(folder: Path, renames: list[tuple[str, Path]]) -> str:
+    """Write and flush ``.bakecli-journal.<random>.json``: the renames (names within
+    `folder`) about to happen."""
+    fd, path = tempfile.mkstemp(prefix=".bakecli-journal.", suffix=".json", dir=folder)
+    doc = {"renames": [[Path(t).name, d.name] for t, d in renames]}
+    with os.fdopen(fd, "w") as f:
+        f.write(json.dumps(doc))
+        f.flush()
+        os.fsync(f.fileno())
+    _fsync_folder(folder)
+    return path
+
+
+def recover_journals(folder: str | os.PathLike) -> list[str]:
+    """Complete the renames of journals that a killed commit left in `folder` (call with
+    the folder lock held): each listed temp file still there is renamed onto its
+    destination (it was complete and verified before the journal was written). Returns
+    the destinations renamed. An unreadable journal is removed with its temp files left
+    for the sweep, so the earlier maps stay."""
+    folder = Path(folder)
+    done: list[str] = []
+    for name in sorted(os.listdir(folder)):
+        if not _JOURNAL_NAME.match(name):
+            continue
+        journal = folder / name
         try:
-            while pending:
-                tmp, dest = pending[0]
-                os.replace(tmp, dest)
-                _live_temp_files.discard(tmp)
-                pending.pop(0)
-        except OSError as exc:  # rare (the files are written): drop what was not renamed
-            for tmp, _ in pending:
-                _live_temp_files.discard(tmp)
-                with contextlib.suppress(OSError):
-                    os.unlink(tmp)
-            raise BakeFailed(f"{pending[0][1]}: writing failed ({exc.strerror or exc})"
-                             ) from None
+            renames = json.loads(journal.read_text())["renames"]
+        except (OSError, ValueError, KeyError, TypeError):
+            renames = []
+        for tmp_name, dest_name in renames:
+            if "/" in tmp_name or "/" in dest_name or not _TEMP_NAME.match(tmp_name):
+                continue  # only bakecli's own temp files, only in this folder
+            with contextlib.suppress(FileNotFoundError):
+                os.replace(folder / tmp_name, folder / dest_name)
+                done.append(str(folder / dest_name))
+        _fsync_folder(folder)
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(journal)
+    return done
+
+
+#: Seconds a temp file must be untouched before a sweep may remove it (besides its lock
+#: being free): covers the instant between mkstemp and flock in another process.
+STALE_TEMP_SECONDS = 60.0
+
+
+def sweep_stale_temp_files(folder: str | os.PathLike) -> list[str]:
+    """Delete temp files of bakecli's own name pattern in `folder` whose writer is gone
+    (their flock is free and they are older than `STALE_TEMP_SECONDS`): what a SIGKILL-ed
+    bake or Dask worker leaves. Call with the folder lock held. Returns the paths
+    removed."""
+    removed: list[str] = []
+    now = time.time()
+    for name in os.listdir(folder):
+        path = os.path.join(folder, name)
+        if not _TEMP_NAME.match(name) or path in _live_temp_files:
+            continue
+        try:
+            fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            st = os.fstat(fd)
+            if not stat.S_ISREG(st.st_mode) or now - st.st_mtime < STALE_TEMP_SECONDS:
+                continue
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            os.unlink(path)
+            removed.append(path)
+        except OSError:
+            continue  # its writer holds the lock: alive
+        finally:
+            os.close(fd)
+    return removed
+
+
+def _fsync_folder(folder: str | os.PathLike) -> None:
+    """Flush a folder's entries (renames, a new journal) to disk."""
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
 
 def remove_temp_files() -> None:
     """Delete every temp file an unfinished `atomic_path` still holds (signal handlers)."""
     for tmp in list(_live_temp_files):
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        _live_temp_files.discard(tmp)
+        _drop_temp(tmp)
 
 
 def check_output_folder(folder: str | os.PathLike) -> None:
@@ -290,9 +457,105 @@ def write_image(
         if not ok:
             raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
                              f"{_disk_space_hint(tmp, pix.nbytes)}")
-        if os.path.getsize(tmp) == 0:
-            raise BakeFailed(f"{dest}: writing failed (empty file)")
+        problem = written_image_problem(tmp, pix)
+        if problem:
+            raise BakeFailed(f"{dest}: writing failed (the written file {problem})"
+                             f"{_disk_space_hint(tmp, pix.nbytes)}")
     return dest
+
+
+#: Rows compared at a time when a written image is read back (bounded memory at 8K).
+_VERIFY_ROWS = 256
+
+
+def written_image_problem(path: str, pix: np.ndarray) -> str | None:
+    """Why the image file at `path` is not exactly `pix` ((H, W, C), the dtype written),
+    or None when it is: a PNG must pass `png_problem` (every chunk complete, CRCs right,
+    the image data exactly as long as its header says), then any image must open with
+    the right size, channels and type and read back bit for bit equal, in bands of
+    `_VERIFY_ROWS` rows. Catches what libpng misses: a short write under a full disk or
+    ``ulimit -f`` leaves a truncated file while every call reports success."""
+    import OpenImageIO as oiio
+
+    if os.path.getsize(path) == 0:
+        return "is empty"
+    if path.lower().endswith(".png"):
+        problem = png_problem(path)
+        if problem:
+            return problem
+    h, w, c = pix.shape
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        return f"cannot be read back ({_one_line(oiio.geterror())[:160]})"
+    try:
+        spec = inp.spec()
+        if (spec.width, spec.height, spec.nchannels) != (w, h, c):
+            return (f"reads back as {spec.width}x{spec.height}x{spec.nchannels}, not "
+                    f"{w}x{h}x{c}")
+        bits = pix.view(f"u{pix.dtype.itemsize}")
+        for y0 in range(0, h, _VERIFY_ROWS):
+            y1 = min(h, y0 + _VERIFY_ROWS)
+            band = inp.read_scanlines(0, 0, y0, y1, 0, 0, c, format=spec.format)
+            if band is None:
+                return f"cannot be read back ({_one_line(inp.geterror())[:160]})"
+            band = np.asarray(band).reshape(y1 - y0, w, c)
+            if band.dtype != pix.dtype or not np.array_equal(
+                    band.view(bits.dtype), bits[y0:y1]):
+                return f"does not read back as written (rows {y0}-{y1 - 1} differ)"
+    finally:
+        inp.close()
+    return None
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: Channels per PNG colour type (grey, RGB, palette, grey + alpha, RGBA).
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+
+
+def png_problem(path: str | os.PathLike) -> str | None:
+    """Why the PNG file at `path` is incomplete or corrupt, or None: the signature, every
+    chunk's length within the file and its CRC, IHDR first, IEND present, and the
+    inflated image data exactly the length the header implies (non-interlaced:
+    height x (1 + row bytes)). Reads the file once, inflating in 1 MiB pieces, without
+    libpng (whose error messages go to stderr)."""
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if f.read(8) != _PNG_SIGNATURE:
+            return "is not a PNG file (bad signature)"
+        inflate = zlib.decompressobj()
+        raw, header, ended = 0, None, False
+        while not ended:
+            head = f.read(8)
+            if len(head) < 8:
+                return "is truncated (it ends before the IEND chunk)"
+            length, kind = struct.unpack(">I4s", head)
+            name = kind.decode("latin-1")
+            if length > size - f.tell() - 4:
+                return f"is truncated (its {name} chunk is cut off)"
+            data = f.read(length)
+            crc = int.from_bytes(f.read(4), "big")
+            if zlib.crc32(data, zlib.crc32(kind)) != crc:
+                return f"is corrupt (its {name} chunk fails its CRC)"
+            if header is None and kind != b"IHDR":
+                return "is corrupt (it does not start with IHDR)"
+            if kind == b"IHDR":
+                header = struct.unpack(">IIBBBBB", data[:13])
+            elif kind == b"IDAT":
+                try:
+                    while data and not inflate.eof:
+                        raw += len(inflate.decompress(data, 1 << 20))
+                        data = inflate.unconsumed_tail
+                except zlib.error:
+                    return "is corrupt (its image data does not inflate)"
+            ended = kind == b"IEND"
+    w, h, depth, colour, _, _, interlace = header
+    if not inflate.eof:
+        return "is truncated (its image data ends early)"
+    if interlace == 0 and colour in _PNG_CHANNELS:
+        need = h * (1 + (w * _PNG_CHANNELS[colour] * depth + 7) // 8)
+        if raw != need:
+            return f"is corrupt (its image data holds {raw} bytes, its header needs {need})"
+    return None
 
 
 def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, str], bool]:

@@ -1,0 +1,301 @@
+"""Faults a build farm meets (issue 15): lost or wrong maps, hangs, errors not on one line.
+
+Every case runs the real ``bakecli`` console script in a child process and asserts the
+exit code, exactly one ``bakecli: error:`` line on stderr naming the file and the
+problem, no traceback, inputs and earlier outputs byte-identical and no temp file left.
+Faults are real: ``ulimit -f`` (RLIMIT_FSIZE in the child, SIGXFSZ ignored as Python
+does, so write(2) fails with EFBIG as on a full disk), a small tmpfs (root only),
+SIGKILL with a rename slowed down through `bakecli.imagefile._rename`.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_bad_input import BAKECLI, LOW_OBJ, obj_text, temp_files, write
+
+#: 256 px PNG maps of the bumpy high-poly are 90-220 KB, far over an 8 KiB file limit.
+PNG256 = ["--size", "256", "--samples", "1", "--format", "png"]
+PNG_MAPS = ["low_height.png", "low_normal_object.png", "low_normal_tangent.png"]
+
+
+def bumpy_obj(n: int = 48, seed: int = 1) -> str:
+    """A high-poly grid over the unit quad (z = 0.01 + 0.004 x uniform noise): noisy maps
+    that deflate badly, so their PNGs are large."""
+    xs = np.linspace(-0.1, 1.1, n)
+    x, y = np.meshgrid(xs, xs)
+    z = 0.01 + 0.004 * np.random.default_rng(seed).random(x.shape)
+    faces = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a = i * n + j
+            faces += [(a, a + 1, a + n + 1), (a, a + n + 1, a + n)]
+    return obj_text(np.c_[x.ravel(), y.ravel(), z.ravel()], faces)
+
+
+@pytest.fixture(scope="module")
+def assets(tmp_path_factory) -> Path:
+    """A folder with low.obj, high.obj (bumpy), ref/: a 256 px PNG bake of them, and ref4/:
+    its tangent map at 4 samples (a map to compare with)."""
+    root = tmp_path_factory.mktemp("farm")
+    write(root / "low.obj", LOW_OBJ)
+    write(root / "high.obj", bumpy_obj())
+    for folder, extra in (("ref", []), ("ref4", ["--samples", "4", "--maps",
+                                                 "normal-tangent"])):
+        proc = bakecli("bake", root / "low.obj", root / "high.obj", "-o", root / folder,
+                       *PNG256, *extra)
+        assert proc.returncode == 0, proc.stderr
+    return root
+
+
+def bakecli(*args, preexec_fn=None, timeout: float = 120, cwd=None,
+            **kwargs) -> subprocess.CompletedProcess:
+    """Run ``bakecli ARGS`` in a child process; its exit code and text output."""
+    return subprocess.run([BAKECLI, *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, preexec_fn=preexec_fn, cwd=cwd, **kwargs)
+
+
+def file_limit(nbytes: int):
+    """preexec_fn: the child may not write files over `nbytes` (``ulimit -f``)."""
+    def limit() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
+    return limit
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under `folder` (hidden ones included) and its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def one_error_line(proc: subprocess.CompletedProcess, code: int, *needles: str) -> str:
+    """Exit `code`, one ``bakecli: error:`` line on stderr holding every needle."""
+    assert proc.returncode == code, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr + proc.stdout
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("bakecli: error: "), lines[0]
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+def png_is_complete(path: Path) -> bool:
+    from bakecli.imagefile import png_problem
+
+    return png_problem(path) is None
+
+
+# ---------------------------------------------------- 1. a failed write never replaces
+
+
+def _earlier(assets: Path, tmp_path: Path) -> tuple[Path, dict[str, bytes]]:
+    """A copy of the reference bake in tmp_path/out, and its bytes."""
+    out = tmp_path / "out"
+    out.mkdir()
+    for p in (assets / "ref").iterdir():
+        (out / p.name).write_bytes(p.read_bytes())
+    return out, snapshot(out)
+
+
+def test_bake_png_over_the_file_size_limit(assets, tmp_path):
+    """ulimit -f 8 KiB: libpng reports success on the short write; before, exit 0 and three
+    8 KiB unreadable PNGs replaced the good maps. Now exit 1 naming the map, earlier
+    maps untouched."""
+    out, before = _earlier(assets, tmp_path)
+    proc = bakecli("bake", assets / "low.obj", assets / "high.obj", "-o", out, *PNG256,
+                   preexec_fn=file_limit(8192))
+    one_error_line(proc, 1, str(out / "low_"), "writing failed", "truncated")
+    assert snapshot(out) == before
+    assert all(png_is_complete(out / m) for m in PNG_MAPS)
+
+
+@pytest.mark.parametrize("command", ["height2normal", "convert", "check-heatmap", "preview"])
+def test_tools_over_the_file_size_limit(assets, tmp_path, command):
+    """The same for every other command writing a PNG, with the limit at half its
+    output's size: its earlier output stays."""
+    ref = assets / "ref"
+    target = tmp_path / "result.png"
+    args = {
+        "height2normal": ["height2normal", ref / "low_height.png", "-o", target],
+        "convert": ["convert", ref / "low_normal_object.png", assets / "low.obj", "-o",
+                    target, "--to", "tangent"],
+        "check-heatmap": ["check", assets / "ref4" / "low_normal_tangent.png",
+                          ref / "low_normal_tangent.png", "--heatmap", target,
+                          "--max-mean-deg", "180", "--max-p99-deg", "180"],
+        "preview": ["preview", assets / "low.obj", "--normal-map",
+                    ref / "low_normal_tangent.png", "--mode", "normal", "--size", "256",
+                    "-o", target],
+    }[command]
+    first = bakecli(*args)
+    assert first.returncode == 0, first.stderr
+    size = target.stat().st_size
+    before = snapshot(tmp_path)
+    proc = bakecli(*args, preexec_fn=file_limit(size // 2))
+    one_error_line(proc, 1, str(target), "writing failed")
+    assert snapshot(tmp_path) == before
+
+
+def _mount_tmpfs(path: Path, size: str) -> None:
+    path.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root (the ulimit -f tests cover the same path)")
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
+
+
+@pytest.mark.parametrize("free_kib", [48, 96])
+def test_bake_png_on_a_nearly_full_tmpfs(assets, tmp_path, free_kib):
+    """A real ENOSPC: a 2 MB tmpfs holding the earlier maps and a filler file that leaves
+    `free_kib` free (caught before this change too, on this kernel: a regression guard)."""
+    disk = tmp_path / "disk"
+    _mount_tmpfs(disk, "2m")
+    try:
+        out, _ = _earlier(assets, disk)
+        vfs = os.statvfs(disk)
+        (disk / "filler").write_bytes(b"\0" * (vfs.f_bavail * vfs.f_frsize - free_kib * 1024))
+        before = snapshot(out)
+        proc = bakecli("bake", assets / "low.obj", assets / "high.obj", "-o", out, *PNG256,
+                       "--samples", "4", "--threads", "1")  # maps unlike the earlier ones
+        one_error_line(proc, 1, str(out / "low_"), "writing failed")
+        assert snapshot(out) == before
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
+
+
+# ------------------------------------------- 1. a map set is replaced as one set, or not
+
+#: bakecli's main() with every rename of a file into the output folder ($BAKECLI_OUT)
+#: slowed by $SLOW_RENAME seconds; "renamed DEST" on stderr after each.
+_SLOW_RENAMES = """
+import os, sys, time
+real = os.replace
+out = os.path.realpath(os.environ["BAKECLI_OUT"])
+def slow(src, dst, **kw):
+    real(src, dst, **kw)
+    if os.path.dirname(os.path.realpath(dst)) == out:
+        sys.stderr.write(f"renamed {dst}\\n")
+        sys.stderr.flush()
+        time.sleep(float(os.environ["SLOW_RENAME"]))
+os.replace = slow
+from bakecli.cli.main import main
+sys.argv[0] = "bakecli"
+main()
+"""
+
+
+def slowed(out: Path, seconds: float, *args) -> subprocess.Popen:
+    """Start a bakecli with slowed renames into `out`."""
+    env = {**os.environ, "BAKECLI_OUT": str(out), "SLOW_RENAME": str(seconds)}
+    return subprocess.Popen([sys.executable, "-c", _SLOW_RENAMES, *map(str, args)],
+                            stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                            env=env)
+
+
+def test_sigkill_between_renames_then_the_next_run_completes_the_set(assets, tmp_path):
+    """SIGKILL after the first of three renames. Before: normal_object from the new bake,
+    the other two from the old one, for good. Now the commit's journal stays behind and
+    the next bakecli writing into the folder (here height2normal, another file) completes
+    the renames first: the folder then holds exactly the new bake's maps."""
+    out, before = _earlier(assets, tmp_path)
+    low, high = assets / "low.obj", assets / "high.obj"
+    new_args = [*PNG256, "--samples", "4"]
+    fresh = bakecli("bake", low, high, "-o", tmp_path / "fresh", *new_args)
+    assert fresh.returncode == 0, fresh.stderr
+    proc = slowed(out, 60, "bake", low, high, "-o", out, *new_args)
+    try:
+        line = proc.stderr.readline()
+        assert line.startswith("renamed "), line + proc.stderr.read()
+        proc.kill()
+    finally:
+        proc.wait(timeout=30)
+    assert any(n.startswith(".bakecli-journal.") for n in os.listdir(out)), os.listdir(out)
+    after = bakecli("height2normal", assets / "ref" / "low_height.png", "-o",
+                    out / "extra.png")
+    assert after.returncode == 0, after.stderr
+    expected = snapshot(tmp_path / "fresh")
+    got = snapshot(out)
+    assert sorted(got) == sorted([*expected, "extra.png"])
+    assert {k: got[k] for k in expected} == expected
+    assert before != expected
+
+
+def test_two_bakes_into_one_folder_leave_one_set(assets, tmp_path):
+    """Two bakes (--y-down and not) into one folder at once, renames slowed to 0.3 s so
+    that unlocked commits interleave. Before: maps from both. Now the folder lock makes
+    the commits one after the other: the folder holds one bake's three maps."""
+    low, high = assets / "low.obj", assets / "high.obj"
+    sets = {}
+    for name, extra in (("up", []), ("down", ["--y-down"])):
+        proc = bakecli("bake", low, high, "-o", tmp_path / name, *PNG256, *extra)
+        assert proc.returncode == 0, proc.stderr
+        sets[name] = snapshot(tmp_path / name)
+    out = tmp_path / "out"
+    procs = [slowed(out, 0.3, "bake", low, high, "-o", out, *PNG256, *extra)
+             for extra in ([], ["--y-down"])]
+    for p in procs:
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+    got = snapshot(out)
+    assert got in (sets["up"], sets["down"]), {k: (v == sets["up"].get(k),
+                                                   v == sets["down"].get(k))
+                                               for k, v in got.items()}
+
+
+_SLOW_FLUSH = """
+import sys, time
+import bakecli.imagefile as imagefile
+real, calls = imagefile._fsync, []
+def slow(path):
+    calls.append(path)
+    if len(calls) == 2:
+        sys.stderr.write("flushing\\n"); sys.stderr.flush()
+        time.sleep(60)
+    real(path)
+imagefile._fsync = slow
+from bakecli.cli.main import main
+sys.argv[0] = "bakecli"
+main()
+"""
+
+
+def test_temp_files_of_a_killed_bake_are_swept(assets, tmp_path):
+    """SIGKILL while the second map flushes leaves hidden ``.<map>.<random>.tmp.png``
+    files. Before: no later run removed them. Now the next commit into the folder
+    removes those of bakecli's own pattern whose writer is gone (lock free, untouched
+    for STALE_TEMP_SECONDS: aged here with utime); a younger one and a foreign file stay."""
+    out, before = _earlier(assets, tmp_path)
+    low, high = assets / "low.obj", assets / "high.obj"
+    proc = subprocess.Popen([sys.executable, "-c", _SLOW_FLUSH, "bake", low, high, "-o",
+                             out, *PNG256, "--threads", "1"], stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True)
+    try:
+        assert proc.stderr.readline() == "flushing\n"
+        proc.kill()
+    finally:
+        proc.wait(timeout=30)
+    left = temp_files(out)
+    assert len(left) == 2, left
+    old = time.time() - 3600
+    for p in left:
+        os.utime(p, (old, old))
+    young = out / ".low_height.abcd1234.tmp.png"
+    young.write_bytes(b"x")
+    foreign = out / ".notes.tmp"
+    foreign.write_bytes(b"mine")
+    proc = bakecli("bake", low, high, "-o", out, *PNG256)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [*PNG_MAPS, young.name, foreign.name])
+    assert {k: v for k, v in snapshot(out).items() if k in PNG_MAPS} == before
