@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import BakeError, InputError
+from .samefile import file_key
 from .settings import TARGETS, BakeSettings, available_cores, read_toml
 
 log = logging.getLogger("bakecli")
@@ -106,13 +107,32 @@ def parse_manifest(data: dict[str, Any], base: Path, where: str = "manifest") ->
             raise InputError(f"{label}: name {job.name!r} is also job {seen_names[job.name]}'s; "
                              "give each job its own name", where)
         seen_names[job.name] = i
-        key = (job.out, Path(job.low).stem)
+        key = (file_key(job.out), Path(job.low).stem)  # sub/../out and symlinks too
         if key in seen_outputs:
             raise InputError(f"{label}: would write the same files as {seen_outputs[key]} "
                              f"({job.out}/{key[1]}_*)", where)
         seen_outputs[key] = label
         jobs.append(job)
+    _refuse_outputs_over_inputs(jobs, where)
     return jobs
+
+
+def _refuse_outputs_over_inputs(jobs: list[Job], where: str) -> None:
+    """No job may write a file that is any job's input (one job's <low>_unwrapped.obj
+    overwrote another's high-poly): files compared by inode or resolved path."""
+    from .output import planned_outputs
+
+    inputs: dict[tuple, tuple[int, str]] = {}
+    for i, job in enumerate(jobs, 1):
+        for src in (job.low, *job.high, job.settings.cage):
+            if src:
+                inputs.setdefault(file_key(src), (i, src))
+    for i, job in enumerate(jobs, 1):
+        for out in planned_outputs(job.low, Path(job.out), job.settings):
+            hit = inputs.get(file_key(out))
+            if hit is not None:
+                raise InputError(f"job {i} ({job.name!r}) would overwrite {out}, an input of "
+                                 f"job {hit[0]} ({hit[1]})", where)
 
 
 def _norm(key: str) -> str:

@@ -28,6 +28,10 @@ import numpy as np
 from .errors import InputError
 
 METHODS = ("central", "sobel")
+#: Smallest texel and largest map extent (object units) `height_to_normal` accepts: a
+#: texel of 1e-300 made every slope overflow to inf and the normals NaN.
+MIN_TEXEL = 1e-30
+MAX_EXTENT = 1e30
 
 
 def height_to_normal(
@@ -77,6 +81,10 @@ def height_to_normal(
         raise InputError(f"extent {extent!r} must be two positive sizes in object units")
     rows, cols = h.shape
     dx, dy = ex / cols, ey / rows
+    if not (MIN_TEXEL <= min(dx, dy) and max(ex, ey) <= MAX_EXTENT):
+        raise InputError(f"extent {ex:g}x{ey:g} cannot encode slopes: a texel must be at "
+                         f"least {MIN_TEXEL:g} and the map at most {MAX_EXTENT:g} object "
+                         f"units across (here {min(dx, dy):g})")
     p = np.pad(h * float(strength), 1, mode="wrap" if wrap else "edge")
     # p[1 + i, 1 + j] is texel (i, j); these are its neighbours
     right, left = p[1:-1, 2:], p[1:-1, :-2]
@@ -92,7 +100,15 @@ def height_to_normal(
         dhdx = gx / (8.0 * dx)
         dhdy = gy / (8.0 * dy)
     n = np.stack([-dhdx, -dhdy, np.ones_like(dhdx)], axis=-1)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    if not np.isfinite(n).all():  # heights x strength near float64's limit
+        raise InputError("the slopes overflow (heights x --strength too large for the "
+                         "extent); scale the heights down")
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    steep = ~np.isfinite(length[..., 0])
+    if steep.any():  # squares overflowed: divide those by their largest component first
+        n[steep] /= np.abs(n[steep]).max(axis=-1, keepdims=True)
+        length[steep] = np.linalg.norm(n[steep], axis=-1, keepdims=True)
+    n /= length
     if y_down:
         n[..., 1] = -n[..., 1]
     return n.astype(np.float32)

@@ -20,6 +20,7 @@ With --debug-rays two more files, whatever --format says:
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
@@ -96,8 +97,13 @@ def write_tangent_mesh(low: MeshArrays, path: Path) -> Path:
     return write_glb(path, mesh, tangents)
 
 
-def planned_outputs(low: MeshArrays, out_dir: Path, settings: BakeSettings) -> list[Path]:
-    """Every file a bake may write (used to refuse overwriting an input)."""
+def planned_outputs(low: MeshArrays | str | os.PathLike, out_dir: Path,
+                    settings: BakeSettings) -> list[Path]:
+    """Every file a bake of `low` (the mesh, or its file: only the name matters) may
+    write (used to refuse overwriting an input, before or after loading)."""
+    if not isinstance(low, MeshArrays):
+        low = MeshArrays(np.zeros((0, 3)), np.zeros((0, 3), np.int64), path=str(low))
+    out_dir = Path(out_dir)
     paths = [map_path(low, out_dir, settings, n) for n in settings.maps]
     if settings.debug_rays:
         paths += list(debug_paths(low, out_dir).values())

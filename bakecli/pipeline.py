@@ -579,10 +579,11 @@ def _load_high(high) -> MeshArrays:
 def _refuse_overwriting_inputs(low, high, cage, out_dir, settings) -> None:
     """An output path equal to an input would destroy the input: refuse up front."""
     from .output import planned_outputs
+    from .samefile import same_file
 
-    inputs = {Path(m.path).resolve() for m in (low, high, cage) if m is not None and m.path}
+    inputs = [m.path for m in (low, high, cage) if m is not None and m.path]
     for path in planned_outputs(low, Path(out_dir), settings):
-        if path.resolve() in inputs:
+        if any(same_file(path, src) for src in inputs):
             raise InputError("output would overwrite this input; choose another -o folder",
                              path)
 

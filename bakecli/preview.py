@@ -289,7 +289,9 @@ def read_maps(normal_path: str | os.PathLike | None,
                 raise InputError("8/16-bit height map without bakecli:height_range: its units "
                                  "are unknown; give --height-range LO,HI (object units)",
                                  height_path)
-            lo, hi = height_range
+            from .settings import check_height_range
+
+            lo, hi = check_height_range(*height_range)
             height = (lo + height * (hi - lo)).astype(np.float32)
         maps.height = height
         hs = stored_settings(info.metadata)

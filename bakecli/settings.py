@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,6 +54,37 @@ TARGETS = {
 }
 
 Distance = float | str | None
+
+
+#: Largest magnitude of a height range's ends, object units. A PNG height map stores
+#: (h - lo) / (hi - lo) with float32 arithmetic and is decoded as lo + v * (hi - lo):
+#: beyond this the scale 1 / (hi - lo) underflows float32 (0,1e308 wrote all zeros) and
+#: JSON cannot hold an infinite end.
+MAX_HEIGHT_MAGNITUDE = 1e30
+
+
+def check_height_range(lo: float, hi: float, what: str = "--height-range"
+                       ) -> tuple[float, float]:
+    """(lo, hi) as floats when a PNG can encode heights in that range, in object units:
+    both ends finite, within +-`MAX_HEIGHT_MAGNITUDE`, and lo < hi also in float32 (the
+    precision the map is encoded and decoded in). Raises `InputError` naming `what`."""
+    lo, hi = float(lo), float(hi)
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise InputError(f"{what} {lo},{hi}: both ends must be finite numbers")
+    if max(abs(lo), abs(hi)) > MAX_HEIGHT_MAGNITUDE:
+        raise InputError(f"{what} {lo},{hi}: the ends must be within "
+                         f"+-{MAX_HEIGHT_MAGNITUDE:g} object units")
+    if not lo < hi:
+        raise InputError(f"{what} {lo},{hi}: the low end must be below the high")
+    if not _float32(lo) < _float32(hi):
+        raise InputError(f"{what} {lo},{hi}: the range is too narrow to encode (its ends "
+                         "are equal in float32)")
+    return lo, hi
+
+
+def _float32(x: float) -> float:
+    """`x` rounded to float32 (|x| below float32's maximum)."""
+    return struct.unpack("f", struct.pack("f", x))[0]
 
 
 def parse_size(text: str | int | tuple[int, int]) -> tuple[int, int]:
@@ -213,10 +246,7 @@ class BakeSettings:
         if self.threads is not None and self.threads < 1:
             raise InputError(f"--threads {self.threads} must be at least 1")
         if self.height_range is not None:
-            lo, hi = (float(x) for x in self.height_range)
-            if not lo < hi:
-                raise InputError(f"--height-range {lo},{hi}: the low end must be below the high")
-            object.__setattr__(self, "height_range", (lo, hi))
+            object.__setattr__(self, "height_range", check_height_range(*self.height_range))
         if self.cage is not None and self.front is not None:
             raise InputError("--cage and --front contradict each other: a cage sets the ray start")
 

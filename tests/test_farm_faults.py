@@ -299,3 +299,154 @@ def test_temp_files_of_a_killed_bake_are_swept(assets, tmp_path):
     assert sorted(p.name for p in out.iterdir()) == sorted(
         [*PNG_MAPS, young.name, foreign.name])
     assert {k: v for k, v in snapshot(out).items() if k in PNG_MAPS} == before
+
+
+# --------------------------------------------------- 1. an output is never an input
+
+
+@pytest.fixture
+def work(assets, tmp_path) -> Path:
+    """tmp_path with copies of the meshes and the reference maps (inputs to overwrite)."""
+    for p in [assets / "low.obj", assets / "high.obj", *(assets / "ref").iterdir()]:
+        (tmp_path / p.name).write_bytes(p.read_bytes())
+    (tmp_path / "ref4.png").write_bytes((assets / "ref4" / "low_normal_tangent.png")
+                                        .read_bytes())
+    return tmp_path
+
+
+def _symlink(work: Path, target: str) -> str:
+    (work / "link").mkdir()
+    os.symlink(work / target, work / "link" / "alias.png")
+    return "link/../link/alias.png"
+
+
+@pytest.mark.parametrize("spelling", ["plain", "symlink"])
+@pytest.mark.parametrize("case", ["preview", "check-heatmap", "convert", "height2normal"])
+def test_an_output_equal_to_an_input_is_refused(work, case, spelling):
+    """Before: preview -o equal to its --normal-map and check --heatmap equal to a compared
+    map overwrote the map, exit 0. Now exit 2 naming the output, every file untouched;
+    the same through a symlink and a ``..`` (compared by inode)."""
+    victim = {"preview": "low_normal_tangent.png", "check-heatmap": "ref4.png",
+              "convert": "low_normal_object.png", "height2normal": "low_height.png"}[case]
+    out = victim if spelling == "plain" else _symlink(work, victim)
+    args = {
+        "preview": ["preview", "low.obj", "--normal-map", "low_normal_tangent.png",
+                    "--mode", "normal", "--size", "64", "-o", out],
+        "check-heatmap": ["check", "low_normal_tangent.png", "ref4.png", "--heatmap", out,
+                          "--max-mean-deg", "180", "--max-p99-deg", "180"],
+        "convert": ["convert", "low_normal_object.png", "low.obj", "--to", "tangent", "-o",
+                    out],
+        "height2normal": ["height2normal", "low_height.png", "-o", out],
+    }[case]
+    before = snapshot(work)
+    proc = bakecli(*args, cwd=work)
+    one_error_line(proc, 2, out, "would overwrite", victim)
+    assert snapshot(work) == before
+
+
+@pytest.mark.parametrize("what", ["map", "config", "mesh"])
+def test_depfile_equal_to_a_map_or_the_config_is_refused(work, what):
+    """Before: --depfile equal to a map the bake writes turned the map into a Makefile
+    rule, and equal to --config overwrote the config (exit 0). Now exit 2 before the
+    bake, nothing written."""
+    (work / "bake.toml").write_text('format = "png"\nsize = 256\nsamples = 1\n')
+    depfile = {"map": "out/low_height.png", "config": "bake.toml", "mesh": "high.obj"}[what]
+    (work / "out").mkdir()
+    (work / "out" / "low_height.png").write_bytes((work / "low_height.png").read_bytes())
+    before = snapshot(work)
+    proc = bakecli("bake", "low.obj", "high.obj", "-o", "out", "--config", "bake.toml",
+                   "--depfile", depfile, cwd=work)
+    one_error_line(proc, 2, depfile, "--depfile")
+    assert snapshot(work) == before
+
+
+def test_depfile_folder_is_checked_before_the_bake(work):
+    """Before: the depfile's folder was checked after the maps were replaced (exit 2 with
+    new maps in place). Now nothing is replaced."""
+    (work / "out").mkdir()
+    for m in PNG_MAPS:
+        (work / "out" / m).write_bytes((work / m).read_bytes())
+    (work / "blocker").write_text("a file where the depfile's folder should be")
+    before = snapshot(work)
+    proc = bakecli("bake", "low.obj", "high.obj", "-o", "out", *PNG256, "--samples", "4",
+                   "--depfile", "blocker/low.d", cwd=work)
+    one_error_line(proc, 2, "blocker")
+    assert snapshot(work) == before
+
+
+def test_depfile_escapes_colons_for_make(work):
+    """A file name with ':' used to stop make ("multiple target patterns"); now `make`
+    reads the rule, and it names the real files."""
+    (work / "a:b_low.obj").write_bytes((work / "low.obj").read_bytes())
+    proc = bakecli("bake", "a:b_low.obj", "high.obj", "-o", "out", "--size", "16",
+                   "--samples", "1", "--maps", "height", "--depfile", "out/a.d", cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    (work / "Makefile").write_text("include out/a.d\n")
+    make = subprocess.run(["make", "-pn", "-f", "Makefile"], cwd=work, capture_output=True,
+                          text=True)
+    assert make.returncode == 0, make.stderr
+    assert "out/a\\:b_low_height.exr: a\\:b_low.obj high.obj" in make.stdout or \
+        "out/a:b_low_height.exr: a:b_low.obj high.obj" in make.stdout, make.stdout[-2000:]
+
+
+def _manifest(work: Path, jobs: list[dict]) -> Path:
+    lines = ["[defaults]", "size = 16", "samples = 1", ""]
+    for job in jobs:
+        lines.append("[[job]]")
+        lines += [f"{k} = {v!r}".replace("'", '"') for k, v in job.items()]
+        lines.append("")
+    return write(work / "jobs.toml", "\n".join(lines))
+
+
+@pytest.mark.parametrize("spelling", ["dotdot", "symlink"])
+def test_batch_same_output_folder_spelt_twice_is_refused(work, spelling):
+    """Before: 'out' and 'sub/../out' (or a symlink to out) were two folders to the check,
+    and two jobs wrote the same files. Now exit 2 naming the manifest, nothing baked."""
+    (work / "sub").mkdir()
+    (work / "out").mkdir()
+    if spelling == "symlink":
+        os.symlink(work / "out", work / "alias")
+    other = "sub/../out" if spelling == "dotdot" else "alias"
+    manifest = _manifest(work, [{"name": "a", "low": "low.obj", "high": "high.obj",
+                                 "out": "out"},
+                                {"name": "b", "low": "low.obj", "high": "high.obj",
+                                 "out": other}])
+    before = snapshot(work)
+    proc = bakecli("batch", manifest, cwd=work)
+    one_error_line(proc, 2, "jobs.toml", "would write the same files")
+    assert snapshot(work) == before
+
+
+def test_batch_job_output_over_another_jobs_input_is_refused(work):
+    """Before: job a's <low>_unwrapped.obj overwrote job b's high-poly. Now exit 2."""
+    (work / "low_unwrapped.obj").write_bytes((work / "high.obj").read_bytes())
+    manifest = _manifest(work, [{"name": "a", "low": "low.obj", "high": "high.obj",
+                                 "out": "."},
+                                {"name": "b", "low": "low.obj", "high": "low_unwrapped.obj",
+                                 "out": "b"}])
+    before = snapshot(work)
+    proc = bakecli("batch", manifest, cwd=work)
+    one_error_line(proc, 2, "jobs.toml", "would overwrite", "low_unwrapped.obj")
+    assert snapshot(work) == before
+
+
+# ----------------------------------------------- 1. ranges and extents that cannot encode
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["bake", "low.obj", "high.obj", "-o", "out", "--format", "png", "--size", "16",
+      "--height-range", "0,inf", "--json"], "--height-range 0.0,inf"),
+    (["bake", "low.obj", "high.obj", "-o", "out", "--format", "png", "--size", "16",
+      "--height-range", "0,1e308"], "--height-range 0.0,1e+308"),
+    (["bake", "low.obj", "high.obj", "-o", "out", "--format", "png", "--size", "16",
+      "--height-range", "1,1.00000001"], "too narrow"),
+    (["height2normal", "low_height.png", "-o", "out/n.png", "--extent", "1e-300"],
+     "extent 1e-300x1e-300 cannot encode slopes"),
+], ids=["inf", "1e308", "narrow", "extent"])
+def test_ranges_that_cannot_encode_are_refused(work, args, needle):
+    """Before: 0,inf and 0,1e308 wrote all-zero height PNGs (and Infinity in --json), the
+    tiny extent NaN normals, exit 0. Now exit 2, nothing written."""
+    before = snapshot(work)
+    proc = bakecli(*args, cwd=work)
+    one_error_line(proc, 2, needle)
+    assert snapshot(work) == before

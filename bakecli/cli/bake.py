@@ -111,11 +111,11 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     verbosity = ctx.obj.get("verbosity", 0) if ctx.obj else 0
     progress = _progress_bar() if (verbosity >= 0 and sys.stderr.isatty() and not as_json) \
         else None
-    from ..errors import BakeFailed, InputError
+    from ..errors import BakeFailed
 
-    if depfile and Path(depfile).resolve() in {
-            Path(p).resolve() for p in [low, *high] + ([cage] if cage else [])}:
-        raise InputError("--depfile would overwrite this input", depfile)
+    if depfile:
+        _check_depfile(Path(depfile), low, [*high, cage, ctx.meta.get("bakecli.config")],
+                       Path(out_dir), settings)
     try:
         result = bake(low, list(high), settings, out_dir=out_dir, progress=progress)
     except BakeFailed as exc:
@@ -149,12 +149,34 @@ def _print_summary(result) -> None:
         say(f"wrote {f}")
 
 
+def _check_depfile(path: Path, low: str, inputs: list[str | None], out_dir: Path,
+                   settings) -> None:
+    """Before the bake: --depfile must be none of the inputs (meshes, --config) and none
+    of the files the bake writes, and its folder must be writable. Raises `InputError`
+    naming it."""
+    from ..errors import InputError
+    from ..imagefile import check_output_folder
+    from ..output import planned_outputs
+    from ..samefile import same_file
+
+    for src in (low, *inputs):
+        if src and same_file(path, src):
+            raise InputError(f"--depfile would overwrite this input ({src})", path)
+    for out in planned_outputs(low, out_dir, settings):
+        if same_file(path, out):
+            raise InputError(f"--depfile is also a file the bake writes ({out})", path)
+    check_output_folder(path.parent if str(path.parent) else Path("."))
+
+
 def _write_depfile(path: Path, outputs: list[str], inputs: list[str]) -> None:
-    """A Makefile rule `outputs: inputs`, written atomically."""
+    """A Makefile rule `outputs: inputs`, written atomically. File names are escaped for
+    make: ``$`` as ``$$``, and a backslash before space, ``#`` and ``:`` (a bare ``:`` in a
+    name gave make "multiple target patterns")."""
     from ..imagefile import atomic_path
 
     def esc(p: str) -> str:
-        return str(p).replace("$", "$$").replace(" ", "\\ ").replace("#", "\\#")
+        return (str(p).replace("$", "$$").replace(" ", "\\ ").replace("#", "\\#")
+                .replace(":", "\\:"))
 
     text = " ".join(esc(o) for o in outputs) + ": " + " ".join(esc(i) for i in inputs) + "\n"
     text += "".join(f"{esc(i)}:\n" for i in inputs)  # make survives a deleted input

@@ -44,6 +44,10 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
                         ("--max-height-err", max_height_err)):
         if value is not None and not value >= 0:
             raise InputError(f"{name} {value} must be >= 0")
+    if heatmap:
+        from ..samefile import refuse_overwrite
+
+        refuse_overwrite([heatmap], [baked, reference, mask_from], "compared file")
     a = load_map(baked)
     b = load_map(reference)
     mask = mesh_mask(mask_from, a.size) if mask_from else None

@@ -71,8 +71,10 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
     fmt = output_format(out, fmt)
     depth = resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None)
     compression = check_exr_compression(fmt, exr_compression)
-    if Path(map_path).resolve() == out.resolve():
-        raise InputError("output would overwrite the input map", out)
+    from ..samefile import refuse_overwrite
+
+    refuse_overwrite([out], [map_path], "input map")
+    refuse_overwrite([out], [low], "low-poly")
     if padding is not None and padding < 0:
         raise InputError(f"--padding {padding} must be >= 0 texels")
 

@@ -59,9 +59,9 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     if out.suffix.lower() not in MESH_EXTENSIONS:
         raise InputError(f"unknown mesh format {out.suffix or '(none)'!r}; use obj, ply, glb, "
                          "stl or off", out)
-    for src in (low, height, high):
-        if src is not None and Path(src).resolve() == out.resolve():
-            raise InputError("output would overwrite an input", out)
+    from ..samefile import refuse_overwrite
+
+    refuse_overwrite([out], [low, height, high], "input")
 
     t0 = time.perf_counter()
     low_mesh = load_mesh(low, role="low-poly")

@@ -54,8 +54,9 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     ext = _parse_extent(extent)
     if not math.isfinite(strength):
         raise InputError(f"--strength {strength} must be a finite number")
-    if Path(height).resolve() == out.resolve():
-        raise InputError("output would overwrite the input height map", out)
+    from ..samefile import refuse_overwrite
+
+    refuse_overwrite([out], [height], "input height map")
 
     h, info = read_height_map(height)
     normals = height_to_normal(h, strength=strength, extent=ext, wrap=wrap, method=method,

@@ -68,8 +68,10 @@ def command(ctx: click.Context, low, normal_map, height_map, high, mode, out, li
     """
     from ..meshio import load_mesh
     from ..preview import Shading, preview, read_maps
+    from ..samefile import refuse_overwrite
     from ..settings import parse_size
 
+    refuse_overwrite([out], [low, normal_map, height_map, high], "input")
     light_dir = _parse_vector(light, "--light", 3) if light else None
     az, el = _parse_vector(view, "--view", 2)
     maps = read_maps(normal_map, height_map, y_down=y_down,
