@@ -105,7 +105,13 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     try:
         import trimesh
 
-        loaded = trimesh.load(str(p), process=False, force=None)
+        gltf = _gltf_with_uv_materials(p) if p.suffix.lower() in (".glb", ".gltf") else None
+        if gltf is None:
+            loaded = trimesh.load(str(p), process=False, force=None)
+        else:
+            loaded = trimesh.load(gltf, file_type=p.suffix.lower()[1:], process=False,
+                                  force=None,
+                                  resolver=trimesh.resolvers.FilePathResolver(str(p)))
     except InputError:
         raise
     except Exception as exc:  # trimesh raises many types for corrupt files
@@ -118,9 +124,95 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     mesh = _concatenate(parts, str(p))
     if len(mesh.faces) == 0:
         raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
+    if mesh.uvs is None:
+        _refuse_dropped_uvs(p, parts, role)
     _check_declared_counts(p, mesh, role)
     validate_mesh(mesh, role)
     return mesh
+
+
+def _gltf_with_uv_materials(p: Path):
+    """A file object of glTF/GLB `p` in which every primitive with TEXCOORD_0 has a
+    material, or None when all do already (load the file as it is).
+
+    trimesh keeps a primitive's UVs only when the primitive has a material; a glTF
+    without materials is valid, and its UVs must not be dropped (the bake would unwrap
+    and its maps would not match the asset). The missing materials are added as one
+    default material ({}); the geometry is untouched.
+    """
+    import io
+    import json
+    import struct
+
+    data = p.read_bytes()
+    glb = data[:4] == b"glTF"
+    try:
+        if glb:
+            length, kind = struct.unpack_from("<I4s", data, 12)
+            if kind != b"JSON":
+                return None
+            doc = json.loads(data[20: 20 + length])
+        else:
+            doc = json.loads(data)
+        prims = [prim for mesh in doc.get("meshes", []) for prim in mesh.get("primitives", [])
+                 if "TEXCOORD_0" in prim.get("attributes", {}) and "material" not in prim]
+    except (ValueError, struct.error, AttributeError, TypeError):
+        return None  # trimesh reports what is wrong with the file
+    if not prims:
+        return None
+    doc.setdefault("materials", []).append({"name": "bakecli-default"})
+    for prim in prims:
+        prim["material"] = len(doc["materials"]) - 1
+    text = json.dumps(doc).encode()
+    if not glb:
+        return io.BytesIO(text)
+    text += b" " * (-len(text) % 4)  # chunks are 4-byte aligned, JSON padded with spaces
+    rest = data[20 + length:]
+    head = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + len(rest))
+    return io.BytesIO(head + struct.pack("<I4s", len(text), b"JSON") + text + rest)
+
+
+def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
+    """The mesh came out without UVs: refuse, naming the faces or parts, when the file
+    holds UVs (OBJ ``vt`` lines that some face does not use or cannot, or some parts with
+    UVs and some without) rather than let the bake unwrap and not match the asset."""
+    with_uv = [name for name, tm in parts if _file_uvs(tm) is not None]
+    if with_uv:
+        without = [name for name, tm in parts if _file_uvs(tm) is None]
+        raise InputError(f"{role}: parts {', '.join(without[:3])}"
+                         f"{' and more' if len(without) > 3 else ''} have no UVs while "
+                         f"{', '.join(with_uv[:3])} have; give every part UVs", p)
+    if p.suffix.lower() == ".obj":
+        problem = _obj_uv_problem(p.read_bytes())
+        if problem:
+            raise InputError(f"{role} has texture coordinates (vt) that cannot be used: "
+                             f"{problem}; give every face valid vt indices, or remove the "
+                             "vt lines to unwrap", p)
+
+
+def _obj_uv_problem(data: bytes) -> str | None:
+    """Which face lines of an OBJ with ``vt`` lines lack a texture index or name one the
+    file does not have ("line 10: a face without vt; line 12: vt 9 of 4"), or None."""
+    n_vt = len(re.findall(rb"^[ \t]*vt[ \t]", data, re.M))
+    if n_vt == 0:
+        return None
+    problems: list[str] = []
+    count = 0
+    for m in re.finditer(rb"^[ \t]*f[ \t]+([^\r\n]*)", data, re.M):
+        refs = [c.split(b"/") for c in m.group(1).split()]
+        missing = any(len(r) < 2 or not r[1] for r in refs)
+        bad = [int(r[1]) for r in refs if len(r) > 1 and r[1].lstrip(b"-").isdigit()
+               and not (1 <= abs(int(r[1])) <= n_vt)]
+        if missing or bad:
+            count += 1
+            if len(problems) < 3:
+                line = data.count(b"\n", 0, m.start()) + 1
+                problems.append(f"line {line}: " + ("a face without vt" if missing else
+                                                    f"vt {bad[0]} of {n_vt}"))
+    if not count:
+        return None
+    more = f" ({count} faces in all)" if count > len(problems) else ""
+    return "; ".join(problems) + more
 
 
 def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:

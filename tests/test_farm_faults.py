@@ -450,3 +450,44 @@ def test_ranges_that_cannot_encode_are_refused(work, args, needle):
     proc = bakecli(*args, cwd=work)
     one_error_line(proc, 2, needle)
     assert snapshot(work) == before
+
+
+# ------------------------------------------------------ 1. UVs in the file are used
+
+
+def test_glb_with_uvs_and_no_material_bakes_with_its_uvs(work):
+    """A valid GLB whose primitive has TEXCOORD_0 and no material (as --export-tangents
+    writes). Before: trimesh dropped the UVs, the bake unwrapped (exit 0,
+    low_unwrapped.obj) and the maps did not match the asset. Now its UVs are used: the
+    maps equal those of the same low-poly as OBJ, texel for texel."""
+    from bakecli.glb import write_glb
+    from bakecli.imagefile import read_image
+    from bakecli.meshio import load_mesh
+
+    write_glb(work / "low.glb", load_mesh(work / "low.obj"))
+    for low in ("low.obj", "low.glb"):
+        proc = bakecli("bake", low, "high.obj", "-o", f"out_{low[-3:]}", "--size", "32",
+                       "--samples", "1", cwd=work)
+        assert proc.returncode == 0, proc.stderr
+    assert sorted(os.listdir(work / "out_glb")) == sorted(os.listdir(work / "out_obj"))
+    for name in os.listdir(work / "out_obj"):
+        a, b = read_image(work / "out_obj" / name)[0], read_image(work / "out_glb" / name)[0]
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("face,needle", [("f 1 3 4", "line 11: a face without vt"),
+                                         ("f 1/1 3/3 4/9", "line 11: vt 9 of 4")],
+                         ids=["face-without-vt", "vt-out-of-range"])
+@pytest.mark.parametrize("unwrap", ["auto", "never"])
+def test_obj_faces_that_cannot_use_their_vt_are_named(work, face, needle, unwrap):
+    """Before: the UVs of the whole file were dropped and the mesh re-unwrapped (exit 0),
+    or with --unwrap never the false 'low-poly has no UVs'. Now exit 2 naming the line."""
+    text = ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+            "vn 0 0 1\nf 1/1 2/2 3/3\n" + face + "\n")
+    write(work / "holey_low.obj", text)
+    before = snapshot(work)
+    proc = bakecli("bake", "holey_low.obj", "high.obj", "-o", "out", "--size", "16",
+                   "--unwrap", unwrap, cwd=work)
+    one_error_line(proc, 2, "holey_low.obj", "texture coordinates (vt) that cannot be used",
+                   needle)
+    assert snapshot(work) == before
