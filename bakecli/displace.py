@@ -86,6 +86,10 @@ def subdivide_to_edge(mesh: MeshArrays, max_edge: float) -> MeshArrays:
     max_edge = float(max_edge)
     if not (max_edge > 0 and np.isfinite(max_edge)):
         raise InputError(f"--max-edge {max_edge} must be a positive length in object units")
+    at_least = _max_edge_faces_lower_bound(mesh, max_edge)
+    if at_least > MAX_FACES:
+        raise InputError(f"--max-edge {max_edge:g} would make at least {at_least:,.0f} "
+                         f"triangles (limit {MAX_FACES:,}); use a longer edge")
     state = _State.of(mesh)
     for _ in range(MAX_ROUNDS):
         if not state.split(lambda lengths: lengths > max_edge):
@@ -94,6 +98,16 @@ def subdivide_to_edge(mesh: MeshArrays, max_edge: float) -> MeshArrays:
             raise InputError(f"--max-edge {max_edge:g} would make more than {MAX_FACES:,} "
                              "triangles; use a longer edge")
     return state.mesh(mesh)
+
+
+def _max_edge_faces_lower_bound(mesh: MeshArrays, max_edge: float) -> float:
+    """A lower bound of the triangles `subdivide_to_edge` makes, before it makes them: a
+    face's longest edge (length L) ends in at least L / max_edge pieces, each the side of
+    one of the face's triangles; an edge serves at most two faces, hence half the sum.
+    Float, so that an absurd --max-edge (1e-9) gives a huge number, not an overflow."""
+    tri = mesh.positions[mesh.faces]
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    return 0.5 * float(np.ceil(longest / max_edge).sum())
 
 
 def sample_bilinear(image: np.ndarray, uv: np.ndarray, *, wrap: bool = True) -> np.ndarray:

@@ -570,6 +570,13 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, str], boo
         raise InputError("image file does not exist", p)
     if p.is_dir():
         raise InputError("is a directory, not an image", p)
+    from .inputfile import MAX_IMAGE_BYTES, check_regular_file
+
+    check_regular_file(p, "image", MAX_IMAGE_BYTES)
+    if p.suffix.lower() == ".png" or _has_png_signature(p):
+        problem = png_problem(p)  # before libpng, whose errors go to stderr
+        if problem:
+            raise InputError(f"cannot read image (the file {problem})", p)
     inp = oiio.ImageInput.open(str(p))
     if inp is None:
         msg = oiio.geterror().strip().splitlines()
@@ -588,6 +595,11 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, str], boo
     if pixels.ndim == 2:
         pixels = pixels[..., None]
     return pixels, meta, is_float
+
+
+def _has_png_signature(path: Path) -> bool:
+    with open(path, "rb") as f:
+        return f.read(8) == _PNG_SIGNATURE
 
 
 def bake_metadata(map_name: str, settings_json: str, extra: dict | None = None) -> dict[str, str]:

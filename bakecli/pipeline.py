@@ -606,6 +606,39 @@ def _check_memory(settings: BakeSettings) -> None:
             f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
             f"of memory; this machine has {avail / 2**30:.1f} GiB available"
         )
+    space = _address_space_left(settings.threads or available_cores())
+    if space is not None and need > space:
+        raise BakeFailed(
+            f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
+            f"of memory; the address-space limit (ulimit -v) leaves {space / 2**30:.2f} GiB"
+        )
+
+
+#: Address space each worker thread reserves beyond the bake's buffers: glibc's malloc
+#: arena (64 MiB on 64-bit) and its stack (8 MiB). Under RLIMIT_AS these reservations
+#: count in full; without them in the estimate a 4096 bake under 1.3-1.45 GB aborted
+#: ("cannot allocate memory for thread-local data", exit 127).
+_THREAD_RESERVE = 72 * 2**20
+
+
+def _address_space_left(threads: int) -> int | None:
+    """Bytes of address space this process may still map under RLIMIT_AS (``ulimit -v``),
+    less what `threads` worker threads will reserve; None when there is no limit."""
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY:
+        return None
+    used = 0
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmSize:"):
+                    used = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        pass
+    return max(0, soft - used - threads * _THREAD_RESERVE)
 
 
 def _available_memory() -> int | None:

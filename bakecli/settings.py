@@ -170,7 +170,10 @@ def read_toml(path: str | os.PathLike, what: str) -> dict[str, Any]:
     file when it is missing, a folder, unreadable or not TOML. `what` words the message."""
     import tomllib
 
+    from .inputfile import MAX_TOML_BYTES, check_regular_file
+
     p = Path(path)
+    check_regular_file(p, what, MAX_TOML_BYTES)
     try:
         with open(p, "rb") as fh:
             return tomllib.load(fh)

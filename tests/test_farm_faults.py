@@ -491,3 +491,81 @@ def test_obj_faces_that_cannot_use_their_vt_are_named(work, face, needle, unwrap
     one_error_line(proc, 2, "holey_low.obj", "texture coordinates (vt) that cannot be used",
                    needle)
     assert snapshot(work) == before
+
+
+# ------------------------------------------------------- 3. hangs and runaway memory
+
+
+@pytest.mark.parametrize("case", ["info", "check", "height2normal", "convert", "preview",
+                                  "displace", "config", "manifest"])
+def test_a_fifo_as_an_input_is_refused_at_once(work, case):
+    """Before: a FIFO as an image blocked forever in open(2), ignoring SIGTERM; as
+    --config or a manifest it blocked too. Now exit 2 within the timeout, one line."""
+    os.mkfifo(work / "pipe")
+    args = {
+        "info": ["info", "pipe"],
+        "check": ["check", "pipe", "low_height.png"],
+        "height2normal": ["height2normal", "pipe", "-o", "n.png"],
+        "convert": ["convert", "pipe", "low.obj", "--to", "tangent", "-o", "n.png"],
+        "preview": ["preview", "low.obj", "--normal-map", "pipe", "-o", "p.png"],
+        "displace": ["displace", "low.obj", "pipe", "-o", "d.obj"],
+        "config": ["bake", "low.obj", "high.obj", "-o", "out", "--config", "pipe"],
+        "manifest": ["batch", "pipe"],
+    }[case]
+    what = {"config": "config file", "manifest": "manifest"}.get(case, "image")
+    before = snapshot(work)
+    proc = bakecli(*args, cwd=work, timeout=30)
+    one_error_line(proc, 2, "pipe", f"{what} is not a regular file (a FIFO)")
+    assert snapshot(work) == before
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom"])
+@pytest.mark.parametrize("as_what", ["config", "manifest"])
+def test_an_endless_device_as_config_or_manifest_is_refused(work, device, as_what):
+    """Before: read until the kernel killed it (~23 GB). Now exit 2 at once."""
+    args = (["bake", "low.obj", "high.obj", "-o", "out", "--config", device]
+            if as_what == "config" else ["batch", device])
+    proc = bakecli(*args, cwd=work, timeout=30)
+    one_error_line(proc, 2, device, "is not a regular file (a device)")
+    assert not (work / "out").exists()
+
+
+def test_a_config_over_the_size_cap_is_refused(work):
+    from bakecli.inputfile import MAX_TOML_BYTES
+
+    with open(work / "big.toml", "wb") as f:
+        f.truncate(MAX_TOML_BYTES + 1)  # sparse: no disk used
+    proc = bakecli("bake", "low.obj", "high.obj", "-o", "out", "--config", "big.toml",
+                   cwd=work)
+    one_error_line(proc, 2, "big.toml", "config file is 16 MiB, over the 16 MiB")
+
+
+def test_a_truncated_png_input_is_one_line(work):
+    """Before: libpng's own 'libpng error: ...' line came before bakecli's (two lines)."""
+    data = (work / "low_normal_object.png").read_bytes()
+    (work / "cut.png").write_bytes(data[: len(data) // 2])
+    proc = bakecli("info", "cut.png", cwd=work)
+    one_error_line(proc, 2, "cut.png", "truncated")
+
+
+def test_max_edge_absurdly_small_is_refused_up_front(work):
+    """Before: no triangle limit until after a subdivision round (runs of 50+ s and
+    gigabytes, then out of memory). Now exit 2 from the lower bound, in seconds."""
+    t0 = time.monotonic()
+    proc = bakecli("displace", "low.obj", "low_height.png", "-o", "d.obj", "--max-edge",
+                   "1e-9", cwd=work)
+    one_error_line(proc, 2, "--max-edge 1e-09 would make at least", "triangles (limit")
+    assert time.monotonic() - t0 < 30
+    assert not (work / "d.obj").exists()
+
+
+def test_memory_guard_counts_the_address_space_limit(work):
+    """ulimit -v 1.4 GB and a 4096 px bake. Before: 'LLVM ERROR: out of memory' or an
+    abort (exit 127), not one line. Now exit 1 up front naming the limit."""
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (1400 * 2**20, 1400 * 2**20))
+
+    proc = bakecli("bake", "low.obj", "high.obj", "-o", "out", "--size", "4096",
+                   "--samples", "1", preexec_fn=limit, cwd=work)
+    one_error_line(proc, 1, "4096x4096 bake", "the address-space limit (ulimit -v) leaves")
+    assert not (work / "out").exists()
