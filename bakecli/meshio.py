@@ -117,6 +117,8 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise InputError(f"cannot read {role}: {_corrupt_reason(p, exc)}", p) from None
     parts = _flatten(loaded)
+    if not parts and p.suffix.lower() == ".ply":
+        parts = _ply_tristrips(p, role)
     if not parts:
         raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
     if len(parts) == 1:
@@ -129,6 +131,71 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     _check_declared_counts(p, mesh, role)
     validate_mesh(mesh, role)
     return mesh
+
+
+def _ply_tristrips(p: Path, role: str) -> list:
+    """The parts of a PLY whose triangles are an ``element tristrips`` (as published
+    scans are), or [] when it has none: [(stem, trimesh.Trimesh)].
+
+    Each strip is a list of vertex indices, -1 restarting it; triangle k of a run
+    (k = 0, 1, ...) is (v[k], v[k+1], v[k+2]) for even k and (v[k+1], v[k], v[k+2]) for
+    odd k, which keeps the winding of a strip consistent. Triangles with a repeated
+    index (the degenerate joins strips use) are dropped: they have no area. Read with
+    trimesh's own PLY element parser (ASCII and binary), which ignores tristrips when it
+    builds a mesh.
+    """
+    import trimesh
+    from trimesh.exchange import ply
+
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16)
+    if b"element tristrips" not in head.split(b"end_header", 1)[0]:
+        return []
+    try:
+        with open(p, "rb") as fh:
+            elements, is_ascii, _ = ply._parse_header(fh)
+            (ply._ply_ascii if is_ascii else ply._ply_binary)(elements, fh)
+        strips = elements.pop("tristrips")
+        kwargs = ply._elements_to_kwargs(elements, fix_texture=False, image=None)
+        faces = strips_to_triangles(_strip_lists(strips["data"]))
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(f"cannot read {role}: {_corrupt_reason(p, exc)}", p) from None
+    n = len(kwargs.get("vertices", []))
+    if faces.size and (faces.min() < 0 or faces.max() >= n):
+        raise InputError(f"{role} has strip indices outside its {n} vertices", p)
+    kwargs.pop("faces", None)
+    tm = trimesh.Trimesh(faces=faces, process=False, **kwargs)
+    return [(p.stem, tm)] if len(faces) else []
+
+
+def _strip_lists(data) -> list[np.ndarray]:
+    """The index lists of a parsed ``tristrips`` element, whatever shape trimesh's
+    parser gave them (a dict of rows, a structured array of (count, indices))."""
+    column = data["vertex_indices"]
+    if getattr(column, "dtype", None) is not None and column.dtype.names:
+        column = column[column.dtype.names[-1]]  # (count, indices): the indices
+    return [np.asarray(row, dtype=np.int64).ravel() for row in column]
+
+
+def strips_to_triangles(strips: list[np.ndarray]) -> np.ndarray:
+    """(F, 3) int64 triangles of triangle strips (index lists, -1 restarts), with the
+    alternating winding of a strip; triangles with a repeated index dropped."""
+    if not strips:
+        return np.zeros((0, 3), np.int64)
+    a = np.concatenate([np.append(s, -1) for s in strips])
+    k = np.arange(len(a))
+    restart = a < 0
+    # index of the first vertex of each position's run: one past the last restart
+    run_start = np.maximum.accumulate(np.where(restart, k + 1, 0))
+    pos = k - run_start  # position within the run
+    last = np.nonzero((pos >= 2) & ~restart)[0]
+    v0, v1, v2 = a[last - 2], a[last - 1], a[last]
+    odd = (pos[last] - 2) % 2 == 1
+    tri = np.stack([np.where(odd, v1, v0), np.where(odd, v0, v1), v2], axis=1)
+    keep = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
+    return tri[keep]
 
 
 def _gltf_with_uv_materials(p: Path):

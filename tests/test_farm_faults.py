@@ -569,3 +569,67 @@ def test_memory_guard_counts_the_address_space_limit(work):
                    "--samples", "1", preexec_fn=limit, cwd=work)
     one_error_line(proc, 1, "4096x4096 bake", "the address-space limit (ulimit -v) leaves")
     assert not (work / "out").exists()
+
+
+# ------------------------------------------------------------- 5. PLY triangle strips
+
+
+def _grid(n: int = 24, seed: int = 3):
+    """A bumpy grid over the unit quad: (positions (n*n, 3), the rows as strips
+    [b0, a0, b1, a1, ...] (a = row i, b = row i + 1), and the same triangles written
+    out by hand: (b_j, a_j, b_j+1) and (b_j+1, a_j, a_j+1), counter-clockwise from +z)."""
+    xs = np.linspace(-0.1, 1.1, n)
+    x, y = np.meshgrid(xs, xs)
+    z = 0.01 + 0.004 * np.random.default_rng(seed).random(x.shape)
+    # float32 values, so that the PLY (float properties) and the OBJ hold the same points
+    pos = np.c_[x.ravel(), y.ravel(), z.ravel()].astype(np.float32).astype(np.float64)
+    strips, faces = [], []
+    for i in range(n - 1):
+        a, b = i * n + np.arange(n), (i + 1) * n + np.arange(n)
+        strips.append(np.ravel(np.c_[b, a]))
+        for j in range(n - 1):
+            faces += [(b[j], a[j], b[j + 1]), (b[j + 1], a[j], a[j + 1])]
+    return pos, strips, faces
+
+
+def _strip_ply(pos, strips, binary: bool) -> bytes:
+    head = (f"ply\nformat {'binary_little_endian' if binary else 'ascii'} 1.0\n"
+            f"element vertex {len(pos)}\nproperty float x\nproperty float y\n"
+            "property float z\n")
+    if binary:  # one strip per row, as separate elements
+        head += f"element tristrips {len(strips)}\nproperty list int int vertex_indices\n"
+        body = pos.astype("<f4").tobytes() + b"".join(
+            np.r_[len(s), s].astype("<i4").tobytes() for s in strips)
+        return (head + "end_header\n").encode() + body
+    joined = np.concatenate([np.r_[s, -1] for s in strips])[:-1]  # -1 restarts
+    head += "element tristrips 1\nproperty list int int vertex_indices\nend_header\n"
+    rows = [" ".join(repr(float(v)) for v in p) for p in pos]
+    return (head + "\n".join(rows) + "\n" + " ".join(map(str, [len(joined), *joined]))
+            + "\n").encode()
+
+
+@pytest.mark.parametrize("binary", [False, True], ids=["ascii", "binary"])
+def test_ply_triangle_strips_bake_like_their_triangles(work, binary):
+    """Before: 'high-poly has no triangles (only points, lines or nothing)', exit 2. Now
+    the strips (-1 restarts, alternating winding) bake the maps of the same triangles
+    written as an OBJ, texel for texel."""
+    from bakecli.imagefile import read_image
+
+    pos, strips, faces = _grid()
+    write(work / "strips_high.ply", _strip_ply(pos, strips, binary))
+    write(work / "tris_high.obj", obj_text(pos, faces))
+    for high in ("strips_high.ply", "tris_high.obj"):
+        proc = bakecli("bake", "low.obj", high, "-o", f"out_{high[:5]}", "--size", "32",
+                       "--samples", "1", cwd=work)
+        assert proc.returncode == 0, proc.stderr
+    for name in os.listdir(work / "out_tris_"):
+        a = read_image(work / "out_tris_" / name)[0]
+        b = read_image(work / "out_strip" / name)[0]
+        np.testing.assert_array_equal(a, b)
+
+
+def test_strips_to_triangles_winding_and_restarts():
+    from bakecli.meshio import strips_to_triangles
+
+    tri = strips_to_triangles([np.array([0, 1, 2, 3, -1, 4, 5, 6, 6, 7])])
+    assert tri.tolist() == [[0, 1, 2], [2, 1, 3], [4, 5, 6]]  # degenerate joins dropped
