@@ -303,6 +303,14 @@ def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
     return MeshArrays(positions, faces, normals, uvs, face_part, names, path)
 
 
+#: Largest coordinate magnitude accepted, object units. Rays, BVHs and xatlas work in
+#: float32: at 1e30 products overflow (xatlas hung at 2.1 GB for the 600 s timeout and
+#: numpy warned of overflow); no asset is a light year across in any unit.
+MAX_COORDINATE = 1e15
+#: Largest UV magnitude accepted: UVs wrap, and beyond this float32 has no fraction left.
+MAX_UV = 1e6
+
+
 def validate_mesh(mesh: MeshArrays, role: str = "mesh") -> None:
     """Raise `InputError` for a mesh without faces, out-of-range indices or NaN/infinite
     values.
@@ -325,6 +333,12 @@ def validate_mesh(mesh: MeshArrays, role: str = "mesh") -> None:
             raise InputError(
                 f"{role} has NaN or infinite {label} at {bad} of its {len(arr)} vertices",
                 where)
+    for label, arr, limit in (("positions", mesh.positions, MAX_COORDINATE),
+                              ("UVs", mesh.uvs, MAX_UV)):
+        if arr is not None and arr.size and np.abs(arr).max() > limit:
+            bad = int((np.abs(arr) > limit).any(axis=1).sum())
+            raise InputError(f"{role} has {label} beyond +-{limit:g} at {bad} of its "
+                             f"{len(arr)} vertices (an export scale gone wrong?)", where)
 
 
 def _check_readable(p: Path, role: str) -> None:
@@ -346,6 +360,76 @@ def _check_readable(p: Path, role: str) -> None:
         raise InputError(f"cannot read {role} ({exc.strerror or exc})", p) from None
     if not head:
         raise InputError(f"{role} file is empty", p)
+    problem = _header_problem(p)
+    if problem:
+        raise InputError(f"cannot read {role}: {problem}", p)
+
+
+#: Bytes of each PLY scalar type.
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2,
+              "int16": 2, "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4,
+              "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def _header_problem(p: Path) -> str | None:
+    """Why a PLY, GLB or binary STL cannot be what it claims, judged from its first
+    64 KiB and its size before any reader loads it (a 100 MB all-zero .ply took 16.6 s
+    and 960 MB to be refused, a 2 GB sparse one ran on at 10.6 GB): the magic bytes, and
+    the element counts of the header against the bytes the file holds. None when the
+    header is plausible (or the format has no such header: OBJ, OFF, ASCII STL)."""
+    ext = p.suffix.lower()
+    size = p.stat().st_size
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16)
+    if ext == ".ply":
+        return _ply_header_problem(head, size)
+    if ext == ".glb":
+        if head[:4] != b"glTF":
+            return "not a valid GLB file (it does not start with 'glTF')"
+        declared = int.from_bytes(head[8:12], "little")
+        if declared > size:
+            return (f"not a valid GLB file (its header declares {declared:,} bytes, the "
+                    f"file holds {size:,}; truncated file?)")
+    if ext == ".stl" and not head[:5].lower() == b"solid" and size >= 84:
+        count = int.from_bytes(head[80:84], "little")
+        if 84 + 50 * count > size:
+            return (f"not a valid STL file (its header declares {count:,} triangles, "
+                    f"{84 + 50 * count:,} bytes; the file holds {size:,}; truncated file?)")
+    return None
+
+
+def _ply_header_problem(head: bytes, size: int) -> str | None:
+    """`_header_problem` for PLY: 'ply' first, an end_header within 64 KiB, and at least
+    the bytes the declared elements need (binary: each scalar's size, a list's count;
+    ASCII: two characters per value)."""
+    if not head.startswith(b"ply") or head[3:4] not in (b"\n", b"\r"):
+        return "not a valid PLY file (it does not start with 'ply')"
+    end = head.find(b"end_header")
+    if end < 0:
+        return "not a valid PLY file (no end_header in its first 64 KiB)"
+    header = head[:end].decode("latin-1").splitlines()
+    binary = any(line.split()[1:2] and line.split()[1].startswith("binary")
+                 for line in header if line.startswith("format"))
+    need, elements = 0, []
+    count = 0
+    for line in header:
+        words = line.split()
+        if words[:1] == ["element"] and len(words) >= 3 and words[2].isdigit():
+            count = int(words[2])
+            elements.append(f"{count:,} {words[1]}")
+        elif words[:1] == ["property"] and len(words) >= 3:
+            if not binary:
+                need += 2 * count
+            elif words[1] == "list" and len(words) >= 5:
+                need += _PLY_SIZES.get(words[2], 1) * count
+            else:
+                need += _PLY_SIZES.get(words[1], 1) * count
+    have = size - end
+    if need > have:
+        return (f"not a valid PLY file (its header declares {', '.join(elements)}, which "
+                f"need at least {need:,} bytes; it holds {have:,} after the header: "
+                "truncated or corrupt)")
+    return None
 
 
 #: OBJ element lines with too few fields: what a file cut mid-line leaves at its end.

@@ -29,7 +29,8 @@ def unwrap(mesh: MeshArrays, *, resolution: int = 1024, padding: int = 4) -> Mes
     `resolution` and `padding` (texels) set the atlas packing so that islands keep at
     least `padding` texels between them at that map size.
     """
-    with tempfile.TemporaryDirectory(prefix="bakecli-unwrap-") as tmp:
+    _sweep_orphaned_folders()
+    with tempfile.TemporaryDirectory(prefix=f"{_FOLDER_PREFIX}{os.getpid()}-") as tmp:
         src = Path(tmp) / "in.npz"
         dst = Path(tmp) / "out.npz"
         np.savez(src, positions=mesh.positions, faces=mesh.faces,
@@ -40,7 +41,8 @@ def unwrap(mesh: MeshArrays, *, resolution: int = 1024, padding: int = 4) -> Mes
             [str(Path(__file__).resolve().parents[1])] + [env.get("PYTHONPATH", "")]
         ).rstrip(os.pathsep)
         try:
-            proc = subprocess.run(cmd, capture_output=True, timeout=UNWRAP_TIMEOUT, env=env)
+            proc = subprocess.run(cmd, capture_output=True, timeout=UNWRAP_TIMEOUT, env=env,
+                                  preexec_fn=_die_with_parent)
         except subprocess.TimeoutExpired:
             raise BakeFailed(f"{mesh.path or 'low-poly'}: xatlas unwrap took longer than "
                              f"{UNWRAP_TIMEOUT} s; give the low-poly UVs") from None
@@ -54,6 +56,44 @@ def unwrap(mesh: MeshArrays, *, resolution: int = 1024, padding: int = 4) -> Mes
     normals = mesh.normals[vmap] if mesh.normals is not None else None
     return MeshArrays(mesh.positions[vmap], faces, normals, uvs.astype(np.float64),
                       mesh.face_part.copy(), list(mesh.part_names), mesh.path)
+
+
+#: Temp folders of unwraps are ``bakecli-unwrap-<parent pid>-<random>``.
+_FOLDER_PREFIX = "bakecli-unwrap-"
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: the kernel sends it SIGKILL when the parent dies
+    (Linux PR_SET_PDEATHSIG), so a killed bake leaves no xatlas running on."""
+    import ctypes
+    import signal
+
+    pr_set_pdeathsig = 1
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+
+
+def _sweep_orphaned_folders() -> None:
+    """Remove unwrap temp folders whose bake process is gone (a SIGKILL leaves them)."""
+    import re
+    import shutil
+
+    root = Path(tempfile.gettempdir())
+    pattern = re.compile(re.escape(_FOLDER_PREFIX) + r"(\d+)-\w+$")
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return
+    for name in names:
+        m = pattern.match(name)
+        if not m or int(m.group(1)) == os.getpid():
+            continue
+        try:
+            os.kill(int(m.group(1)), 0)
+            continue  # its bake is alive
+        except ProcessLookupError:
+            shutil.rmtree(root / name, ignore_errors=True)
+        except PermissionError:
+            continue  # another user's live process
 
 
 def _run_xatlas(src: str, dst: str) -> None:

@@ -633,3 +633,107 @@ def test_strips_to_triangles_winding_and_restarts():
 
     tri = strips_to_triangles([np.array([0, 1, 2, 3, -1, 4, 5, 6, 6, 7])])
     assert tri.tolist() == [[0, 1, 2], [2, 1, 3], [4, 5, 6]]  # degenerate joins dropped
+
+
+def test_junk_meshes_are_judged_by_their_header_first(work):
+    """A 100 MB all-zero .ply (sparse: no disk used). Before: 11.8 s and 964 MB RSS here
+    to be told 'Not a ply file'. Now refused from its first bytes: under 200 MB peak RSS
+    (the interpreter and its imports: 147 MB) and one line."""
+    junk = work / "zeros_high.ply"
+    with open(junk, "wb") as f:
+        f.truncate(100 * 2**20)
+    proc = subprocess.run(["/usr/bin/time", "-f", "%M", BAKECLI, "bake", "low.obj",
+                           junk.name, "-o", "out", "--size", "16"], cwd=work,
+                          capture_output=True, text=True, timeout=120)
+    *lines, rss_kb = proc.stderr.splitlines()
+    assert int(rss_kb) < 200 * 1024, rss_kb
+    lines = [ln for ln in lines if not ln.startswith("Command exited")]
+    proc = subprocess.CompletedProcess(proc.args, proc.returncode, proc.stdout,
+                                       "\n".join(lines))
+    one_error_line(proc, 2, "zeros_high.ply", "not a valid PLY file (it does not start with")
+
+
+@pytest.mark.parametrize("case", ["ply-counts", "glb-length", "stl-count"])
+def test_headers_that_claim_more_than_the_file_holds(work, case):
+    import struct
+
+    data = {
+        "ply-counts": b"ply\nformat binary_little_endian 1.0\nelement vertex 100000000\n"
+                      b"property float x\nproperty float y\nproperty float z\nelement face 1"
+                      b"\nproperty list uchar int vertex_indices\nend_header\n" + bytes(4000),
+        "glb-length": b"glTF" + struct.pack("<II", 2, 10**9) + bytes(100),
+        "stl-count": bytes(80) + struct.pack("<I", 10**8) + bytes(500),
+    }[case]
+    name = {"ply-counts": "c_high.ply", "glb-length": "c_high.glb",
+            "stl-count": "c_high.stl"}[case]
+    write(work / name, data)
+    proc = bakecli("bake", "low.obj", name, "-o", "out", "--size", "16", cwd=work)
+    one_error_line(proc, 2, name, "declares", "truncated")
+    assert not (work / "out").exists()
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def test_the_unwrap_child_dies_with_its_bake_and_its_folder_is_swept(work):
+    """A bake of a 28k-triangle low-poly without UVs (xatlas runs for minutes in a child
+    process), SIGKILL-ed once the child runs. Before: the child was orphaned and ran on,
+    and its temp folder stayed. Now the kernel kills the child with its parent
+    (PR_SET_PDEATHSIG), and the next unwrap removes the folder of the dead bake."""
+    import tempfile
+
+    n = 120
+    xs = np.linspace(0, 1, n)
+    x, y = np.meshgrid(xs, xs)
+    z = 0.05 * np.random.default_rng(0).random(x.shape)
+    faces = [(i * n + j, i * n + j + 1, i * n + j + n + 1) for i in range(n - 1)
+             for j in range(n - 1)]
+    faces += [(i * n + j, i * n + j + n + 1, i * n + j + n) for i in range(n - 1)
+              for j in range(n - 1)]
+    write(work / "nouv_low.obj", obj_text(np.c_[x.ravel(), y.ravel(), z.ravel()], faces))
+    proc = subprocess.Popen([BAKECLI, "bake", "nouv_low.obj", "high.obj", "-o", "out",
+                             "--size", "16"], cwd=work, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    child = None
+    while child is None:
+        assert proc.poll() is None and time.monotonic() < deadline
+        for c in _children(proc.pid):
+            try:
+                if b"bakecli.unwrap" in Path(f"/proc/{c}/cmdline").read_bytes():
+                    child = c
+            except OSError:
+                pass
+        time.sleep(0.05)
+    folders = sorted(Path(tempfile.gettempdir()).glob(f"bakecli-unwrap-{proc.pid}-*"))
+    assert folders
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 10
+    while Path(f"/proc/{child}").exists():
+        stat = Path(f"/proc/{child}/stat").read_text() if Path(f"/proc/{child}").exists() \
+            else ""
+        if ") Z " in stat:
+            break  # a zombie: dead, waiting for init to reap it
+        assert time.monotonic() < deadline, "the xatlas child outlived its bake"
+        time.sleep(0.05)
+    assert all(f.exists() for f in folders)  # SIGKILL: nobody could remove it yet
+    write(work / "quad_low.obj", obj_text([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]],
+                                          [[0, 1, 2], [0, 2, 3]]))
+    after = bakecli("bake", "quad_low.obj", "high.obj", "-o", "out2", "--size", "16",
+                    "--samples", "1", cwd=work)
+    assert after.returncode == 0, after.stderr
+    assert not any(f.exists() for f in folders)
+
+
+def test_absurd_coordinates_are_refused_up_front(work):
+    """A one-triangle OBJ at 1e30 without UVs. Before: xatlas hung at 2.1 GB for up to
+    600 s. Now exit 2 at once, naming the file."""
+    write(work / "huge_low.obj", "v 0 0 0\nv 1e30 0 0\nv 0 1e30 0\nf 1 2 3\n")
+    proc = bakecli("bake", "huge_low.obj", "high.obj", "-o", "out", "--size", "16",
+                   cwd=work, timeout=60)
+    one_error_line(proc, 2, "huge_low.obj", "positions beyond +-1e+15")
