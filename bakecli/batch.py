@@ -60,6 +60,12 @@ SPECIAL_KEYS = ("target", "no_groups")
 JOB_KEYS = ("name", "low", "high", "out")
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 20
+#: Seconds a Dask batch waits while the cluster has no worker before it fails the
+#: unfinished jobs (a cluster whose workers all died would otherwise be waited on for
+#: ever, silently); `bakecli batch --no-worker-timeout`.
+DASK_NO_WORKER_TIMEOUT = 60.0
+#: Seconds between two looks at the cluster (workers present, tasks running too long).
+DASK_POLL = 1.0
 
 
 @dataclass(frozen=True)
@@ -267,11 +273,20 @@ def run_local(jobs: list[Job], workers: int = 1,
 
 
 def run_dask(jobs: list[Job], scheduler: Any,
-             on_done: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+             on_done: Callable[[dict[str, Any]], None] | None = None, *,
+             job_timeout: float | None = None,
+             no_worker_timeout: float = DASK_NO_WORKER_TIMEOUT) -> list[dict[str, Any]]:
     """Submit `jobs` to the Dask cluster at `scheduler` (an address such as
-    tcp://host:8786, or a Cluster object); reports in job order."""
+    tcp://host:8786, or a Cluster object); reports in job order.
+
+    Bounded waiting: every `DASK_POLL` seconds the cluster is asked for its workers and
+    running tasks. With no worker for `no_worker_timeout` seconds every unfinished job
+    fails ("no Dask worker for N s"); a job running longer than `job_timeout` seconds
+    (from when a worker started it) fails and its task is cancelled. A failed job is a
+    report with ok false, as for any failed bake (the CLI names it and exits 1).
+    """
     try:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import Client
     except ImportError:
         raise InputError("--scheduler needs Dask distributed: pip install 'bakecli[dask]'"
                          ) from None
@@ -287,17 +302,58 @@ def run_dask(jobs: list[Job], scheduler: Any,
     with client:
         futures = {client.submit(run_job, job, key=f"bakecli-{job.name}-{tag}", pure=False): i
                    for i, job in enumerate(jobs)}
+
+        def finish(fut, report: dict[str, Any]) -> None:
+            reports[futures[fut]] = report
+            if on_done:
+                on_done(report)
+
         try:
-            for fut in as_completed(list(futures), loop=client.loop):
-                i = futures[fut]
-                try:
-                    reports[i] = fut.result()
-                except Exception as exc:  # the task failed on the worker (worker lost...)
-                    reports[i] = _failed(jobs[i], f"Dask task failed ({type(exc).__name__}: "
-                                                  f"{exc})")
-                if on_done:
-                    on_done(reports[i])
+            _wait_bounded(client, futures, jobs, finish, job_timeout, no_worker_timeout)
         except BaseException:
             client.cancel(list(futures))
             raise
     return reports  # type: ignore[return-value]
+
+
+def _wait_bounded(client: Any, futures: dict, jobs: list[Job], finish: Callable,
+                  job_timeout: float | None, no_worker_timeout: float) -> None:
+    """Collect the results of `futures` ({future: job index}) as they finish, calling
+    ``finish(future, report)`` for each, within the bounds `run_dask` documents."""
+    pending = set(futures)
+    started: dict[str, float] = {}
+    alone_since: float | None = None
+    looked = 0.0
+    while pending:
+        done = {fut for fut in pending if fut.done()}  # local state: no round trip
+        if not done:
+            time.sleep(0.1)
+        for fut in done:
+            pending.discard(fut)
+            try:
+                report = fut.result()
+            except Exception as exc:  # the task failed on the worker (worker lost...)
+                report = _failed(jobs[futures[fut]], f"Dask task failed "
+                                                     f"({type(exc).__name__}: {exc})")
+            finish(fut, report)
+        now = time.monotonic()
+        if not pending or now - looked < DASK_POLL:
+            continue
+        looked = now
+        alone_since = None if client.nthreads() else (alone_since or now)
+        if alone_since is not None and now - alone_since >= no_worker_timeout:
+            client.cancel(list(pending))
+            for fut in sorted(pending, key=futures.get):
+                finish(fut, _failed(jobs[futures[fut]], f"not run: no Dask worker for "
+                                                        f"{no_worker_timeout:g} s"))
+            return
+        if job_timeout is not None:
+            running = {key for keys in client.processing().values() for key in keys}
+            for fut in list(pending):
+                if fut.key in running:
+                    started.setdefault(fut.key, now)
+                if fut.key in started and now - started[fut.key] > job_timeout:
+                    pending.discard(fut)
+                    client.cancel([fut])
+                    finish(fut, _failed(jobs[futures[fut]], f"took longer than "
+                                                            f"--job-timeout {job_timeout:g} s"))

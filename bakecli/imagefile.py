@@ -84,8 +84,8 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
     folder = dest.parent if str(dest.parent) else Path(".")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.stem}.", suffix=f".tmp{dest.suffix}",
-                                   dir=folder)
+        prefix, suffix = _temp_affixes(dest)
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=folder)
     except OSError as exc:
         raise InputError(f"cannot write to output folder ({exc.strerror or exc})",
                          folder) from None
@@ -108,6 +108,33 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
     except BaseException:
         _drop_temp(tmp)
         raise
+
+
+def _temp_affixes(dest: Path) -> tuple[str, str]:
+    """mkstemp's prefix and suffix for the temp file of `dest`: ``.<stem>.`` and
+    ``.tmp<ext>`` around 8 random characters."""
+    return f".{dest.stem}.", f".tmp{dest.suffix}"
+
+
+def check_name_lengths(paths: list[Path]) -> None:
+    """Fail up front when a file name, or its temp name (14 bytes longer), is over the
+    file system's limit (NAME_MAX, 255 bytes on most): a 240-character low-poly name
+    baked fully, then failed blaming the folder ("File name too long"). Raises
+    `InputError` naming the file."""
+    for path in paths:
+        path = Path(path)
+        probe = path.parent if str(path.parent) else Path(".")
+        while not probe.exists() and probe.parent != probe:
+            probe = probe.parent
+        try:
+            limit = os.pathconf(probe, "PC_NAME_MAX")
+        except (OSError, ValueError):
+            limit = 255
+        prefix, suffix = _temp_affixes(path)
+        need = len(os.fsencode(prefix)) + 8 + len(os.fsencode(suffix))
+        if need > limit:
+            raise InputError(f"file name too long: its temp name is {need} bytes, the file "
+                             f"system allows {limit}; use a shorter name", path)
 
 
 def _drop_temp(tmp: str) -> None:

@@ -116,7 +116,7 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
         raise
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise InputError(f"cannot read {role}: {_corrupt_reason(p, exc)}", p) from None
-    parts = _flatten(loaded)
+    parts = _flatten(loaded, p, role)
     if not parts and p.suffix.lower() == ".ply":
         parts = _ply_tristrips(p, role)
     if not parts:
@@ -441,6 +441,10 @@ _OBJ_SHORT_LINES = (
     (re.compile(rb"^[ \t]*vn(?:[ \t]+\S+){0,2}[ \t]*\r?$", re.M), "a normal with fewer than 3 "
      "coordinates"),
     (re.compile(rb"^[ \t]*vt[ \t]*\r?$", re.M), "a texture coordinate without values"),
+    # OBJ indices start at 1 (negative ones count back): 0 names nothing, and trimesh
+    # read it as the last vertex ("100% of rays missed")
+    (re.compile(rb"^[ \t]*f[ \t][^\n]*?(?<=[ \t/])0(?=[/ \t\r\n]|$)", re.M),
+     "a face with index 0 (OBJ indices start at 1)"),
 )
 
 
@@ -543,8 +547,13 @@ def _one_line(text: str) -> str:
     return lines[0] if lines else ""
 
 
-def _flatten(loaded) -> list[tuple[str, object]]:
-    """(name, trimesh.Trimesh) for every triangle mesh, scene transforms applied."""
+def _flatten(loaded, path: Path | None = None, role: str = "mesh"
+             ) -> list[tuple[str, object]]:
+    """(name, trimesh.Trimesh) for every triangle mesh, scene transforms applied.
+
+    A node transform that is not finite or is singular (scale 0: every point at one
+    place) is refused, naming the node: applied, it gave NaN normals and numpy warnings
+    on stderr."""
     import trimesh
 
     if isinstance(loaded, trimesh.Trimesh):
@@ -556,6 +565,15 @@ def _flatten(loaded) -> list[tuple[str, object]]:
             geom = loaded.geometry.get(geom_name)
             if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
                 continue
+            transform = np.asarray(transform, dtype=np.float64)
+            if not np.isfinite(transform).all():
+                raise InputError(f"{role}: node {str(node)!r} has a NaN or infinite "
+                                 "transform", path)
+            with np.errstate(all="ignore"):
+                det = np.linalg.det(transform[:3, :3])
+            if not (np.isfinite(det) and abs(det) > 1e-30):
+                raise InputError(f"{role}: node {str(node)!r} has a singular transform "
+                                 "(a scale of 0 flattens it)", path)
             normals = _file_normals(geom)
             geom = geom.copy()
             if normals is not None:
@@ -586,10 +604,15 @@ def _file_normals(tm) -> np.ndarray | None:
 
 
 def _file_uvs(tm) -> np.ndarray | None:
+    """(V, 2) UVs of a loaded trimesh, or None. OBJ allows ``vt u`` alone (v = 0) and
+    ``vt u v w``: one column is padded with v = 0, a third dropped."""
     uv = getattr(tm.visual, "uv", None)
     if uv is None or len(uv) != len(tm.vertices):
         return None
-    return np.asarray(uv, dtype=np.float64)
+    uv = np.asarray(uv, dtype=np.float64).reshape(len(uv), -1)
+    if uv.shape[1] == 1:
+        uv = np.c_[uv, np.zeros(len(uv))]
+    return uv[:, :2]
 
 
 def _concatenate(parts, path: str) -> MeshArrays:

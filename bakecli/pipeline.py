@@ -578,10 +578,12 @@ def _load_high(high) -> MeshArrays:
 
 def _refuse_overwriting_inputs(low, high, cage, out_dir, settings) -> None:
     """An output path equal to an input would destroy the input: refuse up front."""
+    from .imagefile import check_name_lengths
     from .output import planned_outputs
     from .samefile import same_file
 
     inputs = [m.path for m in (low, high, cage) if m is not None and m.path]
+    check_name_lengths(planned_outputs(low, Path(out_dir), settings))
     for path in planned_outputs(low, Path(out_dir), settings):
         if any(same_file(path, src) for src in inputs):
             raise InputError("output would overwrite this input; choose another -o folder",

@@ -737,3 +737,190 @@ def test_absurd_coordinates_are_refused_up_front(work):
     proc = bakecli("bake", "huge_low.obj", "high.obj", "-o", "out", "--size", "16",
                    cwd=work, timeout=60)
     one_error_line(proc, 2, "huge_low.obj", "positions beyond +-1e+15")
+
+
+# --------------------------------------- 4. errors on one line, with the right code
+
+
+@pytest.mark.parametrize("case", ["vt-one-component", "flag-not-bool", "face-index-0"])
+def test_input_errors_that_were_internal_errors(work, case):
+    """Before: 'vt 0' (one component, allowed by OBJ) was an internal IndexError (exit 1),
+    'y-down = 1' in a config an AttributeError (exit 1), 'f 0/1 1/2 2/3' '100% of rays
+    missed'. Now 'vt u' reads as v = 0 (here a zero-area layout, so the bake says no
+    texel is covered), the others exit 2 naming the file and the line or key."""
+    if case == "vt-one-component":
+        write(work / "vt_low.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0\nvt 1\nvt 0.5\n"
+                                   "f 1/1 2/2 3/3\n")
+        proc = bakecli("bake", "vt_low.obj", "high.obj", "-o", "out", "--size", "16",
+                       "--samples", "1", cwd=work)
+        # read as v = 0: a layout of zero area, reported as such (not an IndexError)
+        one_error_line(proc, 1, "vt_low.obj", "no texel of the map is covered")
+        return
+    if case == "flag-not-bool":
+        write(work / "yd.toml", "y-down = 1\n")
+        proc = bakecli("bake", "low.obj", "high.obj", "-o", "out", "--config", "yd.toml",
+                       cwd=work)
+        one_error_line(proc, 2, "yd.toml", "'y-down' = 1 must be true or false")
+    else:
+        write(work / "f0_low.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\n"
+                                   "f 0/1 1/2 2/3\n")
+        proc = bakecli("bake", "f0_low.obj", "high.obj", "-o", "out", cwd=work)
+        one_error_line(proc, 2, "f0_low.obj", "line 7", "index 0")
+    assert not (work / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["bake", "check", "info", "batch"])
+def test_json_prints_one_document_on_every_exit(work, command):
+    """Before: --json printed nothing on exit 2 (the README promises a document on
+    failure). Now stdout is one JSON document with "ok": false and the exit code."""
+    import json
+
+    args = {"bake": ["bake", "low.obj", "missing.obj", "-o", "out", "--json"],
+            "check": ["check", "missing.png", "low_height.png", "--json"],
+            "info": ["info", "missing.png", "--json"],
+            "batch": ["batch", "missing.toml", "--json"]}[command]
+    proc = bakecli(*args, cwd=work)
+    one_error_line(proc, 2, "missing.")
+    doc = json.loads(proc.stdout)
+    assert doc["ok"] is False and doc["exit_code"] == 2 and "missing." in doc["error"]
+
+
+@pytest.mark.parametrize("command", ["convert", "height2normal", "displace"])
+def test_quiet_silences_the_wrote_lines(work, command):
+    """Before: -q left 'bakecli: wrote ...' on stderr for these three. Now stderr is
+    empty on success."""
+    args = {"convert": ["convert", "low_normal_object.png", "low.obj", "--to", "tangent",
+                        "-o", "t.png"],
+            "height2normal": ["height2normal", "low_height.png", "-o", "n.png"],
+            "displace": ["displace", "low.obj", "low_height.png", "-o", "d.obj",
+                         "--level", "1"]}[command]
+    proc = bakecli("-q", *args, cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+
+
+def test_a_name_too_long_is_refused_before_the_bake(work):
+    """A 240-character low-poly stem. Before: baked fully, then 'File name too long'
+    blaming the folder, and an empty output folder left. Now exit 2 up front naming the
+    map, no folder created."""
+    stem = "x" * 236 + "_low"
+    (work / f"{stem}.obj").write_bytes((work / "low.obj").read_bytes())
+    proc = bakecli("bake", f"{stem}.obj", "high.obj", "-o", "out", "--size", "16",
+                   cwd=work)
+    one_error_line(proc, 2, f"{stem}_normal_object.exr", "file name too long")
+    assert not (work / "out").exists()
+
+
+# ------------------------------------------------------------ 3. Dask: bounded waits
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def scheduler(tmp_path):
+    """A real Dask scheduler on 127.0.0.1 (its own process, no worker), stopped by PID."""
+    pytest.importorskip("distributed")
+    port = _free_port()
+    dask_cli = str(Path(sys.executable).with_name("dask"))
+    proc = subprocess.Popen([dask_cli, "scheduler", "--host", "127.0.0.1", "--port",
+                             str(port), "--no-dashboard"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    address = f"tcp://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    import socket
+
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            break
+        except OSError:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.2)
+    started: list[subprocess.Popen] = []
+
+    def add_worker() -> subprocess.Popen:
+        w = subprocess.Popen([dask_cli, "worker", address, "--nthreads", "1", "--no-nanny",
+                              "--no-dashboard"], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+        started.append(w)
+        return w
+
+    yield address, add_worker
+    for p in [*started, proc]:
+        if p.poll() is None:
+            os.kill(p.pid, signal.SIGKILL)
+            p.wait(timeout=30)
+
+
+def test_dask_batch_without_workers_fails_within_the_bound(work, scheduler):
+    """A scheduler with no worker. Before: the batch waited for ever, silently. Now after
+    --no-worker-timeout (3 s here) each unfinished job is named as failed, exit 1."""
+    address, _ = scheduler
+    manifest = _manifest(work, [{"name": "a", "low": "low.obj", "high": "high.obj",
+                                 "out": "out_a"},
+                                {"name": "b", "low": "low.obj", "high": "high.obj",
+                                 "out": "out_b"}])
+    t0 = time.monotonic()
+    proc = bakecli("batch", manifest, "--scheduler", address, "--no-worker-timeout", "3",
+                   cwd=work, timeout=120)
+    seconds = time.monotonic() - t0
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.splitlines()
+    assert "bakecli: FAILED a: not run: no Dask worker for 3 s" in lines, lines
+    assert "bakecli: FAILED b: not run: no Dask worker for 3 s" in lines, lines
+    assert lines[-1] == "bakecli: error: 2 of 2 jobs failed: a, b"
+    assert seconds < 60
+    assert not (work / "out_a").exists() and not (work / "out_b").exists()
+
+
+def test_dask_job_timeout_fails_the_slow_job(work, scheduler):
+    """One worker, one long job (a 2048 px, 16-sample bake) and --job-timeout 3: the job
+    is failed by name about 3 s after the worker started it, exit 1."""
+    address, add_worker = scheduler
+    add_worker()
+    manifest = _manifest(work, [{"name": "slow", "low": "low.obj", "high": "high.obj",
+                                 "out": "out_slow", "size": 2048, "samples": 16}])
+    proc = bakecli("batch", manifest, "--scheduler", address, "--job-timeout", "3",
+                   cwd=work, timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    assert "bakecli: FAILED slow: took longer than --job-timeout 3 s" in proc.stderr
+    assert not (work / "out_slow").exists() or not any(
+        p.name.endswith(".exr") for p in (work / "out_slow").iterdir())
+
+
+def _glb_with_node(work: Path, node: dict) -> Path:
+    """The test low-poly as GLB (bakecli.glb) with `node` merged into its node."""
+    import json
+    import struct
+
+    from bakecli.glb import write_glb
+    from bakecli.meshio import load_mesh
+
+    path = write_glb(work / "m_low.glb", load_mesh(work / "low.obj"))
+    data = path.read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20: 20 + length])
+    doc["nodes"][0].update(node)
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    rest = data[20 + length:]
+    path.write_bytes(struct.pack("<4sII", b"glTF", 2, 20 + len(text) + len(rest))
+                     + struct.pack("<I4s", len(text), b"JSON") + text + rest)
+    return path
+
+
+@pytest.mark.parametrize("node", [{"matrix": [0.0] * 16}, {"scale": [0.0, 0.0, 0.0]}],
+                         ids=["zero-matrix", "zero-scale"])
+def test_a_singular_glb_node_transform_is_one_line(work, node):
+    """Before: numpy RuntimeWarnings on stderr (several lines) and a bake of a point.
+    Now exit 2, one line naming the node."""
+    _glb_with_node(work, node)
+    proc = bakecli("bake", "m_low.glb", "high.obj", "-o", "out", "--size", "16", cwd=work)
+    one_error_line(proc, 2, "m_low.glb", "singular transform")

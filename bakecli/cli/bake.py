@@ -155,7 +155,7 @@ def _check_depfile(path: Path, low: str, inputs: list[str | None], out_dir: Path
     of the files the bake writes, and its folder must be writable. Raises `InputError`
     naming it."""
     from ..errors import InputError
-    from ..imagefile import check_output_folder
+    from ..imagefile import check_name_lengths, check_output_folder
     from ..output import planned_outputs
     from ..samefile import same_file
 
@@ -166,6 +166,7 @@ def _check_depfile(path: Path, low: str, inputs: list[str | None], out_dir: Path
         if same_file(path, out):
             raise InputError(f"--depfile is also a file the bake writes ({out})", path)
     check_output_folder(path.parent if str(path.parent) else Path("."))
+    check_name_lengths([path])
 
 
 def _write_depfile(path: Path, outputs: list[str], inputs: list[str]) -> None:

@@ -15,9 +15,16 @@ from .options import echo_json, json_option
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Submit the jobs to this Dask distributed scheduler (tcp://host:8786) "
               "instead of running them here; needs bakecli[dask].")
+@click.option("--job-timeout", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="S", help="With --scheduler: fail a job that runs longer than S "
+              "seconds on its worker (default: no limit).")
+@click.option("--no-worker-timeout", type=click.FloatRange(min=0, min_open=True),
+              default=60.0, show_default=True, metavar="S", help="With --scheduler: fail the "
+              "unfinished jobs when the cluster has had no worker for S seconds.")
 @json_option
 @click.pass_context
-def command(ctx: click.Context, manifest, workers, scheduler, as_json) -> None:
+def command(ctx: click.Context, manifest, workers, scheduler, job_timeout, no_worker_timeout,
+            as_json) -> None:
     """Run the bake jobs of MANIFEST (TOML: [defaults] and [[job]] entries).
 
     Each job is a full bake (low, high, out, and any bake setting overriding the
@@ -50,7 +57,8 @@ def command(ctx: click.Context, manifest, workers, scheduler, as_json) -> None:
             click.echo(f"bakecli: FAILED {report['name']}: {report['error']}", err=True)
 
     if scheduler:
-        reports = run_dask(jobs, scheduler, on_done)
+        reports = run_dask(jobs, scheduler, on_done, job_timeout=job_timeout,
+                           no_worker_timeout=no_worker_timeout)
     else:
         reports = run_local(jobs, workers, on_done)
     failed = [r for r in reports if not r["ok"]]

@@ -17,6 +17,7 @@ from .options import (
     exr_compression_option,
     json_option,
     output_format,
+    say,
     y_down_option,
 )
 
@@ -131,8 +132,8 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, padding, fmt
     if as_json:
         echo_json(doc)
     else:
-        click.echo(f"bakecli: wrote {out} ({w}x{h}, {to} space, {report.covered:,} texels "
-                   f"on the UVs, {report.padded:,} padding texels)", err=True)
+        say(f"bakecli: wrote {out} ({w}x{h}, {to} space, {report.covered:,} texels "
+            f"on the UVs, {report.padded:,} padding texels)")
 
 
 def _tangent_conventions(to, y_down, bitangent, target, meta, map_path) -> tuple[bool, str]:

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from .options import echo_json, json_option
+from .options import echo_json, json_option, say
 
 
 @click.command("displace")
@@ -85,5 +85,4 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     if high_mesh is not None:
         line += f" mean={doc['mean']:.6g} max={doc['max']:.6g}"
     click.echo(line)
-    click.echo(f"bakecli: wrote {out} ({doc['vertices']:,} vertices, {doc['seconds']:.2f} s)",
-               err=True)
+    say(f"bakecli: wrote {out} ({doc['vertices']:,} vertices, {doc['seconds']:.2f} s)")

@@ -10,7 +10,13 @@ import click
 
 from ..errors import InputError
 from ..settings import check_exr_compression, resolve_bit_depth
-from .options import bit_depth_option, exr_compression_option, output_format, y_down_option
+from .options import (
+    bit_depth_option,
+    exr_compression_option,
+    output_format,
+    say,
+    y_down_option,
+)
 
 
 @click.command("height2normal")
@@ -77,8 +83,8 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     meta = bake_metadata("normal-tangent", json.dumps(settings, sort_keys=True,
                                                       separators=(",", ":")), extra)
     write_image(out, encode_normals(normals, fmt, depth), meta, compression=compression)
-    click.echo(f"bakecli: wrote {out} ({h.shape[1]}x{h.shape[0]}, {method}, "
-               f"{'wrap' if wrap else 'clamp'}, strength {strength:g})", err=True)
+    say(f"bakecli: wrote {out} ({h.shape[1]}x{h.shape[0]}, {method}, "
+        f"{'wrap' if wrap else 'clamp'}, strength {strength:g})")
 
 
 def _parse_extent(text: str) -> tuple[float, float]:

@@ -113,6 +113,18 @@ def _one_line(text: str) -> str:
     return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 
+def _fail(args: list[str], message: str, code: int, kind: str = "error: ") -> None:
+    """End the run: ``bakecli: <kind><message>`` on stderr and exit `code`; with --json
+    also one document on stdout, {"ok": false, "error", "exit_code"}, unless the command
+    printed its own (the README promises a document on every exit)."""
+    from . import options
+
+    click.echo(f"bakecli: {kind}{message}", err=True)
+    if "--json" in args and not options.json_printed:
+        options.echo_json({"ok": False, "error": message, "exit_code": code})
+    sys.exit(code)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the CLI and turn every failure into one line + exit code.
 
@@ -138,8 +150,7 @@ def main(argv: list[str] | None = None) -> None:
         hint = ""
         if isinstance(exc, click.UsageError) and exc.ctx is not None:
             hint = f" (see '{exc.ctx.command_path} --help')"
-        click.echo(f"bakecli: error: {_one_line(exc.format_message())}{hint}", err=True)
-        sys.exit(exc.exit_code)
+        _fail(args, f"{_one_line(exc.format_message())}{hint}", exc.exit_code)
     except click.Abort as exc:  # click's wrapper of a KeyboardInterrupt or EOF at a prompt
         from ..imagefile import remove_temp_files
 
@@ -153,8 +164,7 @@ def main(argv: list[str] | None = None) -> None:
         from ..imagefile import remove_temp_files
 
         remove_temp_files()
-        click.echo(f"bakecli: interrupted ({exc}); no partial files left", err=True)
-        sys.exit(exc.exit_code)
+        _fail(args, f"interrupted ({exc}); no partial files left", exc.exit_code, "")
     except KeyboardInterrupt:
         from ..imagefile import remove_temp_files
 
@@ -162,25 +172,21 @@ def main(argv: list[str] | None = None) -> None:
         click.echo("bakecli: interrupted (SIGINT); no partial files left", err=True)
         sys.exit(130)
     except BakeError as exc:
-        click.echo(f"bakecli: error: {_one_line(str(exc))}", err=True)
-        sys.exit(exc.exit_code)
+        _fail(args, _one_line(str(exc)), exc.exit_code)
     except MemoryError:
-        click.echo("bakecli: error: out of memory; try a smaller --size", err=True)
-        sys.exit(EXIT_BAKE_FAILED)
+        _fail(args, "out of memory; try a smaller --size", EXIT_BAKE_FAILED)
     except OSError as exc:
         if debug:
             raise
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        click.echo(f"bakecli: error: {where}{_one_line(exc.strerror or str(exc))}", err=True)
-        sys.exit(EXIT_INPUT_ERROR if isinstance(exc, (FileNotFoundError, PermissionError,
-                                                      IsADirectoryError)) else
-                 EXIT_BAKE_FAILED)
+        _fail(args, f"{where}{_one_line(exc.strerror or str(exc))}",
+              EXIT_INPUT_ERROR if isinstance(exc, (FileNotFoundError, PermissionError,
+                                                   IsADirectoryError)) else EXIT_BAKE_FAILED)
     except Exception as exc:  # a bug: one line unless -vv
         if debug:
             raise
-        click.echo(f"bakecli: internal error: {type(exc).__name__}: {_one_line(str(exc))} "
-                   "(run with -vv for the traceback)", err=True)
-        sys.exit(EXIT_BAKE_FAILED)
+        _fail(args, f"{type(exc).__name__}: {_one_line(str(exc))} (run with -vv for the "
+              "traceback)", EXIT_BAKE_FAILED, "internal error: ")
     sys.exit(0)
 
 

@@ -54,9 +54,24 @@ json_option = click.option(
 
 
 def echo_json(doc: Any) -> None:
-    """Write `doc` to stdout as one JSON document with sorted keys."""
+    """Write `doc` to stdout as one JSON document with sorted keys (at most one per run:
+    the error boundary in main.py prints a failure document only if none was)."""
+    global json_printed
     sys.stdout.write(json.dumps(doc, sort_keys=True, indent=2, default=_to_json) + "\n")
     sys.stdout.flush()
+    json_printed = True
+
+
+#: Whether this run printed its --json document yet (see `echo_json`).
+json_printed = False
+
+
+def say(text: str) -> None:
+    """A status line on stderr ("bakecli: wrote ..."): shown unless -q."""
+    ctx = click.get_current_context(silent=True)
+    root = ctx.find_root() if ctx is not None else None
+    if ((root.obj or {}).get("verbosity", 0) if root is not None else 0) >= 0:
+        click.echo(text, err=True)
 
 
 def _to_json(obj: Any) -> Any:
@@ -85,11 +100,17 @@ def load_config(ctx: click.Context, param: click.Parameter, value: str | None) -
             known[p.name] = p.name
             for opt in p.opts:
                 known[opt.lstrip("-").replace("-", "_")] = p.name
+    flags = {p.name for p in ctx.command.params
+             if isinstance(p, click.Option) and (p.is_flag or p.type is click.BOOL)}
     defaults = {}
     for key, val in data.items():
         name = known.get(key.replace("-", "_"))
         if name is None:
             raise InputError(f"unknown setting {key!r}", path)
+        if name in flags and not isinstance(val, bool):
+            raise InputError(f"setting {key!r} = {val!r} must be true or false", path)
+        if isinstance(val, dict):
+            raise InputError(f"setting {key!r} must be a value or a list, not a table", path)
         if isinstance(val, list):
             val = ",".join(str(v) for v in val)
         defaults[name] = val
