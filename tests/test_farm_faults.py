@@ -783,6 +783,13 @@ def test_json_prints_one_document_on_every_exit(work, command):
     one_error_line(proc, 2, "missing.")
     doc = json.loads(proc.stdout)
     assert doc["ok"] is False and doc["exit_code"] == 2 and "missing." in doc["error"]
+    if command != "info":  # the schema shipped for the command admits the document
+        from importlib.resources import files
+
+        import jsonschema
+
+        jsonschema.validate(doc, json.loads((files("bakecli") / "schemas" /
+                                             f"{command}.json").read_text()))
 
 
 @pytest.mark.parametrize("command", ["convert", "height2normal", "displace"])
