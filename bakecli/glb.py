@@ -106,12 +106,12 @@ def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = 
 def write_glb(path: str | os.PathLike, mesh: MeshArrays, tangents: np.ndarray | None = None
               ) -> Path:
     """Write `glb_bytes(mesh, tangents)` to `path` atomically (temp file, then rename)."""
-    from .imagefile import atomic_path
+    from .imagefile import atomic_path, write_bytes_verified
 
     p = Path(path)
     data = glb_bytes(mesh, tangents, name=mesh.name)
     with atomic_path(p) as tmp:
-        Path(tmp).write_bytes(data)
+        write_bytes_verified(tmp, data)
     return p
 
 

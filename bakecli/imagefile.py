@@ -137,6 +137,18 @@ def check_name_lengths(paths: list[Path]) -> None:
                              f"system allows {limit}; use a shorter name", path)
 
 
+def write_bytes_verified(tmp: str | os.PathLike, data: bytes | str) -> None:
+    """Write `data` (str as UTF-8) to the temp file `tmp` of an `atomic_path` and check
+    that the file holds exactly that many bytes, so that a short write cannot be
+    renamed over anything (raises OSError, which `atomic_path` reports naming the
+    destination)."""
+    raw = data.encode() if isinstance(data, str) else data
+    Path(tmp).write_bytes(raw)
+    size = os.path.getsize(tmp)
+    if size != len(raw):
+        raise OSError(f"the written file holds {size} of {len(raw)} bytes")
+
+
 def _drop_temp(tmp: str) -> None:
     """Remove temp file `tmp` (if still there) and release its lock."""
     with contextlib.suppress(OSError):

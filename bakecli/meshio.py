@@ -634,7 +634,7 @@ def write_mesh(mesh: MeshArrays, path: str | os.PathLike) -> Path:
     import trimesh
     import trimesh.visual
 
-    from .imagefile import atomic_path
+    from .imagefile import atomic_path, write_bytes_verified
 
     p = Path(path)
     visual = trimesh.visual.TextureVisuals(uv=mesh.uvs) if mesh.uvs is not None else None
@@ -646,7 +646,7 @@ def write_mesh(mesh: MeshArrays, path: str | os.PathLike) -> Path:
         if file_type == "obj":
             # written here, not by trimesh: its OBJ exporter silently drops `vt` when it
             # cannot build a material (no Pillow installed)
-            Path(tmp).write_text(_obj_text(mesh))
+            write_bytes_verified(tmp, _obj_text(mesh))
         else:
             tm.export(tmp, file_type=file_type)
     return p

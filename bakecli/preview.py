@@ -424,7 +424,8 @@ class Previewer:
             self.shading.light, np.float64)
         ln = float(np.linalg.norm(light))
         if not ln > 0 or not np.isfinite(ln):
-            raise InputError(f"light direction {tuple(light)} must be a non-zero vector")
+            raise InputError(f"--light {','.join(f'{float(x):g}' for x in light)} must be "
+                             "a non-zero, finite direction")
         self.light = light / ln
         self.origins, self.dirs = camera.rays()
         self.far = camera.distance * 4.0 + 1.0

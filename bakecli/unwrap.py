@@ -33,8 +33,12 @@ def unwrap(mesh: MeshArrays, *, resolution: int = 1024, padding: int = 4) -> Mes
     with tempfile.TemporaryDirectory(prefix=f"{_FOLDER_PREFIX}{os.getpid()}-") as tmp:
         src = Path(tmp) / "in.npz"
         dst = Path(tmp) / "out.npz"
-        np.savez(src, positions=mesh.positions, faces=mesh.faces,
-                 resolution=resolution, padding=padding)
+        try:
+            np.savez(src, positions=mesh.positions, faces=mesh.faces,
+                     resolution=resolution, padding=padding)
+        except OSError as exc:  # a full /tmp, a file size limit: name where, not just why
+            raise BakeFailed(f"{src}: cannot write the unwrap's input "
+                             f"({exc.strerror or exc}); give the low-poly UVs") from None
         cmd = [sys.executable, "-m", "bakecli.unwrap", str(src), str(dst)]
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(

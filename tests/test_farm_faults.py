@@ -931,3 +931,51 @@ def test_a_singular_glb_node_transform_is_one_line(work, node):
     _glb_with_node(work, node)
     proc = bakecli("bake", "m_low.glb", "high.obj", "-o", "out", "--size", "16", cwd=work)
     one_error_line(proc, 2, "m_low.glb", "singular transform")
+
+
+def test_displace_refuses_a_normal_map_as_height(work):
+    """Before: displace took the normal map's first channel as heights (exit 0). Now exit
+    2 naming the map and its kind."""
+    proc = bakecli("displace", "low.obj", "low_normal_tangent.png", "-o", "d.obj",
+                   "--level", "1", cwd=work)
+    one_error_line(proc, 2, "low_normal_tangent.png", "is a normal-tangent map")
+    assert not (work / "d.obj").exists()
+
+
+def test_a_zero_light_direction_reads_as_numbers(work):
+    """Before: 'light direction (np.float64(0.0), ...)'. Now the numbers as typed."""
+    proc = bakecli("preview", "low.obj", "--normal-map", "low_normal_tangent.png", "--mode",
+                   "normal", "--size", "16", "--light", "0,0,0", "-o", "p.png", cwd=work)
+    one_error_line(proc, 2, "--light 0,0,0 must be a non-zero")
+
+
+@pytest.mark.parametrize("what", ["depfile", "unwrapped-obj"])
+def test_text_outputs_over_the_file_size_limit(work, what):
+    """Under a file size limit of half the depfile's (or the unwrapped OBJ's) size the bake
+    fails naming the file that could not be written, and every earlier file stays.
+    Before, the unwrap case said only 'File too large' (the unwrap's own temp file)."""
+    if what == "depfile":  # 40 high-poly files with long names: a depfile over 5 KB
+        highs = [f"{i:02d}" + "h" * 120 + ".obj" for i in range(40)]
+        for h in highs:
+            (work / h).write_bytes((work / "high.obj").read_bytes())
+        args = ["bake", "low.obj", *highs, "-o", "out", "--size", "16", "--samples", "1",
+                "--depfile", "out/x.d", "--maps", "height"]
+        target = work / "out" / "x.d"
+    else:
+        write(work / "quad_low.obj", obj_text([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]],
+                                              [[0, 1, 2], [0, 2, 3]]))
+        args = ["bake", "quad_low.obj", "high.obj", "-o", "out", "--size", "16",
+                "--samples", "1", "--maps", "height"]
+        target = work / "out" / "quad_low_unwrapped.obj"
+    first = bakecli(*args, cwd=work)
+    assert first.returncode == 0, first.stderr
+    before = snapshot(work)
+    limit = target.stat().st_size // 2
+    if what == "depfile":  # the map itself must fit, so that the depfile is what fails
+        assert (work / "out" / "low_height.exr").stat().st_size < limit
+        needles = [target.name, "writing failed"]
+    else:  # the unwrap's own temp file is the first too large: named as such
+        needles = ["cannot write the unwrap's input (File too large)"]
+    proc = bakecli(*args, cwd=work, preexec_fn=file_limit(limit))
+    one_error_line(proc, 1, *needles)
+    assert snapshot(work) == before

@@ -173,7 +173,7 @@ def _write_depfile(path: Path, outputs: list[str], inputs: list[str]) -> None:
     """A Makefile rule `outputs: inputs`, written atomically. File names are escaped for
     make: ``$`` as ``$$``, and a backslash before space, ``#`` and ``:`` (a bare ``:`` in a
     name gave make "multiple target patterns")."""
-    from ..imagefile import atomic_path
+    from ..imagefile import atomic_path, write_bytes_verified
 
     def esc(p: str) -> str:
         return (str(p).replace("$", "$$").replace(" ", "\\ ").replace("#", "\\#")
@@ -182,7 +182,7 @@ def _write_depfile(path: Path, outputs: list[str], inputs: list[str]) -> None:
     text = " ".join(esc(o) for o in outputs) + ": " + " ".join(esc(i) for i in inputs) + "\n"
     text += "".join(f"{esc(i)}:\n" for i in inputs)  # make survives a deleted input
     with atomic_path(path) as tmp:
-        Path(tmp).write_text(text)
+        write_bytes_verified(tmp, text)
 
 
 class _ProgressBar:

@@ -66,7 +66,10 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     t0 = time.perf_counter()
     low_mesh = load_mesh(low, role="low-poly")
     high_mesh = load_mesh(high, role="high-poly") if high else None
-    h, _info = read_height_map(height)
+    h, info = read_height_map(height)
+    kind = info.metadata.get("bakecli:map", "")
+    if kind and kind != "height":
+        raise InputError(f"is a {kind} map (bakecli:map), not a height map", height)
     if low_mesh.uvs is None:
         raise InputError("low-poly has no UVs; displace needs the UVs the height map was "
                          "baked for (bake writes <low>_unwrapped.obj when it unwraps)", low)
