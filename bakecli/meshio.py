@@ -105,12 +105,20 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     try:
         import trimesh
 
-        loaded = trimesh.load(str(p), process=False, force=None)
+        gltf = _gltf_with_uv_materials(p) if p.suffix.lower() in (".glb", ".gltf") else None
+        if gltf is None:
+            loaded = trimesh.load(str(p), process=False, force=None)
+        else:
+            loaded = trimesh.load(gltf, file_type=p.suffix.lower()[1:], process=False,
+                                  force=None,
+                                  resolver=trimesh.resolvers.FilePathResolver(str(p)))
     except InputError:
         raise
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise InputError(f"cannot read {role}: {_corrupt_reason(p, exc)}", p) from None
-    parts = _flatten(loaded)
+    parts = _flatten(loaded, p, role)
+    if not parts and p.suffix.lower() == ".ply":
+        parts = _ply_tristrips(p, role)
     if not parts:
         raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
     if len(parts) == 1:
@@ -118,9 +126,160 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     mesh = _concatenate(parts, str(p))
     if len(mesh.faces) == 0:
         raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
+    if mesh.uvs is None:
+        _refuse_dropped_uvs(p, parts, role)
     _check_declared_counts(p, mesh, role)
     validate_mesh(mesh, role)
     return mesh
+
+
+def _ply_tristrips(p: Path, role: str) -> list:
+    """The parts of a PLY whose triangles are an ``element tristrips`` (as published
+    scans are), or [] when it has none: [(stem, trimesh.Trimesh)].
+
+    Each strip is a list of vertex indices, -1 restarting it; triangle k of a run
+    (k = 0, 1, ...) is (v[k], v[k+1], v[k+2]) for even k and (v[k+1], v[k], v[k+2]) for
+    odd k, which keeps the winding of a strip consistent. Triangles with a repeated
+    index (the degenerate joins strips use) are dropped: they have no area. Read with
+    trimesh's own PLY element parser (ASCII and binary), which ignores tristrips when it
+    builds a mesh.
+    """
+    import trimesh
+    from trimesh.exchange import ply
+
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16)
+    if b"element tristrips" not in head.split(b"end_header", 1)[0]:
+        return []
+    try:
+        with open(p, "rb") as fh:
+            elements, is_ascii, _ = ply._parse_header(fh)
+            (ply._ply_ascii if is_ascii else ply._ply_binary)(elements, fh)
+        strips = elements.pop("tristrips")
+        kwargs = ply._elements_to_kwargs(elements, fix_texture=False, image=None)
+        faces = strips_to_triangles(_strip_lists(strips["data"]))
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(f"cannot read {role}: {_corrupt_reason(p, exc)}", p) from None
+    n = len(kwargs.get("vertices", []))
+    if faces.size and (faces.min() < 0 or faces.max() >= n):
+        raise InputError(f"{role} has strip indices outside its {n} vertices", p)
+    kwargs.pop("faces", None)
+    tm = trimesh.Trimesh(faces=faces, process=False, **kwargs)
+    return [(p.stem, tm)] if len(faces) else []
+
+
+def _strip_lists(data) -> list[np.ndarray]:
+    """The index lists of a parsed ``tristrips`` element, whatever shape trimesh's
+    parser gave them (a dict of rows, a structured array of (count, indices))."""
+    column = data["vertex_indices"]
+    if getattr(column, "dtype", None) is not None and column.dtype.names:
+        column = column[column.dtype.names[-1]]  # (count, indices): the indices
+    return [np.asarray(row, dtype=np.int64).ravel() for row in column]
+
+
+def strips_to_triangles(strips: list[np.ndarray]) -> np.ndarray:
+    """(F, 3) int64 triangles of triangle strips (index lists, -1 restarts), with the
+    alternating winding of a strip; triangles with a repeated index dropped."""
+    if not strips:
+        return np.zeros((0, 3), np.int64)
+    a = np.concatenate([np.append(s, -1) for s in strips])
+    k = np.arange(len(a))
+    restart = a < 0
+    # index of the first vertex of each position's run: one past the last restart
+    run_start = np.maximum.accumulate(np.where(restart, k + 1, 0))
+    pos = k - run_start  # position within the run
+    last = np.nonzero((pos >= 2) & ~restart)[0]
+    v0, v1, v2 = a[last - 2], a[last - 1], a[last]
+    odd = (pos[last] - 2) % 2 == 1
+    tri = np.stack([np.where(odd, v1, v0), np.where(odd, v0, v1), v2], axis=1)
+    keep = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
+    return tri[keep]
+
+
+def _gltf_with_uv_materials(p: Path):
+    """A file object of glTF/GLB `p` in which every primitive with TEXCOORD_0 has a
+    material, or None when all do already (load the file as it is).
+
+    trimesh keeps a primitive's UVs only when the primitive has a material; a glTF
+    without materials is valid, and its UVs must not be dropped (the bake would unwrap
+    and its maps would not match the asset). The missing materials are added as one
+    default material ({}); the geometry is untouched.
+    """
+    import io
+    import json
+    import struct
+
+    data = p.read_bytes()
+    glb = data[:4] == b"glTF"
+    try:
+        if glb:
+            length, kind = struct.unpack_from("<I4s", data, 12)
+            if kind != b"JSON":
+                return None
+            doc = json.loads(data[20: 20 + length])
+        else:
+            doc = json.loads(data)
+        prims = [prim for mesh in doc.get("meshes", []) for prim in mesh.get("primitives", [])
+                 if "TEXCOORD_0" in prim.get("attributes", {}) and "material" not in prim]
+    except (ValueError, struct.error, AttributeError, TypeError):
+        return None  # trimesh reports what is wrong with the file
+    if not prims:
+        return None
+    doc.setdefault("materials", []).append({"name": "bakecli-default"})
+    for prim in prims:
+        prim["material"] = len(doc["materials"]) - 1
+    text = json.dumps(doc).encode()
+    if not glb:
+        return io.BytesIO(text)
+    text += b" " * (-len(text) % 4)  # chunks are 4-byte aligned, JSON padded with spaces
+    rest = data[20 + length:]
+    head = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + len(rest))
+    return io.BytesIO(head + struct.pack("<I4s", len(text), b"JSON") + text + rest)
+
+
+def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
+    """The mesh came out without UVs: refuse, naming the faces or parts, when the file
+    holds UVs (OBJ ``vt`` lines that some face does not use or cannot, or some parts with
+    UVs and some without) rather than let the bake unwrap and not match the asset."""
+    with_uv = [name for name, tm in parts if _file_uvs(tm) is not None]
+    if with_uv:
+        without = [name for name, tm in parts if _file_uvs(tm) is None]
+        raise InputError(f"{role}: parts {', '.join(without[:3])}"
+                         f"{' and more' if len(without) > 3 else ''} have no UVs while "
+                         f"{', '.join(with_uv[:3])} have; give every part UVs", p)
+    if p.suffix.lower() == ".obj":
+        problem = _obj_uv_problem(p.read_bytes())
+        if problem:
+            raise InputError(f"{role} has texture coordinates (vt) that cannot be used: "
+                             f"{problem}; give every face valid vt indices, or remove the "
+                             "vt lines to unwrap", p)
+
+
+def _obj_uv_problem(data: bytes) -> str | None:
+    """Which face lines of an OBJ with ``vt`` lines lack a texture index or name one the
+    file does not have ("line 10: a face without vt; line 12: vt 9 of 4"), or None."""
+    n_vt = len(re.findall(rb"^[ \t]*vt[ \t]", data, re.M))
+    if n_vt == 0:
+        return None
+    problems: list[str] = []
+    count = 0
+    for m in re.finditer(rb"^[ \t]*f[ \t]+([^\r\n]*)", data, re.M):
+        refs = [c.split(b"/") for c in m.group(1).split()]
+        missing = any(len(r) < 2 or not r[1] for r in refs)
+        bad = [int(r[1]) for r in refs if len(r) > 1 and r[1].lstrip(b"-").isdigit()
+               and not (1 <= abs(int(r[1])) <= n_vt)]
+        if missing or bad:
+            count += 1
+            if len(problems) < 3:
+                line = data.count(b"\n", 0, m.start()) + 1
+                problems.append(f"line {line}: " + ("a face without vt" if missing else
+                                                    f"vt {bad[0]} of {n_vt}"))
+    if not count:
+        return None
+    more = f" ({count} faces in all)" if count > len(problems) else ""
+    return "; ".join(problems) + more
 
 
 def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
@@ -142,6 +301,14 @@ def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
     )
     positions = np.concatenate([m.positions for m in meshes])
     return MeshArrays(positions, faces, normals, uvs, face_part, names, path)
+
+
+#: Largest coordinate magnitude accepted, object units. Rays, BVHs and xatlas work in
+#: float32: at 1e30 products overflow (xatlas hung at 2.1 GB for the 600 s timeout and
+#: numpy warned of overflow); no asset is a light year across in any unit.
+MAX_COORDINATE = 1e15
+#: Largest UV magnitude accepted: UVs wrap, and beyond this float32 has no fraction left.
+MAX_UV = 1e6
 
 
 def validate_mesh(mesh: MeshArrays, role: str = "mesh") -> None:
@@ -166,6 +333,12 @@ def validate_mesh(mesh: MeshArrays, role: str = "mesh") -> None:
             raise InputError(
                 f"{role} has NaN or infinite {label} at {bad} of its {len(arr)} vertices",
                 where)
+    for label, arr, limit in (("positions", mesh.positions, MAX_COORDINATE),
+                              ("UVs", mesh.uvs, MAX_UV)):
+        if arr is not None and arr.size and np.abs(arr).max() > limit:
+            bad = int((np.abs(arr) > limit).any(axis=1).sum())
+            raise InputError(f"{role} has {label} beyond +-{limit:g} at {bad} of its "
+                             f"{len(arr)} vertices (an export scale gone wrong?)", where)
 
 
 def _check_readable(p: Path, role: str) -> None:
@@ -187,6 +360,76 @@ def _check_readable(p: Path, role: str) -> None:
         raise InputError(f"cannot read {role} ({exc.strerror or exc})", p) from None
     if not head:
         raise InputError(f"{role} file is empty", p)
+    problem = _header_problem(p)
+    if problem:
+        raise InputError(f"cannot read {role}: {problem}", p)
+
+
+#: Bytes of each PLY scalar type.
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2,
+              "int16": 2, "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4,
+              "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def _header_problem(p: Path) -> str | None:
+    """Why a PLY, GLB or binary STL cannot be what it claims, judged from its first
+    64 KiB and its size before any reader loads it (a 100 MB all-zero .ply took 16.6 s
+    and 960 MB to be refused, a 2 GB sparse one ran on at 10.6 GB): the magic bytes, and
+    the element counts of the header against the bytes the file holds. None when the
+    header is plausible (or the format has no such header: OBJ, OFF, ASCII STL)."""
+    ext = p.suffix.lower()
+    size = p.stat().st_size
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16)
+    if ext == ".ply":
+        return _ply_header_problem(head, size)
+    if ext == ".glb":
+        if head[:4] != b"glTF":
+            return "not a valid GLB file (it does not start with 'glTF')"
+        declared = int.from_bytes(head[8:12], "little")
+        if declared > size:
+            return (f"not a valid GLB file (its header declares {declared:,} bytes, the "
+                    f"file holds {size:,}; truncated file?)")
+    if ext == ".stl" and not head[:5].lower() == b"solid" and size >= 84:
+        count = int.from_bytes(head[80:84], "little")
+        if 84 + 50 * count > size:
+            return (f"not a valid STL file (its header declares {count:,} triangles, "
+                    f"{84 + 50 * count:,} bytes; the file holds {size:,}; truncated file?)")
+    return None
+
+
+def _ply_header_problem(head: bytes, size: int) -> str | None:
+    """`_header_problem` for PLY: 'ply' first, an end_header within 64 KiB, and at least
+    the bytes the declared elements need (binary: each scalar's size, a list's count;
+    ASCII: two characters per value)."""
+    if not head.startswith(b"ply") or head[3:4] not in (b"\n", b"\r"):
+        return "not a valid PLY file (it does not start with 'ply')"
+    end = head.find(b"end_header")
+    if end < 0:
+        return "not a valid PLY file (no end_header in its first 64 KiB)"
+    header = head[:end].decode("latin-1").splitlines()
+    binary = any(line.split()[1:2] and line.split()[1].startswith("binary")
+                 for line in header if line.startswith("format"))
+    need, elements = 0, []
+    count = 0
+    for line in header:
+        words = line.split()
+        if words[:1] == ["element"] and len(words) >= 3 and words[2].isdigit():
+            count = int(words[2])
+            elements.append(f"{count:,} {words[1]}")
+        elif words[:1] == ["property"] and len(words) >= 3:
+            if not binary:
+                need += 2 * count
+            elif words[1] == "list" and len(words) >= 5:
+                need += _PLY_SIZES.get(words[2], 1) * count
+            else:
+                need += _PLY_SIZES.get(words[1], 1) * count
+    have = size - end
+    if need > have:
+        return (f"not a valid PLY file (its header declares {', '.join(elements)}, which "
+                f"need at least {need:,} bytes; it holds {have:,} after the header: "
+                "truncated or corrupt)")
+    return None
 
 
 #: OBJ element lines with too few fields: what a file cut mid-line leaves at its end.
@@ -198,6 +441,10 @@ _OBJ_SHORT_LINES = (
     (re.compile(rb"^[ \t]*vn(?:[ \t]+\S+){0,2}[ \t]*\r?$", re.M), "a normal with fewer than 3 "
      "coordinates"),
     (re.compile(rb"^[ \t]*vt[ \t]*\r?$", re.M), "a texture coordinate without values"),
+    # OBJ indices start at 1 (negative ones count back): 0 names nothing, and trimesh
+    # read it as the last vertex ("100% of rays missed")
+    (re.compile(rb"^[ \t]*f[ \t][^\n]*?(?<=[ \t/])0(?=[/ \t\r\n]|$)", re.M),
+     "a face with index 0 (OBJ indices start at 1)"),
 )
 
 
@@ -300,8 +547,13 @@ def _one_line(text: str) -> str:
     return lines[0] if lines else ""
 
 
-def _flatten(loaded) -> list[tuple[str, object]]:
-    """(name, trimesh.Trimesh) for every triangle mesh, scene transforms applied."""
+def _flatten(loaded, path: Path | None = None, role: str = "mesh"
+             ) -> list[tuple[str, object]]:
+    """(name, trimesh.Trimesh) for every triangle mesh, scene transforms applied.
+
+    A node transform that is not finite or is singular (scale 0: every point at one
+    place) is refused, naming the node: applied, it gave NaN normals and numpy warnings
+    on stderr."""
     import trimesh
 
     if isinstance(loaded, trimesh.Trimesh):
@@ -313,6 +565,15 @@ def _flatten(loaded) -> list[tuple[str, object]]:
             geom = loaded.geometry.get(geom_name)
             if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
                 continue
+            transform = np.asarray(transform, dtype=np.float64)
+            if not np.isfinite(transform).all():
+                raise InputError(f"{role}: node {str(node)!r} has a NaN or infinite "
+                                 "transform", path)
+            with np.errstate(all="ignore"):
+                det = np.linalg.det(transform[:3, :3])
+            if not (np.isfinite(det) and abs(det) > 1e-30):
+                raise InputError(f"{role}: node {str(node)!r} has a singular transform "
+                                 "(a scale of 0 flattens it)", path)
             normals = _file_normals(geom)
             geom = geom.copy()
             if normals is not None:
@@ -343,10 +604,15 @@ def _file_normals(tm) -> np.ndarray | None:
 
 
 def _file_uvs(tm) -> np.ndarray | None:
+    """(V, 2) UVs of a loaded trimesh, or None. OBJ allows ``vt u`` alone (v = 0) and
+    ``vt u v w``: one column is padded with v = 0, a third dropped."""
     uv = getattr(tm.visual, "uv", None)
     if uv is None or len(uv) != len(tm.vertices):
         return None
-    return np.asarray(uv, dtype=np.float64)
+    uv = np.asarray(uv, dtype=np.float64).reshape(len(uv), -1)
+    if uv.shape[1] == 1:
+        uv = np.c_[uv, np.zeros(len(uv))]
+    return uv[:, :2]
 
 
 def _concatenate(parts, path: str) -> MeshArrays:
@@ -368,7 +634,7 @@ def write_mesh(mesh: MeshArrays, path: str | os.PathLike) -> Path:
     import trimesh
     import trimesh.visual
 
-    from .imagefile import atomic_path
+    from .imagefile import atomic_path, write_bytes_verified
 
     p = Path(path)
     visual = trimesh.visual.TextureVisuals(uv=mesh.uvs) if mesh.uvs is not None else None
@@ -380,7 +646,7 @@ def write_mesh(mesh: MeshArrays, path: str | os.PathLike) -> Path:
         if file_type == "obj":
             # written here, not by trimesh: its OBJ exporter silently drops `vt` when it
             # cannot build a material (no Pillow installed)
-            Path(tmp).write_text(_obj_text(mesh))
+            write_bytes_verified(tmp, _obj_text(mesh))
         else:
             tm.export(tmp, file_type=file_type)
     return p

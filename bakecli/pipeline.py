@@ -595,11 +595,14 @@ def _load_high(high) -> MeshArrays:
 
 def _refuse_overwriting_inputs(low, high, cage, out_dir, settings) -> None:
     """An output path equal to an input would destroy the input: refuse up front."""
+    from .imagefile import check_name_lengths
     from .output import planned_outputs
+    from .samefile import same_file
 
-    inputs = {Path(m.path).resolve() for m in (low, high, cage) if m is not None and m.path}
+    inputs = [m.path for m in (low, high, cage) if m is not None and m.path]
+    check_name_lengths(planned_outputs(low, Path(out_dir), settings))
     for path in planned_outputs(low, Path(out_dir), settings):
-        if path.resolve() in inputs:
+        if any(same_file(path, src) for src in inputs):
             raise InputError("output would overwrite this input; choose another -o folder",
                              path)
 
@@ -622,6 +625,39 @@ def _check_memory(settings: BakeSettings) -> None:
             f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
             f"of memory; this machine has {avail / 2**30:.1f} GiB available"
         )
+    space = _address_space_left(settings.threads or available_cores())
+    if space is not None and need > space:
+        raise BakeFailed(
+            f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
+            f"of memory; the address-space limit (ulimit -v) leaves {space / 2**30:.2f} GiB"
+        )
+
+
+#: Address space each worker thread reserves beyond the bake's buffers: glibc's malloc
+#: arena (64 MiB on 64-bit) and its stack (8 MiB). Under RLIMIT_AS these reservations
+#: count in full; without them in the estimate a 4096 bake under 1.3-1.45 GB aborted
+#: ("cannot allocate memory for thread-local data", exit 127).
+_THREAD_RESERVE = 72 * 2**20
+
+
+def _address_space_left(threads: int) -> int | None:
+    """Bytes of address space this process may still map under RLIMIT_AS (``ulimit -v``),
+    less what `threads` worker threads will reserve; None when there is no limit."""
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY:
+        return None
+    used = 0
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmSize:"):
+                    used = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        pass
+    return max(0, soft - used - threads * _THREAD_RESERVE)
 
 
 def _available_memory() -> int | None:

@@ -280,7 +280,9 @@ def read_maps(normal_path: str | os.PathLike | None,
                 raise InputError("8/16-bit height map without bakecli:height_range: its units "
                                  "are unknown; give --height-range LO,HI (object units)",
                                  height_path)
-            lo, hi = height_range
+            from .settings import check_height_range
+
+            lo, hi = check_height_range(*height_range)
             height = (lo + height * (hi - lo)).astype(np.float32)
         maps.height = height
         hs = stored_settings(info.metadata)
@@ -414,7 +416,8 @@ class Previewer:
             self.shading.light, np.float64)
         ln = float(np.linalg.norm(light))
         if not ln > 0 or not np.isfinite(ln):
-            raise InputError(f"light direction {tuple(light)} must be a non-zero vector")
+            raise InputError(f"--light {','.join(f'{float(x):g}' for x in light)} must be "
+                             "a non-zero, finite direction")
         self.light = light / ln
         self.origins, self.dirs = camera.rays()
         self.far = camera.distance * 4.0 + 1.0

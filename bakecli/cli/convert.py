@@ -23,6 +23,7 @@ from .options import (
     json_option,
     normal_encoding_option,
     output_format,
+    say,
     tangent_basis_option,
     y_down_option,
 )
@@ -86,8 +87,10 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
     depth = resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None)
     compression = check_exr_compression(fmt, exr_compression)
     encoding = check_normal_encoding(fmt, normal_encoding)
-    if Path(map_path).resolve() == out.resolve():
-        raise InputError("output would overwrite the input map", out)
+    from ..samefile import refuse_overwrite
+
+    refuse_overwrite([out], [map_path], "input map")
+    refuse_overwrite([out], [low], "low-poly")
     if padding is not None and padding < 0:
         raise InputError(f"--padding {padding} must be >= 0 texels")
 
@@ -133,8 +136,8 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
     if as_json:
         echo_json(doc)
     else:
-        click.echo(f"bakecli: wrote {out} ({w}x{h}, {to} space, {report.covered:,} texels "
-                   f"on the UVs, {report.padded:,} padding texels)", err=True)
+        say(f"bakecli: wrote {out} ({w}x{h}, {to} space, {report.covered:,} texels "
+            f"on the UVs, {report.padded:,} padding texels)")
 
 
 def _tangent_basis(to, given, target, source, map_path) -> str:

@@ -9,7 +9,7 @@ import click
 
 from ..errors import InputError
 from ..settings import RAY_NORMALS, BakeSettings
-from .options import echo_json, json_option
+from .options import echo_json, json_option, say
 
 
 @click.command("displace")
@@ -62,14 +62,17 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     if out.suffix.lower() not in MESH_EXTENSIONS:
         raise InputError(f"unknown mesh format {out.suffix or '(none)'!r}; use obj, ply, glb, "
                          "stl or off", out)
-    for src in (low, height, high):
-        if src is not None and Path(src).resolve() == out.resolve():
-            raise InputError("output would overwrite an input", out)
+    from ..samefile import refuse_overwrite
+
+    refuse_overwrite([out], [low, height, high], "input")
 
     t0 = time.perf_counter()
     low_mesh = load_mesh(low, role="low-poly")
     high_mesh = load_mesh(high, role="high-poly") if high else None
     h, info = read_height_map(height)
+    kind = info.metadata.get("bakecli:map", "")
+    if kind and kind != "height":
+        raise InputError(f"is a {kind} map (bakecli:map), not a height map", height)
     if ray_normals is None:
         ray_normals = str(stored_settings(info.metadata).get("ray_normals",
                                                              BakeSettings.ray_normals))
@@ -91,5 +94,4 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     if high_mesh is not None:
         line += f" mean={doc['mean']:.6g} max={doc['max']:.6g}"
     click.echo(line)
-    click.echo(f"bakecli: wrote {out} ({doc['vertices']:,} vertices, {doc['seconds']:.2f} s)",
-               err=True)
+    say(f"bakecli: wrote {out} ({doc['vertices']:,} vertices, {doc['seconds']:.2f} s)")

@@ -15,6 +15,7 @@ from .options import (
     exr_compression_option,
     normal_encoding_option,
     output_format,
+    say,
     y_down_option,
 )
 
@@ -63,8 +64,9 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     ext = _parse_extent(extent)
     if not math.isfinite(strength):
         raise InputError(f"--strength {strength} must be a finite number")
-    if Path(height).resolve() == out.resolve():
-        raise InputError("output would overwrite the input height map", out)
+    from ..samefile import refuse_overwrite
+
+    refuse_overwrite([out], [height], "input height map")
 
     h, info = read_height_map(height)
     normals = height_to_normal(h, strength=strength, extent=ext, wrap=wrap, method=method,
@@ -84,8 +86,8 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     write_map(out, "normal-tangent", normals, fmt=fmt, bit_depth=depth,
               settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")),
               extra=extra, compression=compression, normal_encoding=encoding)
-    click.echo(f"bakecli: wrote {out} ({h.shape[1]}x{h.shape[0]}, {method}, "
-               f"{'wrap' if wrap else 'clamp'}, strength {strength:g})", err=True)
+    say(f"bakecli: wrote {out} ({h.shape[1]}x{h.shape[0]}, {method}, "
+        f"{'wrap' if wrap else 'clamp'}, strength {strength:g})")
 
 
 def _parse_extent(text: str) -> tuple[float, float]:

@@ -86,6 +86,18 @@ def _one_line(text: str) -> str:
     return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 
+def _fail(args: list[str], message: str, code: int, kind: str = "error: ") -> int:
+    """A failed run: ``bakecli: <kind><message>`` on stderr, and `code` to exit with; with --json
+    also one document on stdout, {"ok": false, "error", "exit_code"}, unless the command
+    printed its own (the README promises a document on every exit)."""
+    from . import options
+
+    click.echo(f"bakecli: {kind}{message}", err=True)
+    if "--json" in args and not options.json_printed:
+        options.echo_json({"ok": False, "error": message, "exit_code": code})
+    return code
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the CLI and turn every failure into one line + exit code.
 
@@ -121,31 +133,27 @@ def _run(args: list[str]) -> int:
         hint = ""
         if isinstance(exc, click.UsageError) and exc.ctx is not None:
             hint = f" (see '{exc.ctx.command_path} --help')"
-        click.echo(f"bakecli: error: {_one_line(exc.format_message())}{hint}", err=True)
-        return exc.exit_code
+        return _fail(args, f"{_one_line(exc.format_message())}{hint}", exc.exit_code)
     except click.Abort:  # click's wrapper of an EOF at a prompt
         click.echo("bakecli: aborted", err=True)
         return 130
     except BakeError as exc:
-        click.echo(f"bakecli: error: {_one_line(str(exc))}", err=True)
-        return exc.exit_code
+        return _fail(args, _one_line(str(exc)), exc.exit_code)
     except MemoryError:
-        click.echo("bakecli: error: out of memory; try a smaller --size", err=True)
-        return EXIT_BAKE_FAILED
+        return _fail(args, "out of memory; try a smaller --size", EXIT_BAKE_FAILED)
     except OSError as exc:
         if debug:
             raise
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        click.echo(f"bakecli: error: {where}{_one_line(exc.strerror or str(exc))}", err=True)
-        return (EXIT_INPUT_ERROR if isinstance(exc, (FileNotFoundError, PermissionError,
-                                                     IsADirectoryError)) else
-                EXIT_BAKE_FAILED)
+        return _fail(args, f"{where}{_one_line(exc.strerror or str(exc))}",
+                     EXIT_INPUT_ERROR if isinstance(exc, (FileNotFoundError, PermissionError,
+                                                          IsADirectoryError))
+                     else EXIT_BAKE_FAILED)
     except Exception as exc:  # a bug: one line unless -vv
         if debug:
             raise
-        click.echo(f"bakecli: internal error: {type(exc).__name__}: {_one_line(str(exc))} "
-                   "(run with -vv for the traceback)", err=True)
-        return EXIT_BAKE_FAILED
+        return _fail(args, f"{type(exc).__name__}: {_one_line(str(exc))} (run with -vv for "
+                     "the traceback)", EXIT_BAKE_FAILED, "internal error: ")
     return 0
 
 
