@@ -10,12 +10,18 @@ loads Embree; if its bundled library cannot be found (another wheel layout), cal
 fall back to embreex's API (`available()` is False).
 
 Rays are traced in packets of W = 16 (`rtcIntersect16`) on CPUs with AVX-512, else 8
-(`rtcIntersect8`), flagged RTC_RAY_QUERY_FLAG_COHERENT: a baker's neighbouring rays start
-side by side and point the same way, and Embree's coherent packet traversal walks the BVH
-once for the whole packet. The packet is RTCRayHitW in structure-of-arrays layout,
-aligned to 4W bytes: field k of lane j is 32-bit word W k + j, with fields 0-2 org,
-3 tnear, 4-6 dir, 7 time, 8 tfar, 9 mask, 10 id, 11 flags, 12-14 Ng, 15 u, 16 v,
-17 primID, 18 geomID, 19 instID[0] (then instPrimID where the library has it).
+(`rtcIntersect8`), without RTC_RAY_QUERY_FLAG_COHERENT. Embree's coherent packet
+traversal loses hits: on a 192-triangle torus baked onto a rippled 262k-triangle torus
+(512x512, 1 sample) 1,572 of 252,004 rays missed with the flag in 16-wide packets and 0
+without it, and with 40% ray distances some coherent rays returned a surface behind the
+one they should have hit (t 2.25 where a ray traced alone hits at t 1.54). A coherent
+hit can be wrong, so re-tracing only the missed lanes would not make it right.
+Incoherent packets hit exactly what `rtcIntersect1` hits, ray by ray (same primitive,
+same t, u, v; tests/test_single_ray.py). The packet is RTCRayHitW in
+structure-of-arrays layout, aligned to 4W bytes: field k of lane j is 32-bit word W k +
+j, with fields 0-2 org, 3 tnear, 4-6 dir, 7 time, 8 tfar, 9 mask, 10 id, 11 flags, 12-14
+Ng, 15 u, 16 v, 17 primID, 18 geomID, 19 instID[0] (then instPrimID where the library has
+it). A single ray's RTCRayHit is the same layout with W = 1.
 """
 
 from __future__ import annotations
@@ -82,8 +88,10 @@ def _load() -> dict | None:
         from numba import types
 
         llvmlite.binding.load_library_permanently(path)
-        global _rtc_intersect8, _rtc_intersect16
+        global _rtc_intersect1, _rtc_intersect8, _rtc_intersect16
         signature = types.void(types.uintp, types.uintp, types.uintp, types.uintp)
+        _rtc_intersect1 = types.ExternalFunction(
+            "rtcIntersect1", types.void(types.uintp, types.uintp, types.uintp))
         _rtc_intersect8 = types.ExternalFunction("rtcIntersect8", signature)
         _rtc_intersect16 = types.ExternalFunction("rtcIntersect16", signature)
         if llvmlite.binding.address_of_symbol("clock_gettime"):  # C library: Linux, macOS
@@ -174,23 +182,31 @@ class Scene:
 
     def intersect(self, origins: np.ndarray, dirs: np.ndarray, tnear: np.ndarray,
                   tfar: np.ndarray, prim: np.ndarray, t: np.ndarray, u: np.ndarray,
-                  v: np.ndarray) -> None:
-        """First hit of each ray in (tnear, tfar], written into prim (-1 = miss), t, u, v.
+                  v: np.ndarray, back: np.ndarray, *, rule: int = 0, eps: float = 0.0,
+                  single: bool = False) -> int:
+        """The hit of each ray in (tnear, tfar] that `rule` chooses (RULE_FIRST or
+        RULE_FRONT, see `trace_rule`; eps, object units, is how far past a passed back
+        face the ray goes on), written into prim (-1 = miss), t, u, v and back (the hit
+        is on a back face). Returns how many rays met a back face first.
 
-        origins, dirs (n, 3) float32 (dirs unit); tnear, tfar (n,) float32. Runs without
-        the GIL: call it from several threads on disjoint slices.
+        origins, dirs (n, 3) float32 (dirs unit); tnear, tfar (n,) float32. single: each
+        ray traced alone (rtcIntersect1), the reference the packets are tested against.
+        Runs without the GIL: call it from several threads on disjoint slices.
         """
-        _intersect_loop(self.handle, packet_width(), origins, dirs, tnear, tfar, prim, t, u, v)
+        return _intersect_loop(self.handle, 1 if single else packet_width(), origins, dirs,
+                               tnear, tfar, prim, t, u, v, back, rule, np.float32(eps))
 
 
+_rtc_intersect1 = None
 _rtc_intersect8 = None  # numba ExternalFunctions, bound by symbol name in _load()
 _rtc_intersect16 = None
 _clock_gettime = None  # the C library's, for timing the ray stage inside compiled loops
 #: The C library's CLOCK_MONOTONIC (1 on Linux, 6 on macOS).
 _CLOCK_MONOTONIC = getattr(time, "CLOCK_MONOTONIC", 1)
 
-#: RTC_RAY_QUERY_FLAG_COHERENT, in RTCIntersectArguments.flags
-_QUERY_FLAG_COHERENT = 1 << 16
+#: RTCIntersectArguments.flags: RTC_RAY_QUERY_FLAG_INCOHERENT (0). Not
+#: RTC_RAY_QUERY_FLAG_COHERENT (1 << 16), which loses hits (see the module docstring).
+_QUERY_FLAGS = 0
 #: RTC_FEATURE_FLAG_ALL, in RTCIntersectArguments.feature_mask (what
 #: rtcInitIntersectArguments sets)
 _FEATURE_FLAG_ALL = 0xFFFFFFFF
@@ -200,10 +216,12 @@ _FEATURE_FLAG_ALL = 0xFFFFFFFF
 def packet_width() -> int:
     """Rays per Embree packet: 16 where the CPU has AVX-512, else 8.
 
-    Measured on the bench rays (1.3M-triangle high-poly, one thread, AVX-512 CPU):
-    incoherent 8-wide packets 6.2 Mrays/s and coherent ones 8.4 (8x8-texel blocks);
-    coherent 16-wide 12.0 (4x4 blocks). A CPU without AVX-512 has no 16-wide vectors, so
-    it gets 8 (chosen, not measured: the project's machines all have AVX-512).
+    Incoherent packets (see the module docstring), measured on the bench rays at 1024 x
+    1024, 4 samples (1.3M-triangle high-poly, one thread, AVX-512 CPU, a shared machine:
+    best of 5): 16-wide 3.0 Mrays/s, 8-wide 3.3, rays one by one (rtcIntersect1) 3.1;
+    the coherent 16-wide packets used before ran at 4.8 and lost hits. 16 is kept: the
+    widths are within the machine's noise. A CPU without AVX-512 has no 16-wide vectors,
+    so it gets 8.
     """
     try:
         import llvmlite.binding
@@ -216,24 +234,32 @@ def packet_width() -> int:
 
 
 @njit(cache=True, nogil=True)
-def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v):  # pragma: no cover
+def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v, back, rule,
+                    eps):  # pragma: no cover
     rf, ru, valid, args = new_packet(W)
+    lane_tmax, kept_words, kept = new_rule_buffers(W)
+    lane_back = np.zeros(W, np.bool_)
     n = origins.shape[0]
+    first_back = 0
     for s in range(0, n, W):
         m = min(W, n - s)
         for j in range(m):
             i = s + j
             set_ray(rf, ru, valid, W, j, origins[i, 0], origins[i, 1], origins[i, 2],
                     dirs[i, 0], dirs[i, 1], dirs[i, 2], tnear[i], tfar[i])
-        trace_packet(handle, W, m, rf, valid, args)
+            lane_tmax[j] = tfar[i]
+        first_back += trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax,
+                                 kept_words, kept, lane_back)
         for j in range(m):
             prim[s + j], t[s + j], u[s + j], v[s + j] = lane_hit(rf, ru, W, j)
+            back[s + j] = lane_back[j]
+    return first_back
 
 
 @device
 def new_packet(W):  # pragma: no cover - compiled
     """Buffers for one packet of W rays: the RTCRayHitW (as float32 and uint32 views of
-    the same words), the valid mask and the RTCIntersectArguments.
+    the same words), the valid mask and the RTCIntersectArguments (incoherent).
 
     RTCRayHitW is structure-of-arrays, aligned to 4W bytes: 12 ray fields of W lanes (org
     xyz, tnear, dir xyz, time, tfar, mask, id, flags), then the hit (Ng xyz, u, v, primID,
@@ -248,7 +274,7 @@ def new_packet(W):  # pragma: no cover - compiled
     valid = vbuf[voff: voff + W]  # -1: lane active, 0: lane idle
     # RTCIntersectArguments: flags, feature_mask, then null context/filter/intersect
     args = np.zeros(16, np.uint32)
-    args[0] = _QUERY_FLAG_COHERENT
+    args[0] = _QUERY_FLAGS
     args[1] = _FEATURE_FLAG_ALL
     return rf, ru, valid, args
 
@@ -278,11 +304,20 @@ def trace_packet(handle, W, m, rf, valid, args):  # pragma: no cover
     """Trace the first m lanes of a packet (the others are switched off)."""
     for j in range(m, W):
         valid[j] = 0
+    trace_valid(handle, W, rf, valid, args)
+
+
+@device
+def trace_valid(handle, W, rf, valid, args):  # pragma: no cover
+    """Trace the lanes of a packet that `valid` switches on (-1). A packet of W = 1 is
+    one RTCRayHit, traced alone by rtcIntersect1 when its lane is on."""
     vptr, ptr, aptr = valid.ctypes.data, rf.ctypes.data, args.ctypes.data
     if W == 16:
         _rtc_intersect16(vptr, handle, ptr, aptr)
-    else:
+    elif W == 8:
         _rtc_intersect8(vptr, handle, ptr, aptr)
+    elif valid[0] != 0:
+        _rtc_intersect1(handle, ptr, aptr)
 
 
 @device
@@ -308,5 +343,90 @@ def lane_hit(rf, ru, W, j):  # pragma: no cover
         v if hit else zero)
 
 
-__all__ = ["Scene", "available", "clock_available", "lane_hit", "monotonic_seconds",
-           "new_packet", "packet_width", "set_ray", "trace_packet"]
+#: How many surfaces the front rule passes on one ray before it gives up (it then
+#: keeps the ray's first hit). Bounded, so a degenerate scene cannot loop forever.
+MAX_BACK_LAYERS = 8
+#: RULE_FIRST: the first surface the ray meets. RULE_FRONT: the first one it meets from
+#: the front (see `trace_rule`).
+RULE_FIRST = 0
+RULE_FRONT = 1
+
+
+@device
+def lane_backface(rf, ru, W, j):  # pragma: no cover
+    """True when lane j hit a face from behind: Embree's geometric normal Ng (the
+    counter-clockwise normal, unnormalised) points along the ray (dot > 0)."""
+    d = (rf[12 * W + j] * rf[4 * W + j] + rf[13 * W + j] * rf[5 * W + j]
+         + rf[14 * W + j] * rf[6 * W + j])
+    return ru[18 * W + j] != 0xFFFFFFFF and d > 0.0
+
+
+@device
+def new_rule_buffers(W):  # pragma: no cover - compiled
+    """What `trace_rule` keeps per lane: the tmax of each ray, the words of its first
+    (back-face) hit (tfar, Ng xyz, u, v, primID, geomID) and whether it has one."""
+    return np.zeros(W, np.float32), np.zeros((W, 8), np.uint32), np.zeros(W, np.bool_)
+
+
+@device
+def trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax, kept_words,
+               kept, back):  # pragma: no cover
+    """Trace the first m lanes of a packet under a hit rule; afterwards each lane holds
+    the hit the rule chose (read it with `lane_hit`) and back[j] says whether that hit is
+    on a back face. Returns how many rays met a back face first (passed or kept).
+
+    RULE_FIRST: the first hit. RULE_FRONT: the first hit on a front face. A ray whose
+    hit is a back face started inside the high-poly (inside the other lip, the other
+    foot, another shell): it is traced on from the same origin, its tnear just past that
+    hit (t + eps, object units), to its tmax (`lane_tmax`), at most MAX_BACK_LAYERS
+    times. A ray that finds no front face in reach keeps its first hit, a back face
+    (back[j] True), so a high-poly with a few inward-wound faces still bakes there.
+    """
+    trace_packet(handle, W, m, rf, valid, args)
+    first_back = 0
+    for j in range(m):
+        back[j] = lane_backface(rf, ru, W, j)
+        if back[j]:
+            first_back += 1
+    if rule != RULE_FRONT or first_back == 0:
+        return first_back
+    for j in range(W):
+        kept[j] = False
+    for _ in range(MAX_BACK_LAYERS):
+        again = False
+        for j in range(W):
+            valid[j] = 0
+            if j < m and back[j]:
+                if not kept[j]:
+                    kept[j] = True
+                    kept_words[j, 0] = ru[8 * W + j]
+                    for k in range(7):
+                        kept_words[j, 1 + k] = ru[(12 + k) * W + j]
+                rf[3 * W + j] = rf[8 * W + j] + eps  # tnear: just past this hit
+                rf[8 * W + j] = lane_tmax[j]
+                ru[17 * W + j] = 0xFFFFFFFF
+                ru[18 * W + j] = 0xFFFFFFFF
+                ru[19 * W + j] = 0xFFFFFFFF
+                valid[j] = -1
+                again = True
+        if not again:
+            break
+        trace_valid(handle, W, rf, valid, args)
+        for j in range(m):
+            back[j] = valid[j] != 0 and lane_backface(rf, ru, W, j)
+    for j in range(m):
+        # no front face in reach (a miss, or back faces to the last layer): the first hit
+        if kept[j] and (ru[18 * W + j] == 0xFFFFFFFF or lane_backface(rf, ru, W, j)):
+            ru[8 * W + j] = kept_words[j, 0]
+            for k in range(7):
+                ru[(12 + k) * W + j] = kept_words[j, 1 + k]
+            back[j] = True
+        else:
+            back[j] = False
+    return first_back
+
+
+__all__ = ["MAX_BACK_LAYERS", "RULE_FIRST", "RULE_FRONT", "Scene", "available",
+           "clock_available", "lane_backface", "lane_hit", "monotonic_seconds",
+           "new_packet", "new_rule_buffers", "packet_width", "set_ray", "trace_packet",
+           "trace_rule", "trace_valid"]
