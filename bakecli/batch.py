@@ -182,7 +182,7 @@ def run_job(job: Job) -> dict[str, Any]:
     report: dict[str, Any] = {"name": job.name, "low": job.low, "high": list(job.high),
                               "out": job.out}
     try:
-        result = bake(job.low, list(job.high), job.settings, out_dir=job.out)
+        result = bake(job.low, list(job.high), job.settings, out_dir=job.out, keep_maps=False)
     except BakeError as exc:
         report.update(ok=False, error=str(exc), exit_code=exc.exit_code)
     except Exception as exc:  # a bug or an OS failure: this job fails, the others go on

@@ -246,11 +246,35 @@ def write_image(
 
     dest = Path(path)
     pix = np.ascontiguousarray(pixels if pixels.ndim == 3 else pixels[..., None])
-    h, w, c = pix.shape
+    spec = image_spec(dest, pix.shape, pix.dtype, metadata, compression)
+    with atomic_path(dest) as tmp:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None:
+            raise InputError(f"cannot write images of type {dest.suffix!r}", dest)
+        ok = out.open(tmp, spec) and out.write_image(pix)
+        ok = out.close() and ok  # EXR and PNG writers flush (and may fail) on close
+        err = out.geterror() or oiio.geterror()
+        if not ok:
+            raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
+                             f"{_disk_space_hint(tmp, pix.nbytes)}")
+        if os.path.getsize(tmp) == 0:
+            raise BakeFailed(f"{dest}: writing failed (empty file)")
+    return dest
+
+
+def image_spec(dest: Path, shape: tuple[int, int, int], dtype: np.dtype,
+               metadata: dict[str, str] | None, compression: str):
+    """The OpenImageIO ImageSpec of a map file: (H, W, C) pixels of `dtype`, channels
+    RGB or Y, linear, `metadata` as attributes, `compression` the EXR codec. One place
+    for `write_image` and `stream_image`, so a file streamed in row bands gets the same
+    header, hence the same bytes, as one written whole."""
+    import OpenImageIO as oiio
+
+    h, w, c = shape
     type_desc = {
         np.dtype(np.uint8): oiio.UINT8, np.dtype(np.uint16): oiio.UINT16,
         np.dtype(np.float16): oiio.HALF, np.dtype(np.float32): oiio.FLOAT,
-    }[pix.dtype]
+    }[np.dtype(dtype)]
     spec = oiio.ImageSpec(w, h, c, type_desc)
     if c == 3:
         spec.channelnames = ("R", "G", "B")
@@ -265,19 +289,70 @@ def write_image(
         spec.attribute("compression", compression)
     for key, value in (metadata or {}).items():
         spec.attribute(key, str(value))
+    return spec
+
+
+class ImageStream:
+    """An image file being written in row bands, top to bottom (`stream_image`)."""
+
+    def __init__(self, dest: Path, tmp: str, out, height: int) -> None:
+        self.dest, self.tmp, self._out, self.height = dest, tmp, out, height
+        self.rows = 0  # rows written so far
+
+    def write(self, pixels: np.ndarray) -> None:
+        """Append (n, W, C) or (n, W) pixels (the file's dtype) below the rows written.
+        OpenImageIO compresses them without holding the GIL."""
+        import OpenImageIO as oiio
+
+        pix = np.ascontiguousarray(pixels if pixels.ndim == 3 else pixels[..., None])
+        end = self.rows + len(pix)
+        if end > self.height:
+            raise ValueError(f"{self.dest}: {end} rows written to an image of {self.height}")
+        if len(pix) and not self._out.write_scanlines(self.rows, end, 0, pix):
+            err = self._out.geterror() or oiio.geterror()
+            why = _one_line(err) or "unknown error"
+            raise BakeFailed(f"{self.dest}: writing failed ({why})"
+                             f"{_disk_space_hint(self.tmp, pix.nbytes)}")
+        self.rows = end
+
+
+@contextlib.contextmanager
+def stream_image(path: str | os.PathLike, shape: tuple[int, ...], dtype: np.dtype,
+                 metadata: dict[str, str] | None = None, *, compression: str = "zip"
+                 ) -> Iterator[ImageStream]:
+    """Write an (H, W[, C]) image band by band: yields an `ImageStream`, whose `write`
+    appends rows; the file is complete, and renamed onto `path` (`atomic_path`: inside an
+    `atomic_batch`, when the batch ends), only when every row was written and the block
+    ends without an exception. The bytes equal `write_image`'s for the same pixels (the
+    scanline writers of EXR and PNG compress the same row blocks either way), while only
+    one band of the pixels need exist at a time: an 8K bake stays in bounded memory."""
+    import OpenImageIO as oiio
+
+    dest = Path(path)
+    full = (shape[0], shape[1], shape[2] if len(shape) == 3 else 1)
+    spec = image_spec(dest, full, dtype, metadata, compression)
     with atomic_path(dest) as tmp:
         out = oiio.ImageOutput.create(tmp)
         if out is None:
             raise InputError(f"cannot write images of type {dest.suffix!r}", dest)
-        ok = out.open(tmp, spec) and out.write_image(pix)
-        ok = out.close() and ok  # EXR and PNG writers flush (and may fail) on close
-        err = out.geterror() or oiio.geterror()
+        if not out.open(tmp, spec):
+            raise BakeFailed(f"{dest}: writing failed "
+                             f"({_one_line(out.geterror() or oiio.geterror())})")
+        stream = ImageStream(dest, tmp, out, full[0])
+        try:
+            yield stream
+        except BaseException:
+            out.close()
+            raise
+        ok = out.close()  # EXR and PNG writers flush (and may fail) on close
+        if stream.rows != full[0]:
+            raise BakeFailed(f"{dest}: writing failed ({stream.rows} of {full[0]} rows)")
         if not ok:
+            err = out.geterror() or oiio.geterror()
             raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
-                             f"{_disk_space_hint(tmp, pix.nbytes)}")
+                             f"{_disk_space_hint(tmp, 0)}")
         if os.path.getsize(tmp) == 0:
             raise BakeFailed(f"{dest}: writing failed (empty file)")
-    return dest
 
 
 def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, str], bool]:

@@ -158,27 +158,59 @@ def height_range(result: BakeResult) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[str]:
-    """Write every map (and the unwrapped low-poly) atomically; return the paths."""
+def map_extras(settings: BakeSettings, front: float, rear: float) -> dict[str, dict]:
+    """Map name -> the ``bakecli:`` attributes its file carries besides the settings."""
+    common = {
+        "tangent_basis": settings.tangent_basis,
+        "convention": "directx-y-down" if settings.y_down else "opengl-y-up",
+        "bitangent": settings.bitangent,
+        "front": front,
+        "rear": rear,
+    }
+    extras = {}
+    for name in settings.maps:
+        extras[name] = dict(common)
+        if name == "height":
+            extras[name]["units"] = "object units, positive outward"
+    return extras
+
+
+def map_encoder(settings: BakeSettings, front: float, rear: float,
+                png_range: tuple[float, float] | None = None):
+    """encode(map name, rows) -> (stored pixels, metadata) as `write_outputs` writes the
+    maps: for a streaming bake (mapstream.MapStream), which encodes row bands. A PNG
+    height map needs `png_range` (the data range is known only after the bake)."""
+    settings_json = settings.to_json()
+    extras = map_extras(settings, front, rear)
+
+    def encode(name: str, rows: np.ndarray) -> tuple[np.ndarray, dict[str, str]]:
+        return encode_map(name, rows, fmt=settings.format, bit_depth=settings.bit_depth,
+                          settings_json=settings_json, extra=extras[name],
+                          normal_encoding=settings.normal_encoding,
+                          height_range=png_range if name == "height" else None)
+
+    return encode
+
+
+def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
+                  streamed: dict[str, Path] | None = None) -> list[str]:
+    """Write every map (and the unwrapped low-poly) atomically; return the paths.
+    `streamed`: maps a streaming bake has written already (name -> path), listed in
+    the paths in their place but not written again."""
     st = result.settings
     settings_json = st.to_json()
-    common = {
-        "tangent_basis": st.tangent_basis,
-        "convention": "directx-y-down" if st.y_down else "opengl-y-up",
-        "bitangent": st.bitangent,
-        "front": result.stats["front"],
-        "rear": result.stats["rear"],
-    }
+    extras = map_extras(st, result.stats["front"], result.stats["rear"])
+    streamed = streamed or {}
     jobs: list[tuple[Path, str, dict]] = []
     for name in st.maps:
-        extra = dict(common)
-        if name == "height":
-            extra["units"] = "object units, positive outward"
-            if st.format == "png":
-                log.info("height map range [%g, %g] object units -> PNG [0, 1]",
-                         *height_range(result))
-        jobs.append((map_path(result.low, out_dir, st, name), name, extra))
-    files = _write_maps(result, jobs, settings_json)
+        if name == "height" and st.format == "png":
+            log.info("height map range [%g, %g] object units -> PNG [0, 1]",
+                     *height_range(result))
+        if name not in streamed:
+            jobs.append((map_path(result.low, out_dir, st, name), name, extras[name]))
+    written = dict(zip([name for _, name, _ in jobs], _write_maps(result, jobs, settings_json),
+                       strict=True))
+    files = [str(streamed[name]) if name in streamed else written[name] for name in st.maps]
     if result.debug:
         files += write_debug_maps(result, out_dir)
     if unwrapped:
@@ -217,6 +249,8 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
                          height_range=png_range if name == "height" else None)
 
     workers = max(1, min(len(jobs), st.threads or available_cores()))
+    if not jobs:
+        return []
     if workers == 1:
         return [str(write(*job)) for job in jobs]
     with ThreadPoolExecutor(max_workers=workers) as pool:

@@ -143,18 +143,10 @@ def pad_maps(maps: list[np.ndarray], filled: np.ndarray, radius: int,
     if radius <= 0 or not filled.any():
         return
     h = filled.shape[0]
-    planes = [m if m.ndim == 3 else m[..., None] for m in maps]  # (H, W, C) views
 
     def pad_band(r0: int) -> None:
         # bands write only their own empty texels and read only filled ones: no races
-        r1 = min(h, r0 + BAND_ROWS)
-        lo, hi = max(0, r0 - radius), min(h, r1 + radius)
-        band = filled[lo:hi]
-        if not band.any():
-            return
-        src_r, src_c, d2 = feature_transform(band, radius)
-        for m in planes:
-            _fill_kernel(m, src_r, src_c, d2, lo, r0, r1)
+        pad_rows(maps, filled, radius, r0, min(h, r0 + BAND_ROWS))
 
     bands = list(range(0, h, BAND_ROWS))
     workers = min(len(bands), threads or available_cores())
@@ -164,6 +156,24 @@ def pad_maps(maps: list[np.ndarray], filled: np.ndarray, radius: int,
         return
     with ThreadPoolExecutor(max_workers=workers) as pool:
         list(pool.map(pad_band, bands))
+
+
+def pad_rows(maps: list[np.ndarray], filled: np.ndarray, radius: int, row0: int,
+             row1: int) -> None:
+    """Pad rows [row0, row1) of each (H, W[, C]) map in place (see `pad_maps`).
+
+    Reads `filled` and the maps' filled texels only in rows [row0 - radius, row1 +
+    radius): a bake that streams its maps pads a band as soon as the rows a halo of
+    `radius` below it are averaged, and may drop rows more than `radius` above it. The
+    result does not depend on how the rows are split into bands."""
+    h = filled.shape[0]
+    lo, hi = max(0, row0 - radius), min(h, row1 + radius)
+    band = filled[lo:hi]
+    if radius <= 0 or row1 <= row0 or not band.any():
+        return
+    src_r, src_c, d2 = feature_transform(band, radius)
+    for m in maps:
+        _fill_kernel(m if m.ndim == 3 else m[..., None], src_r, src_c, d2, lo, row0, row1)
 
 
 @njit(cache=True, nogil=True)

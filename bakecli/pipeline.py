@@ -16,10 +16,12 @@ tilepass.py, which gives the staged path's maps bit for bit without its arrays.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
 import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
@@ -101,6 +103,7 @@ def bake(
     *,
     out_dir: str | os.PathLike | None = None,
     progress: Callable[[int, int], None] | None = None,
+    keep_maps: bool = True,
     **overrides: Any,
 ) -> BakeResult:
     """Bake maps of `high` onto the UVs of `low`.
@@ -113,6 +116,11 @@ def bake(
     out_dir : when given, the maps are written there as ``<low stem>_<map>.<ext>``
         (and the unwrapped low-poly, if it was unwrapped).
     progress : called as progress(tiles_done, tiles_total) from the main thread.
+    keep_maps : False (with `out_dir`) streams the maps to their files as their rows are
+        baked (mapstream.py), in bounded memory, and leaves them out of `maps` (the
+        files are the same). Not with --debug-rays or --export-tangents, which need the
+        whole maps, and not for a PNG height map without --height-range, whose range is
+        known only at the end (kept in `maps` and written whole).
     """
     settings = (settings or BakeSettings()).replace(**overrides) if overrides else (
         settings or BakeSettings())
@@ -124,8 +132,9 @@ def bake(
         timings[stage] = timings.get(stage, 0.0) + now - t0
         return now
 
+    streamed = _streamed_maps(settings) if out_dir is not None and not keep_maps else []
     # cheap checks first, so a long load is not wasted: memory, then the output folder
-    _check_memory(settings)
+    _check_memory(settings, streamed)
     if out_dir is not None:
         from .imagefile import check_output_folder
 
@@ -172,52 +181,72 @@ def bake(
                           settings.size)
     rows_per_tile = max(1, min(h, TILE_SAMPLES // max(1, w * settings.samples)))
     tiles = [(r, min(h, r + rows_per_tile)) for r in range(0, h, rows_per_tile)]
-    acc = _Accumulator(settings)
+    acc = _Accumulator(settings, streamed)
     tile_fn = _TileBaker(index, offsets, frames, scenes, face_scene, high_normals,
                          front, rear, settings, acc)
     threads = settings.threads or available_cores()
-    t0 = time.perf_counter()
-    _run_tiles(tile_fn, tiles, threads, progress)
-    t_tiles = time.perf_counter() - t0
-    for stage, secs in tile_fn.timings.items():
-        timings[stage] = secs / threads  # CPU seconds spread over the threads
-    timings["tiles_wall"] = t_tiles
+    with contextlib.ExitStack() as files:
+        stream = _open_stream(files, acc, streamed, low_mesh, out_dir, front, rear,
+                              settings)
 
-    t0 = time.perf_counter()
-    maps = acc.finish(threads)
-    if acc.cancelled.get("normal-object"):
-        _settle_cancelled(maps["normal-object"], acc.hit, index, offsets, frames, front, rear)
-    from .padding import pad_maps
+        def tile_done(tile: tuple[int, int], cancelled: int) -> None:
+            # in row order, in this thread: settle the tile's cancelled object-space
+            # normals (they are padding's sources), then pad and write what is complete
+            if cancelled:
+                _settle_cancelled(acc.sums["normal-object"], acc.hit, index, offsets,
+                                  frames, front, rear, rows=tile)
+            if stream is not None:
+                stream.rows_done(tile[1])
 
-    pad_maps(list(maps.values()), acc.hit, settings.padding_texels, settings.threads)
-    t0 = lap("padding", t0)
+        t0 = time.perf_counter()
+        # a streaming bake keeps the tiles a band or two ahead of its writer
+        ahead = 4 * threads if stream is None else max(
+            4 * threads, -(-2 * _stream_band_rows() // rows_per_tile))
+        _run_tiles(tile_fn, tiles, threads, progress, tile_done, ahead)
+        t_tiles = time.perf_counter() - t0
+        for stage, secs in tile_fn.timings.items():
+            timings[stage] = secs / threads  # CPU seconds spread over the threads
+        timings["tiles_wall"] = t_tiles
 
-    stats = _stats(settings, acc, front, rear, diag, uv_report, unwrapped)
-    stats["high_winding_reversed"] = reversed_winding
-    result = BakeResult(maps, acc.covered, acc.hit, stats, settings, low_mesh)
-    if settings.debug_rays:
-        result.debug = {"rays": acc.debug, "ray-length": _ray_lengths(
-            index, offsets, frames, front, rear, acc.covered, settings)}
-        stats["debug_rays"] = _debug_counts(acc.debug)
-    try:
-        _check_misses(result, high_mesh.path)
-    except BakeFailed as exc:
-        if out_dir is not None and result.debug:  # the debug maps show where rays missed
-            from .output import write_debug_maps
+        t0 = time.perf_counter()
+        from .padding import pad_maps
 
-            written = write_debug_maps(result, Path(out_dir))
-            failed = BakeFailed(f"{exc}; see {written[0]}")
-            failed.stats = stats
-            raise failed from None
-        raise
-    _warn_rays(stats, settings)  # a bake that failed on its misses has said so already
-    if out_dir is not None:
-        from .imagefile import atomic_batch
-        from .output import write_outputs
+        maps = {name: s for name, s in acc.sums.items() if name not in streamed}
+        pad_maps(list(maps.values()), acc.hit, settings.padding_texels, settings.threads)
+        t0 = lap("padding", t0)
+        if stream is not None:  # its padding and writing ran during the tiles
+            timings["padding"] += stream.seconds["padding"]
+            timings["stream_write"] = stream.seconds["write"]
 
-        with atomic_batch():  # all maps replace the earlier bake's together, or none do
-            result.files = write_outputs(result, Path(out_dir), unwrapped)
-        t0 = lap("write", t0)
+        stats = _stats(settings, acc, front, rear, diag, uv_report, unwrapped)
+        stats["high_winding_reversed"] = reversed_winding
+        result = BakeResult(maps, acc.covered, acc.hit, stats, settings, low_mesh)
+        if settings.debug_rays:
+            result.debug = {"rays": acc.debug, "ray-length": _ray_lengths(
+                index, offsets, frames, front, rear, acc.covered, settings)}
+            stats["debug_rays"] = _debug_counts(acc.debug)
+        try:
+            _check_misses(result, high_mesh.path)
+        except BakeFailed as exc:
+            if out_dir is not None and result.debug:  # the debug maps show where rays missed
+                from .output import write_debug_maps
+
+                written = write_debug_maps(result, Path(out_dir))
+                failed = BakeFailed(f"{exc}; see {written[0]}")
+                failed.stats = stats
+                raise failed from None
+            raise
+        _warn_rays(stats, settings)  # a bake that failed on its misses has said so already
+        if out_dir is not None:
+            from .imagefile import atomic_batch
+            from .output import write_outputs
+
+            # all maps replace the earlier bake's together, or none do (a streaming bake's
+            # batch is open already: its maps are in it)
+            with atomic_batch() if stream is None else contextlib.nullcontext():
+                result.files = write_outputs(result, Path(out_dir), unwrapped,
+                                             streamed=stream.paths if stream else None)
+            t0 = lap("write", t0)
     stats["timings"] = {k: round(v, 4) for k, v in timings.items()}
     stats["seconds"] = round(time.perf_counter() - t_start, 4)
     return result
@@ -240,42 +269,101 @@ def _unwrap_if_needed(low: MeshArrays, cage: MeshArrays | None, settings: BakeSe
     return low, False
 
 
-def _run_tiles(tile_fn: Callable[[tuple[int, int]], None], tiles: list[tuple[int, int]],
-               threads: int, progress: Callable[[int, int], None] | None) -> None:
+def _run_tiles(tile_fn: Callable[[tuple[int, int]], int], tiles: list[tuple[int, int]],
+               threads: int, progress: Callable[[int, int], None] | None,
+               done: Callable[[tuple[int, int], int], None] | None = None,
+               ahead: int = 8) -> None:
     """Bake every tile, on `threads` threads (Embree and the kernels release the GIL).
-    Progress is reported from the calling thread, in tile order; on an error or an
-    interrupt the tiles not yet started are cancelled."""
+    After each tile, in tile order and in the calling thread, `done(tile, what tile_fn
+    returned)` runs and progress is reported; at most `ahead` tiles are queued beyond the
+    one awaited, so a streaming bake's rows wait for its writer in bounded memory. On an
+    error or an interrupt the tiles not yet started are cancelled."""
+
+    def finished(i: int, value: int) -> None:
+        if done:
+            done(tiles[i], value)
+        if progress:
+            progress(i + 1, len(tiles))
+
     if threads == 1:
         for i, tile in enumerate(tiles):
-            tile_fn(tile)
-            if progress:
-                progress(i + 1, len(tiles))
+            finished(i, tile_fn(tile))
         return
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        futures = [pool.submit(tile_fn, tile) for tile in tiles]
+        futures: deque = deque()
+        queued = 0
         try:
-            for i, fut in enumerate(futures):
-                fut.result()
-                if progress:
-                    progress(i + 1, len(tiles))
+            for i in range(len(tiles)):
+                while queued < len(tiles) and len(futures) <= ahead:
+                    futures.append(pool.submit(tile_fn, tiles[queued]))
+                    queued += 1
+                finished(i, futures.popleft().result())
         except BaseException:
             for fut in futures:
                 fut.cancel()
             raise
 
 
-class _Accumulator:
-    """Per-texel sums of the samples' values, filled tile by tile (disjoint rows)."""
+def _streamed_maps(settings: BakeSettings) -> list[str]:
+    """The maps a bake with keep_maps=False streams to their files (mapstream.py): all,
+    except with --debug-rays or --export-tangents (which use the whole maps), and except a
+    PNG height map without --height-range (its codes need the whole bake's range)."""
+    if settings.debug_rays or settings.extra.get("export_tangents"):
+        return []
+    return [name for name in settings.maps if not (
+        name == "height" and settings.format == "png" and settings.height_range is None)]
 
-    def __init__(self, settings: BakeSettings) -> None:
+
+def _stream_band_rows() -> int:
+    """Rows a streaming bake pads and writes at a time (mapstream.BAND_ROWS)."""
+    from .mapstream import BAND_ROWS
+
+    return BAND_ROWS
+
+
+def _open_stream(files: contextlib.ExitStack, acc: _Accumulator, streamed: list[str],
+                 low: MeshArrays, out_dir, front: float, rear: float,
+                 settings: BakeSettings):
+    """The `mapstream.MapStream` of a streaming bake, inside an atomic batch entered on
+    `files` (so its maps and the bake's other files are renamed into place together),
+    or None when the bake streams no map."""
+    if not streamed:
+        return None
+    from .imagefile import atomic_batch
+    from .mapstream import MapStream
+    from .output import map_encoder, map_path
+
+    files.enter_context(atomic_batch())
+    paths = {name: map_path(low, Path(out_dir), settings, name) for name in streamed}
+    return files.enter_context(MapStream(
+        {name: acc.stores[name] for name in streamed}, acc.hit, settings.padding_texels,
+        paths, map_encoder(settings, front, rear, settings.height_range),
+        settings.exr_compression))
+
+
+class _Accumulator:
+    """Per-texel sums of the samples' values, filled tile by tile (disjoint rows), and
+    averaged by each tile as it finishes (`finish_rows`). The maps in `streamed` live in
+    `mapstream.RowStore`s (`stores`), whose rows a streaming bake gives back once
+    written."""
+
+    def __init__(self, settings: BakeSettings, streamed: list[str] = ()) -> None:
         w, h = settings.size
         self.settings = settings
         self.sums: dict[str, np.ndarray] = {}
+        self.stores: dict = {}
         for name in settings.maps:
             shape = (h, w) if name == "height" else (h, w, 3)
-            self.sums[name] = np.zeros(shape, np.float32)
+            if name in streamed:
+                from .mapstream import RowStore
+
+                self.stores[name] = RowStore(shape)
+                self.sums[name] = self.stores[name].array
+            else:
+                self.sums[name] = np.zeros(shape, np.float32)
         self.count = np.zeros((h, w), np.uint8)  # hit samples per texel (<= 16)
         self.covered = np.zeros((h, w), bool)
+        self.hit = np.zeros((h, w), bool)  # count > 0, set by finish_rows
         self.debug = np.zeros((h, w), np.uint8) if settings.debug_rays else None
         self.rays = 0
         self.misses = 0
@@ -285,39 +373,27 @@ class _Accumulator:
         self.height_min = math.inf
         self.height_max = -math.inf
 
-    def finish(self, threads: int = 1) -> dict[str, np.ndarray]:
-        """Averages of the summed samples, in place (no second copy of an 8K map):
-        normals renormalised after averaging, heights divided by their sample count;
-        texels without a hit get their map's BACKGROUND until padding reaches them.
-        Bands of rows run on `threads` threads (the kernel releases the GIL)."""
+    def finish_rows(self, row0: int, row1: int) -> int:
+        """Averages of the summed samples of rows [row0, row1), in place (no second copy
+        of a map): normals renormalised after averaging, heights divided by their sample
+        count; texels without a hit get their map's BACKGROUND until padding reaches
+        them. Returns how many object-space normals cancelled exactly (see
+        `finish_averages` and `_settle_cancelled`). Runs in the tile's thread (the
+        kernel releases the GIL)."""
         from .shading import finish_averages
 
-        self.hit = self.count > 0
-        w, h = self.settings.size
-        rows = -(-h // max(1, threads))
-        jobs = []
+        w = self.settings.size[0]
+        count = self.count[row0:row1].reshape(-1)
+        self.hit[row0:row1] = self.count[row0:row1] > 0
+        cancelled = 0
         for name, s in self.sums.items():
             bg = BACKGROUND[name]
-            for r0 in range(0, h, rows):
-                band = slice(r0 * w, min(h, r0 + rows) * w)
-                jobs.append((name, s.reshape(w * h, -1)[band], self.count.reshape(-1)[band],
-                             bg if isinstance(bg, tuple) else (bg,)))
-
-        def run(job) -> tuple[str, int]:
-            name, sums, count, background = job
-            return name, finish_averages(sums, count, normalise=name != "height",
-                                         background=background)
-
-        if threads > 1:
-            with ThreadPoolExecutor(max_workers=threads) as pool:
-                done = list(pool.map(run, jobs))
-        else:
-            done = [run(job) for job in jobs]
-        #: map -> hit texels whose unit samples cancelled exactly (see finish_averages)
-        self.cancelled = {name: 0 for name in self.sums}
-        for name, n in done:
-            self.cancelled[name] += n
-        return self.sums
+            n = finish_averages(s[row0:row1].reshape((row1 - row0) * w, -1), count,
+                                normalise=name != "height",
+                                background=bg if isinstance(bg, tuple) else (bg,))
+            if name == "normal-object":
+                cancelled = n
+        return cancelled
 
 
 #: Bake ordinary tiles in one compiled pass (tilepass.py) where it applies; False forces
@@ -354,11 +430,16 @@ class _TileBaker:
         with self._lock:
             self.timings[stage] = self.timings.get(stage, 0.0) + seconds
 
-    def __call__(self, tile: tuple[int, int]) -> None:
+    def __call__(self, tile: tuple[int, int]) -> int:
+        """Bake and average the tile's rows; returns `_Accumulator.finish_rows`'s count."""
         if self.fused:
             self._fused(tile)
         else:
             self._staged(tile)
+        t0 = time.perf_counter()
+        cancelled = self.acc.finish_rows(*tile)
+        self._lap("finish", t0)
+        return cancelled
 
     def _fused(self, tile: tuple[int, int]) -> None:
         """Rasterise, then ray, trace and shade in one compiled pass (tilepass.py)."""
@@ -496,23 +577,25 @@ def _fused_pass_applies(scenes: list, settings: BakeSettings) -> bool:
 
 
 def _settle_cancelled(normals: np.ndarray, hit: np.ndarray, index: TriangleIndex,
-                      offsets: np.ndarray, frames: LowFrames, front: float, rear: float
-                      ) -> int:
+                      offsets: np.ndarray, frames: LowFrames, front: float, rear: float,
+                      rows: tuple[int, int] | None = None) -> int:
     """Give a unit normal to the object-space texels whose samples cancelled exactly.
 
     That takes coincident faces facing opposite ways, hit by a texel's rays in equal
     numbers: no direction is more right than the other. Such a texel gets the object
     space's "no detail" value, the low-poly's shading normal at its first covered
     sample, or, where that is zero (a fold of the low-poly), the direction back along
-    that sample's ray. The texels are found by a scan of the map, which runs only when
-    `finish_averages` counted some. Returns how many were set.
+    that sample's ray. The texels are found by a scan of the map's `rows` (row0, row1;
+    all rows when None), which runs only when `finish_averages` counted some there.
+    Returns how many were set.
     """
     from .raygen import make_rays
     from .shading import interpolate, normalize_rows
 
-    bad = hit & ~np.any(normals != 0.0, axis=2)
-    for r in np.unique(np.nonzero(bad)[0]):
-        cols = np.flatnonzero(bad[r])
+    row0, row1 = rows or (0, len(hit))
+    bad = hit[row0:row1] & ~np.any(normals[row0:row1] != 0.0, axis=2)
+    for r in np.unique(np.nonzero(bad)[0]) + row0:
+        cols = np.flatnonzero(bad[r - row0])
         face_img, bary_img, _ = rasterize_tile(index, int(r), int(r) + 1, offsets)
         covered = face_img[:, 0, cols] >= 0  # (S, n): every hit texel has one
         first = np.argmax(covered, axis=0)
@@ -604,17 +687,21 @@ def _refuse_overwriting_inputs(low, high, cage, out_dir, settings) -> None:
                              path)
 
 
-def _check_memory(settings: BakeSettings) -> None:
+def _check_memory(settings: BakeSettings, streamed: list[str] = ()) -> None:
     """Fail up front when the map buffers alone would not fit in the machine's memory.
+    The maps in `streamed` are written as they are baked: they hold a few bands of rows
+    (mapstream.py), counted with the tiles.
 
     Raises `BakeFailed` (exit 1: the same bake can run on a bigger machine) with the
     estimate and the memory available, instead of being killed by the OOM killer halfway.
     """
     w, h = settings.size
     per_texel = 2 + 4  # coverage/hit masks, counts, debug
-    for name in settings.maps:
+    kept = [name for name in settings.maps if name not in streamed]
+    for name in kept:
         per_texel += 4 if name == "height" else 12
-    per_texel += max(per_texel // 2, 4)  # encoded copy for writing, one map at a time
+    if kept:
+        per_texel += max(per_texel // 2, 4)  # encoded copy for writing, one map at a time
     need = w * h * per_texel + 512 * 2**20  # + tiles, BVH and interpreter
     avail = _available_memory()
     if avail and need > avail:

@@ -134,7 +134,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
             Path(p).resolve() for p in [low, *high] + ([cage] if cage else [])}:
         raise InputError("--depfile would overwrite this input", depfile)
     try:
-        result = bake(low, list(high), settings, out_dir=out_dir, progress=progress)
+        result = bake(low, list(high), settings, out_dir=out_dir, progress=progress,
+                      keep_maps=False)  # maps stream to their files: bounded memory
     except BakeFailed as exc:
         if as_json:  # scripts get their document (ok: false) also when the bake fails
             echo_json({"ok": False, "error": str(exc), **(getattr(exc, "stats", None) or {})})
