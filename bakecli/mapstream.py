@@ -26,6 +26,10 @@ from .padding import pad_rows
 #: Rows padded, encoded and written at a time (a multiple of EXR's 16- and 32-row zip
 #: and piz blocks; each band's padding transform also reads `radius` rows either side).
 BAND_ROWS = 512
+#: Rows per scanline write: each call compresses without returning to Python, so short
+#: calls let the main thread's signal handlers run promptly (an interrupt stops the bake
+#: within a fraction of a second, as when it waits on the tiles).
+WRITE_ROWS = 32
 
 
 class RowStore:
@@ -124,4 +128,5 @@ class MapStream:
             stream = self._files.enter_context(stream_image(
                 self.paths[name], shape, pixels.dtype, meta, compression=self.compression))
             self._streams[name] = stream
-        stream.write(pixels)
+        for r in range(0, len(pixels), WRITE_ROWS):
+            stream.write(pixels[r: r + WRITE_ROWS])

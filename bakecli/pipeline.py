@@ -314,6 +314,25 @@ def _streamed_maps(settings: BakeSettings) -> list[str]:
         name == "height" and settings.format == "png" and settings.height_range is None)]
 
 
+@contextlib.contextmanager
+def _created_folders_removed_on_error(folder: Path):
+    """On an exception, remove the folders up to `folder` that did not exist on entry
+    (a streaming bake creates its output folder when it opens its files, before it can
+    fail on its misses; a failed bake leaves no folder behind). Only empty ones go."""
+    missing = []
+    probe = folder
+    while not probe.exists() and probe.parent != probe:
+        missing.append(probe)
+        probe = probe.parent
+    try:
+        yield
+    except BaseException:
+        for path in missing:  # deepest first
+            with contextlib.suppress(OSError):
+                path.rmdir()
+        raise
+
+
 def _stream_band_rows() -> int:
     """Rows a streaming bake pads and writes at a time (mapstream.BAND_ROWS)."""
     from .mapstream import BAND_ROWS
@@ -333,6 +352,7 @@ def _open_stream(files: contextlib.ExitStack, acc: _Accumulator, streamed: list[
     from .mapstream import MapStream
     from .output import map_encoder, map_path
 
+    files.enter_context(_created_folders_removed_on_error(Path(out_dir)))
     files.enter_context(atomic_batch())
     paths = {name: map_path(low, Path(out_dir), settings, name) for name in streamed}
     return files.enter_context(MapStream(

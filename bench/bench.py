@@ -10,7 +10,13 @@ wall time (loading included), rays, the bake's ray-stage throughput, the raw thr
 of the same Embree scene on the same rays in the same process, their ratio, the time by
 stage, and peak RSS. Finally it times `bakecli --help`.
 
-Usage: python bench/bench.py [--quick]   (--quick: 1024 and 2048 only, for a smoke run)
+With --against REF (a git commit, branch or tag of this repository) it compares this tree
+with that earlier bakecli instead of the two hit rules: REF's files are exported (git
+archive) to bench/out/ref-<commit>/, and the two trees' bakes alternate in one run, with
+the ratio of their times (REF / this; above 1 means this tree is faster).
+
+Usage: python bench/bench.py [--quick] [--against REF]
+   (--quick: 1024 and 2048 only, for a smoke run)
 """
 
 from __future__ import annotations
@@ -61,7 +67,7 @@ def make_workload() -> tuple[Path, Path]:
 HIT_RULES = ("front", "first")
 
 
-def run_one(size: int, samples: int, hit: str = "front") -> dict:
+def run_one(size: int, samples: int, hit: str | None = "front") -> dict:
     """One bake in this process, plus the raw ray throughput on the same rays."""
     from concurrent.futures import ThreadPoolExecutor
 
@@ -79,15 +85,25 @@ def run_one(size: int, samples: int, hit: str = "front") -> dict:
     from bakecli.raygen import make_rays
 
     low_path, high_path = WORK / "sphere_low.obj", WORK / "sphere_high.ply"
-    settings = bakecli.BakeSettings(size=size, samples=samples, format="exr", hit=hit)
+    rule = {} if hit is None else {"hit": hit}  # None: the tree's default (--against)
+    settings = bakecli.BakeSettings(size=size, samples=samples, format="exr", **rule)
     out = WORK / f"maps_{size}"
+    import inspect
+
+    from bakecli.pipeline import bake as pipeline_bake
+
+    # as the CLI bakes: the maps stream to their files (keep_maps=False), where the tree
+    # can (an earlier tree, --against, keeps them)
+    streams = "keep_maps" in inspect.signature(pipeline_bake).parameters
     t0 = time.perf_counter()
-    result = bakecli.bake(low_path, [high_path], settings, out_dir=out)
+    result = bakecli.bake(low_path, [high_path], settings, out_dir=out,
+                          **({"keep_maps": False} if streams else {}))
     wall = time.perf_counter() - t0
     st = result.stats
     threads = os.cpu_count() or 1
     ray_wall = st["timings"]["rays"]  # CPU seconds of the ray stage / threads
-    doc = {"size": size, "samples": samples, "hit": hit, "wall_s": wall, "rays": st["rays"],
+    doc = {"size": size, "samples": samples, "hit": settings.hit, "wall_s": wall,
+           "rays": st["rays"],
            "started_inside": st["rays_started_inside"], "backface_hits": st["backface_hits"],
            "bake_mrays_s": st["rays"] / ray_wall / 1e6 if ray_wall else 0.0,
            "timings": st["timings"], "threads": threads}
@@ -95,8 +111,11 @@ def run_one(size: int, samples: int, hit: str = "front") -> dict:
 
     doc["packet"] = packet_width()
     # the whole bake after loading and the BVH: rasterise + rays + shading + padding + write
+    # (a streaming bake pads and writes during its tiles: the rest of the bake's seconds)
     tm = st["timings"]
-    doc["bake_s"] = tm["tiles_wall"] + tm.get("padding", 0.0) + tm.get("write", 0.0)
+    doc["bake_s"] = st["seconds"] - sum(tm.get(k, 0.0) for k in ("load", "unwrap", "frames",
+                                                                  "bvh"))
+    doc["bakecli"] = str(Path(bakecli.__file__).parent.parent)
     doc["texel_samples"] = size * size * samples
     # the bake's own peak (before the raw measurement below allocates its packets)
     doc["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -183,6 +202,20 @@ def _packets(kernels: dict, batch: tuple, width: int) -> np.ndarray:
     return buf
 
 
+def export_tree(ref: str) -> Path:
+    """This repository's files at commit `ref`, exported once to bench/out/ref-<commit>/
+    (git archive: tracked files only, no build outputs)."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", f"{ref}^{{commit}}"],
+                         check=True, capture_output=True, text=True).stdout.strip()
+    dest = WORK / f"ref-{sha[:12]}"
+    if not (dest / "bakecli").is_dir():
+        dest.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", sha, "bakecli"],
+                                 check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest
+
+
 def help_time() -> float:
     """Best of 5 wall times of `bakecli --help` in a fresh process."""
     exe = Path(sys.executable).with_name("bakecli")
@@ -198,12 +231,24 @@ def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--run-one", nargs=2, type=int, metavar=("SIZE", "SAMPLES"))
-    parser.add_argument("--hit", default="front", choices=HIT_RULES)
+    parser.add_argument("--hit", default="front", choices=(*HIT_RULES, "default"))
+    parser.add_argument("--against", metavar="REF",
+                        help="compare with this earlier commit of bakecli")
+    parser.add_argument("--root", help=argparse.SUPPRESS)  # the tree a --run-one bakes with
     args = parser.parse_args()
     if args.run_one:
-        print(json.dumps(run_one(*args.run_one, hit=args.hit)))
+        if args.root:
+            sys.path.insert(0, args.root)
+        print(json.dumps(run_one(*args.run_one, hit=None if args.hit == "default" else
+                                 args.hit)))
         return 0
     make_workload()
+    # what each case runs, alternating: (label, child arguments)
+    variants = [(hit, ["--hit", hit]) for hit in HIT_RULES]
+    if args.against:
+        variants = [("this", ["--hit", "default"]),
+                    (args.against[:12], ["--hit", "default", "--root",
+                                         str(export_tree(args.against))])]
     # warm the numba cache so compile time is not counted (a user's second bake)
     subprocess.run([sys.executable, __file__, "--run-one", "256", "1"], check=True,
                    capture_output=True)
@@ -213,35 +258,38 @@ def main() -> int:
              [(2048, 4, REPEAT_2048), (8192, 4, 1)])
     rows = []
     for size, samples, runs in cases:
-        docs: dict[str, list] = {hit: [] for hit in HIT_RULES}
-        for _ in range(runs):  # the rules alternate, so both see the same machine load
-            for hit in HIT_RULES:
+        docs: dict[str, list] = {label: [] for label, _ in variants}
+        for _ in range(runs):  # the variants alternate, so all see the same machine load
+            for label, extra in variants:
                 proc = subprocess.run(
-                    [sys.executable, __file__, "--run-one", str(size), str(samples),
-                     "--hit", hit], check=True, capture_output=True, text=True)
-                docs[hit].append(json.loads(proc.stdout.strip().splitlines()[-1]))
-        for hit in HIT_RULES:
-            best = min(docs[hit], key=lambda d: d["bake_s"])
+                    [sys.executable, __file__, "--run-one", str(size), str(samples), *extra],
+                    check=True, capture_output=True, text=True)
+                docs[label].append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        for label, _ in variants:
+            best = min(docs[label], key=lambda d: d["bake_s"])
             best["runs"] = runs
-            best["bake_s_all"] = [round(d["bake_s"], 3) for d in docs[hit]]
+            best["label"] = label
+            best["bake_s_all"] = [round(d["bake_s"], 3) for d in docs[label]]
+            best["wall_s_all"] = [round(d["wall_s"], 3) for d in docs[label]]
             rows.append(best)
     print("high-poly: 1,310,720 triangles (binary PLY); low-poly: 1,280 triangles; "
           f"maps: normal-object, normal-tangent, height (EXR float); {rows[0]['threads']} "
           f"threads; Embree packets of {rows[0]['packet']} rays")
-    head = (f"{'size':>11} {'spp':>3} {'hit':>5} {'wall s':>7} {'bake s':>7} {'rays':>11} "
+    head = (f"{'size':>11} {'spp':>3} {'run':>12} {'wall s':>7} {'bake s':>7} {'rays':>11} "
             f"{'ray Mr/s':>8} {'raw Mr/s':>8} {'ratio':>5} {'e2e Mr/s':>8} {'e2e Ms/s':>8} "
             f"{'RSS MiB':>7}")
     print(head)
     for r in rows:
         raw = f"{r['raw_mrays_s']:8.2f} {r['ratio']:5.2f}" if "raw_mrays_s" in r else (
             f"{'-':>8} {'-':>5}")
-        print(f"{r['size']:>5}x{r['size']:<5} {r['samples']:>3} {r['hit']:>5} {r['wall_s']:7.2f} "
+        print(f"{r['size']:>5}x{r['size']:<5} {r['samples']:>3} {r['label']:>12} "
+              f"{r['wall_s']:7.2f} "
               f"{r['bake_s']:7.2f} {r['rays']:>11,} {r['bake_mrays_s']:8.2f} {raw} "
               f"{r['rays'] / r['bake_s'] / 1e6:8.2f} "
               f"{r['texel_samples'] / r['bake_s'] / 1e6:8.2f} {r['peak_rss_mb']:7.0f}")
     for r in rows:
         if r["runs"] > 1:
-            print(f"{r['size']}x{r['size']} --hit {r['hit']}: fastest of {r['runs']} runs; "
+            print(f"{r['size']}x{r['size']} {r['label']}: fastest of {r['runs']} runs; "
                   "bake s of each: "
                   + ", ".join(f"{b:.2f}" for b in r["bake_s_all"]))
     print("wall s: the whole bake, loading included. bake s: after loading and the BVH "
@@ -253,16 +301,24 @@ def main() -> int:
     print("\ntime by stage (s; per-tile stages are CPU seconds / threads; shading includes "
           "making the rays, which the fused tile pass does in the same loop):")
     stages = ["load", "unwrap", "frames", "bvh", "raster", "rays", "shading", "scatter",
-              "tiles_wall", "padding", "write"]
-    print(f"{'size':>11} {'hit':>5} " + " ".join(f"{s:>8}" for s in stages))
+              "finish", "tiles_wall", "padding", "stream_write", "write"]
+    print(f"{'size':>11} {'run':>12} " + " ".join(f"{s:>8}" for s in stages))
     for r in rows:
         tm = dict(r["timings"])
         tm["shading"] = tm.get("shading", 0.0) + tm.pop("raygen", 0.0)
-        print(f"{r['size']:>5}x{r['size']:<5} {r['hit']:>5} " + " ".join(
+        print(f"{r['size']:>5}x{r['size']:<5} {r['label']:>12} " + " ".join(
             f"{tm.get(s, 0.0):8.3f}" for s in stages))
     for r in rows:
-        print(f"{r['size']}x{r['size']} --hit {r['hit']}: {r['started_inside']:,} rays met a "
+        print(f"{r['size']}x{r['size']} {r['label']} (--hit {r['hit']}): "
+              f"{r['started_inside']:,} rays met a "
               f"back face first, {r['backface_hits']:,} baked one")
+    if args.against:
+        print(f"\nthis tree against {args.against} (its time / this tree's; fastest runs):")
+        for this, ref in zip(rows[::2], rows[1::2], strict=True):
+            print(f"{this['size']}x{this['size']}: wall {ref['wall_s'] / this['wall_s']:.2f}x, "
+                  f"bake s {ref['bake_s'] / this['bake_s']:.2f}x, peak RSS "
+                  f"{this['peak_rss_mb']:.0f} vs {ref['peak_rss_mb']:.0f} MiB; wall s of each "
+                  f"run: this {this['wall_s_all']}, {ref['label']} {ref['wall_s_all']}")
     print(f"\nbakecli --help: {help_time() * 1000:.0f} ms (best of 5)")
     return 0
 
