@@ -249,9 +249,11 @@ def main() -> int:
         variants = [("this", ["--hit", "default"]),
                     (args.against[:12], ["--hit", "default", "--root",
                                          str(export_tree(args.against))])]
-    # warm the numba cache so compile time is not counted (a user's second bake)
-    subprocess.run([sys.executable, __file__, "--run-one", "256", "1"], check=True,
-                   capture_output=True)
+    # warm the numba caches (each tree's own) so compile time is not counted (a user's
+    # second bake)
+    for _, extra in variants:
+        subprocess.run([sys.executable, __file__, "--run-one", "256", "1", *extra],
+                       check=True, capture_output=True)
     # (size, samples, runs): each run in a fresh process; the fastest run is reported
     # (the machines are shared: the minimum is the figure least disturbed by others)
     cases = ([(1024, 4, 1), (2048, 4, 1)] if args.quick else
