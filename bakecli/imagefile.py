@@ -438,11 +438,35 @@ def write_image(
 
     dest = Path(path)
     pix = np.ascontiguousarray(pixels if pixels.ndim == 3 else pixels[..., None])
-    h, w, c = pix.shape
+    spec = image_spec(dest, pix.shape, pix.dtype, metadata, compression)
+    with atomic_path(dest) as tmp:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None:
+            raise InputError(f"cannot write images of type {dest.suffix!r}", dest)
+        ok = out.open(tmp, spec) and out.write_image(pix)
+        ok = out.close() and ok  # EXR and PNG writers flush (and may fail) on close
+        err = out.geterror() or oiio.geterror()
+        if not ok:
+            raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
+                             f"{_disk_space_hint(tmp, pix.nbytes)}")
+        if os.path.getsize(tmp) == 0:
+            raise BakeFailed(f"{dest}: writing failed (empty file)")
+    return dest
+
+
+def image_spec(dest: Path, shape: tuple[int, int, int], dtype: np.dtype,
+               metadata: dict[str, str] | None, compression: str):
+    """The OpenImageIO ImageSpec of a map file: (H, W, C) pixels of `dtype`, channels
+    RGB or Y, linear, `metadata` as attributes, `compression` the EXR codec. One place
+    for `write_image` and `stream_image`, so a file streamed in row bands gets the same
+    header, hence the same bytes, as one written whole."""
+    import OpenImageIO as oiio
+
+    h, w, c = shape
     type_desc = {
         np.dtype(np.uint8): oiio.UINT8, np.dtype(np.uint16): oiio.UINT16,
         np.dtype(np.float16): oiio.HALF, np.dtype(np.float32): oiio.FLOAT,
-    }[pix.dtype]
+    }[np.dtype(dtype)]
     spec = oiio.ImageSpec(w, h, c, type_desc)
     if c == 3:
         spec.channelnames = ("R", "G", "B")
@@ -457,21 +481,72 @@ def write_image(
         spec.attribute("compression", compression)
     for key, value in (metadata or {}).items():
         spec.attribute(key, str(value))
+    return spec
+
+
+class ImageStream:
+    """An image file being written in row bands, top to bottom (`stream_image`)."""
+
+    def __init__(self, dest: Path, tmp: str, out, height: int) -> None:
+        self.dest, self.tmp, self._out, self.height = dest, tmp, out, height
+        self.rows = 0  # rows written so far
+
+    def write(self, pixels: np.ndarray) -> None:
+        """Append (n, W, C) or (n, W) pixels (the file's dtype) below the rows written.
+        OpenImageIO compresses them without holding the GIL."""
+        import OpenImageIO as oiio
+
+        pix = np.ascontiguousarray(pixels if pixels.ndim == 3 else pixels[..., None])
+        end = self.rows + len(pix)
+        if end > self.height:
+            raise ValueError(f"{self.dest}: {end} rows written to an image of {self.height}")
+        if len(pix) and not self._out.write_scanlines(self.rows, end, 0, pix):
+            err = self._out.geterror() or oiio.geterror()
+            why = _one_line(err) or "unknown error"
+            raise BakeFailed(f"{self.dest}: writing failed ({why})"
+                             f"{_disk_space_hint(self.tmp, pix.nbytes)}")
+        self.rows = end
+
+
+@contextlib.contextmanager
+def stream_image(path: str | os.PathLike, shape: tuple[int, ...], dtype: np.dtype,
+                 metadata: dict[str, str] | None = None, *, compression: str = "zip"
+                 ) -> Iterator[ImageStream]:
+    """Write an (H, W[, C]) image band by band: yields an `ImageStream`, whose `write`
+    appends rows; the file is complete, and renamed onto `path` (`atomic_path`: inside an
+    `atomic_batch`, when the batch ends), only when every row was written and the block
+    ends without an exception. The bytes equal `write_image`'s for the same pixels (the
+    scanline writers of EXR and PNG compress the same row blocks either way), while only
+    one band of the pixels need exist at a time: an 8K bake stays in bounded memory."""
+    import OpenImageIO as oiio
+
+    dest = Path(path)
+    full = (shape[0], shape[1], shape[2] if len(shape) == 3 else 1)
+    spec = image_spec(dest, full, dtype, metadata, compression)
     with atomic_path(dest) as tmp:
         out = oiio.ImageOutput.create(tmp)
         if out is None:
             raise InputError(f"cannot write images of type {dest.suffix!r}", dest)
-        ok = out.open(tmp, spec) and out.write_image(pix)
-        ok = out.close() and ok  # EXR and PNG writers flush (and may fail) on close
-        err = out.geterror() or oiio.geterror()
+        if not out.open(tmp, spec):
+            raise BakeFailed(f"{dest}: writing failed "
+                             f"({_one_line(out.geterror() or oiio.geterror())})")
+        stream = ImageStream(dest, tmp, out, full[0])
+        try:
+            yield stream
+        except BaseException:
+            out.close()
+            raise
+        ok = out.close()  # EXR and PNG writers flush (and may fail) on close
+        if stream.rows != full[0]:
+            raise BakeFailed(f"{dest}: writing failed ({stream.rows} of {full[0]} rows)")
         if not ok:
+            err = out.geterror() or oiio.geterror()
             raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
-                             f"{_disk_space_hint(tmp, pix.nbytes)}")
-        problem = written_image_problem(tmp, pix)
+                             f"{_disk_space_hint(tmp, 0)}")
+        problem = written_stream_problem(tmp, full)
         if problem:
             raise BakeFailed(f"{dest}: writing failed (the written file {problem})"
-                             f"{_disk_space_hint(tmp, pix.nbytes)}")
-    return dest
+                             f"{_disk_space_hint(tmp, 0)}")
 
 
 #: Rows compared at a time when a written image is read back (bounded memory at 8K).
@@ -485,6 +560,18 @@ def written_image_problem(path: str, pix: np.ndarray) -> str | None:
     the right size, channels and type and read back bit for bit equal, in bands of
     `_VERIFY_ROWS` rows. Catches what libpng misses: a short write under a full disk or
     ``ulimit -f`` leaves a truncated file while every call reports success."""
+    return _read_back_problem(path, pix.shape, pix)
+
+
+def written_stream_problem(path: str, shape: tuple[int, int, int]) -> str | None:
+    """`written_image_problem` for a streamed image, whose pixels were released band by
+    band: the same structure, size and channel checks, and every row must decode (a
+    truncated or corrupt file fails there), without the bit-for-bit comparison."""
+    return _read_back_problem(path, shape, None)
+
+
+def _read_back_problem(path: str, shape: tuple[int, ...], pix: np.ndarray | None
+                       ) -> str | None:
     import OpenImageIO as oiio
 
     if os.path.getsize(path) == 0:
@@ -493,7 +580,7 @@ def written_image_problem(path: str, pix: np.ndarray) -> str | None:
         problem = png_problem(path)
         if problem:
             return problem
-    h, w, c = pix.shape
+    h, w, c = shape
     inp = oiio.ImageInput.open(path)
     if inp is None:
         return f"cannot be read back ({_one_line(oiio.geterror())[:160]})"
@@ -502,12 +589,14 @@ def written_image_problem(path: str, pix: np.ndarray) -> str | None:
         if (spec.width, spec.height, spec.nchannels) != (w, h, c):
             return (f"reads back as {spec.width}x{spec.height}x{spec.nchannels}, not "
                     f"{w}x{h}x{c}")
-        bits = pix.view(f"u{pix.dtype.itemsize}")
+        bits = None if pix is None else pix.view(f"u{pix.dtype.itemsize}")
         for y0 in range(0, h, _VERIFY_ROWS):
             y1 = min(h, y0 + _VERIFY_ROWS)
             band = inp.read_scanlines(0, 0, y0, y1, 0, 0, c, format=spec.format)
             if band is None:
                 return f"cannot be read back ({_one_line(inp.geterror())[:160]})"
+            if bits is None:
+                continue
             band = np.asarray(band).reshape(y1 - y0, w, c)
             if band.dtype != pix.dtype or not np.array_equal(
                     band.view(bits.dtype), bits[y0:y1]):

@@ -142,7 +142,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         _check_depfile(Path(depfile), low, [*high, cage, ctx.meta.get("bakecli.config")],
                        Path(out_dir), settings)
     try:
-        result = bake(low, list(high), settings, out_dir=out_dir, progress=progress)
+        result = bake(low, list(high), settings, out_dir=out_dir, progress=progress,
+                      keep_maps=False)  # maps stream to their files: bounded memory
     except BakeFailed as exc:
         if as_json:  # scripts get their document (ok: false) also when the bake fails
             echo_json({"ok": False, "error": str(exc), **(getattr(exc, "stats", None) or {})})
