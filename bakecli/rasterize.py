@@ -135,22 +135,25 @@ def rasterize_tile(
     -------
     face : (S, rows, W) int32, covering triangle per sample, -1 where none.
     bary : (S, rows, W, 2) float32, (b1, b2) of each covered sample.
-    overlaps : number of samples strictly inside more than one triangle.
+    overlaps : number of samples strictly inside more than one triangle (each counted
+        once, however many triangles cover it).
     """
     w, _ = index.size
     sel = index.rows(row0, row1)
     s = len(offsets)
     face = np.full((s, row1 - row0, w), -1, dtype=np.int32)
     bary = np.zeros((s, row1 - row0, w, 2), dtype=np.float32)
+    counted = np.zeros((s, row1 - row0, w), dtype=np.bool_)  # samples already overlapping
     overlaps = _raster_kernel(
         index.tris[sel], index.face[sel], row0, row1, w, np.ascontiguousarray(offsets),
-        face, bary,
+        face, bary, counted,
     )
     return face, bary, int(overlaps)
 
 
 @njit(cache=True, nogil=True)
-def _raster_kernel(tris, tri_face, row0, row1, width, offsets, face, bary):  # pragma: no cover
+def _raster_kernel(tris, tri_face, row0, row1, width, offsets, face, bary,
+                   counted):  # pragma: no cover
     overlaps = 0
     ns = offsets.shape[0]
     for t in range(tris.shape[0]):
@@ -183,7 +186,10 @@ def _raster_kernel(tris, tri_face, row0, row1, width, offsets, face, bary):  # p
                         continue
                     rr = r - row0
                     if face[k, rr, c] >= 0:
-                        if min(b0, min(b1, b2)) > 1e-4:
+                        # a sample strictly inside a second triangle overlaps; one in a
+                        # third or fourth is the same sample: count it once
+                        if min(b0, min(b1, b2)) > 1e-4 and not counted[k, rr, c]:
+                            counted[k, rr, c] = True
                             overlaps += 1
                         continue
                     face[k, rr, c] = f

@@ -525,6 +525,25 @@ def test_overlapping_uv_islands_warn_with_fraction(cli, tmp_path):
     assert "UV islands overlap: 50.0% of covered samples" in proc.stderr
 
 
+def test_a_sample_in_three_triangles_counts_once(cli, tmp_path):
+    """Three copies of the unit quad stacked in UV space (a non-manifold fan's charts
+    laid on one another): every covered sample lies in three triangles, so all of them
+    overlap, uv_overlap_fraction = 1.0 (a fraction of samples, never over 1; each extra
+    triangle counted once per sample gave 2.0) and the warning says 100.0%."""
+    p = [[x, y, 0.01 * k] for k in range(3) for x, y, _ in QUAD_P]
+    faces = [[i + 4 * k for i in f] for k in range(3) for f in QUAD_F]
+    # v up to 0.9: no texel centre of the 16 x 16 map lies on a diagonal (v = 0.9 u), where
+    # a sample sits on the edge of two triangles and counts as no overlap
+    uv = [[0, 0], [1, 0], [1, 0.9], [0, 0.9]] * 3
+    low = write(tmp_path / "stack.obj", obj_text(p, faces, uv, [[0, 0, 1]] * 12))
+    high = write(tmp_path / "high.obj", HIGH_OBJ)
+    proc = cli(low, high, "-o", tmp_path / "out", *SMALL, "--json", process=True)
+    assert proc.returncode == 0, proc.stderr
+    stats = json.loads(proc.stdout)
+    assert stats["uv_overlap_fraction"] == pytest.approx(1.0, abs=1e-12)
+    assert "UV islands overlap: 100.0% of covered samples" in proc.stderr
+
+
 def test_meshes_that_do_not_overlap(cli, meshes, tmp_path):
     """The high-poly 10 units away: every ray misses, exit 1, no map written."""
     low, _ = meshes
