@@ -281,6 +281,7 @@ def run_local(jobs: list[Job], workers: int = 1,
         return reports  # type: ignore[return-value]
     from .interrupts import on_interrupt
 
+    _quiet_resource_tracker()
     method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
                              initializer=_init_worker,
@@ -303,6 +304,24 @@ def run_local(jobs: list[Job], workers: int = 1,
         finally:
             forget()
     return reports  # type: ignore[return-value]
+
+
+#: The -W option that silences multiprocessing's resource tracker (see below).
+_TRACKER_QUIET = "ignore::UserWarning:multiprocessing.resource_tracker"
+
+
+def _quiet_resource_tracker() -> None:
+    """Keep the pool's semaphore clean-up off stderr. A signal ends the run at once
+    (interrupts.py exits without unwinding the pool), so multiprocessing's resource
+    tracker process removes the pool's named semaphores itself and warns ("leaked
+    semaphore objects") on the stderr it shares with us: a second line after the one
+    that says the run was interrupted. The tracker takes its warning filters from the -W
+    options it is started with, which multiprocessing copies from sys.warnoptions; it
+    starts with the pool, so the option must be there first."""
+    import sys
+
+    if _TRACKER_QUIET not in sys.warnoptions:
+        sys.warnoptions.append(_TRACKER_QUIET)
 
 
 def run_dask(jobs: list[Job], scheduler: Any,
