@@ -363,6 +363,42 @@ def _check_readable(p: Path, role: str) -> None:
     problem = _header_problem(p)
     if problem:
         raise InputError(f"cannot read {role}: {problem}", p)
+    _check_load_memory(p, role)
+
+
+#: Peak memory of a load per byte of file, measured with /usr/bin/time on trimesh 4
+#: (RSS above the interpreter's): a 12.8 MB OBJ of 327,680 triangles 7.3x, a 24.9 MB
+#: binary PLY of 1.3M triangles 3.5x, a 4.1 MB binary STL 4.8x. Text is parsed through
+#: Python strings and copies; binary maps straight into arrays.
+_LOAD_BYTES_PER_BYTE = {"text": 8, "binary": 4}
+
+
+def _check_load_memory(p: Path, role: str) -> None:
+    """Refuse, before reading it, a mesh file whose load would not fit in the memory
+    this process may use (MemAvailable, a container's limit, ``ulimit -v``): a 2 GB OBJ
+    is read whole and parsed into several times its size, and would otherwise be killed
+    (or swap the machine) halfway instead of failing with a line that says why."""
+    from .system import address_space_left, available_memory
+
+    size = p.stat().st_size
+    text = p.suffix.lower() in (".obj", ".off") or _ascii_ply(p)
+    need = size * _LOAD_BYTES_PER_BYTE["text" if text else "binary"]
+    limits = [(available_memory(), "this machine has {} GiB available"),
+              (address_space_left(0), "the address-space limit (ulimit -v) leaves {} GiB")]
+    for avail, says in limits:
+        if avail is not None and need > avail:
+            raise InputError(
+                f"cannot read {role}: a {size / 2**30:.2f} GiB {p.suffix[1:].upper()} file "
+                f"needs about {need / 2**30:.1f} GiB of memory to load; "
+                + says.format(f"{avail / 2**30:.1f}"), p)
+
+
+def _ascii_ply(p: Path) -> bool:
+    """Whether `p` is a PLY whose header says ``format ascii`` (text, parsed as such)."""
+    if p.suffix.lower() != ".ply":
+        return False
+    with open(p, "rb") as fh:
+        return b"format ascii" in fh.read(512)
 
 
 #: Bytes of each PLY scalar type.
@@ -457,10 +493,12 @@ def _check_obj_text(p: Path, role: str) -> None:
     a line end cannot be told from a complete file (OBJ has no element counts).
     """
     try:
-        data = p.read_bytes()
+        with open(p, "rb") as fh:  # junk shows in its first MiB: judge that before it all
+            nul = fh.read(2**20).find(b"\0")
+        data = p.read_bytes() if nul < 0 else b""
     except OSError as exc:
         raise InputError(f"cannot read {role} ({exc.strerror or exc})", p) from None
-    nul = data.find(b"\0")
+    nul = nul if nul >= 0 else data.find(b"\0")
     if nul >= 0:
         raise InputError(f"cannot read {role}: not a text OBJ file (binary data at byte "
                          f"{nul}); corrupt file?", p)

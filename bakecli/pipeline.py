@@ -43,6 +43,8 @@ from .normals import (
 from .rasterize import TriangleIndex, rasterize_tile, ray_order, sample_offsets, uv_to_texel
 from .raycast import RULES
 from .settings import BakeSettings, available_cores, resolve_distance
+from .system import address_space_left as _address_space_left
+from .system import available_memory as _available_memory
 
 log = logging.getLogger("bakecli")
 
@@ -738,77 +740,6 @@ def _check_memory(settings: BakeSettings, streamed: list[str] = ()) -> None:
             f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
             f"of memory; the address-space limit (ulimit -v) leaves {space / 2**30:.2f} GiB"
         )
-
-
-#: Address space each worker thread reserves beyond the bake's buffers: glibc's malloc
-#: arena (64 MiB on 64-bit) and its stack (8 MiB). Under RLIMIT_AS these reservations
-#: count in full; without them in the estimate a 4096 bake under 1.3-1.45 GB aborted
-#: ("cannot allocate memory for thread-local data", exit 127).
-_THREAD_RESERVE = 72 * 2**20
-
-
-def _address_space_left(threads: int) -> int | None:
-    """Bytes of address space this process may still map under RLIMIT_AS (``ulimit -v``),
-    less what `threads` worker threads will reserve; None when there is no limit."""
-    import resource
-
-    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
-    if soft == resource.RLIM_INFINITY:
-        return None
-    used = 0
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmSize:"):
-                    used = int(line.split()[1]) * 1024
-                    break
-    except (OSError, ValueError):
-        pass
-    return max(0, soft - used - threads * _THREAD_RESERVE)
-
-
-def _available_memory() -> int | None:
-    """Bytes this process can still allocate: MemAvailable, or less under a cgroup (a
-    container's) memory limit, which is where the OOM killer strikes; None if unknown.
-    A cgroup's reclaimable page cache (inactive file pages) counts as available."""
-    found = []
-    for folder, limit_name, usage_name, cache_key in (
-            ("/sys/fs/cgroup", "memory.max", "memory.current", "inactive_file"),  # v2
-            ("/sys/fs/cgroup/memory", "memory.limit_in_bytes", "memory.usage_in_bytes",
-             "total_inactive_file")):  # v1
-        try:
-            with open(f"{folder}/{limit_name}") as fh:
-                limit = fh.read().strip()
-            with open(f"{folder}/{usage_name}") as fh:
-                usage = int(fh.read().strip())
-        except (OSError, ValueError):
-            continue
-        if not limit.isdigit() or int(limit) >= 1 << 60:  # "max" or huge: no limit
-            continue
-        cache = 0
-        try:
-            with open(f"{folder}/memory.stat") as fh:
-                for line in fh:
-                    key, _, value = line.partition(" ")
-                    if key == cache_key:
-                        cache = int(value)
-        except (OSError, ValueError):
-            pass
-        found.append(max(0, int(limit) - usage + cache))
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    found.append(int(line.split()[1]) * 1024)
-                    break
-    except OSError:
-        pass
-    if not found:
-        try:
-            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-        except (ValueError, OSError, AttributeError):
-            return None
-    return min(found)
 
 
 def _check_uvs(low: MeshArrays) -> dict[str, float]:

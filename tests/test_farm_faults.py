@@ -653,6 +653,49 @@ def test_junk_meshes_are_judged_by_their_header_first(work):
     one_error_line(proc, 2, "zeros_high.ply", "not a valid PLY file (it does not start with")
 
 
+def _peak_rss_run(work: Path, *args: str) -> tuple[subprocess.CompletedProcess, int]:
+    """`bakecli *args` in `work` under /usr/bin/time: the run (time's line removed from
+    its stderr) and its peak RSS in KiB."""
+    proc = subprocess.run(["/usr/bin/time", "-f", "%M", BAKECLI, *args], cwd=work,
+                          capture_output=True, text=True, timeout=120)
+    *lines, rss_kb = proc.stderr.splitlines()
+    lines = [ln for ln in lines if not ln.startswith("Command exited")]
+    return (subprocess.CompletedProcess(proc.args, proc.returncode, proc.stdout,
+                                        "\n".join(lines)), int(rss_kb))
+
+
+def test_a_2gb_junk_obj_is_judged_by_its_first_mib(work):
+    """A 2 GiB all-zero .obj (sparse). Before: read whole (2 GiB) to find its first NUL
+    byte. Now its first MiB is enough: one line, and the peak RSS of the interpreter."""
+    junk = work / "zeros_high.obj"
+    with open(junk, "wb") as f:
+        f.truncate(2 * 2**30)
+    proc, rss_kb = _peak_rss_run(work, "bake", "low.obj", junk.name, "-o", "out",
+                                 "--size", "16")
+    assert rss_kb < 300 * 1024, rss_kb
+    one_error_line(proc, 2, "zeros_high.obj", "not a text OBJ file (binary data at byte 0)")
+
+
+@pytest.mark.parametrize("limit", ["memory", "address space"])
+def test_a_mesh_too_large_to_load_is_refused_before_reading(work, monkeypatch, limit):
+    """A mesh file whose load needs more memory than the process may use (measured: 8
+    bytes a byte of OBJ) is refused up front with the estimate, not killed halfway: here
+    with the limits set to 1 MiB, as MemAvailable or ulimit -v would."""
+    from bakecli import meshio, system
+    from bakecli.errors import InputError
+
+    if limit == "memory":
+        monkeypatch.setattr(system, "available_memory", lambda: 2**20)
+    else:
+        monkeypatch.setattr(system, "address_space_left", lambda threads: 2**20)
+    mesh = work / "big.obj"
+    write(mesh, bumpy_obj(n=64))  # ~250 KB: ~2 MB to load
+    with pytest.raises(InputError, match=r"big\.obj.*needs about 0\.0 GiB of memory to load"):
+        meshio.load_mesh(mesh, role="high-poly")
+    monkeypatch.undo()
+    assert len(meshio.load_mesh(mesh, role="high-poly").faces) == 2 * 63 * 63
+
+
 @pytest.mark.parametrize("case", ["ply-counts", "glb-length", "stl-count"])
 def test_headers_that_claim_more_than_the_file_holds(work, case):
     import struct
