@@ -23,6 +23,7 @@ runs (`sweep_stale_temp_files`).
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import fcntl
 import functools
 import json
@@ -33,19 +34,26 @@ import struct
 import tempfile
 import time
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 
 from .errors import BakeFailed, InputError
 from .interrupts import commit_guard, committed
 
+T = TypeVar("T")
+
 IMAGE_EXTENSIONS = (".exr", ".png", ".tif", ".tiff")
 #: Temp files an unfinished `atomic_path` holds, for `remove_temp_files` (signal handlers).
 _live_temp_files: set[str] = set()
-#: Open `atomic_batch` blocks: lists of (temp, destination) renames waiting for commit.
-_batches: list[list[tuple[str, Path]]] = []
+#: The innermost open `atomic_batch` of this context: its (temp, destination) renames
+#: waiting for commit, or None. A context variable, not a global: two bakes running in
+#: threads of one process (a Dask worker's) each keep their own batch; a bake's writer
+#: threads join it by running in a copy of its context (`in_this_batch`).
+_batch: contextvars.ContextVar[list[tuple[str, Path]] | None] = contextvars.ContextVar(
+    "bakecli_atomic_batch", default=None)
 #: Temp files are named ``.<stem>.<random>.tmp<ext>``: hidden, and never a valid map name.
 TEMP_GLOB = ".*.tmp*"
 #: The exact pattern of `atomic_path`'s temp names (mkstemp's 8 random characters), so
@@ -99,12 +107,13 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
         try:
             yield tmp
             _fsync(tmp)
-            if not _batches:
+            batch = _batch.get()
+            if batch is None:
                 commit_renames([(tmp, dest)])
         except OSError as exc:  # ENOSPC, EFBIG, EIO...: name the destination, not the temp
             raise BakeFailed(f"{dest}: writing failed ({exc.strerror or exc})") from None
-        if _batches:
-            _batches[-1].append((tmp, dest))
+        if batch is not None:
+            batch.append((tmp, dest))
     except BaseException:
         _drop_temp(tmp)
         raise
@@ -179,15 +188,15 @@ def atomic_batch() -> Iterator[None]:
     destination is touched.
     """
     batch: list[tuple[str, Path]] = []
-    _batches.append(batch)
+    token = _batch.set(batch)
     try:
         yield
     except BaseException:
-        _batches.remove(batch)
         for tmp, _ in batch:
             _drop_temp(tmp)
         raise
-    _batches.remove(batch)
+    finally:
+        _batch.reset(token)
     try:
         commit_renames(batch)
     except OSError as exc:  # rare (the files are written): drop what was not renamed
@@ -195,6 +204,17 @@ def atomic_batch() -> Iterator[None]:
             _drop_temp(tmp)
         dest = next((d for t, d in batch if t == getattr(exc, "filename", None)), batch[0][1])
         raise BakeFailed(f"{dest}: writing failed ({exc.strerror or exc})") from None
+
+
+def in_this_batch(fn: Callable[..., T]) -> Callable[..., T]:
+    """`fn`, to run in another thread as part of the caller's open `atomic_batch` (its
+    files join that batch): submit `in_this_batch(fn)` to a thread pool, one call per
+    task (each gets its own copy of the caller's context)."""
+    def run(*args: Any, **kwargs: Any) -> T:
+        return ctx.run(fn, *args, **kwargs)
+
+    ctx = contextvars.copy_context()
+    return run
 
 
 def _rename(tmp: str, dest: str | os.PathLike) -> None:
@@ -442,16 +462,28 @@ def write_image(
     with atomic_path(dest) as tmp:
         out = oiio.ImageOutput.create(tmp)
         if out is None:
-            raise InputError(f"cannot write images of type {dest.suffix!r}", dest)
+            raise InputError(f"cannot write images of type {dest.suffix!r}"
+                             f"{_oiio_reason()}", dest)
         ok = out.open(tmp, spec) and out.write_image(pix)
         ok = out.close() and ok  # EXR and PNG writers flush (and may fail) on close
         err = out.geterror() or oiio.geterror()
         if not ok:
             raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
                              f"{_disk_space_hint(tmp, pix.nbytes)}")
-        if os.path.getsize(tmp) == 0:
-            raise BakeFailed(f"{dest}: writing failed (empty file)")
+        problem = written_image_problem(tmp, pix)
+        if problem:
+            raise BakeFailed(f"{dest}: writing failed (the written file {problem})"
+                             f"{_disk_space_hint(tmp, pix.nbytes)}")
     return dest
+
+
+def _oiio_reason() -> str:
+    """OpenImageIO's own words on why it made no writer (e.g. a plugin that could not be
+    loaded under ``ulimit -v``), as " (...)", or "" when it gave none."""
+    import OpenImageIO as oiio
+
+    why = _one_line(oiio.geterror())[:160]
+    return f" ({why})" if why else ""
 
 
 def image_spec(dest: Path, shape: tuple[int, int, int], dtype: np.dtype,
@@ -526,7 +558,8 @@ def stream_image(path: str | os.PathLike, shape: tuple[int, ...], dtype: np.dtyp
     with atomic_path(dest) as tmp:
         out = oiio.ImageOutput.create(tmp)
         if out is None:
-            raise InputError(f"cannot write images of type {dest.suffix!r}", dest)
+            raise InputError(f"cannot write images of type {dest.suffix!r}"
+                             f"{_oiio_reason()}", dest)
         if not out.open(tmp, spec):
             raise BakeFailed(f"{dest}: writing failed "
                              f"({_one_line(out.geterror() or oiio.geterror())})")

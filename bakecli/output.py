@@ -245,6 +245,8 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
     encoded in its writing thread, so at most `threads` encoded copies exist at once."""
     from concurrent.futures import ThreadPoolExecutor
 
+    from .imagefile import in_this_batch
+
     st = result.settings
     png_range = height_range(result) if st.format == "png" else None
 
@@ -260,7 +262,7 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
     if workers == 1:
         return [str(write(*job)) for job in jobs]
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(write, *job) for job in jobs]
+        futures = [pool.submit(in_this_batch(write), *job) for job in jobs]
         return [str(f.result()) for f in futures]
 
 

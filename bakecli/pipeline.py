@@ -712,6 +712,29 @@ def _refuse_overwriting_inputs(low, high, cage, out_dir, settings) -> None:
                              path)
 
 
+#: Memory a streamed bake's writers hold beyond the per-texel arrays (see _check_memory).
+STREAM_RESERVE = 256 * 2**20
+
+
+def _memory_needed(settings: BakeSettings, streamed: list[str]) -> int:
+    """Bytes a bake needs, estimated: per-texel arrays of the maps kept whole (the maps
+    in `streamed` hold a few bands of rows, counted with the tiles), an encoded copy of
+    one map for writing, and a fixed part for tiles, BVH and interpreter."""
+    w, h = settings.size
+    per_texel = 2 + 4  # coverage/hit masks, counts, debug
+    kept = [name for name in settings.maps if name not in streamed]
+    for name in kept:
+        per_texel += 4 if name == "height" else 12
+    if kept:
+        per_texel += max(per_texel // 2, 4)  # encoded copy for writing, one map at a time
+    need = w * h * per_texel + 512 * 2**20  # + tiles, BVH and interpreter
+    if streamed:
+        # the band writers (OpenImageIO's EXR/PNG writers and their threads) and the rows
+        # awaiting padding: at 8K this estimate was 0.9 GiB without it, the peak RSS 1.0-1.15
+        need += STREAM_RESERVE
+    return need
+
+
 def _check_memory(settings: BakeSettings, streamed: list[str] = ()) -> None:
     """Fail up front when the map buffers alone would not fit in the machine's memory.
     The maps in `streamed` are written as they are baked: they hold a few bands of rows
@@ -721,19 +744,18 @@ def _check_memory(settings: BakeSettings, streamed: list[str] = ()) -> None:
     estimate and the memory available, instead of being killed by the OOM killer halfway.
     """
     w, h = settings.size
-    per_texel = 2 + 4  # coverage/hit masks, counts, debug
-    kept = [name for name in settings.maps if name not in streamed]
-    for name in kept:
-        per_texel += 4 if name == "height" else 12
-    if kept:
-        per_texel += max(per_texel // 2, 4)  # encoded copy for writing, one map at a time
-    need = w * h * per_texel + 512 * 2**20  # + tiles, BVH and interpreter
+    need = _memory_needed(settings, streamed)
     avail = _available_memory()
     if avail and need > avail:
         raise BakeFailed(
             f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
             f"of memory; this machine has {avail / 2**30:.1f} GiB available"
         )
+    # Under ulimit -v, address space runs out, not RSS: the libraries, the writers' threads
+    # and their malloc arenas reserve it whether or not the maps stream. A streamed 4096 bake
+    # under 1.4 GB passed the streamed estimate and aborted ("cannot allocate memory for
+    # thread-local data"), so the limit is held to the estimate of maps kept whole.
+    need = _memory_needed(settings, [])
     space = _address_space_left(settings.threads or available_cores())
     if space is not None and need > space:
         raise BakeFailed(

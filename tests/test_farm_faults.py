@@ -285,8 +285,8 @@ def test_temp_files_of_a_killed_bake_are_swept(assets, tmp_path):
         proc.kill()
     finally:
         proc.wait(timeout=30)
-    left = temp_files(out)
-    assert len(left) == 2, left
+    left = temp_files(out)  # the maps streamed so far and the one being flushed
+    assert len(left) >= 2, left
     old = time.time() - 3600
     for p in left:
         os.utime(p, (old, old))

@@ -407,3 +407,43 @@ def test_available_memory_is_plausible():
     avail = _available_memory()
     assert avail is None or 0 < avail <= os.sysconf("SC_PHYS_PAGES") * os.sysconf(
         "SC_PAGE_SIZE")
+
+
+def test_atomic_batches_of_two_threads_stay_apart(tmp_path):
+    """Two bakes in threads of one process (a Dask worker runs several) each commit their
+    own files: a write in one thread never joins the batch another thread has open (it
+    did, with one global list of batches: a bake returned ok with its maps never renamed,
+    and deleted when the other bake failed); a writer thread joins its caller's batch only
+    through `in_this_batch`."""
+    import contextlib
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from bakecli.imagefile import atomic_batch, atomic_path, in_this_batch
+
+    def put(name: str) -> None:
+        with atomic_path(tmp_path / name) as tmp:
+            Path(tmp).write_text(name)
+
+    opened, release = threading.Event(), threading.Event()
+
+    def long_batch() -> None:
+        with contextlib.suppress(RuntimeError), atomic_batch():
+            put("a.txt")
+            opened.set()
+            release.wait(30)
+            raise RuntimeError("bake a failed")  # its temp file goes, nothing renamed
+
+    a = threading.Thread(target=long_batch)
+    a.start()
+    opened.wait(30)
+    put("b.txt")  # no batch in this thread: committed at once
+    assert (tmp_path / "b.txt").read_text() == "b.txt"
+    with atomic_batch():
+        with ThreadPoolExecutor(2) as pool:
+            pool.submit(in_this_batch(put), "c.txt").result()
+        assert not (tmp_path / "c.txt").exists()  # waits for this batch's end
+    assert (tmp_path / "c.txt").read_text() == "c.txt"
+    release.set()
+    a.join(30)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.txt", "c.txt"]
