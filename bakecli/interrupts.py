@@ -37,6 +37,8 @@ commit_guard = threading.RLock()
 #: Destinations renamed into place by this process (for the interrupt message).
 committed: list[str] = []
 _callbacks: list[Callable[[], None]] = []
+#: What a stop prints on stdout after its line (the CLI's --json document), or None.
+_documents: list[Callable[[str, int], str | None]] = []
 
 
 class _Signalled(BaseException):
@@ -45,6 +47,12 @@ class _Signalled(BaseException):
     def __init__(self, signum: int) -> None:
         super().__init__(signum)
         self.signum = signum
+
+
+def on_interrupt_document(make: Callable[[str, int], str | None]) -> None:
+    """When a signal ends the run, also print ``make(line, exit_code)`` (unless None) on
+    stdout after the stderr line: `--json` promises one document on every exit."""
+    _documents.append(make)
 
 
 def on_interrupt(callback: Callable[[], None]) -> Callable[[], None]:
@@ -124,7 +132,7 @@ def interrupted_message(name: str) -> str:
 def _stop(signum: int, message: Callable[[str], str | None]) -> None:
     """Steps 1-4 of the module docstring; never returns."""
     code = 128 + int(signum)
-    err = sys.stderr
+    err, out = sys.stderr, sys.stdout
     try:
         commit_guard.acquire()  # held until the process ends
         _silence_the_worker()
@@ -140,6 +148,11 @@ def _stop(signum: int, message: Callable[[str], str | None]) -> None:
         if line is not None:
             err.write(line + "\n")
             err.flush()
+        for make in _documents:
+            doc = make((line or "").removeprefix("bakecli: "), code)
+            if doc is not None:
+                out.write(doc + "\n")
+                out.flush()
     finally:
         os._exit(code)
 

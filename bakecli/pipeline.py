@@ -973,8 +973,12 @@ def _check_misses(result: BakeResult, high_path: str = "") -> None:
     if st["rays"] == 0:
         raise BakeFailed(f"{where}no texel of the map is covered by the low-poly's UVs")
     if frac >= 1.0 or (limit is not None and frac > limit):
+        pct = 100 * frac
+        # a --max-miss 0 bake can fail on 8 rays of 126,390: say 0.0063%, not "0.0%"
+        shown = f"{pct:.1f}" if pct >= 0.1 else f"{pct:.2g}"
+        over = f", over --max-miss {limit:g}" if limit is not None and frac < 1.0 else ""
         err = BakeFailed(
-            f"{where}{100 * frac:.1f}% of rays missed the high-poly{high} (front "
+            f"{where}{shown}% of rays missed the high-poly{high}{over} (front "
             f"{st['front']:.4g}, rear {st['rear']:.4g} object units); do the meshes overlap? "
             "Try larger --front/--rear (e.g. --front 5% --rear 5%) or a --cage"
         )

@@ -447,3 +447,23 @@ def test_atomic_batches_of_two_threads_stay_apart(tmp_path):
     release.set()
     a.join(30)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b.txt", "c.txt"]
+
+
+def test_json_gets_its_document_when_a_signal_ends_the_run(meshes, earlier):
+    """`--json` promises one document on stdout on every exit: a SIGTERM during the bake
+    prints {"ok": false, "error": <the stderr line>, "exit_code": 143} (before: nothing)."""
+    import json
+
+    low, high = meshes
+    out, before = earlier
+    proc = _start([BAKECLI, "bake", str(low), str(high), "-o", str(out), "--size", "2048",
+                   "--samples", "16", "--json"], signal.SIGTERM)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    stdout, err = proc.communicate(timeout=10)
+    assert proc.returncode == 143, err
+    doc = json.loads(stdout)
+    assert doc == {"ok": False, "exit_code": 143,
+                   "error": "interrupted (SIGTERM); no partial files left"}
+    assert err.splitlines() == ["bakecli: interrupted (SIGTERM); no partial files left"]
+    assert_untouched(out, before)

@@ -565,3 +565,16 @@ def test_percent_distances_are_fractions_of_the_diagonal(box):
     assert default.stats["front"] == pytest.approx(0.02 * diag, rel=1e-12)
     assert np.allclose(pct.maps["height"], absolute.maps["height"], atol=1e-6)
     assert pct.stats["texels_missed"] == absolute.stats["texels_missed"] == 0
+
+
+def test_a_small_miss_over_max_miss_is_not_shown_as_zero():
+    """--max-miss 0 failing on a sliver of misses at the map's edge (under 0.1% of rays):
+    the message gives the fraction to two figures and names the limit, not "0.0% of rays
+    missed"."""
+    edge = 1.0 - 0.6 / 1024  # the last column of texel centres (1 spp) lies beyond it
+    settings = QUAD_SETTINGS.replace(size=1024, maps=("height",), max_miss=0.0)
+    with pytest.raises(BakeFailed) as info:
+        bake(unit_quad(), _plane(0.0, x_hi=edge, n=41), settings)
+    pct = 100 * info.value.stats["miss_fraction"]
+    assert 0 < pct < 0.1
+    assert f"{pct:.2g}% of rays missed the high-poly, over --max-miss 0 " in str(info.value)

@@ -111,10 +111,24 @@ def main(argv: list[str] | None = None) -> None:
     SIGINT / SIGTERM end the run within a fraction of a second even during imports or
     kernel compilation (interrupts.py).
     """
-    from ..interrupts import call_interruptibly
+    from ..interrupts import call_interruptibly, on_interrupt_document
 
     args = sys.argv[1:] if argv is None else list(argv)
+    if "--json" in args:
+        on_interrupt_document(_interrupted_document)
     sys.exit(call_interruptibly(_run, args, until_exit=True))
+
+
+def _interrupted_document(message: str, code: int) -> str | None:
+    """The --json document of a run a signal ended, unless the command printed its own."""
+    import json
+
+    from . import options
+
+    if options.json_printed:
+        return None
+    return json.dumps({"ok": False, "error": message, "exit_code": code}, sort_keys=True,
+                      indent=2)
 
 
 def _run(args: list[str]) -> int:
