@@ -201,16 +201,24 @@ def _job(defaults: dict, entry: dict, base: Path, where: str, label: str) -> Job
                path_of(merged["out"], "out"), settings)
 
 
-def run_job(job: Job) -> dict[str, Any]:
+def run_job(job: Job, timeout: float | None = None) -> dict[str, Any]:
     """Bake one job; never raises for a failed bake. Returns a JSON-able report: name, ok,
-    files, seconds and stats, or error (the one-line message) and exit_code."""
+    files, seconds and stats, or error (the one-line message) and exit_code.
+
+    `timeout` (seconds from now, --job-timeout): a bake still running then commits
+    nothing (`imagefile.commit_deadline`): a Dask task cannot be stopped once a worker
+    runs it, so without this the maps of a job reported as timed out would still land."""
+    from .imagefile import commit_deadline
     from .pipeline import bake
 
     t0 = time.perf_counter()
     report: dict[str, Any] = {"name": job.name, "low": job.low, "high": list(job.high),
                               "out": job.out}
     try:
-        result = bake(job.low, list(job.high), job.settings, out_dir=job.out, keep_maps=False)
+        with commit_deadline(timeout, f"took longer than --job-timeout {timeout:g} s"
+                             if timeout else ""):
+            result = bake(job.low, list(job.high), job.settings, out_dir=job.out,
+                          keep_maps=False)
     except BakeError as exc:
         report.update(ok=False, error=str(exc), exit_code=exc.exit_code)
     except Exception as exc:  # a bug or an OS failure: this job fails, the others go on
@@ -352,7 +360,8 @@ def run_dask(jobs: list[Job], scheduler: Any,
     reports: list[dict[str, Any] | None] = [None] * len(jobs)
     tag = uuid.uuid4().hex[:8]
     with client:
-        futures = {client.submit(run_job, job, key=f"bakecli-{job.name}-{tag}", pure=False): i
+        futures = {client.submit(run_job, job, job_timeout, key=f"bakecli-{job.name}-{tag}",
+                                 pure=False): i
                    for i, job in enumerate(jobs)}
 
         def finish(fut, report: dict[str, Any]) -> None:

@@ -199,11 +199,32 @@ def atomic_batch() -> Iterator[None]:
         _batch.reset(token)
     try:
         commit_renames(batch)
+    except BakeFailed:  # past its deadline (commit_deadline): nothing was renamed
+        for tmp, _ in batch:
+            _drop_temp(tmp)
+        raise
     except OSError as exc:  # rare (the files are written): drop what was not renamed
         for tmp, _ in batch:
             _drop_temp(tmp)
         dest = next((d for t, d in batch if t == getattr(exc, "filename", None)), batch[0][1])
         raise BakeFailed(f"{dest}: writing failed ({exc.strerror or exc})") from None
+
+
+#: (monotonic deadline, message) after which this context commits nothing, or None.
+_deadline: contextvars.ContextVar[tuple[float, str] | None] = contextvars.ContextVar(
+    "bakecli_commit_deadline", default=None)
+
+
+@contextlib.contextmanager
+def commit_deadline(seconds: float | None, message: str) -> Iterator[None]:
+    """Inside the block, a commit (`commit_renames`) later than `seconds` from now fails
+    with `BakeFailed(message)` and renames nothing: its temp files are dropped and the
+    earlier files stay. None: no deadline."""
+    token = _deadline.set(None if seconds is None else (time.monotonic() + seconds, message))
+    try:
+        yield
+    finally:
+        _deadline.reset(token)
 
 
 def in_this_batch(fn: Callable[..., T]) -> Callable[..., T]:
@@ -233,6 +254,9 @@ def commit_renames(renames: list[tuple[str, Path]]) -> None:
     between two renames leaves the journal, and the next commit into the folder completes
     the set. Raises OSError (with `filename` set to the temp file) when a rename fails.
     """
+    deadline = _deadline.get()
+    if deadline is not None and time.monotonic() > deadline[0]:
+        raise BakeFailed(deadline[1])
     by_folder: dict[Path, list[tuple[str, Path]]] = {}
     for tmp, dest in renames:
         by_folder.setdefault(Path(tmp).parent, []).append((tmp, Path(dest)))

@@ -467,3 +467,27 @@ def test_json_gets_its_document_when_a_signal_ends_the_run(meshes, earlier):
                    "error": "interrupted (SIGTERM); no partial files left"}
     assert err.splitlines() == ["bakecli: interrupted (SIGTERM); no partial files left"]
     assert_untouched(out, before)
+
+
+def test_a_commit_past_its_deadline_renames_nothing(tmp_path):
+    """`commit_deadline` (batch --job-timeout, for a Dask task that cannot be stopped once
+    it runs): a map set finished after the deadline fails and leaves the earlier files
+    and no temp file; within the deadline it commits as usual."""
+    from bakecli.errors import BakeFailed
+    from bakecli.imagefile import atomic_batch, atomic_path, commit_deadline
+
+    def put(name: str, text: str) -> None:
+        with atomic_path(tmp_path / name) as tmp:
+            Path(tmp).write_text(text)
+
+    put("a.txt", "earlier")
+    with pytest.raises(BakeFailed, match="took too long"):
+        with commit_deadline(0.0, "took too long"), atomic_batch():
+            put("a.txt", "late")
+            put("b.txt", "late")
+            time.sleep(0.01)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+    assert (tmp_path / "a.txt").read_text() == "earlier"
+    with commit_deadline(60.0, "took too long"), atomic_batch():
+        put("a.txt", "new")
+    assert (tmp_path / "a.txt").read_text() == "new"
