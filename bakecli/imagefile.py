@@ -490,15 +490,26 @@ def write_image(
                              f"{_oiio_reason()}", dest)
         ok = out.open(tmp, spec) and out.write_image(pix)
         ok = out.close() and ok  # EXR and PNG writers flush (and may fail) on close
-        err = out.geterror() or oiio.geterror()
-        if not ok:
-            raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
-                             f"{_disk_space_hint(tmp, pix.nbytes)}")
-        problem = written_image_problem(tmp, pix)
-        if problem:
-            raise BakeFailed(f"{dest}: writing failed (the written file {problem})"
-                             f"{_disk_space_hint(tmp, pix.nbytes)}")
+        _fail_unless_written(dest, tmp, ok, out, pix.nbytes,
+                             lambda: written_image_problem(tmp, pix))
     return dest
+
+
+def _fail_unless_written(dest: Path, tmp: str, ok: bool, out: Any, nbytes: int,
+                         problem: Callable[[], str | None]) -> None:
+    """Raise `BakeFailed` naming `dest` when the writer `out` reported a failure (`ok`
+    false) or the file at `tmp` reads back wrong (`problem()`), with a disk-space hint
+    for `nbytes` of pixels (0: unknown)."""
+    import OpenImageIO as oiio
+
+    if not ok:
+        err = out.geterror() or oiio.geterror()
+        raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
+                         f"{_disk_space_hint(tmp, nbytes)}")
+    why = problem()
+    if why:
+        raise BakeFailed(f"{dest}: writing failed (the written file {why})"
+                         f"{_disk_space_hint(tmp, nbytes)}")
 
 
 def _oiio_reason() -> str:
@@ -596,14 +607,7 @@ def stream_image(path: str | os.PathLike, shape: tuple[int, ...], dtype: np.dtyp
         ok = out.close()  # EXR and PNG writers flush (and may fail) on close
         if stream.rows != full[0]:
             raise BakeFailed(f"{dest}: writing failed ({stream.rows} of {full[0]} rows)")
-        if not ok:
-            err = out.geterror() or oiio.geterror()
-            raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
-                             f"{_disk_space_hint(tmp, 0)}")
-        problem = written_stream_problem(tmp, full)
-        if problem:
-            raise BakeFailed(f"{dest}: writing failed (the written file {problem})"
-                             f"{_disk_space_hint(tmp, 0)}")
+        _fail_unless_written(dest, tmp, ok, out, 0, lambda: written_stream_problem(tmp, full))
 
 
 #: Rows compared at a time when a written image is read back (bounded memory at 8K).
