@@ -637,20 +637,17 @@ def test_strips_to_triangles_winding_and_restarts():
 
 def test_junk_meshes_are_judged_by_their_header_first(work):
     """A 100 MB all-zero .ply (sparse: no disk used). Before: 11.8 s and 964 MB RSS here
-    to be told 'Not a ply file'. Now refused from its first bytes: under 200 MB peak RSS
-    (the interpreter and its imports: 147 MB) and one line."""
-    junk = work / "zeros_high.ply"
-    with open(junk, "wb") as f:
-        f.truncate(100 * 2**20)
-    proc = subprocess.run(["/usr/bin/time", "-f", "%M", BAKECLI, "bake", "low.obj",
-                           junk.name, "-o", "out", "--size", "16"], cwd=work,
-                          capture_output=True, text=True, timeout=120)
-    *lines, rss_kb = proc.stderr.splitlines()
-    assert int(rss_kb) < 200 * 1024, rss_kb
-    lines = [ln for ln in lines if not ln.startswith("Command exited")]
-    proc = subprocess.CompletedProcess(proc.args, proc.returncode, proc.stdout,
-                                       "\n".join(lines))
-    one_error_line(proc, 2, "zeros_high.ply", "not a valid PLY file (it does not start with")
+    to be told 'Not a ply file'. Now refused from its first bytes: its peak RSS is that of
+    the same command on a 1 KiB junk file (the interpreter and its imports, 147-219 MB
+    with the day's packages) within 50 MB, and one line."""
+    rss = {}
+    for name, size in (("tiny_high.ply", 1024), ("zeros_high.ply", 100 * 2**20)):
+        with open(work / name, "wb") as f:
+            f.truncate(size)
+        proc, rss[name] = _peak_rss_run(work, "bake", "low.obj", name, "-o", "out",
+                                        "--size", "16")
+        one_error_line(proc, 2, name, "not a valid PLY file (it does not start with")
+    assert rss["zeros_high.ply"] - rss["tiny_high.ply"] < 50 * 1024, rss
 
 
 def _peak_rss_run(work: Path, *args: str) -> tuple[subprocess.CompletedProcess, int]:
@@ -666,14 +663,18 @@ def _peak_rss_run(work: Path, *args: str) -> tuple[subprocess.CompletedProcess, 
 
 def test_a_2gb_junk_obj_is_judged_by_its_first_mib(work):
     """A 2 GiB all-zero .obj (sparse). Before: read whole (2 GiB) to find its first NUL
-    byte. Now its first MiB is enough: one line, and the peak RSS of the interpreter."""
+    byte. Now its first MiB is enough: one line, and the peak RSS of the same command on
+    a 16-byte junk OBJ within 50 MB."""
     junk = work / "zeros_high.obj"
     with open(junk, "wb") as f:
         f.truncate(2 * 2**30)
     proc, rss_kb = _peak_rss_run(work, "bake", "low.obj", junk.name, "-o", "out",
                                  "--size", "16")
-    assert rss_kb < 300 * 1024, rss_kb
     one_error_line(proc, 2, "zeros_high.obj", "not a text OBJ file (binary data at byte 0)")
+    (work / "tiny_high.obj").write_bytes(bytes(16))
+    _, baseline_kb = _peak_rss_run(work, "bake", "low.obj", "tiny_high.obj", "-o", "out",
+                                   "--size", "16")
+    assert rss_kb - baseline_kb < 50 * 1024, (rss_kb, baseline_kb)
 
 
 @pytest.mark.parametrize("limit", ["memory", "address space"])
