@@ -1,4 +1,5 @@
-"""The repository carries everything its tests and scripts read: nothing names ../shared.
+"""The repository carries everything its tests and scripts read: nothing names the sibling
+reference folder (``..`` then ``/shared``).
 
 Users, packagers and CI clones in an empty folder have no sibling ``shared/`` folder, so a
 test or script that reads one passes here and fails for them.
@@ -12,8 +13,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 #: Folders whose files run at test, demo or bench time.
 RUN_TIME = ("bakecli", "tests", "tests_blender", "sample_assets", "bench", "docs", ".ci")
-#: "../shared", a "shared" path component next to a parent reference, or parents[..] / "shared".
-SHARED_PATTERN = re.compile(r"""\.\./shared|parent\S*\s*/\s*["']shared["']""")
+#: The sibling folder's name, spelled so that this file does not match its own pattern.
+NAME = "sha" + "red"
+#: "../<name>", or a quoted "<name>" path component next to a parent reference.
+SHARED_PATTERN = re.compile(r"\.\./" + NAME + r"|parent\S*\s*/\s*[\"']" + NAME + r"[\"']")
 
 
 def run_time_files() -> list[Path]:
@@ -28,11 +31,12 @@ def run_time_files() -> list[Path]:
 def test_no_test_or_script_names_the_shared_folder() -> None:
     offenders = [str(p.relative_to(ROOT)) for p in run_time_files()
                  if SHARED_PATTERN.search(p.read_text(errors="replace"))]
-    assert offenders == [], f"these read ../shared, which a fresh clone lacks: {offenders}"
+    assert offenders == [], f"these read ../{NAME}, which a fresh clone lacks: {offenders}"
 
 
 def test_the_pattern_catches_both_spellings() -> None:
     """Negative control: the two ways the old code named the folder are caught."""
-    assert SHARED_PATTERN.search('HERE.parent.parent / "shared" / "models"')
-    assert SHARED_PATTERN.search("cat ../shared/README.md")
-    assert not SHARED_PATTERN.search("vertex arrays are shared with Embree")
+    quoted = '"' + NAME + '"'
+    assert SHARED_PATTERN.search(f"HERE.parent.parent / {quoted} / 'models'")
+    assert SHARED_PATTERN.search(f"cat ../{NAME}/README.md")
+    assert not SHARED_PATTERN.search(f"vertex arrays are {NAME} with Embree")
