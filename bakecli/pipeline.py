@@ -321,18 +321,32 @@ def _created_folders_removed_on_error(folder: Path):
     """On an exception, remove the folders up to `folder` that did not exist on entry
     (a streaming bake creates its output folder when it opens its files, before it can
     fail on its misses; a failed bake leaves no folder behind). Only empty ones go."""
+    from .imagefile import remove_temp_files
+    from .interrupts import on_interrupt
+
     missing = []
     probe = folder
     while not probe.exists() and probe.parent != probe:
         missing.append(probe)
         probe = probe.parent
-    try:
-        yield
-    except BaseException:
+
+    def remove_missing() -> None:
         for path in missing:  # deepest first
             with contextlib.suppress(OSError):
                 path.rmdir()
+
+    def on_signal() -> None:  # a signal ends the process without unwinding this block
+        remove_temp_files()
+        remove_missing()
+
+    forget = on_interrupt(on_signal)
+    try:
+        yield
+    except BaseException:
+        remove_missing()
         raise
+    finally:
+        forget()
 
 
 def _stream_band_rows() -> int:

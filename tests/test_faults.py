@@ -491,3 +491,22 @@ def test_a_commit_past_its_deadline_renames_nothing(tmp_path):
     with commit_deadline(60.0, "took too long"), atomic_batch():
         put("a.txt", "new")
     assert (tmp_path / "a.txt").read_text() == "new"
+
+
+def test_a_signal_leaves_no_output_folder_it_created(meshes, tmp_path):
+    """SIGTERM once a 2048 px bake into a new folder (new/sub) has opened its streamed
+    maps there: the run ends with its line, and neither folder is left (before: both,
+    empty, as the immediate exit skipped their removal)."""
+    low, high = meshes
+    out = tmp_path / "new" / "sub"
+    proc = _start([BAKECLI, "bake", str(low), str(high), "-o", str(out), "--size", "2048",
+                   "--samples", "16"], signal.SIGTERM)
+    deadline = time.monotonic() + 120
+    while not (out.exists() and any(out.iterdir())):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the bake never opened its maps"
+        time.sleep(0.01)
+    code, err, seconds = _interrupt(proc, signal.SIGTERM)
+    assert code == 143 and seconds < SIGNAL_DEADLINE_S, (code, err, seconds)
+    assert err.splitlines() == ["bakecli: interrupted (SIGTERM); no partial files left"]
+    assert not (tmp_path / "new").exists()
