@@ -7,6 +7,7 @@ byte-identical (a bake's maps are replaced all together or not at all).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -49,7 +50,13 @@ def earlier(meshes, tmp_path) -> tuple[Path, dict[str, bytes]]:
 
 
 def snapshot(out: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+    """The files in `out` and their bytes; a file that vanishes while it is read (the
+    bake's writability probe, created and deleted at once) is not one of them."""
+    found = {}
+    for p in sorted(out.iterdir()):
+        with contextlib.suppress(FileNotFoundError):
+            found[p.name] = p.read_bytes()
+    return found
 
 
 def assert_untouched(out: Path, before: dict[str, bytes]) -> None:
