@@ -305,25 +305,26 @@ class BakeSettings:
 def check_exr_compression(fmt: str, compression: str | None) -> str:
     """The EXR compression to write with ("zip" when None); an InputError for an unknown
     one, or for one given with PNG output (it would be silently ignored)."""
-    if compression is None:
-        return "zip"
-    _check_choice(compression, EXR_COMPRESSIONS, "--exr-compression")
-    if fmt != "exr" and compression != "zip":
-        raise InputError(f"--exr-compression {compression} applies to EXR output, and this "
-                         f"writes {fmt.upper()}")
-    return compression
+    return _exr_only_choice(fmt, compression, EXR_COMPRESSIONS, "--exr-compression", "zip")
 
 
 def check_normal_encoding(fmt: str, encoding: str | None) -> str:
     """The normal encoding to write with ("encoded" when None); an InputError for an
     unknown one, or for "raw" with PNG output (integer codes cannot hold a raw vector)."""
-    if encoding is None:
-        return "encoded"
-    _check_choice(encoding, NORMAL_ENCODINGS, "--normal-encoding")
-    if fmt != "exr" and encoding != "encoded":
-        raise InputError(f"--normal-encoding {encoding} applies to EXR output, and this "
-                         f"writes {fmt.upper()}")
-    return encoding
+    return _exr_only_choice(fmt, encoding, NORMAL_ENCODINGS, "--normal-encoding", "encoded")
+
+
+def _exr_only_choice(fmt: str, value: str | None, choices: tuple[str, ...], flag: str,
+                     default: str) -> str:
+    """`value` of an option that only EXR output can honour: `default` when None; an
+    InputError for a value not in `choices`, or for a non-default one with other output."""
+    if value is None:
+        return default
+    _check_choice(value, choices, flag)
+    if fmt != "exr" and value != default:
+        raise InputError(f"{flag} {value} applies to EXR output, and this writes "
+                         f"{fmt.upper()}")
+    return value
 
 
 def available_cores() -> int:
