@@ -15,13 +15,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
-
-from .errors import BakeError, BakeFailed, InputError  # noqa: E402
-from .settings import BakeSettings  # noqa: E402
+from ._version import __version__
+from .errors import BakeError, BakeFailed, InputError
+from .settings import BakeSettings
 
 if TYPE_CHECKING:
-    from .pipeline import BakeResult
+    from .result import BakeResult
 
 __all__ = ["BakeError", "BakeFailed", "BakeResult", "BakeSettings", "InputError", "bake",
            "__version__"]
@@ -36,7 +35,7 @@ def bake(*args: Any, **kwargs: Any) -> BakeResult:
 
 def __getattr__(name: str) -> Any:
     if name == "BakeResult":
-        from .pipeline import BakeResult
+        from .result import BakeResult
 
         return BakeResult
     raise AttributeError(name)

@@ -41,7 +41,8 @@ from typing import Any
 
 from .errors import BakeError, InputError
 from .samefile import file_key
-from .settings import TARGET_TANGENT_BASES, TARGETS, BakeSettings, available_cores, read_toml
+from .settings import TARGET_TANGENT_BASES, TARGETS, BakeSettings, read_toml
+from .system import available_cores
 
 log = logging.getLogger("bakecli")
 
@@ -129,7 +130,7 @@ def parse_manifest(data: dict[str, Any], base: Path, where: str = "manifest") ->
 def _refuse_outputs_over_inputs(jobs: list[Job], where: str) -> None:
     """No job may write a file that is any job's input (one job's <low>_unwrapped.obj
     overwrote another's high-poly): files compared by inode or resolved path."""
-    from .output import planned_outputs
+    from .outnames import planned_outputs
 
     inputs: dict[tuple, tuple[int, str]] = {}
     for i, job in enumerate(jobs, 1):

@@ -31,9 +31,9 @@ import numpy as np
 
 from ._numba import njit
 from .errors import InputError
-from .frames import CornerFrames, low_frames
+from .frames import LowFrames, low_frames
 from .meshio import MeshArrays
-from .shading import encode_tangent, frame_at
+from .shading import encode_tangent, sample_frame
 
 SPACES = ("tangent", "object")
 #: Neutral value of each space, written where a texel has no normal.
@@ -74,7 +74,7 @@ def convert_normal_map(
     y_down: bool = False,
     bitangent: str = "per-pixel",
     radius: int | None = None,
-    frames: CornerFrames | None = None,
+    frames: LowFrames | None = None,
 ) -> tuple[np.ndarray, ConvertReport]:
     """Convert a normal map between object space and the low-poly's tangent space.
 
@@ -87,7 +87,7 @@ def convert_normal_map(
     to : "tangent" (the input is object space) or "object" (the input is tangent space).
     y_down : the tangent-space side uses the DirectX convention (green = -V): the output
         when `to` is "tangent", the input when it is "object".
-    bitangent : "per-pixel" or "per-vertex", as in `frames.frame_at`.
+    bitangent : "per-pixel" or "per-vertex", as in `frames.LowFrames.frame_at`.
     radius : padding texels to convert around the islands; default the bake's default
         for this size (`default_radius`).
     frames : precomputed `low_frames(low)` (saves the MikkTSpace pass when converting
@@ -157,7 +157,7 @@ def convert_normal_map(
 @njit(cache=True, nogil=True)
 def _convert_kernel(face, bary, vin, frame_n, frame_t, frame_s, frame_b, to_tangent,
                     per_vertex_b, y_down, min_length, out):  # pragma: no cover - compiled
-    """Per texel: the frame at (face, bary) as `frames.frame_at` builds it, then the
+    """Per texel: the frame at (face, bary) as `frames.LowFrames.frame_at` builds it, then the
     exact inverse MikkTSpace transform (`shading.object_to_tangent`) or the decode
     (`shading.tangent_to_object`). Inputs shorter than `min_length` get the target's
     background. Returns how many did."""
@@ -177,7 +177,7 @@ def _convert_kernel(face, bary, vin, frame_n, frame_t, frame_s, frame_b, to_tang
         f = face[i]
         b1 = bary[i, 0]
         b2 = bary[i, 1]
-        n0, n1, n2, t0, t1, t2, q0, q1, q2 = frame_at(
+        n0, n1, n2, t0, t1, t2, q0, q1, q2 = sample_frame(
             frame_n, frame_t, frame_s, frame_b, f, 1.0 - b1 - b2, b1, b2, per_vertex_b)
         if to_tangent:
             o0, o1, o2 = encode_tangent(x, y, z, n0, n1, n2, t0, t1, t2, q0, q1, q2)

@@ -331,7 +331,7 @@ def monotonic_seconds(clock):  # pragma: no cover - compiled
 @device
 def lane_hit(rf, ru, W, j):  # pragma: no cover
     """Lane j's hit after tracing: (primID, or -1 for a miss; t, u, v). Every field is
-    read whether or not the ray hit (see shading.frame_at on branches in device
+    read whether or not the ray hit (see shading.sample_frame on branches in device
     functions)."""
     hit = ru[18 * W + j] != 0xFFFFFFFF
     prim = np.int64(ru[17 * W + j])

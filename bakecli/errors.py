@@ -11,6 +11,8 @@ SIGINT and SIGTERM are handled by `bakecli.interrupts` (exit 128 + the signal nu
 
 from __future__ import annotations
 
+from typing import Any
+
 EXIT_OK = 0
 EXIT_BAKE_FAILED = 1
 EXIT_INPUT_ERROR = 2
@@ -33,6 +35,15 @@ class InputError(BakeError, ValueError):
 
 
 class BakeFailed(BakeError):
-    """The bake ran but failed its own checks (exit code 1)."""
+    """The bake ran but failed its own checks (exit code 1).
+
+    stats : the failed bake's figures (`BakeResult.stats`: rays, misses, distances) when
+        it got as far as casting rays, else None; ``bake --json`` prints them with the
+        error.
+    """
 
     exit_code = EXIT_BAKE_FAILED
+
+    def __init__(self, message: str, stats: dict[str, Any] | None = None) -> None:
+        self.stats = stats
+        super().__init__(message)

@@ -1,51 +1,84 @@
-"""frames.py: the low-poly's MikkTSpace tangent frames, per face corner and per sample.
+"""frames.py: the low-poly's per-corner frames, built once, and the frame at a sample.
 
-One place builds the frame a tangent-space map is baked in, decoded in and converted
-with, so the bake (pipeline.py), `bakecli convert` (convert.py) and the exported
-low-poly (``<low>_tangents.glb``) can never disagree.
+One place builds what a sample on the low-poly interpolates: where its ray starts and
+goes, and the MikkTSpace frame a tangent-space map is baked in, decoded in and converted
+with. The bake (pipeline.py), `bakecli preview`, `bakecli convert` and the exported
+low-poly (``<low>_tangents.glb``) all use `low_frames`, so they can never disagree.
 
 Conventions
 -----------
 - Shading normals: the file's vertex normals, renormalised; a mesh without normals gets
   angle-weighted smooth normals welded across split vertices (`normals.smooth_normals`).
+- Ray normals: rays run along minus these (`normals.ray_normals`, --ray-normals).
 - Per corner (face f, corner k): N the shading normal, T the MikkTSpace unit tangent and
-  s = +1 or -1 its bitangent sign (`tangents.corner_tangents`), and the per-vertex
-  bitangent s * cross(N, T).
+  s = +1 or -1 its bitangent sign (`tangents.corner_tangents`, with sliver triangles
+  repaired: `_repair_tangents`), and the per-vertex bitangent s * cross(N, T).
 - Per sample at barycentric (b1, b2) of face f: N and T interpolated and *not*
   renormalised; B = sign(s) * cross(N, T) with the interpolated sign (``per-pixel``, the
   MikkTSpace default), or the interpolated per-vertex bitangent (``per-vertex``, what
-  shaders that build B in the vertex stage see). This is the frame the compiled bake
-  kernel (shading._shade_kernel) uses; `frame_at` is its numpy twin.
+  shaders that build B in the vertex stage see). `LowFrames.frame_at` gives it for
+  arrays of samples; the compiled kernels build the same frame with
+  `shading.sample_frame` (tests/test_convert.py checks that the two agree).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .errors import InputError
 from .meshio import MeshArrays
 from .normals import normalize, vertex_normals
+from .normals import ray_normals as ray_normals_of
 from .shading import bitangents, interpolate
 
-__all__ = ["CornerFrames", "frame_at", "low_frames", "shading_normals", "vertex_tangents"]
+__all__ = ["LowFrames", "low_frames", "shading_normals", "vertex_tangents", "with_normals"]
 
 
 @dataclass
-class CornerFrames:
-    """The MikkTSpace frame of every face corner, float32 arrays (F, 3, C).
+class LowFrames:
+    """Per-corner float32 arrays of the low-poly, (F, 3, C): what each sample interpolates.
 
-    normal : (F, 3, 3) shading normal N.
-    tangent : (F, 3, 3) unit tangent T, in N's plane, along +u.
-    sign : (F, 3, 1) bitangent sign, +1 or -1 (-1 on mirrored UVs).
-    bitangent : (F, 3, 3) per-vertex bitangent sign * cross(N, T).
+    position : (F, 3, 3) corner positions, object units.
+    normal : (F, 3, 3) shading normal N (the tangent frame's N).
+    ray_normal : (F, 3, 3) the direction rays are cast against (negated).
+    cage : (F, 3, 3) the cage's corner positions, or None (the automatic cage).
+    tangent : (F, 3, 3) unit MikkTSpace tangent T, in N's plane, along +u; None when the
+        frames were built without tangents.
+    sign : (F, 3, 1) bitangent sign, +1 or -1 (-1 on mirrored UVs), or None.
+    bitangent : (F, 3, 3) per-vertex bitangent sign * cross(N, T), or None.
     """
 
+    position: np.ndarray
     normal: np.ndarray
-    tangent: np.ndarray
-    sign: np.ndarray
-    bitangent: np.ndarray
+    ray_normal: np.ndarray
+    cage: np.ndarray | None = None
+    tangent: np.ndarray | None = None
+    sign: np.ndarray | None = None
+    bitangent: np.ndarray | None = None
+
+    def frame_at(self, face: np.ndarray, bary: np.ndarray, bitangent: str = "per-pixel"
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tangent frame at samples (face, bary): (N, T, B), each (n, 3) float32.
+
+        face : (n,) int face index; bary : (n, 2) weights (b1, b2) of corners 1 and 2.
+        N and T are interpolated and not renormalised. `bitangent` "per-pixel":
+        B = sign * cross(N, T) with the sign of the interpolated corner signs;
+        "per-vertex": B is the interpolated corner bitangent.
+        """
+        if self.tangent is None:
+            raise ValueError("these frames were built without tangents")
+        N = interpolate(self.normal, face, bary)
+        T = interpolate(self.tangent, face, bary)
+        if bitangent == "per-vertex":
+            B = interpolate(self.bitangent, face, bary)
+        elif bitangent == "per-pixel":
+            s = interpolate(self.sign, face, bary)[:, 0]
+            B = bitangents(N, T, np.where(s < 0, -1.0, 1.0).astype(np.float32))
+        else:
+            raise ValueError(f"bitangent must be per-pixel or per-vertex, got {bitangent!r}")
+        return N, T, B.astype(np.float32, copy=False)
 
 
 def shading_normals(mesh: MeshArrays) -> np.ndarray:
@@ -53,31 +86,67 @@ def shading_normals(mesh: MeshArrays) -> np.ndarray:
     return vertex_normals(mesh.positions, mesh.faces, mesh.normals)
 
 
-def low_frames(mesh: MeshArrays, normals: np.ndarray | None = None, *,
-               basis: str = "mikktspace") -> CornerFrames:
-    """MikkTSpace frames of every corner of `mesh` (which must have UVs).
+def with_normals(mesh: MeshArrays) -> MeshArrays:
+    """`mesh`, or a copy with its smooth shading normals when it has none (the caller's
+    mesh is not changed), so that what is written of the baked low-poly
+    (<low>_unwrapped.obj, the tangents glb) and `bakecli convert` use the normals the
+    bake used."""
+    if mesh.normals is not None:
+        return mesh
+    return replace(mesh, normals=vertex_normals(mesh.positions, mesh.faces))
+
+
+def low_frames(mesh: MeshArrays, *, cage: MeshArrays | None = None,
+               ray_normals: str = "mesh", tangents: bool = True,
+               basis: str = "mikktspace") -> LowFrames:
+    """The per-corner frames of `mesh`, the low-poly as baked (same faces, same corner
+    order).
 
     Parameters
     ----------
-    mesh : the low-poly, triangles as baked (same faces, same corner order).
-    normals : (V, 3) shading normals; default `shading_normals(mesh)`.
+    cage : a mesh with the low-poly's topology (--cage): its positions per corner;
+        `InputError` naming the cage when the topology differs.
+    ray_normals : --ray-normals: "mesh", "averaged" or "hybrid".
+    tangents : build the MikkTSpace frames (needs UVs: `InputError` without them).
     basis : "mikktspace" or "mikktspace-blender" (`tangents.corner_tangents`).
     """
+    normals = shading_normals(mesh)
+    ray_n = ray_normals_of(mesh.positions, mesh.uvs, normals, ray_normals)
+    f = mesh.faces
+    frames = LowFrames(
+        position=mesh.positions[f].astype(np.float32),
+        normal=np.ascontiguousarray(normals[f], np.float32),
+        ray_normal=ray_n[f].astype(np.float32),
+    )
+    if cage is not None:
+        if cage.positions.shape != mesh.positions.shape or not np.array_equal(
+                cage.faces, mesh.faces):
+            raise InputError(
+                f"cage must have the low-poly's topology ({len(mesh.positions)} vertices, "
+                f"{len(mesh.faces)} faces in the same order); it has {len(cage.positions)} "
+                f"vertices and {len(cage.faces)} faces", cage.path or None)
+        frames.cage = cage.positions[f].astype(np.float32)
+    if tangents:
+        frames.tangent, frames.sign, frames.bitangent = _corner_frames(mesh, frames.normal,
+                                                                       basis)
+    return frames
+
+
+def _corner_frames(mesh: MeshArrays, n: np.ndarray, basis: str
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(tangent, sign, bitangent) of every corner, for (F, 3, 3) float32 normals `n`."""
     if mesh.uvs is None:
         raise InputError("low-poly has no UVs: a tangent frame needs them",
                          mesh.path or None)
     from .tangents import corner_tangents
 
-    if normals is None:
-        normals = shading_normals(mesh)
     f = mesh.faces
-    n = np.ascontiguousarray(normals[f], np.float32)
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # repaired below
         t, s = corner_tangents(mesh.positions[f], n, mesh.uvs[f], basis=basis)
     tangent = _repair_tangents(np.ascontiguousarray(t, np.float32), n)
     sign = np.ascontiguousarray(s, np.float32)[..., None]
     bitangent = (np.cross(n, tangent) * sign).astype(np.float32)
-    return CornerFrames(n, tangent, sign, bitangent)
+    return tangent, sign, bitangent
 
 
 def _repair_tangents(tangent: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -103,29 +172,7 @@ def _repair_tangents(tangent: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return t.reshape(tangent.shape).astype(np.float32)
 
 
-def frame_at(frames: CornerFrames, face: np.ndarray, bary: np.ndarray,
-             bitangent: str = "per-pixel") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The tangent frame at samples (face, bary): (N, T, B), each (n, 3) float32.
-
-    face : (n,) int face index; bary : (n, 2) weights (b1, b2) of corners 1 and 2.
-    N and T are interpolated and not renormalised. `bitangent` "per-pixel":
-    B = sign * cross(N, T) with the sign of the interpolated corner signs; "per-vertex":
-    B is the interpolated corner bitangent. Any object with the attributes of
-    `CornerFrames` works (the pipeline's LowFrames does).
-    """
-    N = interpolate(frames.normal, face, bary)
-    T = interpolate(frames.tangent, face, bary)
-    if bitangent == "per-vertex":
-        B = interpolate(frames.bitangent, face, bary)
-    elif bitangent == "per-pixel":
-        s = interpolate(frames.sign, face, bary)[:, 0]
-        B = bitangents(N, T, np.where(s < 0, -1.0, 1.0).astype(np.float32))
-    else:
-        raise ValueError(f"bitangent must be per-pixel or per-vertex, got {bitangent!r}")
-    return N, T, B.astype(np.float32, copy=False)
-
-
-def vertex_tangents(mesh: MeshArrays, frames: CornerFrames | None = None
+def vertex_tangents(mesh: MeshArrays, frames: LowFrames | None = None
                     ) -> tuple[MeshArrays, np.ndarray]:
     """The mesh re-indexed so every vertex has one tangent, as vertex formats want.
 

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .meshio import MeshArrays
 
 _ARRAY_BUFFER = 34962

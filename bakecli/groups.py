@@ -5,7 +5,7 @@ such as ``.001`` or ``_2``) bakes only against parts named ``door_high`` / ``doo
 A high part without such a suffix is seen by every low part (shared detail); a low part
 without one, or without a matching high part (a warning says so), sees every high part.
 This is how overlapping or interpenetrating pieces of one model bake without picking up
-each other's surface: each group gets its own Embree scene (pipeline._build_scenes).
+each other's surface: each group gets its own Embree scene (scenes.build_scenes).
 
 Part names are the scene nodes / objects of a file, or the file stem of a file holding
 a single mesh (bakecli.meshio), so ``bakecli bake parts_low.glb door_high.ply

@@ -41,7 +41,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from .errors import BakeFailed, InputError
-from .interrupts import commit_guard, committed
+from .interrupts import commit_guard, committed, on_interrupt_cleanup
 
 T = TypeVar("T")
 
@@ -381,6 +381,9 @@ def remove_temp_files() -> None:
     """Delete every temp file an unfinished `atomic_path` still holds (signal handlers)."""
     for tmp in list(_live_temp_files):
         _drop_temp(tmp)
+
+
+on_interrupt_cleanup(remove_temp_files)
 
 
 def check_output_folder(folder: str | os.PathLike) -> None:

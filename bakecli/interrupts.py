@@ -10,7 +10,8 @@ wait is not always interrupted). On the first signal the main thread:
 1. takes `commit_guard`: a commit in progress (the renames of a map set, a few system
    calls) ends first, and no temp file or rename starts after this point;
 2. runs the `on_interrupt` callbacks (e.g. batch stops its job processes);
-3. removes the temp files of unfinished writes (`imagefile.remove_temp_files`);
+3. runs the `on_interrupt_cleanup` functions: the removal of the temp files of
+   unfinished writes (`imagefile.remove_temp_files`, registered when imagefile loads);
 4. prints one line and ends the process with 128 + signum (`os._exit`: the worker thread,
    perhaps in the middle of a compile or a tile, is not waited for).
 
@@ -37,6 +38,8 @@ commit_guard = threading.RLock()
 #: Destinations renamed into place by this process (for the interrupt message).
 committed: list[str] = []
 _callbacks: list[Callable[[], None]] = []
+#: Step 3 of a stop, after the callbacks (imagefile registers its temp-file removal).
+_cleanups: list[Callable[[], None]] = []
 #: What a stop prints on stdout after its line (the CLI's --json document), or None.
 _documents: list[Callable[[str, int], str | None]] = []
 
@@ -60,6 +63,12 @@ def on_interrupt(callback: Callable[[], None]) -> Callable[[], None]:
     run; returns a function that unregisters it."""
     _callbacks.append(callback)
     return lambda: _callbacks.remove(callback) if callback in _callbacks else None
+
+
+def on_interrupt_cleanup(cleanup: Callable[[], None]) -> None:
+    """Run `cleanup` when a signal ends the run, after the `on_interrupt` callbacks (step
+    3 of the module docstring), for as long as the process lives."""
+    _cleanups.append(cleanup)
 
 
 def _handler(signum: int, frame: object) -> None:
@@ -141,9 +150,8 @@ def _stop(signum: int, message: Callable[[str], str | None]) -> None:
                 callback()
             except Exception:  # one failed callback must not keep the process alive
                 pass
-        from .imagefile import remove_temp_files
-
-        remove_temp_files()
+        for cleanup in list(_cleanups):
+            cleanup()
         line = message(signal.Signals(signum).name)
         if line is not None:
             err.write(line + "\n")

@@ -1,26 +1,15 @@
-"""output.py: file names of a bake's outputs, and writing them with their metadata.
+"""output.py: writing a bake's outputs with their metadata, whole or streamed.
 
-Names: ``OUTDIR/<low stem>_<map>.<ext>`` with map ``normal_object``, ``normal_tangent``
-or ``height``; an unwrapped low-poly is written as ``OUTDIR/<low stem>_unwrapped.obj``
-(plus the input's own format where trimesh can write it with UVs); with
---export-tangents the low-poly and its MikkTSpace tangents go to
-``OUTDIR/<low stem>_tangents.glb``.
-
-With --debug-rays two more files, whatever --format says:
-
-- ``<low stem>_rays.png``, 8-bit RGB, one colour per texel (`DEBUG_RAY_COLOURS`):
-  black = no UV covers the texel, green = every ray hit, yellow = some rays missed,
-  red = every ray missed, magenta = every ray hit but some on high-poly back faces,
-  purple = some missed and some hit back faces. Red and yellow show where --front /
-  --rear or the cage are too short; magenta where rays start inside the high-poly.
-- ``<low stem>_raylength.exr``, float32: the reach of the texel's rays in object units
-  (front + rear, or the cage distance + rear), 0 where no UV covers the texel.
+The files and their names are outnames.py's; what the --debug-rays maps hold is
+raydebug.py's. Maps are written by `mapfile.write_map` (whole, `write_outputs`) or in
+bands of rows while the tiles are baked (`open_stream`, mapstream.py), inside one atomic
+batch: all of a bake's files replace the earlier bake's together, or none do.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -29,73 +18,30 @@ import numpy as np
 from .imagefile import bake_metadata, write_image
 from .mapfile import encode_map, write_map
 from .meshio import MeshArrays, write_mesh
-from .settings import BakeSettings, available_cores
+from .outnames import debug_paths, map_path, tangents_path, unwrapped_paths
+from .raydebug import DEBUG_RAY_COLOURS, DEBUG_RAY_LEGEND
+from .result import BakeResult
+from .settings import BakeSettings
+from .system import available_cores
 
 if TYPE_CHECKING:
-    from .pipeline import BakeResult
+    from .frames import LowFrames
 
 log = logging.getLogger("bakecli")
 
-MAP_FILE_NAMES = {"normal-object": "normal_object", "normal-tangent": "normal_tangent",
-                  "height": "height"}
-#: Input formats trimesh can write back with UVs.
-_UV_FORMATS = (".ply", ".glb", ".gltf", ".off")
-#: --debug-rays colour (8-bit RGB) of each per-texel code of pipeline._debug_codes:
-#: 0 no UV, 1 all hit, 2 some missed, 3 all missed, +4 some hit a back face (4 and 7
-#: cannot happen: a back-face hit is a hit).
-DEBUG_RAY_COLOURS = np.array([
-    (0, 0, 0),        # 0 no UV: black
-    (0, 200, 0),      # 1 all rays hit: green
-    (255, 220, 0),    # 2 some rays missed: yellow
-    (255, 0, 0),      # 3 all rays missed: red
-    (0, 0, 0),        # 4 (never)
-    (255, 0, 255),    # 5 all hit, some on back faces: magenta
-    (128, 0, 255),    # 6 some missed, some on back faces: purple
-    (255, 0, 0),      # 7 (never)
-], np.uint8)
-DEBUG_RAY_LEGEND = ("black: no UV; green: all rays hit; yellow: some rays missed; red: all "
-                    "rays missed; magenta: all hit, some on back faces; purple: some missed, "
-                    "some on back faces")
 
-
-def map_path(low: MeshArrays, out_dir: Path, settings: BakeSettings, name: str) -> Path:
-    """Where map `name` ("normal-object", "rays", ...) of a bake is written."""
-    file_name = MAP_FILE_NAMES.get(name, name.replace("-", "_"))
-    return out_dir / f"{low.name}_{file_name}.{settings.format}"
-
-
-def unwrapped_paths(low: MeshArrays, out_dir: Path) -> list[Path]:
-    """Where the unwrapped low-poly goes: always OBJ, and the input's format if it can."""
-    paths = [out_dir / f"{low.name}_unwrapped.obj"]
-    ext = Path(low.path).suffix.lower() if low.path else ""
-    if ext in _UV_FORMATS:
-        paths.append(out_dir / f"{low.name}_unwrapped{ext}")
-    return paths
-
-
-def debug_paths(low: MeshArrays, out_dir: Path) -> dict[str, Path]:
-    """Where the --debug-rays maps go: {"rays": <stem>_rays.png, "ray-length":
-    <stem>_raylength.exr}."""
-    return {"rays": out_dir / f"{low.name}_rays.png",
-            "ray-length": out_dir / f"{low.name}_raylength.exr"}
-
-
-def tangents_path(low: MeshArrays, out_dir: Path) -> Path:
-    """Where --export-tangents writes the low-poly with its MikkTSpace tangents."""
-    return out_dir / f"{low.name}_tangents.glb"
-
-
-def write_tangent_mesh(low: MeshArrays, path: Path, normal_png: bytes | None = None,
-                       extras: dict | None = None, basis: str = "mikktspace") -> Path:
-    """Write `low` as GLB with the glTF TANGENT attribute (xyz + w = bitangent sign): the
-    exact frames the tangent-space maps were baked in, vertices split where corners of
-    one vertex got different tangents (see frames.vertex_tangents and glb.py); with
-    `normal_png` (the tangent map's PNG bytes, OpenGL +Y) also a material that applies it.
-    `basis` is the bake's tangent basis (`tangents.corner_tangents`)."""
-    from .frames import low_frames, vertex_tangents
+def write_tangent_mesh(low: MeshArrays, frames: LowFrames, path: Path,
+                       normal_png: bytes | None = None, extras: dict | None = None,
+                       basis: str = "mikktspace") -> Path:
+    """Write `low` as GLB with the glTF TANGENT attribute (xyz + w = bitangent sign):
+    `frames`, the exact frames the tangent-space maps were baked in, vertices split where
+    corners of one vertex got different tangents (see frames.vertex_tangents and glb.py);
+    with `normal_png` (the tangent map's PNG bytes, OpenGL +Y) also a material that
+    applies it. `basis` is the bake's tangent basis (`tangents.corner_tangents`)."""
+    from .frames import vertex_tangents
     from .glb import write_glb
 
-    mesh, tangents = vertex_tangents(low, low_frames(low, basis=basis))
+    mesh, tangents = vertex_tangents(low, frames)
     return write_glb(path, mesh, tangents, normal_png=normal_png,
                      extras={"tangent_basis": basis, **(extras or {})})
 
@@ -135,21 +81,6 @@ def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
     return content, {"normal_texture": {"map": "normal-tangent", "convention": "opengl-y-up",
                                         "encoding": "n*0.5+0.5", "bit_depth": depth,
                                         "bitangent": st.bitangent}}
-
-
-def planned_outputs(low: MeshArrays | str | os.PathLike, out_dir: Path,
-                    settings: BakeSettings) -> list[Path]:
-    """Every file a bake of `low` (the mesh, or its file: only the name matters) may
-    write (used to refuse overwriting an input, before or after loading)."""
-    if not isinstance(low, MeshArrays):
-        low = MeshArrays(np.zeros((0, 3)), np.zeros((0, 3), np.int64), path=str(low))
-    out_dir = Path(out_dir)
-    paths = [map_path(low, out_dir, settings, n) for n in settings.maps]
-    if settings.debug_rays:
-        paths += list(debug_paths(low, out_dir).values())
-    if settings.extra.get("export_tangents"):  # bake --export-tangents
-        paths.append(tangents_path(low, out_dir))
-    return paths + unwrapped_paths(low, out_dir)
 
 
 def height_range(result: BakeResult) -> tuple[float, float]:
@@ -228,10 +159,11 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
                 if path.suffix == ".obj":
                     raise
                 log.warning("%s: not written (%s)", path, exc)
-    if st.extra.get("export_tangents"):
+    if st.export_tangents:
         png, extras = gltf_normal_texture(result)
-        files.append(str(write_tangent_mesh(result.low, tangents_path(result.low, out_dir),
-                                            png, extras, st.tangent_basis)))
+        files.append(str(write_tangent_mesh(result.low, result.frames,
+                                            tangents_path(result.low, out_dir), png, extras,
+                                            st.tangent_basis)))
     result.stats["files"] = files
     if st.format == "png" and "height" in st.maps:
         result.stats["height_range"] = list(height_range(result))
@@ -267,7 +199,7 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
 
 
 def write_debug_maps(result: BakeResult, out_dir: Path) -> list[str]:
-    """Write the --debug-rays maps of `result.debug` (see the module docstring)."""
+    """Write the --debug-rays maps of `result.debug` (raydebug.py says what they hold)."""
     settings_json = result.settings.to_json()
     paths = debug_paths(result.low, out_dir)
     common = {"front": result.stats["front"], "rear": result.stats["rear"]}
@@ -278,3 +210,65 @@ def write_debug_maps(result: BakeResult, out_dir: Path) -> list[str]:
                 bake_metadata("ray-length", settings_json,
                               {**common, "units": "object units, origin to tmax"}))
     return [str(paths["rays"]), str(paths["ray-length"])]
+
+
+def streamed_maps(settings: BakeSettings) -> list[str]:
+    """The maps a bake with keep_maps=False streams to their files (mapstream.py): all,
+    except with --debug-rays or --export-tangents (which use the whole maps), and except a
+    PNG height map without --height-range (its codes need the whole bake's range)."""
+    if settings.debug_rays or settings.export_tangents:
+        return []
+    return [name for name in settings.maps if not (
+        name == "height" and settings.format == "png" and settings.height_range is None)]
+
+
+def open_stream(files: contextlib.ExitStack, stores: dict, hit: np.ndarray,
+                low: MeshArrays, out_dir, front: float, rear: float, settings: BakeSettings):
+    """The `mapstream.MapStream` of a streaming bake, inside an atomic batch entered on
+    `files` (so its maps and the bake's other files are renamed into place together),
+    or None when the bake streams no map. `stores`: map name -> its `mapstream.RowStore`
+    (the accumulator's), `hit` the (H, W) mask padding fills from."""
+    if not stores:
+        return None
+    from .imagefile import atomic_batch
+    from .mapstream import MapStream
+
+    files.enter_context(_created_folders_removed_on_error(Path(out_dir)))
+    files.enter_context(atomic_batch())
+    paths = {name: map_path(low, Path(out_dir), settings, name) for name in stores}
+    return files.enter_context(MapStream(
+        stores, hit, settings.padding_texels, paths,
+        map_encoder(settings, front, rear, settings.height_range), settings.exr_compression))
+
+
+@contextlib.contextmanager
+def _created_folders_removed_on_error(folder: Path):
+    """On an exception, remove the folders up to `folder` that did not exist on entry
+    (a streaming bake creates its output folder when it opens its files, before it can
+    fail on its misses; a failed bake leaves no folder behind). Only empty ones go."""
+    from .imagefile import remove_temp_files
+    from .interrupts import on_interrupt
+
+    missing = []
+    probe = folder
+    while not probe.exists() and probe.parent != probe:
+        missing.append(probe)
+        probe = probe.parent
+
+    def remove_missing() -> None:
+        for path in missing:  # deepest first
+            with contextlib.suppress(OSError):
+                path.rmdir()
+
+    def on_signal() -> None:  # a signal ends the process without unwinding this block
+        remove_temp_files()
+        remove_missing()
+
+    forget = on_interrupt(on_signal)
+    try:
+        yield
+    except BaseException:
+        remove_missing()
+        raise
+    finally:
+        forget()

@@ -21,7 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from ._numba import njit
-from .settings import available_cores
+from .system import available_cores
 
 BAND_ROWS = 512
 

@@ -8,11 +8,10 @@ Modes (all share the camera, the light and the background)
 flat
     The low-poly with its own interpolated vertex normals.
 normal
-    Per-pixel normal mapping. A tangent-space map is decoded in the MikkTSpace basis the
-    baker used: per-corner tangents from `bakecli.tangents.corner_tangents` on the
-    low-poly's corner positions, normals and UVs; per pixel N and T are interpolated
-    (not renormalised), B = sign * cross(N, T) (or the interpolated per-vertex
-    bitangent for maps baked with ``--bitangent per-vertex``), and
+    Per-pixel normal mapping. A tangent-space map is decoded in the frames the baker
+    used (`bakecli.frames.low_frames`, in the map's tangent basis); per pixel N and T are
+    interpolated (not renormalised), B = sign * cross(N, T) (or the interpolated
+    per-vertex bitangent for maps baked with ``--bitangent per-vertex``), and
     ``n = normalize(t.x T + t.y B + t.z N)`` (`bakecli.shading.tangent_to_object`, green
     flipped for ``y_down`` maps). An object-space map is used as it is.
 parallax
@@ -72,7 +71,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -80,6 +79,9 @@ from .errors import InputError
 from .imagefile import stored_settings
 from .meshio import MeshArrays
 from .settings import BakeSettings
+
+if TYPE_CHECKING:
+    from .frames import LowFrames
 
 MODES = ("flat", "normal", "parallax", "pom", "displacement", "high")
 #: Modes that need a height map.
@@ -316,37 +318,12 @@ class Render:
         return to_srgb8(self.color)
 
 
-class _LowSurface:
-    """Per-corner float32 arrays of the low-poly, (F, 3, C), and per-face UV geometry."""
+class _UVGeometry:
+    """Per corner the UVs, (F, 3, 2) float32, and per face the map from object-space
+    offsets to UV offsets (what parallax needs besides the bake's `frames.LowFrames`)."""
 
-    def __init__(self, low: MeshArrays, ray_normals: str, need_tangents: bool,
-                 bitangent: str, tangent_basis: str = "mikktspace") -> None:
-        from .normals import ray_normals as ray_normals_of
-        from .normals import vertex_normals
-
-        if low.uvs is None:
-            raise InputError("low-poly has no UVs; preview the low-poly the maps were baked "
-                             "for (bake writes <low>_unwrapped.obj when it unwraps)",
-                             low.path or None)
-        normals = vertex_normals(low.positions, low.faces, low.normals)
-        f = low.faces
-        self.position = low.positions[f].astype(np.float32)
-        self.normal = normals[f].astype(np.float32)
-        self.uv = low.uvs[f].astype(np.float32)
-        ray_n = ray_normals_of(low.positions, low.uvs, normals, ray_normals)
-        self.ray_normal = ray_n[f].astype(np.float32)
-        self.tangent = self.sign = self.bitangent = None
-        if need_tangents:
-            from .tangents import corner_tangents
-
-            # the bake's exact inputs (float64 positions, normalised normals, UVs)
-            t, s = corner_tangents(low.positions[f], normals[f], low.uvs[f],
-                                   basis=tangent_basis)
-            self.tangent = np.ascontiguousarray(t, np.float32)
-            self.sign = np.ascontiguousarray(s, np.float32)[..., None]
-            if bitangent == "per-vertex":
-                self.bitangent = (np.cross(self.normal, self.tangent) * self.sign).astype(
-                    np.float32)
+    def __init__(self, low: MeshArrays) -> None:
+        self.uv = low.uvs[low.faces].astype(np.float32)
         self._uv_geometry(low)
 
     def _uv_geometry(self, low: MeshArrays) -> None:
@@ -421,7 +398,8 @@ class Previewer:
         self.light = light / ln
         self.origins, self.dirs = camera.rays()
         self.far = camera.distance * 4.0 + 1.0
-        self._surface: _LowSurface | None = None
+        self._frames: LowFrames | None = None
+        self._uv: _UVGeometry | None = None
         self._low_hits = None
         self.displaced: MeshArrays | None = None
 
@@ -442,7 +420,7 @@ class Previewer:
         if mode == "displacement":
             return self._render_mesh(self._displaced())
         face, bary, hit = self._hits_low()
-        s = self._surface
+        s = self._frames
         assert s is not None
         view = -self.dirs[hit]
         if mode == "flat":
@@ -455,12 +433,20 @@ class Previewer:
 
     def _hits_low(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self._low_hits is None:
-            m = self.maps
-            self._surface = _LowSurface(
-                self.low, m.ray_normals,
-                need_tangents=m.normal is not None and m.normal_space == "tangent",
-                bitangent=m.bitangent, tangent_basis=m.tangent_basis)
-            self._low_hits = self._cast(self.low)
+            from .frames import low_frames
+
+            m, low = self.maps, self.low
+            if low.uvs is None:
+                raise InputError("low-poly has no UVs; preview the low-poly the maps were "
+                                 "baked for (bake writes <low>_unwrapped.obj when it "
+                                 "unwraps)", low.path or None)
+            # the bake's own frames: the same tangents, sliver repair included
+            self._frames = low_frames(
+                low, ray_normals=m.ray_normals,
+                tangents=m.normal is not None and m.normal_space == "tangent",
+                basis=m.tangent_basis)
+            self._uv = _UVGeometry(low)
+            self._low_hits = self._cast(low)
         return self._low_hits
 
     def _cast(self, mesh: MeshArrays) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -509,24 +495,18 @@ class Previewer:
                         view: np.ndarray) -> np.ndarray:
         """Object-space unit normals (k, 3) read from the normal map at the (offset) uv."""
         from .displace import sample_bilinear
-        from .shading import bitangents, interpolate, normalize_rows, tangent_to_object
+        from .shading import interpolate, normalize_rows, tangent_to_object
 
-        s, m = self._surface, self.maps
-        assert s is not None and m.normal is not None
-        uv = interpolate(s.uv, face, bary).astype(np.float64)
+        s, m = self._frames, self.maps
+        assert s is not None and self._uv is not None and m.normal is not None
+        uv = interpolate(self._uv.uv, face, bary).astype(np.float64)
         if mode in ("parallax", "pom"):
             d = self._parallax_direction(face, bary, view)
             uv = (self._parallax_uv if mode == "parallax" else self._pom_uv)(uv, d)
         t = sample_bilinear(m.normal, uv).astype(np.float32)
         if m.normal_space == "object":
             return normalize_rows(t)
-        N = interpolate(s.normal, face, bary)
-        T = interpolate(s.tangent, face, bary)
-        if s.bitangent is not None:
-            B = interpolate(s.bitangent, face, bary)
-        else:
-            sign = interpolate(s.sign, face, bary)[:, 0]
-            B = bitangents(N, T, np.where(sign < 0, -1.0, 1.0).astype(np.float32))
+        N, T, B = s.frame_at(face, bary, m.bitangent)
         return tangent_to_object(t, N, T, B, m.y_down)
 
     def _parallax_direction(self, face: np.ndarray, bary: np.ndarray,
@@ -535,15 +515,15 @@ class Previewer:
         docstring): d = J^+ (sigma V - n_r), sigma = (n_r . m) / max(V . m, MIN_VIEW_COS)."""
         from .shading import interpolate, normalize_rows
 
-        s = self._surface
-        assert s is not None
+        s, g = self._frames, self._uv
+        assert s is not None and g is not None
         n_r = normalize_rows(interpolate(s.ray_normal, face, bary)).astype(np.float64)
-        m = s.face_normal[face]
+        m = g.face_normal[face]
         m = m * np.where(np.einsum("ij,ij->i", m, n_r) < 0, -1.0, 1.0)[:, None]
         vm = np.maximum(np.einsum("ij,ij->i", view, m), MIN_VIEW_COS)
         sigma = np.einsum("ij,ij->i", n_r, m) / vm
         w = sigma[:, None] * view - n_r
-        return np.einsum("kij,kj->ki", s.uv_from_object[face], w)
+        return np.einsum("kij,kj->ki", g.uv_from_object[face], w)
 
     def _height_at(self, uv: np.ndarray) -> np.ndarray:
         from .displace import sample_bilinear

@@ -8,7 +8,7 @@ cage point C, points at P and reaches ``|P - C| + rear``. `surface_t` is the dis
 along the ray at which it crosses the low-poly: height = surface_t - t_hit.
 
 Origins are written relative to `center` (the high-poly scene's shift, see raycast.py),
-in float32, ready for Embree.
+in float32, ready for Embree. `ray_reach` resolves --front and --rear to object units.
 """
 
 from __future__ import annotations
@@ -19,6 +19,21 @@ import numpy as np
 
 from ._numba import device, njit
 from .barycentric import lerp3, unit3
+
+#: Default ray distances as a fraction of the low-poly's bounding-box diagonal.
+DEFAULT_FRONT_FRACTION = 0.02
+DEFAULT_REAR_FRACTION = 0.02
+
+
+def ray_reach(positions: np.ndarray, front, rear) -> tuple[float, float, float]:
+    """(front, rear, diagonal) in object units: --front and --rear (object units, or a
+    percentage of the diagonal; None = the DEFAULT_*_FRACTION of it) for a low-poly with
+    (V, 3) `positions`, whose bounding-box diagonal is `diagonal`."""
+    from .settings import resolve_distance
+
+    diag = float(np.linalg.norm(np.ptp(positions, axis=0)))
+    return (resolve_distance(front, diag, DEFAULT_FRONT_FRACTION),
+            resolve_distance(rear, diag, DEFAULT_REAR_FRACTION), diag)
 
 
 def make_rays(face: np.ndarray, bary: np.ndarray, position: np.ndarray,
@@ -59,7 +74,7 @@ def sample_ray(f, b1, b2, position, ray_normal, cage, has_cage, front, rear,
 
     Without a cage, `cage` is a stand-in (e.g. `position`): it is read either way, since
     an array read inside a branch makes numba reference-count the arrays of this inlined
-    function on every call (see shading.frame_at)."""
+    function on every call (see shading.sample_frame)."""
     b0 = 1.0 - b1 - b2
     # the sample's point P and unit ray normal n on the low-poly, and the cage point C
     p0, p1, p2 = lerp3(position, f, b0, b1, b2)

@@ -20,7 +20,7 @@ import json
 import math
 import os
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -239,7 +239,7 @@ class BakeSettings:
     threads: int | None = None  # worker threads; None = all cores
     groups: bool = True  # match *_low / *_high parts by name (bake groups)
     debug_rays: bool = False  # also write a map of hit / miss / backface per texel
-    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+    export_tangents: bool = False  # also write <low>_tangents.glb (the low-poly + TANGENT)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "size", parse_size(self.size))
@@ -284,7 +284,6 @@ class BakeSettings:
     def to_dict(self) -> dict[str, Any]:
         """The settings as plain JSON-able values, for metadata and --json."""
         d = dataclasses.asdict(self)
-        d.pop("extra")
         d["size"] = list(self.size)
         d["maps"] = list(self.maps)
         if self.height_range is not None:
@@ -296,9 +295,11 @@ class BakeSettings:
 
         `threads` is left out: it does not change the result, and a map must not differ
         byte for byte between two machines (or two -j settings) that baked it alike.
+        `export_tangents` likewise: it adds a file beside the maps and changes no map.
         """
         d = self.to_dict()
         d.pop("threads")
+        d.pop("export_tangents")
         return json.dumps(d, sort_keys=True, separators=(",", ":"))
 
 
@@ -325,17 +326,6 @@ def _exr_only_choice(fmt: str, value: str | None, choices: tuple[str, ...], flag
         raise InputError(f"{flag} {value} applies to EXR output, and this writes "
                          f"{fmt.upper()}")
     return value
-
-
-def available_cores() -> int:
-    """The cores this process may run on (its CPU affinity, as a container or `taskset`
-    sets it), the default thread count."""
-    import os
-
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
 
 
 def _check_choice(value: Any, choices: tuple, option: str) -> None:

@@ -75,10 +75,12 @@ def bitangents(N: np.ndarray, T: np.ndarray, sign: np.ndarray) -> np.ndarray:
 
 
 @device
-def frame_at(frame_n, frame_t, frame_s, frame_b, f, b0, b1, b2, per_vertex_b):  # pragma: no cover
+def sample_frame(frame_n, frame_t, frame_s, frame_b, f, b0, b1, b2,
+                 per_vertex_b):  # pragma: no cover
     """The low-poly frame at barycentrics (b0, b1, b2) of face f, as a MikkTSpace shader
     builds it: N and T interpolated and NOT renormalised; B interpolated per vertex, or
-    per pixel as sign * cross(N, T) with the interpolated sign. Returns 9 floats.
+    per pixel as sign * cross(N, T) with the interpolated sign. Returns 9 floats. The
+    compiled kernels' form of `frames.LowFrames.frame_at`.
 
     Both bitangents are computed and one is picked: a device function that reads an
     array only inside a branch makes numba reference-count its arrays on every call,
@@ -204,10 +206,10 @@ def sample_normals(f, b1, b2, hf, u, v, high_normals, frame_n, frame_t, frame_s,
 
     The tangent-space one is computed even for a bake without a tangent map (frame_t and
     the others are then stand-ins): with no branch around an array read, numba compiles
-    this inlined function without reference-counting its arrays (see `frame_at`)."""
+    this inlined function without reference-counting its arrays (see `sample_frame`)."""
     # the high-poly normal at the hit: Embree (u, v) weight corners 1 and 2
     n0, n1, n2 = unit3(lerp3(high_normals, hf, 1.0 - u - v, u, v))
-    N0, N1, N2, T0, T1, T2, B0, B1, B2 = frame_at(
+    N0, N1, N2, T0, T1, T2, B0, B1, B2 = sample_frame(
         frame_n, frame_t, frame_s, frame_b, f, 1.0 - b1 - b2, b1, b2, per_vertex_b)
     t0, t1, t2 = encode_tangent(n0, n1, n2, N0, N1, N2, T0, T1, T2, B0, B1, B2)
     return n0, n1, n2, t0, -t1 if y_down else t1, t2
@@ -226,7 +228,7 @@ def finish_averages(sums: np.ndarray, count: np.ndarray, *, normalise: bool,
     tangent-space normals. For a tangent-space map the background (0, 0, 1) means no
     detail, which decodes to the interpolated normal itself. Returns how many texels
     cancelled (for an object-space map the caller gives them a unit normal:
-    pipeline._settle_cancelled)."""
+    accumulate.settle_cancelled)."""
     bg = np.zeros(sums.shape[1]) if background is None else np.asarray(background, float)
     return int(_finish_kernel(sums, count, normalise, bg))
 

@@ -1,6 +1,7 @@
-"""system.py: what this machine lets a process use: memory available, address space left.
+"""system.py: what this machine lets a process use: cores, memory available (a cgroup's
+limit included), address space left.
 
-Leaf module: the bake's memory guard (pipeline) and the mesh loader's (meshio) ask it
+Leaf module: the bake's memory guard (inputs.py) and the mesh loader's (meshio) ask it
 before they allocate, so that a job too large for the machine, a container's memory
 limit or ``ulimit -v`` is refused with an estimate instead of being killed halfway.
 """
@@ -78,3 +79,12 @@ def available_memory() -> int | None:
         except (ValueError, OSError, AttributeError):
             return None
     return min(found)
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity, as a container or `taskset`
+    sets it), the default thread count."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)

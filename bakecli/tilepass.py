@@ -43,7 +43,7 @@ def bake_tile(face_img: np.ndarray, bary_img: np.ndarray, scene, frames, front: 
 
     face_img (S, rows, W) int32 and bary_img (S, rows, W, 2) float32 as
     `rasterize.rasterize_tile` returns them; `scene` a `raycast.HighScene` traced
-    directly (`scene.direct` is not None); `frames` the low-poly's `pipeline.LowFrames`.
+    directly (`scene.direct` is not None); `frames` the low-poly's `frames.LowFrames`.
     `sums`, `count` (rows * W,) int32 and `covered` (rows * W,) bool are filled as the
     staged path fills them; `rule` is embree.RULE_FIRST or RULE_FRONT. Returns {"rays",
     "misses", "height_min", "height_max", "ray_seconds", "backfaces", "started_inside"}:

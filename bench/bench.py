@@ -79,7 +79,15 @@ def run_one(size: int, samples: int, hit: str | None = "front") -> dict:
 
     import bakecli
     from bakecli.meshio import load_mesh
-    from bakecli.pipeline import TILE_SAMPLES, _low_frames
+    try:  # the stage modules of issue 16
+        from bakecli.frames import low_frames
+        from bakecli.tiles import TILE_SAMPLES
+
+        def _low_frames(low, cage, settings):
+            return low_frames(low, cage=cage, ray_normals=settings.ray_normals,
+                              tangents=False)
+    except ImportError:  # an earlier tree (--against)
+        from bakecli.pipeline import TILE_SAMPLES, _low_frames
     from bakecli.rasterize import (
         TriangleIndex,
         rasterize_tile,

@@ -23,7 +23,7 @@ from click.testing import CliRunner
 from bakecli import BakeSettings, InputError, bake
 from bakecli.cli.main import cli
 from bakecli.convert import BACKGROUND, convert_normal_map, default_radius
-from bakecli.frames import frame_at, low_frames
+from bakecli.frames import low_frames
 from bakecli.imagefile import read_image
 from bakecli.mapfile import read_map
 from bakecli.meshio import load_mesh
@@ -123,7 +123,7 @@ def test_padding_radius(sample):
 @pytest.mark.parametrize("bitangent", ["per-pixel", "per-vertex"])
 def test_compiled_conversion_matches_the_numpy_frames(sample, to, bitangent):
     # random directions (not only plausible normals) on the covered texels, converted by
-    # the kernel and by frames.frame_at + shading's transforms
+    # the kernel and by LowFrames.frame_at + shading's transforms
     _, result, _, _ = sample
     rng = np.random.default_rng(7)
     vin = normalize(rng.normal(size=(SIZE, SIZE, 3)).reshape(-1, 3)).reshape(SIZE, SIZE, 3)
@@ -132,8 +132,8 @@ def test_compiled_conversion_matches_the_numpy_frames(sample, to, bitangent):
                           (SIZE, SIZE))
     face, bary, _ = rasterize_tile(index, 0, SIZE, sample_offsets(1))
     rows, cols = np.nonzero(face[0] >= 0)
-    N, T, B = frame_at(low_frames(result.low), face[0][rows, cols], bary[0][rows, cols],
-                       bitangent)
+    N, T, B = low_frames(result.low).frame_at(face[0][rows, cols], bary[0][rows, cols],
+                                              bitangent)
     v = vin[rows, cols].astype(np.float32)
     ref = (object_to_tangent if to == "tangent" else tangent_to_object)(v, N, T, B, True)
     assert angle_deg(out[rows, cols], ref).max() < 1e-3

@@ -371,10 +371,10 @@ def test_memory_guard_fails_up_front(monkeypatch):
     """With 1 GiB available an 8192 px bake of three maps (float32 buffers alone: 8192^2 x
     28 bytes = 1.75 GiB) is refused before any file is read: the meshes do not exist."""
     import bakecli
-    import bakecli.pipeline as pipeline
+    import bakecli.inputs as inputs
     from bakecli.errors import BakeFailed
 
-    monkeypatch.setattr(pipeline, "_available_memory", lambda: 1 << 30)
+    monkeypatch.setattr(inputs, "available_memory", lambda: 1 << 30)
     with pytest.raises(BakeFailed) as info:
         bakecli.bake("no_such_low.obj", "no_such_high.obj",
                      bakecli.BakeSettings(size=(8192, 8192)), out_dir="no_such_folder")
@@ -386,10 +386,10 @@ def test_memory_guard_fails_up_front(monkeypatch):
 
 
 def test_memory_guard_through_the_cli(meshes, tmp_path, monkeypatch, capsys):
-    import bakecli.pipeline as pipeline
+    import bakecli.inputs as inputs
 
     low, high = meshes
-    monkeypatch.setattr(pipeline, "_available_memory", lambda: 1 << 30)
+    monkeypatch.setattr(inputs, "available_memory", lambda: 1 << 30)
     proc = run_main(capsys, low, high, "-o", tmp_path / "out", "--size", "16384",
                     "--maps", "height")
     line = assert_clean_failure(proc, 1, "16384x16384 bake of height needs about",
@@ -400,18 +400,18 @@ def test_memory_guard_through_the_cli(meshes, tmp_path, monkeypatch, capsys):
 
 def test_memory_guard_passes_what_fits(meshes, tmp_path, monkeypatch):
     import bakecli
-    import bakecli.pipeline as pipeline
+    import bakecli.inputs as inputs
 
     low, high = meshes
-    monkeypatch.setattr(pipeline, "_available_memory", lambda: 1 << 30)
+    monkeypatch.setattr(inputs, "available_memory", lambda: 1 << 30)
     result = bakecli.bake(low, high, bakecli.BakeSettings(size=(16, 16), samples=1))
     assert result.hit.all()
 
 
 def test_available_memory_is_plausible():
-    from bakecli.pipeline import _available_memory
+    from bakecli.system import available_memory
 
-    avail = _available_memory()
+    avail = available_memory()
     assert avail is None or 0 < avail <= os.sysconf("SC_PHYS_PAGES") * os.sysconf(
         "SC_PAGE_SIZE")
 

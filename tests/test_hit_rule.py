@@ -42,7 +42,7 @@ from hitpairs import (
 )
 
 import bakecli
-from bakecli import pipeline
+from bakecli import tiles
 from bakecli.meshio import MeshArrays, load_mesh, write_mesh
 from bakecli.raycast import HighScene
 
@@ -97,7 +97,7 @@ def test_front_rule_hits_the_slow_reference_and_single_rays(pairs, monkeypatch):
         return real(self, origins, dirs, tmax, **k)
 
     monkeypatch.setattr(HighScene, "cast", spy)
-    monkeypatch.setattr(pipeline, "FUSED_PASS", False)
+    monkeypatch.setattr(tiles, "FUSED_PASS", False)
     bakecli.bake(low, high, SETTINGS.replace(size=64))
     monkeypatch.setattr(HighScene, "cast", real)
     scene = captured[-1][0]
@@ -121,9 +121,9 @@ def test_front_rule_hits_the_slow_reference_and_single_rays(pairs, monkeypatch):
 
 def test_fused_and_staged_agree_on_rays_that_start_inside(pairs, monkeypatch):
     low, high = pairs["belt_and_shells"]
-    monkeypatch.setattr(pipeline, "FUSED_PASS", True)
+    monkeypatch.setattr(tiles, "FUSED_PASS", True)
     fused = bakecli.bake(low, high, SETTINGS)
-    monkeypatch.setattr(pipeline, "FUSED_PASS", False)
+    monkeypatch.setattr(tiles, "FUSED_PASS", False)
     staged = bakecli.bake(low, high, SETTINGS)
     assert fused.stats["rays_started_inside"] > 0.05 * fused.stats["rays"]
     for key in ("rays_missed", "backface_hits", "rays_started_inside", "height_min",

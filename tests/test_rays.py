@@ -36,8 +36,8 @@ from bakecli.errors import BakeFailed
 from bakecli.imagefile import read_image
 from bakecli.meshio import MeshArrays, combine, load_mesh, write_mesh
 from bakecli.normals import averaged_normals, normalize, uv_welded_normals
-from bakecli.output import DEBUG_RAY_COLOURS
 from bakecli.rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
+from bakecli.raydebug import DEBUG_RAY_COLOURS
 from bakecli.shading import interpolate
 
 BOX_SIZE = 256

@@ -25,7 +25,7 @@ import pytest
 from hitpairs import mixed_direction_pairs
 
 import bakecli
-from bakecli import embree, pipeline, tilepass
+from bakecli import embree, tilepass, tiles
 from bakecli.preview import PreviewMaps, preview
 from bakecli.raycast import HighScene
 
@@ -56,7 +56,7 @@ def bake_rays(low, high, size, samples, reach, monkeypatch):
 
     with monkeypatch.context() as m:
         m.setattr(HighScene, "cast", spy)
-        m.setattr(pipeline, "FUSED_PASS", False)
+        m.setattr(tiles, "FUSED_PASS", False)
         bakecli.bake(low, high, size=size, samples=samples, maps=("normal-object",),
                      front=reach, rear=reach, max_miss=1.0)
     return [np.concatenate([c[i] for c in captured]) for i in range(3)], scenes[0]
@@ -95,11 +95,11 @@ def test_bake_equals_single_ray_bake(name, fused, monkeypatch, request):
     calls = []
     real_tile = tilepass.bake_tile
     with monkeypatch.context() as m:
-        m.setattr(pipeline, "FUSED_PASS", fused)
+        m.setattr(tiles, "FUSED_PASS", fused)
         m.setattr(tilepass, "bake_tile", lambda *a, **k: calls.append(1) or real_tile(*a, **k))
         packets = bakecli.bake(low, high, settings)
     assert bool(calls) == fused  # the bake took the path under test
-    monkeypatch.setattr(pipeline, "FUSED_PASS", False)
+    monkeypatch.setattr(tiles, "FUSED_PASS", False)
     request.getfixturevalue("single_rays")
     alone = bakecli.bake(low, high, settings)
     for key in ("rays", "rays_missed", "backface_hits", "height_min", "height_max"):
@@ -124,7 +124,7 @@ def test_preview_render_equals_single_ray_render(name, monkeypatch, request):
 
 
 #: The modules that trace rays, and what they call: the tests above cover each.
-TRACERS = {"embree.py", "raycast.py", "tilepass.py", "pipeline.py", "preview.py"}
+TRACERS = {"embree.py", "raycast.py", "tilepass.py", "tiles.py", "scenes.py", "preview.py"}
 
 
 def test_every_ray_tracing_call_is_covered():

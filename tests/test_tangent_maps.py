@@ -360,7 +360,7 @@ def test_export_tangents_writes_the_bake_frames(tmp_path):
     low.path = str(tmp_path / "cyl_low.obj")
     high = bumpy_cylinder(180, 60)
     st = BakeSettings(size=64, samples=1, maps=("normal-tangent",),
-                      extra={"export_tangents": True})
+                      export_tangents=True)
     result = bake(low, high, st, out_dir=tmp_path / "out")
     glb = tmp_path / "out" / "cyl_low_tangents.glb"
     assert str(glb) in result.files

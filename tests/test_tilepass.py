@@ -14,7 +14,7 @@ import pytest
 from analytic import bumpy_sphere_pair, heightfield_pair, rounded_box_pair
 
 import bakecli
-from bakecli import pipeline, tilepass
+from bakecli import tilepass, tiles
 
 CASES = {
     "heightfield-4spp": dict(size=128, samples=4),
@@ -27,7 +27,7 @@ CASES = {
 
 def _bake(pair, settings, *, fused: bool, monkeypatch):
     low, high = pair[0], pair[1]
-    monkeypatch.setattr(pipeline, "FUSED_PASS", fused)
+    monkeypatch.setattr(tiles, "FUSED_PASS", fused)
     calls = []
     real = tilepass.bake_tile
 

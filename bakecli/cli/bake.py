@@ -131,7 +131,7 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss,
         height_range=parse_pair(height_range, "--height-range"), threads=threads,
         groups=not no_groups, debug_rays=debug_rays,
-        extra={"export_tangents": True} if export_tangents else {},
+        export_tangents=export_tangents,
     )
     verbosity = ctx.obj.get("verbosity", 0) if ctx.obj else 0
     progress = _progress_bar() if (verbosity >= 0 and sys.stderr.isatty() and not as_json) \
@@ -146,7 +146,7 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
                       keep_maps=False)  # maps stream to their files: bounded memory
     except BakeFailed as exc:
         if as_json:  # scripts get their document (ok: false) also when the bake fails
-            echo_json({"ok": False, "error": str(exc), **(getattr(exc, "stats", None) or {})})
+            echo_json({"ok": False, "error": str(exc), **(exc.stats or {})})
         raise
     finally:
         if progress is not None:
@@ -183,7 +183,7 @@ def _check_depfile(path: Path, low: str, inputs: list[str | None], out_dir: Path
     naming it."""
     from ..errors import InputError
     from ..imagefile import check_name_lengths, check_output_folder
-    from ..output import planned_outputs
+    from ..outnames import planned_outputs
     from ..samefile import same_file
 
     for src in (low, *inputs):

@@ -14,7 +14,7 @@ import sys
 
 import click
 
-from .. import __version__
+from .._version import __version__
 from ..logs import configure_logging
 
 #: subcommand -> (module, one-line help). Modules are imported only when needed.

@@ -1,0 +1,132 @@
+"""accumulate.py: the per-texel sums of a bake, their averages, and the repair of the
+object-space normals that cancelled.
+
+Tiles of texel rows are disjoint, so each tile adds its samples' values into its own rows
+of the sums (`Accumulator`) and averages them as it finishes (`Accumulator.finish_rows`):
+normals renormalised after averaging, heights divided by their sample count. Where the
+samples of a hit texel cancel exactly (coincident faces facing opposite ways), the
+object-space average has no direction: `settle_cancelled` gives it one, in row order, in
+the bake's thread, before padding uses the texel as a source.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .rasterize import TriangleIndex, rasterize_tile
+from .settings import BakeSettings
+
+#: Background of texels that no ray reached and padding did not fill.
+BACKGROUND = {"normal-object": (0.0, 0.0, 0.0), "normal-tangent": (0.0, 0.0, 1.0),
+              "height": 0.0}
+
+
+class Accumulator:
+    """Per-texel sums of the samples' values, filled tile by tile (disjoint rows), and
+    averaged by each tile as it finishes (`finish_rows`). The maps in `streamed` live in
+    `mapstream.RowStore`s (`stores`), whose rows a streaming bake gives back once
+    written.
+
+    sums : map name -> (H, W, 3) float32 normal sums or (H, W) float32 height sums, the
+        averages once `finish_rows` has run over their rows.
+    count : (H, W) uint8 hit samples per texel (<= 16); covered, hit : (H, W) bool.
+    debug : (H, W) uint8 --debug-rays codes (raydebug.py), or None.
+    rays, misses, backfaces, started_inside, overlaps : the bake's ray counts so far;
+    height_min, height_max : the range of the heights of the hits (object units).
+    """
+
+    def __init__(self, settings: BakeSettings, streamed: list[str] = ()) -> None:
+        w, h = settings.size
+        self.settings = settings
+        self.sums: dict[str, np.ndarray] = {}
+        self.stores: dict = {}
+        for name in settings.maps:
+            shape = (h, w) if name == "height" else (h, w, 3)
+            if name in streamed:
+                from .mapstream import RowStore
+
+                self.stores[name] = RowStore(shape)
+                self.sums[name] = self.stores[name].array
+            else:
+                self.sums[name] = np.zeros(shape, np.float32)
+        self.count = np.zeros((h, w), np.uint8)  # hit samples per texel (<= 16)
+        self.covered = np.zeros((h, w), bool)
+        self.hit = np.zeros((h, w), bool)  # count > 0, set by finish_rows
+        self.debug = np.zeros((h, w), np.uint8) if settings.debug_rays else None
+        self.rays = 0
+        self.misses = 0
+        self.backfaces = 0
+        self.started_inside = 0
+        self.overlaps = 0
+        self.height_min = math.inf
+        self.height_max = -math.inf
+
+    def add_counts(self, rays: int, misses: int, backfaces: int, started_inside: int,
+                   overlaps: int, height_min: float, height_max: float) -> None:
+        """Add a tile's figures to the bake's (the caller holds the tiles' lock)."""
+        self.rays += rays
+        self.misses += misses
+        self.backfaces += backfaces
+        self.started_inside += started_inside
+        self.overlaps += overlaps
+        if rays > misses:
+            self.height_min = min(self.height_min, height_min)
+            self.height_max = max(self.height_max, height_max)
+
+    def finish_rows(self, row0: int, row1: int) -> int:
+        """Averages of the summed samples of rows [row0, row1), in place (no second copy
+        of a map): normals renormalised after averaging, heights divided by their sample
+        count; texels without a hit get their map's BACKGROUND until padding reaches
+        them. Returns how many object-space normals cancelled exactly (see
+        `shading.finish_averages` and `settle_cancelled`). Runs in the tile's thread (the
+        kernel releases the GIL)."""
+        from .shading import finish_averages
+
+        w = self.settings.size[0]
+        count = self.count[row0:row1].reshape(-1)
+        self.hit[row0:row1] = self.count[row0:row1] > 0
+        cancelled = 0
+        for name, s in self.sums.items():
+            bg = BACKGROUND[name]
+            n = finish_averages(s[row0:row1].reshape((row1 - row0) * w, -1), count,
+                                normalise=name != "height",
+                                background=bg if isinstance(bg, tuple) else (bg,))
+            if name == "normal-object":
+                cancelled = n
+        return cancelled
+
+
+def settle_cancelled(normals: np.ndarray, hit: np.ndarray, index: TriangleIndex,
+                     offsets: np.ndarray, frames, front: float, rear: float,
+                     rows: tuple[int, int] | None = None) -> int:
+    """Give a unit normal to the object-space texels whose samples cancelled exactly.
+
+    That takes coincident faces facing opposite ways, hit by a texel's rays in equal
+    numbers: no direction is more right than the other. Such a texel gets the object
+    space's "no detail" value, the low-poly's shading normal at its first covered
+    sample, or, where that is zero (a fold of the low-poly), the direction back along
+    that sample's ray. The texels are found by a scan of the map's `rows` (row0, row1;
+    all rows when None), which runs only when `finish_averages` counted some there.
+    `frames` is the bake's `frames.LowFrames`. Returns how many were set.
+    """
+    from .raygen import make_rays
+    from .shading import interpolate, normalize_rows
+
+    row0, row1 = rows or (0, len(hit))
+    bad = hit[row0:row1] & ~np.any(normals[row0:row1] != 0.0, axis=2)
+    for r in np.unique(np.nonzero(bad)[0]) + row0:
+        cols = np.flatnonzero(bad[r - row0])
+        face_img, bary_img, _ = rasterize_tile(index, int(r), int(r) + 1, offsets)
+        covered = face_img[:, 0, cols] >= 0  # (S, n): every hit texel has one
+        first = np.argmax(covered, axis=0)
+        face = face_img[first, 0, cols]
+        bary = bary_img[first, 0, cols]
+        shading = normalize_rows(interpolate(frames.normal, face, bary))
+        _, dirs, _, _ = make_rays(face, bary, frames.position, frames.ray_normal,
+                                  frames.cage, front, rear, np.zeros(3))
+        zero = ~np.any(shading != 0.0, axis=1)
+        shading[zero] = -dirs[zero]
+        normals[r, cols] = shading
+    return int(bad.sum())

@@ -1,0 +1,94 @@
+"""inputs.py: the bake's first stage: the cheap checks before a long load (memory), then
+the meshes (low-poly, high-poly files combined, cage), each checked as it loads.
+
+The memory check estimates the bake's buffers from its settings alone and refuses a bake
+the machine cannot hold (exit 1, `BakeFailed`) before any file is read; the machine's
+figures are system.py's.
+"""
+
+from __future__ import annotations
+
+import os
+
+from .errors import BakeFailed, InputError
+from .meshio import MeshArrays, combine, load_mesh, validate_mesh
+from .settings import BakeSettings
+from .system import address_space_left, available_cores, available_memory
+
+#: Memory a streamed bake's writers hold beyond the per-texel arrays (see check_memory).
+STREAM_RESERVE = 256 * 2**20
+
+
+def memory_needed(settings: BakeSettings, streamed: list[str]) -> int:
+    """Bytes a bake needs, estimated: per-texel arrays of the maps kept whole (the maps
+    in `streamed` hold a few bands of rows, counted with the tiles), an encoded copy of
+    one map for writing, and a fixed part for tiles, BVH and interpreter."""
+    w, h = settings.size
+    per_texel = 2 + 4  # coverage/hit masks, counts, debug
+    kept = [name for name in settings.maps if name not in streamed]
+    for name in kept:
+        per_texel += 4 if name == "height" else 12
+    if kept:
+        per_texel += max(per_texel // 2, 4)  # encoded copy for writing, one map at a time
+    need = w * h * per_texel + 512 * 2**20  # + tiles, BVH and interpreter
+    if streamed:
+        # the band writers (OpenImageIO's EXR/PNG writers and their threads) and the rows
+        # awaiting padding: at 8K this estimate was 0.9 GiB without it, the peak RSS 1.0-1.15
+        need += STREAM_RESERVE
+    return need
+
+
+def check_memory(settings: BakeSettings, streamed: list[str] = ()) -> None:
+    """Fail up front when the map buffers alone would not fit in the machine's memory.
+    The maps in `streamed` are written as they are baked: they hold a few bands of rows
+    (mapstream.py), counted with the tiles.
+
+    Raises `BakeFailed` (exit 1: the same bake can run on a bigger machine) with the
+    estimate and the memory available, instead of being killed by the OOM killer halfway.
+    """
+    w, h = settings.size
+    need = memory_needed(settings, streamed)
+    avail = available_memory()
+    if avail and need > avail:
+        raise BakeFailed(
+            f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
+            f"of memory; this machine has {avail / 2**30:.1f} GiB available"
+        )
+    # Under ulimit -v, address space runs out, not RSS: the libraries, the writers' threads
+    # and their malloc arenas reserve it whether or not the maps stream. A streamed 4096 bake
+    # under 1.4 GB passed the streamed estimate and aborted ("cannot allocate memory for
+    # thread-local data"), so the limit is held to the estimate of maps kept whole.
+    need = memory_needed(settings, [])
+    space = address_space_left(settings.threads or available_cores())
+    if space is not None and need > space:
+        raise BakeFailed(
+            f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
+            f"of memory; the address-space limit (ulimit -v) leaves {space / 2**30:.2f} GiB"
+        )
+
+
+MeshInput = str | os.PathLike | MeshArrays
+
+
+def load_inputs(low: MeshInput, high: MeshInput | list, settings: BakeSettings
+                ) -> tuple[MeshArrays, MeshArrays, MeshArrays | None]:
+    """(low-poly, high-poly, cage or None), loaded (`meshio.load_mesh`) or taken as given;
+    a mesh built in memory gets the checks a file gets on load."""
+    low_mesh = low if isinstance(low, MeshArrays) else load_mesh(low, role="low-poly")
+    high_mesh = _load_high(high)
+    cage_mesh = load_mesh(settings.cage, role="cage") if settings.cage else None
+    for mesh, role in ((low_mesh, "low-poly"), (high_mesh, "high-poly")):
+        if mesh.path == "":  # built in memory: give it the checks a file gets on load
+            validate_mesh(mesh, role)
+    return low_mesh, high_mesh, cage_mesh
+
+
+def _load_high(high: MeshInput | list) -> MeshArrays:
+    """The high-poly as one mesh: a `MeshArrays`, a path, or a list of either (combined;
+    each file's parts keep their names)."""
+    items = list(high) if isinstance(high, (list, tuple)) else [high]
+    if not items:
+        raise InputError("no high-poly mesh given")
+    meshes = [h if isinstance(h, MeshArrays) else load_mesh(h, role="high-poly")
+              for h in items]
+    return meshes[0] if len(meshes) == 1 else combine(meshes, meshes[0].path)

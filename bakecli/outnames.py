@@ -1,0 +1,87 @@
+"""outnames.py: the names of a bake's output files, and the checks on them before a bake.
+
+Names: ``OUTDIR/<low stem>_<map>.<ext>`` with map ``normal_object``, ``normal_tangent``
+or ``height``; an unwrapped low-poly is written as ``OUTDIR/<low stem>_unwrapped.obj``
+(plus the input's own format where trimesh can write it with UVs); with
+--export-tangents the low-poly and its MikkTSpace tangents go to
+``OUTDIR/<low stem>_tangents.glb``; with --debug-rays ``<low stem>_rays.png`` and
+``<low stem>_raylength.exr`` (raydebug.py says what they hold).
+
+Only names: the bake needs them before it loads anything (to refuse overwriting an
+input), `bake --depfile` and batch manifests need them without baking; writing is
+output.py's.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .meshio import MeshArrays
+from .settings import BakeSettings
+
+MAP_FILE_NAMES = {"normal-object": "normal_object", "normal-tangent": "normal_tangent",
+                  "height": "height"}
+#: Input formats trimesh can write back with UVs.
+_UV_FORMATS = (".ply", ".glb", ".gltf", ".off")
+
+
+def map_path(low: MeshArrays, out_dir: Path, settings: BakeSettings, name: str) -> Path:
+    """Where map `name` ("normal-object", "rays", ...) of a bake is written."""
+    file_name = MAP_FILE_NAMES.get(name, name.replace("-", "_"))
+    return out_dir / f"{low.name}_{file_name}.{settings.format}"
+
+
+def unwrapped_paths(low: MeshArrays, out_dir: Path) -> list[Path]:
+    """Where the unwrapped low-poly goes: always OBJ, and the input's format if it can."""
+    paths = [out_dir / f"{low.name}_unwrapped.obj"]
+    ext = Path(low.path).suffix.lower() if low.path else ""
+    if ext in _UV_FORMATS:
+        paths.append(out_dir / f"{low.name}_unwrapped{ext}")
+    return paths
+
+
+def debug_paths(low: MeshArrays, out_dir: Path) -> dict[str, Path]:
+    """Where the --debug-rays maps go: {"rays": <stem>_rays.png, "ray-length":
+    <stem>_raylength.exr}."""
+    return {"rays": out_dir / f"{low.name}_rays.png",
+            "ray-length": out_dir / f"{low.name}_raylength.exr"}
+
+
+def tangents_path(low: MeshArrays, out_dir: Path) -> Path:
+    """Where --export-tangents writes the low-poly with its MikkTSpace tangents."""
+    return out_dir / f"{low.name}_tangents.glb"
+
+
+def planned_outputs(low: MeshArrays | str | os.PathLike, out_dir: Path,
+                    settings: BakeSettings) -> list[Path]:
+    """Every file a bake of `low` (the mesh, or its file: only the name matters) may
+    write (used to refuse overwriting an input, before or after loading)."""
+    if not isinstance(low, MeshArrays):
+        low = MeshArrays(np.zeros((0, 3)), np.zeros((0, 3), np.int64), path=str(low))
+    out_dir = Path(out_dir)
+    paths = [map_path(low, out_dir, settings, n) for n in settings.maps]
+    if settings.debug_rays:
+        paths += list(debug_paths(low, out_dir).values())
+    if settings.export_tangents:
+        paths.append(tangents_path(low, out_dir))
+    return paths + unwrapped_paths(low, out_dir)
+
+
+def refuse_overwriting_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArrays | None,
+                              out_dir: str | os.PathLike, settings: BakeSettings) -> None:
+    """An output path equal to an input would destroy the input: refuse up front
+    (`InputError` naming the path), as too long a file name is."""
+    from .imagefile import check_name_lengths
+    from .samefile import same_file
+
+    inputs = [m.path for m in (low, high, cage) if m is not None and m.path]
+    planned = planned_outputs(low, Path(out_dir), settings)
+    check_name_lengths(planned)
+    for path in planned:
+        if any(same_file(path, src) for src in inputs):
+            raise InputError("output would overwrite this input; choose another -o folder",
+                             path)

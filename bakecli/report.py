@@ -1,0 +1,104 @@
+"""report.py: a bake's figures (rays, misses, back faces, coverage, distances) for people
+and --json, the warnings they call for, and the check that fails a bake on its misses
+(--max-miss, or rays that all missed: exit 1).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from ._version import __version__
+from .accumulate import Accumulator
+from .errors import BakeFailed
+from .result import BakeResult
+from .settings import BakeSettings
+
+log = logging.getLogger("bakecli")
+
+
+def bake_stats(settings: BakeSettings, acc: Accumulator, front: float, rear: float,
+               diag: float, uv_report: dict[str, float], unwrapped: bool) -> dict[str, Any]:
+    """The bake's figures for people and --json: rays, misses, coverage, distances."""
+    covered = int(acc.covered.sum())
+    hit = int(acc.hit.sum())
+    stats: dict[str, Any] = {
+        "version": __version__,
+        "size": list(settings.size),
+        "samples": settings.samples,
+        "rays": int(acc.rays),
+        "rays_missed": int(acc.misses),
+        "miss_fraction": (acc.misses / acc.rays) if acc.rays else 0.0,
+        "backface_hits": int(acc.backfaces),
+        "backface_fraction": (acc.backfaces / acc.rays) if acc.rays else 0.0,
+        "rays_started_inside": int(acc.started_inside),
+        "hit_rule": settings.hit,
+        "texels_covered": covered,
+        "texels_hit": hit,
+        "texels_missed": covered - hit,
+        "uv_overlap_fraction": (acc.overlaps / acc.rays) if acc.rays else 0.0,
+        "front": front,
+        "rear": rear,
+        "bbox_diagonal": diag,
+        "unwrapped": unwrapped,
+        **uv_report,
+    }
+    if acc.height_min <= acc.height_max:
+        stats["height_min"] = acc.height_min
+        stats["height_max"] = acc.height_max
+    if stats["uv_overlap_fraction"] > 0.001:
+        log.warning("UV islands overlap: %.1f%% of covered samples lie in more than one "
+                    "triangle", 100 * stats["uv_overlap_fraction"])
+    return stats
+
+
+#: Fraction of a bake's rays above which misses or back-face hits are warned about.
+WARN_FRACTION = 0.001
+
+
+def warn_rays(stats: dict[str, Any], settings: BakeSettings) -> None:
+    """Warn when more than WARN_FRACTION of the rays missed or baked a back face, with
+    the fraction and what to do about it (the bake still succeeds: --max-miss decides
+    failure)."""
+    if stats["miss_fraction"] > WARN_FRACTION:
+        # Along split normals (mesh, hybrid) the rays beside a hard edge run parallel to the
+        # neighbouring face and past the high-poly: more reach does not bring those back.
+        edges = ("" if settings.ray_normals == "averaged" or settings.cage else
+                 f"; beside hard edges, rays along split normals (--ray-normals "
+                 f"{settings.ray_normals}) pass the high-poly: --ray-normals averaged "
+                 f"leaves no gap there")
+        log.warning("%.2f%% of rays missed the high-poly (padding fills their texels from "
+                    "their neighbours); give them more reach: larger --front/--rear (now "
+                    "%.4g/%.4g object units) or a --cage%s", 100 * stats["miss_fraction"],
+                    stats["front"], stats["rear"], edges)
+    if stats["backface_fraction"] > WARN_FRACTION:
+        if settings.hit == "first":
+            remedy = ("rays that start inside the high-poly (closed lips or jaws, touching "
+                      "parts, overlapping shells) meet its inside first; the default "
+                      "--hit front goes on to the surface")
+        else:
+            remedy = ("those rays found no front face in reach: check that the high-poly's "
+                      "faces wind outward there, or give the rays more --rear")
+        log.warning("%.2f%% of rays baked a back face of the high-poly (normals pointing "
+                    "into the surface); %s", 100 * stats["backface_fraction"], remedy)
+
+
+def check_misses(result: BakeResult, high_path: str = "") -> None:
+    """Raise `BakeFailed` (exit 1) naming the low-poly file when no texel is covered or
+    when the misses exceed --max-miss (or every ray missed)."""
+    where = f"{result.low.path}: " if result.low.path else ""
+    high = f" {high_path}" if high_path else ""
+    st = result.stats
+    limit = result.settings.max_miss
+    frac = st["miss_fraction"]
+    if st["rays"] == 0:
+        raise BakeFailed(f"{where}no texel of the map is covered by the low-poly's UVs")
+    if frac >= 1.0 or (limit is not None and frac > limit):
+        pct = 100 * frac
+        # a --max-miss 0 bake can fail on 8 rays of 126,390: say 0.0063%, not "0.0%"
+        shown = f"{pct:.1f}" if pct >= 0.1 else f"{pct:.2g}"
+        over = f", over --max-miss {limit:g}" if limit is not None and frac < 1.0 else ""
+        raise BakeFailed(
+            f"{where}{shown}% of rays missed the high-poly{high}{over} (front "
+            f"{st['front']:.4g}, rear {st['rear']:.4g} object units); do the meshes overlap? "
+            "Try larger --front/--rear (e.g. --front 5% --rear 5%) or a --cage", st)

@@ -1,0 +1,45 @@
+"""result.py: `BakeResult`, what a bake returns (a leaf: the stages that fill it and the
+writers that read it import it; it imports no stage)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .meshio import MeshArrays
+from .settings import BakeSettings
+
+if TYPE_CHECKING:
+    from .frames import LowFrames
+
+
+@dataclass
+class BakeResult:
+    """What a bake produced.
+
+    maps : map name -> (H, W, 3) float32 unit vectors or (H, W) float32 heights, padded,
+        row 0 = top (v = 1).
+    covered : (H, W) bool, texels with at least one sample inside a UV triangle.
+    hit : (H, W) bool, covered texels where at least one ray hit the high-poly.
+    stats : numbers for people and scripts (rays, misses, timings, distances, ...).
+    files : paths written (maps, then the unwrapped low-poly if any).
+    low : the low-poly as baked (with the UVs the maps belong to).
+    frames : the low-poly's per-corner frames the maps were baked in
+        (`frames.LowFrames`; --export-tangents writes its tangents).
+    debug : with --debug-rays, maps that are not normal/height maps (unpadded):
+        "rays" (H, W) uint8 per-texel codes (`raydebug.DEBUG_CODES`) and "ray-length"
+        (H, W) float32, the mean reach of the texel's rays in object units (front + rear,
+        or cage distance + rear); 0 where no UV covers the texel.
+    """
+
+    maps: dict[str, np.ndarray]
+    covered: np.ndarray
+    hit: np.ndarray
+    stats: dict[str, Any]
+    settings: BakeSettings
+    low: MeshArrays
+    files: list[str] = field(default_factory=list)
+    debug: dict[str, np.ndarray] = field(default_factory=dict)
+    frames: LowFrames | None = None
