@@ -1,7 +1,9 @@
 """_numba.py: numba's njit, imported on first use so `bakecli --help` stays instant.
 
-Kernels are compiled with ``cache=True`` (compiled once per machine) and ``nogil=True``
-so tiles run in parallel threads.
+Kernels are compiled with ``cache=True`` (compiled once per source state, below). The
+ones that run per tile or per band (rasterize, raygen, embree, shading, tilepass,
+padding, ...) also with ``nogil=True``, so tiles run in parallel threads; the MikkTSpace
+kernels of tangents.py run once per bake, before the tiles, and hold the GIL.
 
 The compiled cache lives in one folder per *content* of bakecli's sources and the
 numba / llvmlite / Python versions (`cache_dir`), under the user's cache folder, so any

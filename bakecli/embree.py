@@ -4,10 +4,10 @@ Why not only embreex's Python API: its `TriangleMesh` copies the mesh element by
 (0.7 s for 1.3M triangles), and each `run()` call returns fresh numpy arrays that the
 baker then has to copy and index while holding the GIL. Here the high-poly's float32
 vertex and uint32 index arrays are *shared* with Embree (no copy), and rays are traced
-by a numba kernel that calls `rtcIntersect8` on packets of 8 rays without the GIL, so the cast runs
-on every core at the speed of native Embree. embreex stays the package that ships and
-loads Embree; if its bundled library cannot be found (another wheel layout), callers
-fall back to embreex's API (`available()` is False).
+by numba kernels that call Embree's packet intersection (below) without the GIL, so the
+cast runs on every core at the speed of native Embree. embreex stays the package that
+ships and loads Embree; if its bundled library cannot be found (another wheel layout),
+callers fall back to embreex's API (`available()` is False).
 
 Rays are traced in packets of W = 16 (`rtcIntersect16`) on CPUs with AVX-512, else 8
 (`rtcIntersect8`), without RTC_RAY_QUERY_FLAG_COHERENT. Embree's coherent packet
@@ -37,7 +37,6 @@ import numpy as np
 
 from ._numba import device, njit
 
-_INVALID = 0xFFFFFFFF
 _FORMAT_UINT3 = 0x5003
 _FORMAT_FLOAT3 = 0x9003
 _BUFFER_INDEX = 0

@@ -87,21 +87,6 @@ def _face_cross(positions, faces, f):  # pragma: no cover - compiled
     return e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
 
 
-def corner_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F, 3) interior angle of each triangle at each corner, radians (0 if degenerate)."""
-    p = positions[faces]
-    out = np.zeros(faces.shape, dtype=np.float64)
-    for k in range(3):
-        a = p[:, (k + 1) % 3] - p[:, k]
-        b = p[:, (k + 2) % 3] - p[:, k]
-        na = np.linalg.norm(a, axis=1)
-        nb = np.linalg.norm(b, axis=1)
-        good = (na > 0) & (nb > 0)
-        cos = np.einsum("ij,ij->i", a[good], b[good]) / (na[good] * nb[good])
-        out[good, k] = np.arccos(np.clip(cos, -1.0, 1.0))
-    return out
-
-
 def weld_positions(positions: np.ndarray) -> np.ndarray:
     """(V,) int64: an id per distinct position, equal for vertices at exactly one point;
     ids are 0..G-1 in order of first appearance.

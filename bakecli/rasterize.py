@@ -61,15 +61,6 @@ def uv_to_texel(uvs: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return out
 
 
-def texel_to_uv(xy: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """Continuous texel coordinates (x, y) -> UV with v up (inverse of `uv_to_texel`)."""
-    w, h = size
-    out = np.empty(xy.shape, dtype=np.float64)
-    out[..., 0] = xy[..., 0] / w
-    out[..., 1] = 1.0 - xy[..., 1] / h
-    return out
-
-
 def wrap_triangles(tri_xy: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Move texel-space triangles into the texture by whole tiles, copying those that
     straddle its border so every covered sample is reached (repeat addressing).

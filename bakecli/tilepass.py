@@ -1,6 +1,6 @@
 """tilepass.py: one compiled pass over a tile's samples: make each ray, trace it, shade it.
 
-The staged path in pipeline.py runs the stages one after another over whole arrays:
+The staged path in tiles.py runs the stages one after another over whole arrays:
 `raygen.make_rays` writes every ray of the tile, `raycast.HighScene.cast` copies them into
 Embree packets and writes every hit back out, and `shading.accumulate_samples` reads
 them all again. For an ordinary bake (one Embree scene, the front or first hit rule,
