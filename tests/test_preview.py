@@ -338,3 +338,20 @@ def test_zero_parallax_scale_is_plain_normal_mapping(heightfield):
     plain = flat.render("normal").color
     for mode in ("parallax", "pom"):
         assert np.array_equal(flat.render(mode).color, plain), mode
+
+
+@pytest.mark.parametrize("bitangent", ["per-pixel", "per-vertex"])
+def test_normal_mode_decodes_in_the_frames_the_bake_used(heightfield, bitangent):
+    """One frames type (issue 16): the frames the preview decodes in are those the bake
+    built (`frames.low_frames`, sliver repair included), bit for bit."""
+    from bakecli.frames import low_frames
+
+    hf = heightfield
+    low = hf["result"].low
+    maps = PreviewMaps(normal=flat_normal_map(4), bitangent=bitangent)
+    p = Previewer(low, maps, orbit_camera(*frame_mesh(low), size=(48, 36)))
+    p.render("normal")
+    baked = hf["result"].frames
+    for name in ("position", "normal", "ray_normal", "tangent", "sign", "bitangent"):
+        assert np.array_equal(getattr(p._frames, name), getattr(baked, name)), name
+        assert np.array_equal(getattr(p._frames, name), getattr(low_frames(low), name)), name
