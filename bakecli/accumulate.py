@@ -12,11 +12,16 @@ the bake's thread, before padding uses the texel as a source.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .rasterize import TriangleIndex, rasterize_tile
 from .settings import BakeSettings
+
+if TYPE_CHECKING:
+    from .frames import LowFrames
+    from .mapstream import RowStore
 
 #: Background of texels that no ray reached and padding did not fill.
 BACKGROUND = {"normal-object": (0.0, 0.0, 0.0), "normal-tangent": (0.0, 0.0, 1.0),
@@ -41,7 +46,7 @@ class Accumulator:
         w, h = settings.size
         self.settings = settings
         self.sums: dict[str, np.ndarray] = {}
-        self.stores: dict = {}
+        self.stores: dict[str, RowStore] = {}
         for name in settings.maps:
             shape = (h, w) if name == "height" else (h, w, 3)
             if name in streamed:
@@ -99,7 +104,7 @@ class Accumulator:
 
 
 def settle_cancelled(normals: np.ndarray, hit: np.ndarray, index: TriangleIndex,
-                     offsets: np.ndarray, frames, front: float, rear: float,
+                     offsets: np.ndarray, frames: LowFrames, front: float, rear: float,
                      rows: tuple[int, int] | None = None) -> int:
     """Give a unit normal to the object-space texels whose samples cancelled exactly.
 

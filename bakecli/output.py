@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,6 +28,7 @@ from .system import available_cores
 
 if TYPE_CHECKING:
     from .frames import LowFrames
+    from .mapstream import MapStream, RowStore
 
 log = logging.getLogger("bakecli")
 
@@ -222,13 +225,14 @@ def streamed_maps(settings: BakeSettings) -> list[str]:
         name == "height" and settings.format == "png" and settings.height_range is None)]
 
 
-def open_stream(files: contextlib.ExitStack, stores: dict, hit: np.ndarray,
-                low: MeshArrays, out_dir, front: float, rear: float, settings: BakeSettings):
+def open_stream(files: contextlib.ExitStack, stores: dict[str, RowStore], hit: np.ndarray,
+                low: MeshArrays, out_dir: str | os.PathLike | None, front: float, rear: float,
+                settings: BakeSettings) -> MapStream | None:
     """The `mapstream.MapStream` of a streaming bake, inside an atomic batch entered on
     `files` (so its maps and the bake's other files are renamed into place together),
     or None when the bake streams no map. `stores`: map name -> its `mapstream.RowStore`
     (the accumulator's), `hit` the (H, W) mask padding fills from."""
-    if not stores:
+    if not stores or out_dir is None:
         return None
     from .imagefile import atomic_batch
     from .mapstream import MapStream
@@ -242,7 +246,7 @@ def open_stream(files: contextlib.ExitStack, stores: dict, hit: np.ndarray,
 
 
 @contextlib.contextmanager
-def _created_folders_removed_on_error(folder: Path):
+def _created_folders_removed_on_error(folder: Path) -> Iterator[None]:
     """On an exception, remove the folders up to `folder` that did not exist on entry
     (a streaming bake creates its output folder when it opens its files, before it can
     fail on its misses; a failed bake leaves no folder behind). Only empty ones go."""

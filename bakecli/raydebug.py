@@ -15,9 +15,14 @@ was on a back face: 4 and 7 cannot happen (a back-face hit is a hit).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .rasterize import TriangleIndex, rasterize_tile
+
+if TYPE_CHECKING:
+    from .frames import LowFrames
 
 #: code -> (name in --json and the map's metadata, colour name, 8-bit RGB, meaning).
 CODES = {
@@ -58,7 +63,7 @@ def debug_counts(codes: np.ndarray) -> dict[str, int]:
     return {name: int(n[c]) for c, name in DEBUG_CODES.items() if n[c]}
 
 
-def ray_lengths(index: TriangleIndex, offsets: np.ndarray, frames, front: float,
+def ray_lengths(index: TriangleIndex, offsets: np.ndarray, frames: LowFrames, front: float,
                 rear: float, covered: np.ndarray, rows_per_tile: int) -> np.ndarray:
     """(H, W) float32 mean reach of each covered texel's rays, object units (the ray runs
     from its origin to tmax): front + rear without a cage, |P - C| + rear with one (front +

@@ -19,18 +19,18 @@ import numpy as np
 
 from ._numba import device, njit
 from .barycentric import lerp3, unit3
+from .settings import Distance, resolve_distance
 
 #: Default ray distances as a fraction of the low-poly's bounding-box diagonal.
 DEFAULT_FRONT_FRACTION = 0.02
 DEFAULT_REAR_FRACTION = 0.02
 
 
-def ray_reach(positions: np.ndarray, front, rear) -> tuple[float, float, float]:
+def ray_reach(positions: np.ndarray, front: Distance, rear: Distance
+              ) -> tuple[float, float, float]:
     """(front, rear, diagonal) in object units: --front and --rear (object units, or a
     percentage of the diagonal; None = the DEFAULT_*_FRACTION of it) for a low-poly with
     (V, 3) `positions`, whose bounding-box diagonal is `diagonal`."""
-    from .settings import resolve_distance
-
     diag = float(np.linalg.norm(np.ptp(positions, axis=0)))
     return (resolve_distance(front, diag, DEFAULT_FRONT_FRACTION),
             resolve_distance(rear, diag, DEFAULT_REAR_FRACTION), diag)

@@ -169,8 +169,8 @@ class TileBaker:
         return {name: s[rows].reshape(n_tex, -1) if name != "height" else s[rows].reshape(
             n_tex) for name, s in self.acc.sums.items()}
 
-    def _count(self, *figures) -> None:
-        """Add a tile's figures to the bake's (`Accumulator.add_counts`)."""
+    def _count(self, *figures: float) -> None:
+        """Add a tile's figures to the bake's (`Accumulator.add_counts`, same order)."""
         with self._lock:
             self.acc.add_counts(*figures)
 
