@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 BLENDER_VENV := .venv-blender
 BLENDER_STAMP := $(BLENDER_VENV)/.installed
 
-.PHONY: demo test test-blender bench skew lint venv clean
+.PHONY: demo test test-blender bench bench-blender skew lint venv clean
 
 venv: $(STAMP)
 
@@ -44,6 +44,12 @@ skew: $(STAMP) $(BLENDER_STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench.py
+
+# The Blender column (issue 17): bakecli's CLI against Blender Cycles (bpy) on the bench
+# pair at 2048, whole processes, alternating (bench/blender_bench.py). Not in `make bench`:
+# it needs the bpy venv and minutes more.
+bench-blender: $(STAMP) $(BLENDER_STAMP)
+	$(BIN)/python bench/bench.py --blender
 
 lint: $(STAMP)
 	$(BIN)/ruff check bakecli tests tests_blender bench sample_assets

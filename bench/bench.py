@@ -18,7 +18,21 @@ with that earlier bakecli instead of the two hit rules: REF's files are exported
 archive) to bench/out/ref-<commit>/, and the two trees' bakes alternate in one run, with
 the ratio of their times (REF / this; above 1 means this tree is faster).
 
+With --blender (`make bench-blender`, which first builds .venv-blender by the Makefile's
+BLENDER_STAMP rule) it measures only the Blender column (bench/blender_bench.py, with
+Blender's side in bench/blender_bake.py): the bench pair at 2048 x 2048, 4 samples, as two
+whole processes timed from outside, alternating, --runs of each (at least 2): bakecli's
+CLI baking all three maps (object and tangent normals, height; EXR float) against Blender
+Cycles (PyPI bpy) baking the two it can (object- and tangent-space NORMAL), set up for
+speed (CPU, all threads, 4 samples, no denoising, bakecli's ray reach and padding). It
+prints both sides' wall and CPU seconds (best and every run), peak RSS, the ratio Blender
+/ bakecli, the load average, Blender's own stage times, bakecli's stage table (its --json
+timings, the process start and imports as the whole wall minus bake()'s seconds), and
+checks that Blender's maps are real bakes (size, float, unit normals, close to bakecli's).
+`make bench` leaves it out: it needs the 1 GB bpy venv and takes minutes more.
+
 Usage: python bench/bench.py [--quick] [--against REF]
+       python bench/bench.py --blender [--runs N]
    (--quick: 1024 and 2048 only, for a smoke run)
        python bench/bench.py --start-only [--runs N] [--compare TREE]
            (only the start times; --compare: also time the bakecli package in TREE, a
@@ -303,7 +317,13 @@ def main() -> int:
     parser.add_argument("--against", metavar="REF",
                         help="compare with this earlier commit of bakecli")
     parser.add_argument("--root", help=argparse.SUPPRESS)  # the tree a --run-one bakes with
+    parser.add_argument("--blender", action="store_true",
+                        help="only the Blender column (bench/blender_bench.py)")
     args = parser.parse_args()
+    if args.blender:
+        from blender_bench import main as blender_column  # bench/, this script's folder
+
+        return blender_column(*make_workload(), runs=args.runs)
     if args.run_one:
         if args.root:
             sys.path.insert(0, args.root)

@@ -26,13 +26,14 @@ import bpy
 import numpy as np
 
 
-def _reset() -> None:
+def reset_scene() -> None:
     """An empty scene with factory settings (no default cube, camera or light)."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
-def _import(path: str) -> bpy.types.Object:
-    """One mesh object from an OBJ or PLY file, in the file's own axes."""
+def import_mesh(path: str) -> bpy.types.Object:
+    """One mesh object from an OBJ or PLY file, in the file's own axes (Blender's own
+    importers). Shared with bench/blender_bake.py."""
     before = set(bpy.data.objects)
     if path.lower().endswith(".obj"):
         bpy.ops.wm.obj_import(filepath=path, forward_axis="Y", up_axis="Z",
@@ -61,8 +62,8 @@ def tangents(job: dict) -> None:
     Writes `out/tangents.npz`: corner_positions, corner_normals (Blender's corner
     normals, i.e. the file's normals as imported), corner_uvs, tangents, bitangent_sign,
     all (C, ...) float32 in Blender's loop order, and face_loop_start, face_loop_total."""
-    _reset()
-    obj = _import(job["low"])
+    reset_scene()
+    obj = import_mesh(job["low"])
     me = obj.data
     uv_name = me.uv_layers.active.name
     me.calc_tangents(uvmap=uv_name)
@@ -80,21 +81,28 @@ def tangents(job: dict) -> None:
     )
 
 
-def _setup_render(scene: bpy.types.Scene, job: dict) -> None:
-    """Cycles on the CPU, small and deterministic: direct light only, fixed seed."""
+def cycles_cpu(scene: bpy.types.Scene, samples: int) -> None:
+    """Cycles on the CPU with every thread (threads_mode AUTO), `samples` samples per
+    pixel (per texel in a bake), no adaptive sampling, no denoising, seed 0. Shared with
+    bench/blender_bake.py."""
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
-    scene.cycles.samples = int(job.get("samples", 16))
+    scene.cycles.samples = int(samples)
     scene.cycles.use_adaptive_sampling = False
     scene.cycles.use_denoising = False
     scene.cycles.seed = 0
+    scene.render.threads_mode = "AUTO"
+
+
+def _setup_render(scene: bpy.types.Scene, job: dict) -> None:
+    """Cycles on the CPU, small and deterministic: direct light only, fixed seed."""
+    cycles_cpu(scene, int(job.get("samples", 16)))
     scene.cycles.max_bounces = 0
     scene.cycles.use_light_tree = False
     size = job.get("render_size", 256)
     scene.render.resolution_x = scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = True
-    scene.render.threads_mode = "AUTO"
     scene.view_settings.view_transform = "Standard"
     scene.view_settings.look = "None"
     scene.view_settings.exposure = 0.0
@@ -139,6 +147,36 @@ def _load_map(path: str) -> bpy.types.Image:
     return image
 
 
+def bake_normal(scene: bpy.types.Scene, low: bpy.types.Object, high: bpy.types.Object,
+                space: str, *, front: float, rear: float, margin: int,
+                margin_type: str | None = None) -> None:
+    """Cycles' NORMAL bake of `high` onto `low` (selected to active) into the active
+    image node of `low`'s material, with bakecli's ray reach: rays start `front` object
+    units out along the low-poly's normals (cage_extrusion) and reach `front + rear`
+    from there (max_ray_distance), i.e. `rear` inside. `space` is "TANGENT" or "OBJECT"
+    (+X +Y +Z swizzle, OpenGL green up); `margin` texels of padding, by `margin_type`
+    (None: Blender's default, ADJACENT_FACES). Samples per texel: scene.cycles.samples.
+    Shared with bench/blender_bake.py."""
+    bake = scene.render.bake
+    bake.use_selected_to_active = True
+    bake.use_cage = False
+    bake.cage_extrusion = float(front)
+    bake.max_ray_distance = float(front) + float(rear)
+    bake.margin = int(margin)
+    if margin_type is not None:
+        bake.margin_type = margin_type
+    bake.normal_space = space
+    bake.normal_r, bake.normal_g, bake.normal_b = "POS_X", "POS_Y", "POS_Z"
+    bake.use_clear = True
+    bake.target = "IMAGE_TEXTURES"
+    bpy.ops.object.select_all(action="DESELECT")
+    high.hide_render = False
+    high.select_set(True)
+    low.select_set(True)
+    bpy.context.view_layer.objects.active = low
+    bpy.ops.object.bake(type="NORMAL")
+
+
 def _blender_bake(scene, low, high, job: dict) -> bpy.types.Image:
     """Blender's own tangent-space bake of `high` onto `low` (selected to active), with
     the bake's ray reach: extrusion `front`, ray length `front + rear` (object units),
@@ -151,23 +189,9 @@ def _blender_bake(scene, low, high, job: dict) -> bpy.types.Image:
     image.colorspace_settings.name = "Non-Color"
     low.data.materials.clear()
     low.data.materials.append(_material("blender_bake", image, low.data.uv_layers.active.name))
-    bake = scene.render.bake
-    bake.use_selected_to_active = True
-    bake.use_cage = False
-    bake.cage_extrusion = float(job["front"])
-    bake.max_ray_distance = float(job["front"]) + float(job["rear"])
-    bake.margin = int(job["padding"])
-    bake.normal_space = "TANGENT"
-    bake.normal_r, bake.normal_g, bake.normal_b = "POS_X", "POS_Y", "POS_Z"
-    bake.use_clear = True
-    bake.target = "IMAGE_TEXTURES"
     scene.cycles.samples = int(job.get("bake_samples", 4))
-    bpy.ops.object.select_all(action="DESELECT")
-    high.hide_render = False
-    high.select_set(True)
-    low.select_set(True)
-    bpy.context.view_layer.objects.active = low
-    bpy.ops.object.bake(type="NORMAL")
+    bake_normal(scene, low, high, "TANGENT", front=float(job["front"]),
+                rear=float(job["rear"]), margin=int(job["padding"]))
     image.filepath_raw = str(Path(job["out"]) / "blender_bake.exr")
     image.file_format = "OPEN_EXR"
     image.save()
@@ -227,11 +251,11 @@ def render(job: dict) -> None:
     """Blender's bake of the pair, then per view the high-poly and the low-poly with
     each normal map: `out/<name>_view<i>.png` for name in high, flat, blender_bake and
     the job's `maps` keys. Writes `out/render.json` with the file names."""
-    _reset()
+    reset_scene()
     scene = bpy.context.scene
     _setup_render(scene, job)
-    low = _import(job["low"])
-    high = _import(job["high"])
+    low = import_mesh(job["low"])
+    high = import_mesh(job["high"])
     uv_name = low.data.uv_layers.active.name
     high.data.materials.append(_material("high", None, uv_name))
     bake_image = _blender_bake(scene, low, high, job)
