@@ -5,21 +5,23 @@ Runs in the bpy venv (.venv-blender, `make bench-blender` builds it), never in b
 JOB gives `low`, `high`, `out`, `size`, `samples`, `front`, `rear`, `padding`.
 
 What a user who wants Blender fast does, in one process: import both meshes (Blender's
-own OBJ and PLY importers, in the file's axes), Cycles on the CPU with every thread,
-`samples` samples per texel, no denoising, then two NORMAL bakes, selected to active,
-OBJECT then TANGENT space (Blender cannot bake a height map), each into a float image of
-`size` x `size`, with bakecli's ray reach (cage_extrusion = front, max_ray_distance =
-front + rear) and `padding` texels of margin by EXTEND (each empty texel takes its
-nearest baked texel's value, bakecli's padding rule). The images are saved as EXR
-(Image.save: float, Blender's default codec) to `out/blender_normal_object.exr` and
+own OBJ and PLY importers, in the file's axes), shade them smooth as bakecli shades a
+mesh without normals (smooth_like_bakecli; the bench's files have none), Cycles on the
+CPU with every thread, `samples` samples per texel, no denoising, then two NORMAL bakes,
+selected to active, OBJECT then TANGENT space (Blender cannot bake a height map), each
+into a float image of `size` x `size`, with bakecli's ray reach (cage_extrusion = front,
+max_ray_distance = front + rear) and `padding` texels of margin by EXTEND (each empty
+texel takes its nearest baked texel's value, bakecli's padding rule). The images are
+saved as EXR (Image.save: float, uncompressed) to `out/blender_normal_object.exr` and
 `out/blender_normal_tangent.exr`.
 
 The scene set-up and the bake call are tests_blender/blender_scene.py's (import_mesh,
 cycles_cpu, bake_normal), shared, not copied. What differs from that test's bake, and
-why: two maps in one process instead of one (the bench's workload), a bare image node as
-the bake target (the test's material also feeds the map into a Normal Map node for its
-renders, which a bake does not need), the EXTEND margin (bakecli's rule; the test keeps
-Blender's default) and no PNG copy.
+why: two maps in one process instead of one (the bench's workload); the smoothing (the
+test's OBJs carry normals, the bench's do not); a bare image node as the bake target
+(the test's material also feeds the map into a Normal Map node for its renders, which a
+bake does not need); the EXTEND margin (bakecli's rule; the test keeps Blender's
+default); no PNG copy.
 
 Writes `out/blender_stages.json`: seconds of this process's own stages (import bpy, mesh
 imports, each bake, each save), from this script's clock.
@@ -43,6 +45,28 @@ from blender_scene import bake_normal, cycles_cpu, import_mesh, reset_scene  # n
 MAPS = (("OBJECT", "blender_normal_object"), ("TANGENT", "blender_normal_tangent"))
 
 
+def smooth_like_bakecli(obj: bpy.types.Object, *, weld: bool) -> None:
+    """Shade a mesh that came without normals as bakecli does (normals.vertex_normals):
+    angle-weighted smooth vertex normals, welded across split vertices. The OBJ and PLY
+    importers leave such a mesh flat-shaded, which would bake the low-poly's facets into
+    the tangent map and cast its rays along face normals. `weld` merges the vertices that
+    share a position (the low-poly's UV seams; Blender keeps UVs per corner, so they
+    stay), which the bench's high-poly, one icosphere, does not need. A mesh with the
+    file's own normals is left as imported."""
+    mesh = obj.data
+    if mesh.has_custom_normals:
+        return
+    if weld:
+        import bmesh
+
+        bm = bmesh.new()
+        bm.from_mesh(mesh)
+        bmesh.ops.remove_doubles(bm, verts=bm.verts, dist=1e-6)
+        bm.to_mesh(mesh)
+        bm.free()
+    mesh.shade_smooth()
+
+
 def main(job: dict) -> None:
     stages = {"import_bpy": T_BPY - T_START}
     t0 = time.perf_counter()
@@ -61,6 +85,9 @@ def main(job: dict) -> None:
     lap("import_low")
     high = import_mesh(job["high"])
     lap("import_high")
+    smooth_like_bakecli(low, weld=True)
+    smooth_like_bakecli(high, weld=False)
+    lap("smooth")
     size = int(job["size"])
     mat = bpy.data.materials.new("bake_target")
     mat.use_nodes = True

@@ -11,8 +11,9 @@ os.wait4):
   normal-object,normal-tangent,height --format exr --json`: three maps, EXR float (its
   default zip compression), default ray reach (front and rear 2% of the low-poly's bbox
   diagonal), default padding (16 texels at 2048), all cores.
-- Blender: blender_bake.py: two NORMAL bakes (object, tangent; Blender cannot bake
-  height), selected to active, Cycles CPU with every thread, 4 samples, no denoising,
+- Blender: blender_bake.py: both meshes shaded smooth as bakecli shades a mesh without
+  normals, then two NORMAL bakes (object, tangent; Blender cannot bake height), selected
+  to active, Cycles CPU with every thread, 4 samples, no denoising,
   cage_extrusion = bakecli's front, max_ray_distance = front + rear (the values bakecli
   reports in its --json), margin 16 by EXTEND (bakecli's padding rule), float images saved
   as EXR (Blender's Image.save: uncompressed).
@@ -48,19 +49,20 @@ BAKECLI_MAPS = "normal-object,normal-tangent,height"
 SHARED_MAPS = ("object", "tangent")
 
 
-def timed_process(cmd: list[str], log: Path, env: dict | None = None) -> dict:
-    """Run `cmd` to the end, stdout and stderr to `log`; its wall seconds, CPU seconds
-    (user + system) and peak RSS (MiB), its own (os.wait4), not the other children's.
-    Fails with the log's tail when the process does."""
-    with log.open("wb") as out:
+def timed_process(cmd: list[str], log: Path) -> dict:
+    """Run `cmd` to the end, stdout to `log`, stderr to `log` + ".err"; its wall seconds,
+    CPU seconds (user + system) and peak RSS (MiB), its own (os.wait4), not the other
+    children's. Fails with the logs' tails when the process does."""
+    err = log.with_name(log.name + ".err")
+    with log.open("wb") as out, err.open("wb") as errors:
         t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT, env=env)
+        proc = subprocess.Popen(cmd, stdout=out, stderr=errors, cwd=ROOT)
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode != 0:
-        tail = log.read_text(errors="replace")[-3000:]
-        raise SystemExit(f"{cmd[0]} {cmd[1]} failed ({proc.returncode}); {log}:\n{tail}")
+        tails = "\n".join(f.read_text(errors="replace")[-3000:] for f in (log, err))
+        raise SystemExit(f"{cmd[0]} {cmd[1]} failed ({proc.returncode}); {log}:\n{tails}")
     return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime,
             "rss_mb": usage.ru_maxrss / 1024}
 
@@ -73,9 +75,7 @@ def _bakecli_run(low: Path, high: Path, out: Path) -> dict:
            "--maps", BAKECLI_MAPS, "--format", "exr", "--json"]
     log = out / "bakecli.log"
     run = timed_process(cmd, log)
-    # the JSON document is the log's last line (-q: nothing else on stdout, and the
-    # warnings, if any, come before it)
-    run["doc"] = json.loads(log.read_text().strip().splitlines()[-1])
+    run["doc"] = json.loads(log.read_text())  # -q --json: stdout is the one document
     return run
 
 
@@ -105,32 +105,42 @@ def _read_normals(path: Path) -> np.ndarray:
 
 
 def check_blender_maps(blender_out: Path, bakecli_out: Path, low_stem: str) -> list[str]:
-    """Asserts that Blender's two maps are real bakes, and lines describing them: each is
-    SIZE x SIZE float, non-constant, its baked texels (|n| within 0.05 of 1) are most of
-    the map, and the angle to bakecli's map of the same space over the texels baked in
-    both is small (median under 2 degrees: the same geometry, baked by two programs)."""
-    lines = []
-    for space in SHARED_MAPS:
-        theirs = _read_normals(blender_out / f"blender_normal_{space}.exr")
-        ours = _read_normals(bakecli_out / f"{low_stem}_normal_{space}.exr")
+    """Asserts that Blender's two maps are real bakes, and lines describing them. Each is
+    SIZE x SIZE float and non-constant; its object-space map has unit normals (|n| within
+    0.05 of 1) on at least 95% of the texels where bakecli's has them (the baked and
+    padded texels: the rest stay black in both), and on the texels where both do, each
+    map is within 1 degree of bakecli's map of the same space on 90% of them (the same
+    geometry, shading and rays, baked by two programs; a flat-shaded low-poly in Blender
+    is 3.8 degrees off at the 90th percentile of the tangent map)."""
+    maps = {space: (_read_normals(blender_out / f"blender_normal_{space}.exr"),
+                    _read_normals(bakecli_out / f"{low_stem}_normal_{space}.exr"))
+            for space in SHARED_MAPS}
+
+    def unit(n: np.ndarray) -> np.ndarray:
+        return np.abs(np.linalg.norm(n, axis=-1) - 1.0) < 0.05
+
+    theirs, ours = maps["object"]
+    both = unit(theirs) & unit(ours)
+    assert both.sum() >= 0.95 * unit(ours).sum(), (
+        f"Blender's object map has unit normals on {both.sum():,} of bakecli's "
+        f"{unit(ours).sum():,} texels")
+    lines = [f"  texels with unit normals in both object maps: {both.sum():,} "
+             f"({both.mean():.1%}; bakecli's: {unit(ours).sum():,})"]
+    for space, (theirs, ours) in maps.items():
         spread = theirs.reshape(-1, 3).std(axis=0)
-        length = np.linalg.norm(theirs, axis=-1)
-        baked = np.abs(length - 1.0) < 0.05
-        assert baked.mean() > 0.5, f"Blender's {space} map: {baked.mean():.1%} unit normals"
-        both = baked & (np.abs(np.linalg.norm(ours, axis=-1) - 1.0) < 0.05)
-        cos = np.einsum("ij,ij->i", theirs[both], ours[both]) / (
-            length[both] * np.linalg.norm(ours[both], axis=-1))
-        angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-        median, p99 = np.percentile(angle, [50, 99])
         if space == "object":  # a sphere's normals point every way: every channel varies
             assert spread.min() > 0.2, f"Blender's object map is near constant: {spread}"
         else:  # a tangent-space map's relief varies x and y about +z
             assert spread[:2].min() > 0.01, f"Blender's tangent map is flat: {spread}"
-        assert median < 2.0, f"Blender's {space} map: median {median:.2f} deg from bakecli's"
-        lines.append(f"  {space:>7}: {SIZE}x{SIZE} float, {baked.mean():6.1%} of texels unit "
-                     f"normals, channel std {spread[0]:.3f}/{spread[1]:.3f}/{spread[2]:.3f}; "
-                     f"angle to bakecli's map on {both.sum():,} texels: median "
-                     f"{median:.3f} deg, 99th percentile {p99:.3f} deg")
+        a, b = theirs[both], ours[both]
+        cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=-1)
+                                             * np.linalg.norm(b, axis=-1))
+        angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        median, p90, p99 = np.percentile(angle, [50, 90, 99])
+        assert p90 < 1.0, f"Blender's {space} map: 90% within {p90:.2f} deg of bakecli's"
+        lines.append(f"  {space:>7}: {SIZE}x{SIZE} float, channel std {spread[0]:.3f}/"
+                     f"{spread[1]:.3f}/{spread[2]:.3f}; angle to bakecli's {space} map: "
+                     f"median {median:.3f}, 90th percentile {p90:.3f}, 99th {p99:.3f} deg")
     return lines
 
 
@@ -213,8 +223,9 @@ def main(low: Path, high: Path, runs: int) -> int:
           f"{SAMPLES} --maps {BAKECLI_MAPS} --format exr`: 3 maps, EXR float (zip), front "
           f"{front:.4f} / rear {rear:.4f} (its default 2% of the bbox diagonal each), "
           f"padding {padding}, all cores")
-    print(f"  Blender {bpy_version} (bpy, Cycles): bench/blender_bake.py: NORMAL, OBJECT and "
-          f"TANGENT (2 maps; no height bake in Blender), selected to active, CPU, {threads} "
+    print(f"  Blender {bpy_version} (bpy, Cycles): bench/blender_bake.py: meshes shaded "
+          f"smooth (bakecli's normals for meshes without), NORMAL, OBJECT and TANGENT (2 "
+          f"maps; no height bake in Blender), selected to active, CPU, {threads} "
           f"threads, {SAMPLES} samples, no denoising, cage_extrusion {front:.4f}, "
           f"max_ray_distance {front + rear:.4f}, margin {padding} EXTEND, float images saved "
           f"as EXR (uncompressed, Image.save)")
