@@ -2,7 +2,8 @@
 
 Runs in the bpy venv (.venv-blender, `make bench-blender` builds it), never in bakecli's:
     python bench/blender_bake.py JOB.json
-JOB gives `low`, `high`, `out`, `size`, `samples`, `front`, `rear`, `padding`.
+JOB gives `low`, `high`, `out`, `size`, `samples`, `front`, `rear`, `padding` and,
+optionally, `margin_type` (default EXTEND).
 
 What a user who wants Blender fast does, in one process: import both meshes (Blender's
 own OBJ and PLY importers, in the file's axes), shade them smooth as bakecli shades a
@@ -104,7 +105,7 @@ def main(job: dict) -> None:
         lap(f"image_{space.lower()}")
         bake_normal(scene, low, high, space, front=float(job["front"]),
                     rear=float(job["rear"]), margin=int(job["padding"]),
-                    margin_type="EXTEND")
+                    margin_type=job.get("margin_type", "EXTEND"))
         lap(f"bake_{space.lower()}")
         image.filepath_raw = str(Path(job["out"]) / f"{stem}.exr")
         image.file_format = "OPEN_EXR"
