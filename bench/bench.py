@@ -24,11 +24,12 @@ Blender's side in bench/blender_bake.py): the bench pair at 2048 x 2048, 4 sampl
 whole processes timed from outside, alternating, --runs of each (at least 2): bakecli's
 CLI baking all three maps (object and tangent normals, height; EXR float) against Blender
 Cycles (PyPI bpy) baking the two it can (object- and tangent-space NORMAL), set up for
-speed (CPU, all threads, 4 samples, no denoising, bakecli's ray reach and padding). It
-prints both sides' wall and CPU seconds (best and every run), peak RSS, the ratio Blender
-/ bakecli, the load average, Blender's own stage times, bakecli's stage table (its --json
-timings, the process start and imports as the whole wall minus bake()'s seconds), and
-checks that Blender's maps are real bakes (size, float, unit normals, close to bakecli's).
+speed (CPU, all threads, 4 samples, no denoising) and for the same bake (bakecli's ray
+reach, padding and smooth normals). It prints both sides' wall and CPU seconds (best and
+every run), peak RSS, the ratio Blender / bakecli, the load average, Blender's own stage
+times, bakecli's stage table (its --json timings, the process start and imports as the
+whole wall minus bake()'s seconds), and checks that Blender's maps are real bakes (size,
+float, unit normals, within a degree of bakecli's maps).
 `make bench` leaves it out: it needs the 1 GB bpy venv and takes minutes more.
 
 Usage: python bench/bench.py [--quick] [--against REF]
