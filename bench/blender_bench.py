@@ -237,9 +237,11 @@ def main(low: Path, high: Path, runs: int) -> int:
     b, o = times["Blender"], times["bakecli"]
     wall_ratio = min(r["wall"] for r in b) / min(r["wall"] for r in o)
     cpu_ratio = min(r["cpu"] for r in b) / min(r["cpu"] for r in o)
+    pairs = list(zip(b, o, strict=True))
     print(f"  ratio Blender / bakecli: wall {wall_ratio:.2f}x, CPU {cpu_ratio:.2f}x (best "
-          "runs); wall of each alternating pair: "
-          + ", ".join(f"{x['wall'] / y['wall']:.2f}x" for x, y in zip(b, o, strict=True)))
+          "runs); each alternating pair, wall/CPU: "
+          + ", ".join(f"{x['wall'] / y['wall']:.2f}x/{x['cpu'] / y['cpu']:.2f}x"
+                      for x, y in pairs))
     best_b = min(b, key=lambda r: r["wall"])
     st = best_b["stages"]
     inside = sum(v for k, v in st.items() if k != "threads")
