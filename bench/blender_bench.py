@@ -178,7 +178,7 @@ def stage_table(run: dict) -> list[str]:
     for key, value in tm.items():  # stages this table does not know yet
         lines.append(f"  {key:<52} {value:7.2f}")
     known = sum(doc["timings"].get(k, 0.0) for k in SEQUENTIAL)
-    lines.append(f"  {'rest of bake() (checks, padding after the tiles, stats)':<52} "
+    lines.append(f"  {'rest of bake() (checks, padding after tiles, stats)':<52} "
                  f"{doc['seconds'] - known:7.2f}")
     lines.append(f"  {'whole process (wall)':<52} {run['wall']:7.2f}")
     return lines
