@@ -11,7 +11,8 @@ BLENDER_STAMP := $(BLENDER_VENV)/.installed
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+# setup.py compiles bakecli/_c/ (MikkTSpace) at install: its sources are inputs too
+$(STAMP): pyproject.toml setup.py $(wildcard bakecli/_c/*.c bakecli/_c/*.h bakecli/_c/build.py)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'

@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 
 #: bakecli modules holding kernels (imported by `warm_up`, then searched for dispatchers).
+#: (tangents.py has none: MikkTSpace is compiled C, built at install or on first use.)
 KERNEL_MODULES = ("barycentric", "convert", "embree", "normals", "padding", "rasterize",
-                  "raygen", "shading", "tangents", "tilepass")
+                  "raygen", "shading", "tilepass")
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tangents_numba
 
 from bakecli import tangents
 from bakecli.tangents import corner_tangents, mesh_tangents
@@ -170,6 +171,8 @@ def test_mesh_tangents_gathers_corners() -> None:
 
 
 def test_weld_matches_brute_force() -> None:
+    """The numba reference's weld (tests/tangents_numba.py, the reference of the
+    "mikktspace-blender" basis) welds exactly the corners that are equal."""
     rng = np.random.default_rng(7)
     # Few distinct values so that many corners coincide; -0.0 must weld with 0.0.
     values = np.float32([-0.0, 0.0, 0.5, 1.0])
@@ -177,7 +180,7 @@ def test_weld_matches_brute_force() -> None:
     normals = values[rng.integers(0, 2, (60, 3))]
     uvs = values[rng.integers(2, 4, (60, 2))]
     uvs[:3] = np.nan  # a NaN compares unequal to everything, itself included
-    ids = tangents._weld_corners(positions, normals, uvs)
+    ids = tangents_numba._weld_corners(positions, normals, uvs)
     key = np.concatenate([positions, normals, uvs], axis=1)
     same = (key[:, None, :] == key[None, :, :]).all(axis=2)
     np.fill_diagonal(same, True)
@@ -185,11 +188,12 @@ def test_weld_matches_brute_force() -> None:
 
 
 def test_edge_neighbors_match_brute_force() -> None:
+    """The numba reference's edge pairing finds every twin on a manifold mesh."""
     ref = load_reference("sphere_xatlas")
-    ids = tangents._weld_corners(
+    ids = tangents_numba._weld_corners(
         ref["positions"].reshape(-1, 3), ref["normals"].reshape(-1, 3), ref["uvs"].reshape(-1, 2)
     ).reshape(-1, 3)
-    neighbors = tangents._edge_neighbors(ids)
+    neighbors = tangents_numba._edge_neighbors(ids)
     # Manifold mesh: the neighbour across edge (a, b) is the triangle holding edge (b, a).
     owner = {(ids[f, e], ids[f, (e + 1) % 3]): f for f in range(len(ids)) for e in range(3)}
     for f in range(len(ids)):

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mikkref import reference_tangents
+from tangents_numba import _edge_neighbors, _weld_corners
 
-from bakecli.tangents import _edge_neighbors, _weld_corners, corner_tangents
+from bakecli.tangents import corner_tangents
 
 DATA = Path(__file__).resolve().parent / "data" / "mikktspace"
 FUZZ_SEEDS = range(300)
@@ -280,3 +281,37 @@ def _subdivide(verts, faces, attrs):
     faces = np.concatenate([np.stack([a, ab, ca], 1), np.stack([ab, b, bc], 1),
                             np.stack([ca, bc, c], 1), np.stack([ab, bc, ca], 1)])
     return verts, faces, attrs
+
+
+@pytest.mark.parametrize("block", range(3))
+def test_blender_basis_is_the_numba_reproductions_bit_for_bit(block):
+    """mikktspace.c's one bakecli option (bakecli/_c/: every twin edge paired) gives what
+    the numba reproduction that defined "mikktspace-blender" gives (tests/tangents_numba.py,
+    its `_edge_neighbors`), bit for bit, on the shared vectors and the fuzz meshes (100 per
+    block); and that reproduction's own "mikktspace" basis is the reference's, which
+    makes it a reference for the other."""
+    import tangents_numba
+
+    meshes = [_fuzz_mesh(np.random.default_rng(seed))
+              for seed in FUZZ_SEEDS[block * 100:(block + 1) * 100]]
+    if block == 0:
+        for npz in sorted(DATA.glob("*.npz")):
+            d = np.load(npz)
+            meshes.append((d["corner_positions"].reshape(-1, 3, 3),
+                           d["corner_normals"].reshape(-1, 3, 3),
+                           d["corner_uvs"].reshape(-1, 3, 2)))
+        meshes.append(five_triangles())
+    differ = 0
+    for i, mesh in enumerate(meshes):
+        for basis in ("mikktspace", "mikktspace-blender"):
+            got = corner_tangents(*mesh, basis=basis)
+            want = tangents_numba.corner_tangents(*mesh, basis=basis)
+            for g, w in zip(got, want, strict=True):
+                assert np.array_equal(g.view(np.uint32), w.view(np.uint32)), (i, basis)
+        ref = reference_tangents(*mesh)
+        numba_t, numba_s = tangents_numba.corner_tangents(*mesh)
+        assert np.array_equal(numba_t.view(np.uint32), ref[0].view(np.uint32)), i
+        assert np.array_equal(numba_s, ref[1]), i
+        blender = corner_tangents(*mesh, basis="mikktspace-blender")
+        differ += not np.array_equal(blender[0], ref[0])
+    assert differ > 0 or block > 0  # the bases really differ somewhere (block 0: the five)
