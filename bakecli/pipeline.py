@@ -169,8 +169,9 @@ def bake(
 
     scenes, face_scene = _build_scenes(low_mesh, high_mesh, settings)
     reversed_winding = False
-    if settings.hit == "front" and _inside_out(low_mesh, frames, scenes, face_scene, front,
-                                               rear, high_mesh.path):
+    if settings.hit == "front" and _inside_out(
+            low_mesh, frames, scenes, face_scene, front, rear, high_mesh.path,
+            fused=FUSED_PASS and _fused_pass_applies(scenes, settings)):
         high_mesh = replace(high_mesh, faces=np.ascontiguousarray(high_mesh.faces[:, ::-1]))
         scenes, face_scene = _build_scenes(low_mesh, high_mesh, settings)
         reversed_winding = True
@@ -853,7 +854,8 @@ INSIDE_OUT_FRACTION = 0.5
 
 
 def _inside_out(low: MeshArrays, frames: LowFrames, scenes: list, face_scene: np.ndarray,
-                front: float, rear: float, high_path: str = "") -> bool:
+                front: float, rear: float, high_path: str = "", *, fused: bool = False
+                ) -> bool:
     """True (with a warning) when most of the high-poly's faces wind inward, as some
     exporters write them: of one ray per texel of a WINDING_PROBE-square map, traced
     under the front rule, more than INSIDE_OUT_FRACTION of those that hit found no front
@@ -861,12 +863,27 @@ def _inside_out(low: MeshArrays, frames: LowFrames, scenes: list, face_scene: np
     high-poly, baked as it is, would keep those back faces everywhere: with its winding
     reversed it bakes like an outward one. A back-facing layer with the real surface
     behind it is not inside-out (its rays go on to that surface), nor are a few inward
-    faces (one flipped shell: the front rule keeps their first hits)."""
+    faces (one flipped shell: the front rule keeps their first hits).
+
+    fused: the bake's tiles run the fused pass (`_fused_pass_applies`: one scene), so the
+    probe's rays go through its compiled kernel too (`tilepass.bake_tile`, nothing
+    shaded) and not through the staged path's (raygen, `embree._intersect_loop`), which
+    such a bake would otherwise compile for these rays alone (2.4-3.3 s of a first
+    bake). The same rays and hits, so the same counts."""
     from .raygen import make_rays
 
     size = (WINDING_PROBE, WINDING_PROBE)
     index = TriangleIndex(uv_to_texel(low.uvs[low.faces], size), size)
     face_img, bary_img, _ = rasterize_tile(index, 0, size[1], sample_offsets(1))
+    if fused:
+        from .tilepass import bake_tile
+
+        n_tex = size[0] * size[1]
+        res = bake_tile(face_img, bary_img, scenes[0], frames, front, rear,
+                        np.zeros((1, 3, 3), np.float32), {}, np.zeros(n_tex, np.int32),
+                        np.zeros(n_tex, bool), per_vertex_bitangent=False, y_down=False,
+                        rule=RULES["front"])
+        return _report_inside_out(res["rays"] - res["misses"], res["backfaces"], high_path)
     flat = face_img.reshape(-1)
     sidx = np.flatnonzero(flat >= 0)
     face, bary = flat[sidx], bary_img.reshape(-1, 2)[sidx]
@@ -879,6 +896,11 @@ def _inside_out(low: MeshArrays, frames: LowFrames, scenes: list, face_scene: np
         h = scene.cast(origins[sel], dirs[sel], tmax[sel], centered=True, rule="front")
         hits += int(np.count_nonzero(h.face >= 0))
         back += int(np.count_nonzero(h.backface))
+    return _report_inside_out(hits, back, high_path)
+
+
+def _report_inside_out(hits: int, back: int, high_path: str) -> bool:
+    """`_inside_out`'s verdict (and warning) from the probe's hits and back-face hits."""
     if not hits or back <= INSIDE_OUT_FRACTION * hits:
         return False
     log.warning("%s: %.0f%% of probe rays find only back faces: the high-poly's faces "

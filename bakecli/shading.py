@@ -161,8 +161,11 @@ def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
     want_h = "height" in sums
     if want_tan:
         assert frame_t is not None and frame_s is not None and frame_b is not None
+    # the sign's stand-in is contiguous like a real sign array (F, 3, 1), so that bakes
+    # with and without a tangent map (and the winding probe) share one compiled kernel
     return (high_normals, frame_n, frame_t if want_tan else frame_n,
-            frame_s if want_tan else frame_n[:, :, :1], frame_b if want_tan else frame_n,
+            frame_s if want_tan else np.ascontiguousarray(frame_n[:, :, :1]),
+            frame_b if want_tan else frame_n,
             want_obj, want_tan, want_h, per_vertex_bitangent, y_down,
             sums.get("normal-object", dummy3), sums.get("normal-tangent", dummy3),
             sums.get("height", dummy1), count)
