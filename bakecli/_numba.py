@@ -94,7 +94,8 @@ def numba_module() -> Any:
 
 def _sweep_stale(keep: Path) -> None:
     """Remove ``numba-*`` folders beside `keep` that nobody used for `STALE_AFTER_S`
-    (recent ones may belong to another clone or a process filling them)."""
+    (recent ones may belong to another clone or a process filling them), and the
+    ``mikktspace-*`` libraries that `tangents` built there at run time, likewise."""
     if not keep.parent.is_dir():
         return
     now = time.time()
@@ -102,6 +103,10 @@ def _sweep_stale(keep: Path) -> None:
         with _suppress_os_error():
             if old.name != keep.name and now - old.stat().st_mtime > STALE_AFTER_S:
                 shutil.rmtree(old, ignore_errors=True)
+    for old in keep.parent.glob("mikktspace-*"):
+        with _suppress_os_error():
+            if now - old.stat().st_mtime > STALE_AFTER_S:
+                old.unlink()
 
 
 def _suppress_os_error() -> Any:

@@ -40,8 +40,10 @@ assumed finite (the loaders refuse NaN and infinite coordinates).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
+import os
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +82,8 @@ def _library() -> ctypes.CDLL:
                 build.compile_library(path)
             except OSError:  # not writable (a read-only home): the temp folder's
                 continue
+        with contextlib.suppress(OSError):
+            os.utime(path)  # "last used", for `_numba._sweep_stale`
         return _open(path)
     raise RuntimeError(f"no writable folder to build bakecli's MikkTSpace library in "
                        f"({_numba.cache_root()}, {_numba._fallback_dir().parent})")

@@ -131,5 +131,11 @@ def test_folders_of_other_source_states_are_swept_only_when_stale(tmp_path):
     old = time.time() - _numba.STALE_AFTER_S - 60
     os.utime(stale, (old, old))
     os.utime(other, (old, old))
+    # the MikkTSpace libraries bakecli.tangents builds there at run time, likewise
+    old_lib, new_lib = root / "mikktspace-0000.so", root / "mikktspace-1111.so"
+    for lib in (old_lib, new_lib):
+        lib.write_bytes(b"")
+    os.utime(old_lib, (old, old))
     _numba._sweep_stale(root / "numba-new")
     assert not stale.exists() and recent.exists() and other.exists()
+    assert not old_lib.exists() and new_lib.exists()

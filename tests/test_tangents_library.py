@@ -72,9 +72,9 @@ def test_a_tree_without_a_build_compiles_one_into_the_cache(tmp_path):
     assert _run_tree(tree, cache, tmp_path) == _five_bytes()
     built = cache / f"mikktspace-{build.source_key()}{build.LIBRARY_SUFFIX}"
     assert built.is_file()
-    stamp = built.stat().st_mtime_ns
+    inode = built.stat().st_ino
     assert _run_tree(tree, cache, tmp_path) == _five_bytes()
-    assert built.stat().st_mtime_ns == stamp  # reused, not rebuilt
+    assert built.stat().st_ino == inode  # reused, not rebuilt (a build replaces the file)
 
 
 def test_a_build_of_other_sources_is_not_used(tmp_path):
