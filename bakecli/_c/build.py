@@ -72,7 +72,8 @@ def compile_library(target: Path) -> None:
     """Compile the library into `target` (a shared library) with the system C compiler
     ($CC, else cc, gcc or clang), atomically (a temp file, then a rename).
 
-    Raises RuntimeError naming the problem when there is no compiler or it fails.
+    Raises RuntimeError naming the problem when there is no compiler or it fails, and
+    OSError (PermissionError) when the target's folder cannot be written.
     """
     compiler = os.environ.get("CC") or next(
         (c for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
