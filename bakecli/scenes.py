@@ -13,11 +13,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .frames import LowFrames
+from . import tiles
 from .groups import faces_of_parts, match_groups
 from .meshio import MeshArrays
 from .normals import face_corner_normals, faces_with_area, vertex_normals
 from .rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
-from .raycast import HighScene, scene_center
+from .raycast import RULES, HighScene, scene_center
 from .settings import BakeSettings
 
 log = logging.getLogger("bakecli")
@@ -47,8 +48,9 @@ def prepare_high(low: MeshArrays, high: MeshArrays, frames: LowFrames, front: fl
     the winding reversed when the probe finds it inside-out (`inside_out`)."""
     scenes, face_scene = build_scenes(low, high, settings)
     reversed_winding = False
+    fused = tiles.FUSED_PASS and tiles.fused_pass_applies(scenes, settings)
     if settings.hit == "front" and inside_out(low, frames, scenes, face_scene, front, rear,
-                                              high.path):
+                                              high.path, fused=fused):
         high = replace(high, faces=np.ascontiguousarray(high.faces[:, ::-1]))
         scenes, face_scene = build_scenes(low, high, settings)
         reversed_winding = True
@@ -86,7 +88,8 @@ INSIDE_OUT_FRACTION = 0.5
 
 
 def inside_out(low: MeshArrays, frames: LowFrames, scenes: list, face_scene: np.ndarray,
-                front: float, rear: float, high_path: str = "") -> bool:
+               front: float, rear: float, high_path: str = "", *, fused: bool = False
+               ) -> bool:
     """True (with a warning) when most of the high-poly's faces wind inward, as some
     exporters write them: of one ray per texel of a WINDING_PROBE-square map, traced
     under the front rule, more than INSIDE_OUT_FRACTION of those that hit found no front
@@ -94,12 +97,27 @@ def inside_out(low: MeshArrays, frames: LowFrames, scenes: list, face_scene: np.
     high-poly, baked as it is, would keep those back faces everywhere: with its winding
     reversed it bakes like an outward one. A back-facing layer with the real surface
     behind it is not inside-out (its rays go on to that surface), nor are a few inward
-    faces (one flipped shell: the front rule keeps their first hits)."""
+    faces (one flipped shell: the front rule keeps their first hits).
+
+    fused: the bake's tiles run the fused pass (`tiles.fused_pass_applies`: one scene), so
+    the probe's rays go through its compiled kernel too (`tilepass.bake_tile`, nothing
+    shaded) and not through the staged path's (raygen, `embree._intersect_loop`), which
+    such a bake would otherwise compile for these rays alone (2.4-3.3 s of a first
+    bake). The same rays and hits, so the same counts."""
     from .raygen import make_rays
 
     size = (WINDING_PROBE, WINDING_PROBE)
     index = TriangleIndex(uv_to_texel(low.uvs[low.faces], size), size)
     face_img, bary_img, _ = rasterize_tile(index, 0, size[1], sample_offsets(1))
+    if fused:
+        from .tilepass import bake_tile
+
+        n_tex = size[0] * size[1]
+        res = bake_tile(face_img, bary_img, scenes[0], frames, front, rear,
+                        np.zeros((1, 3, 3), np.float32), {}, np.zeros(n_tex, np.int32),
+                        np.zeros(n_tex, bool), per_vertex_bitangent=False, y_down=False,
+                        rule=RULES["front"])
+        return _report_inside_out(res["rays"] - res["misses"], res["backfaces"], high_path)
     flat = face_img.reshape(-1)
     sidx = np.flatnonzero(flat >= 0)
     face, bary = flat[sidx], bary_img.reshape(-1, 2)[sidx]
@@ -112,6 +130,11 @@ def inside_out(low: MeshArrays, frames: LowFrames, scenes: list, face_scene: np.
         h = scene.cast(origins[sel], dirs[sel], tmax[sel], centered=True, rule="front")
         hits += int(np.count_nonzero(h.face >= 0))
         back += int(np.count_nonzero(h.backface))
+    return _report_inside_out(hits, back, high_path)
+
+
+def _report_inside_out(hits: int, back: int, high_path: str) -> bool:
+    """`inside_out`'s verdict (and warning) from the probe's hits and back-face hits."""
     if not hits or back <= INSIDE_OUT_FRACTION * hits:
         return False
     log.warning("%s: %.0f%% of probe rays find only back faces: the high-poly's faces "
