@@ -95,13 +95,56 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
 
     Raises `InputError` naming the file for a missing, unreadable, unknown, corrupt or
     empty file, for a file with only points or lines, and for non-finite values (see the
-    module docstring for the full list). Polygons are triangulated by trimesh.
+    module docstring for the full list). PLY and OBJ are read by `meshread` (numpy only,
+    the arrays trimesh gave, without importing trimesh); what it declines, and every
+    other format, is loaded by trimesh, whose polygons are triangulated on load.
     `role` ("low-poly", "high-poly", "cage") only words the messages.
     """
     p = Path(path)
     _check_readable(p, role)
     if p.suffix.lower() == ".obj":
         _check_obj_text(p, role)
+    parts = _read_direct(p)
+    if parts is None:
+        parts = _load_with_trimesh(p, role)
+    if not parts:
+        raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
+    if len(parts) == 1:
+        parts = [(_single_part_name(parts[0][0], p), parts[0][1])]
+    mesh = _concatenate(parts, str(p))
+    if len(mesh.faces) == 0:
+        raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
+    if mesh.uvs is None:
+        _refuse_dropped_uvs(p, parts, role)
+    _check_declared_counts(p, mesh, role)
+    validate_mesh(mesh, role)
+    return mesh
+
+
+def _read_direct(p: Path, strict: bool = False) -> list[tuple[str, MeshArrays]] | None:
+    """The parts of a PLY or OBJ read by `meshread`, or None when it declines the file
+    (or the format is another): then trimesh loads it, and words what is wrong.
+    `strict` (for tests): raise what meshread raised instead."""
+    from . import meshread
+
+    reader = {".ply": meshread.read_ply, ".obj": meshread.read_obj}.get(p.suffix.lower())
+    if reader is None:
+        return None
+    try:
+        parts = reader(p)
+    except Exception as exc:  # Unsupported, or any surprise: trimesh loads it
+        if strict:
+            raise
+        log.debug("%s: read by trimesh (%s: %s)", p, type(exc).__name__, exc)
+        return None
+    return [(part.name, MeshArrays(part.positions, part.faces, part.normals, part.uvs,
+                                   None, [part.name], str(p))) for part in parts]
+
+
+def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
+    """The parts of any mesh file as trimesh loads it (``process=False``; glTF
+    primitives given the materials that keep their UVs; PLY tristrips read when trimesh
+    finds no faces): (name, MeshArrays) each, with the file's normals and UVs."""
     try:
         import trimesh
 
@@ -119,18 +162,9 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     parts = _flatten(loaded, p, role)
     if not parts and p.suffix.lower() == ".ply":
         parts = _ply_tristrips(p, role)
-    if not parts:
-        raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
-    if len(parts) == 1:
-        parts = [(_single_part_name(parts[0][0], p), parts[0][1])]
-    mesh = _concatenate(parts, str(p))
-    if len(mesh.faces) == 0:
-        raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
-    if mesh.uvs is None:
-        _refuse_dropped_uvs(p, parts, role)
-    _check_declared_counts(p, mesh, role)
-    validate_mesh(mesh, role)
-    return mesh
+    return [(name, MeshArrays(np.asarray(tm.vertices), np.asarray(tm.faces),
+                              _file_normals(tm), _file_uvs(tm), None, [name], str(p)))
+            for name, tm in parts]
 
 
 def _ply_tristrips(p: Path, role: str) -> list:
@@ -243,9 +277,9 @@ def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
     """The mesh came out without UVs: refuse, naming the faces or parts, when the file
     holds UVs (OBJ ``vt`` lines that some face does not use or cannot, or some parts with
     UVs and some without) rather than let the bake unwrap and not match the asset."""
-    with_uv = [name for name, tm in parts if _file_uvs(tm) is not None]
+    with_uv = [name for name, m in parts if m.uvs is not None]
     if with_uv:
-        without = [name for name, tm in parts if _file_uvs(tm) is None]
+        without = [name for name, m in parts if m.uvs is None]
         raise InputError(f"{role}: parts {', '.join(without[:3])}"
                          f"{' and more' if len(without) > 3 else ''} have no UVs while "
                          f"{', '.join(with_uv[:3])} have; give every part UVs", p)
@@ -653,13 +687,10 @@ def _file_uvs(tm) -> np.ndarray | None:
     return uv[:, :2]
 
 
-def _concatenate(parts, path: str) -> MeshArrays:
+def _concatenate(parts: list[tuple[str, MeshArrays]], path: str) -> MeshArrays:
     meshes = []
-    for name, tm in parts:
-        meshes.append(MeshArrays(
-            np.asarray(tm.vertices), np.asarray(tm.faces), _file_normals(tm), _file_uvs(tm),
-            None, [name], path,
-        ))
+    for name, m in parts:
+        meshes.append(MeshArrays(m.positions, m.faces, m.normals, m.uvs, None, [name], path))
     return meshes[0] if len(meshes) == 1 else combine(meshes, path)
 
 

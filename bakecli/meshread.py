@@ -1,0 +1,728 @@
+"""meshread.py: PLY and OBJ read straight into numpy arrays, without importing trimesh.
+
+Why: importing trimesh costs about 0.6 s of every bake process, and its load of a
+binary PLY builds a Trimesh, a Scene and caches around arrays that `meshio` only copies
+out again. This module reads the two formats bakes use most and returns exactly the
+arrays `meshio.load_mesh` got from ``trimesh.load(path, process=False)`` (trimesh 5.2.5):
+the same vertices in the same order, the same triangles, normals, UVs, dtypes and part
+names, quirks included, so the maps stay bit for bit the same. The rules reproduced are
+written beside the code that reproduces them ("trimesh: ...").
+
+It is a leaf: numpy and the standard library only. Anything it does not reproduce
+raises `Unsupported`, and `meshio` then loads the file through trimesh as before, so a
+file this reader declines loads (or is refused, with the same message) exactly as it
+was. Declined on purpose (rare in bakes, or where trimesh's answer is an error message):
+
+- PLY: per-face ``texcoord`` lists, ``edge`` elements, more than one list property in an
+  element whose rows differ in length, binary lists whose lengths differ from the first
+  row's (trimesh refuses those files), a header line it does not parse, no vertices or
+  no faces (and no tristrips), index lists shorter than 3, indices outside the vertices;
+- OBJ: text that is not UTF-8 or whose face lines are not plain ASCII, an ``mtllib``
+  whose file exists (its materials would name parts), vertex lines of uneven length or
+  with text in a number, ``vt`` with one value, ``vn`` without exactly three, face
+  corners other than ``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, faces of mixed corner
+  forms or lengths below 3 in a file whose face lines differ in length, indices outside
+  the lists, a group without faces, a file without faces.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class Unsupported(Exception):
+    """The file uses something this reader does not reproduce; load it with trimesh."""
+
+
+@dataclass
+class ReadPart:
+    """One mesh of a file, as trimesh would have built it (process=False).
+
+    positions : (V, 3) float64, object units; faces : (F, 3) int64, indices into
+    positions; normals : (V, 3) float64 or None; uvs : (V, 2) float64, v up, or None.
+    """
+
+    name: str
+    positions: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray | None
+    uvs: np.ndarray | None
+
+
+# ------------------------------------------------------------------ trimesh's helpers
+
+
+def _hashable_rows(data: np.ndarray) -> np.ndarray:
+    """One sortable key per row of int64 `data`, as trimesh.grouping.hashable_rows makes
+    it: up to 4 columns packed into a uint64 (each offset to unsigned, 64 // columns bits
+    each) when every value fits, else the row's bytes as one void scalar. np.unique
+    sorts by these keys, and the vertex order below depends on that sort."""
+    if len(data) == 0:
+        return np.array([], dtype=np.uint64)
+    if data.ndim == 1:
+        return data
+    if data.shape[1] <= 4:
+        precision = 64 // data.shape[1]
+        threshold = 2 ** (precision - 1) - 1
+        if data.max() < threshold and data.min() > -threshold:
+            hashable = np.zeros(len(data), dtype=np.uint64)
+            bitbang = (data.T + (threshold + 1)).astype(np.uint64)
+            for offset, column in enumerate(bitbang):
+                np.bitwise_xor(hashable, column << np.uint64(offset * precision),
+                               out=hashable)
+            return hashable
+    dtype = np.dtype((np.void, data.dtype.itemsize * data.shape[1]))
+    return np.ascontiguousarray(data).view(dtype).reshape(-1)
+
+
+def _unique_rows(data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index of each distinct row's first occurrence, inverse), in key order
+    (trimesh.grouping.unique_rows). Floats are first rounded to 8 decimals, as trimesh
+    rounds with tol.merge = 1e-8 (minus 1e-6 so that halves do not go either way)."""
+    if data.dtype.kind == "f":
+        data = np.round((data * 10**8) - 1e-6).astype(np.int64)
+    elif data.dtype != np.int64:
+        data = data.astype(np.int64)
+    _, index, inverse = np.unique(_hashable_rows(data), return_index=True,
+                                  return_inverse=True)
+    return index, inverse.reshape(-1)
+
+
+def _unmerge_faces(faces: np.ndarray, *refs: np.ndarray) -> list[np.ndarray]:
+    """trimesh.visual.texture.unmerge_faces: one vertex per distinct (v, vt[, vn])
+    corner tuple, ordered by v index (numpy's default argsort: ties in the key order
+    above), and faces renumbered onto them. Returns [new faces, v index of each new
+    vertex, then the vt (and vn) index of each]."""
+    stack = np.column_stack([faces.reshape(-1), *(r.reshape(-1) for r in refs)])
+    unique, inverse = _unique_rows(stack)
+    pairs = stack[unique]
+    order = pairs[:, 0].argsort()
+    pairs = pairs[order]
+    remap = np.zeros(len(order), dtype=np.int64)
+    remap[order] = np.arange(len(order))
+    return [remap[inverse].reshape((-1, faces.shape[1])), *pairs.T]
+
+
+def _triangulate(polys: np.ndarray) -> np.ndarray:
+    """(F, k) polygons as triangles, in trimesh's order (geometry.triangulate_quads, as
+    the Trimesh faces setter applies it): quads as all (0, 1, 2) halves then all
+    (2, 3, 0) halves; k > 4 as a fan (0, i + 1, i + 2) per polygon, polygon by polygon."""
+    polys = np.asarray(polys, dtype=np.int64)
+    k = polys.shape[1]
+    if k == 3:
+        return polys
+    if k == 4:
+        return np.vstack((polys[:, [0, 1, 2]], polys[:, [2, 3, 0]]))
+    if k < 3:
+        raise Unsupported(f"faces of {k} corners")
+    i = np.arange(k - 2)
+    fan = np.stack([np.zeros_like(i), i + 1, i + 2], axis=1)  # (k - 2, 3) corners
+    return polys[:, fan].reshape(-1, 3)
+
+
+def _triangulate_ragged(flat: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Polygons of differing lengths (`counts` corners each, their indices back to back
+    in `flat`) as triangles in trimesh's order for mixed polygons: every triangle first,
+    then the quads' (0, 1, 2) halves and their (2, 3, 0) halves, then the larger
+    polygons' fans; polygons of fewer than 3 corners dropped."""
+    starts = np.cumsum(counts) - counts
+    flat = np.asarray(flat, dtype=np.int64)
+    tri = flat[starts[counts == 3, None] + np.arange(3)]
+    quad = flat[starts[counts == 4, None] + np.arange(4)]
+    quad = np.vstack((quad[:, [0, 1, 2]], quad[:, [2, 3, 0]]))
+    big = counts > 4
+    n_fan = counts[big] - 2
+    first = np.repeat(starts[big], n_fan)
+    j = np.arange(n_fan.sum()) - np.repeat(np.cumsum(n_fan) - n_fan, n_fan)
+    fan = flat[np.stack([first, first + j + 1, first + j + 2], axis=1)]
+    return np.vstack([tri, quad, fan]).astype(np.int64)
+
+
+def _unique_name(start: str, taken: dict) -> str:
+    """trimesh.util.unique_name: `start`, or start_N (counting on from a trailing _N)."""
+    if start and start not in taken:
+        return start
+    if not start:
+        formatter, increment, sep = "geometry_{}", 0, ""
+    else:
+        formatter, increment = start + "_{}", 0
+        head, sep, tail = start.rpartition("_")
+    if sep:
+        try:
+            increment = int(tail)
+            formatter = head + "_{}"
+        except ValueError:
+            pass
+    for i in range(increment + 1, 2 + increment + len(taken)):
+        if formatter.format(i) not in taken:
+            return formatter.format(i)
+    raise Unsupported("no unique part name")
+
+
+def _floats(text: str, dtype=np.float64) -> np.ndarray:
+    """np.fromstring of whitespace-separated numbers, the parser trimesh uses (so every
+    value rounds alike); text that is not all numbers is Unsupported."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            return np.fromstring(text, sep=" ", dtype=dtype)
+        except (ValueError, DeprecationWarning) as exc:
+            raise Unsupported(f"not all numbers ({exc})") from None
+
+
+#: Characters Python's str.split() and splitlines() also split at, beyond " \t\r\n":
+#: their presence would make the vectorised tokenising below disagree with trimesh's.
+_ODD_SPACE = re.compile(r"[\x0b\x0c\x1c-\x1f\x85]")
+
+
+def _token_counts(text: str) -> np.ndarray:
+    """Whitespace-separated tokens on each "\\n"-separated line of ASCII `text`."""
+    b = np.frombuffer(text.encode("ascii"), dtype=np.uint8)
+    space = (b == 32) | (b == 9) | (b == 13)
+    newline = b == 10
+    solid = ~(space | newline)
+    token_start = solid & np.r_[True, ~solid[:-1]] if len(b) else solid
+    line = np.cumsum(newline) - newline  # line number of each byte
+    return np.bincount(line[token_start], minlength=int(newline.sum()) + 1)
+
+
+# ------------------------------------------------------------------------------- PLY
+
+#: PLY scalar types and their numpy codes (trimesh's table).
+_PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4",
+              "int8": "i1", "int16": "i2", "int32": "i4", "int64": "i8", "uint": "u4",
+              "uint8": "u1", "uint16": "u2", "uint32": "u4", "uint64": "u8", "float": "f4",
+              "float16": "f2", "float32": "f4", "float64": "f8", "double": "f8"}
+
+#: Vertex texture-coordinate property pairs trimesh tries, in its order.
+_PLY_UV_NAMES = (("texture_u", "texture_v"), ("u", "v"), ("s", "t"))
+
+
+@dataclass
+class _Element:
+    name: str
+    length: int
+    props: list  # (name, scalar code) or (name, (count code, item code))
+    data: dict | np.ndarray | None = None
+
+
+def _ply_header(data: bytes) -> tuple[list[_Element], bool, str, int]:
+    """(elements, ascii, endian, offset of the data) from a PLY header, parsed line by
+    line as trimesh does (its lines end at "\\n"; anything it would trip on or skip is
+    Unsupported)."""
+    end = data.find(b"end_header")
+    if end < 0:
+        raise Unsupported("no end_header")
+    start = data.find(b"\n", end)
+    if start < 0:
+        raise Unsupported("nothing after end_header")
+    try:
+        lines = data[:start].decode("utf-8").split("\n")
+    except UnicodeDecodeError:
+        raise Unsupported("header not UTF-8") from None
+    if "ply" not in lines[0].lower() or len(lines) < 3:
+        raise Unsupported("not a ply header")
+    encoding = lines[1].strip().lower()
+    ascii_ = "ascii" in encoding
+    endian = ">" if "big" in encoding else "<"
+    elements: list[_Element] = []
+    for i, raw in enumerate(lines[2:], 3):
+        words = raw.strip().split()
+        if not words:
+            raise Unsupported("blank header line")
+        if "end_header" in words:
+            if i != len(lines):  # the first line with that word ends trimesh's header
+                raise Unsupported("end_header inside another line")
+            break
+        if "element" in words[0]:
+            if len(words) != 3 or not words[2].isdigit():
+                raise Unsupported(f"header line {raw!r}")
+            elements.append(_Element(words[1], int(words[2]), []))
+        elif "property" in words[0]:
+            if not elements:
+                raise Unsupported("property before element")
+            if len(words) == 3 and words[1] in _PLY_TYPES:
+                elements[-1].props.append((words[2], _PLY_TYPES[words[1]]))
+            elif (len(words) == 5 and "list" in words[1] and words[2] in _PLY_TYPES
+                  and words[3] in _PLY_TYPES):
+                elements[-1].props.append(
+                    (words[4], (_PLY_TYPES[words[2]], _PLY_TYPES[words[3]])))
+            else:
+                raise Unsupported(f"header line {raw!r}")
+        elif words[0] not in ("comment", "obj_info", "format"):
+            raise Unsupported(f"header line {raw!r}")
+    else:
+        raise Unsupported("end_header inside another word")
+    names = [e.name for e in elements]
+    if len(set(names)) != len(names) or any(
+            len({p[0] for p in e.props}) != len(e.props) for e in elements):
+        raise Unsupported("repeated element or property names")
+    return elements, ascii_, endian, start + 1
+
+
+def _ply_binary(elements: list[_Element], data: bytes, pos: int, endian: str) -> None:
+    """Fill each element's data with a structured array, as trimesh reads binary PLY:
+    every list of an element is taken to have its first row's length (the header has no
+    room for it), and the file must hold exactly the bytes that makes."""
+    layouts = []
+    offset = pos
+    for e in elements:
+        fields: list[tuple[str, str]] = []
+        for name, code in e.props:
+            if isinstance(code, tuple):
+                count_t, item_t = (np.dtype(endian + c) for c in code)
+                prior = np.dtype(fields).itemsize if fields else 0
+                at = offset + prior
+                if at + count_t.itemsize > len(data):
+                    raise Unsupported("list count past the end")
+                n = int(np.frombuffer(data, count_t, 1, at)[0])
+                fields.append((name, f"{endian}{code[0]}, ({n},){endian}{code[1]}"))
+            else:
+                fields.append((name, endian + code))
+        dtype = np.dtype(fields)
+        layouts.append(dtype)
+        offset += e.length * dtype.itemsize
+    if offset != len(data):  # trimesh: "PLY is unexpected length!"
+        raise Unsupported("binary PLY of unexpected length")
+    for e, dtype in zip(elements, layouts, strict=True):
+        e.data = np.frombuffer(data, dtype, e.length, pos)
+        pos += e.length * dtype.itemsize
+
+
+def _ply_ascii(elements: list[_Element], data: bytes, pos: int) -> None:
+    """Fill each element's data with a dict of columns, as trimesh reads ASCII PLY: the
+    rows of an element are its next lines (blank ones included), each value parsed as a
+    float64 and then cast to its property's type; scalars as (n, 1) columns, a list as
+    (n, k) when every row has the same length, else ragged (kept as flat values and
+    counts here, which is what trimesh's triangulation of them depends on)."""
+    try:
+        text = data[pos:].decode("ascii")
+    except UnicodeDecodeError:
+        raise Unsupported("ASCII PLY body not ASCII") from None
+    if _ODD_SPACE.search(text):
+        raise Unsupported("unusual whitespace")
+    text = text.replace("\r\n", "\n").replace("\r", "\n")
+    if text.endswith("\n"):
+        text = text[:-1]
+    counts = _token_counts(text) if text else np.zeros(0, np.int64)
+    values = _floats(text)
+    if len(values) != counts.sum():
+        raise Unsupported("tokens that are not one number each")
+    line_start = np.cumsum(counts) - counts
+    row = 0
+    for e in elements:
+        if e.length == 0:
+            continue
+        if row + e.length > len(counts):
+            raise Unsupported("fewer rows than declared")  # trimesh: a shorter mesh
+        rows = slice(row, row + e.length)
+        c, s = counts[rows], line_start[rows]
+        row += e.length
+        lists = [i for i, (_, code) in enumerate(e.props) if isinstance(code, tuple)]
+        if (c == c[0]).all() and len(lists) <= 1:
+            table = values[s[0]: s[0] + c.sum()].reshape(e.length, c[0])
+            e.data = _ascii_columns(e.props, table)
+        elif len(lists) == 1:
+            e.data = _ascii_ragged(e.props, lists[0], values, c, s)
+        else:
+            raise Unsupported("ragged rows with several lists")
+
+
+def _ascii_columns(props: list, table: np.ndarray) -> dict:
+    """trimesh's _load_element_single: columns of rows of equal length; a list's length
+    is read from the first row."""
+    columns, current = {}, 0
+    for name, code in props:
+        if current >= table.shape[1]:
+            break
+        if isinstance(code, tuple):
+            n = int(table[0, current])
+            columns[name] = table[:, current + 1: current + 1 + n].astype("<" + code[1])
+            current += n + 1
+        else:
+            columns[name] = table[:, current: current + 1].astype("<" + code)
+            current += 1
+    return columns
+
+
+def _ascii_ragged(props: list, which: int, values: np.ndarray, c: np.ndarray,
+                  s: np.ndarray) -> dict:
+    """trimesh's _load_element_different for an element with one list property: the
+    scalars before it at fixed places, its count, its values, the scalars after it.
+    The list comes back as ("ragged", flat values, counts)."""
+    before, after = props[:which], props[which + 1:]
+    count = values[s + len(before)]
+    n = count.astype(np.int64)
+    if not np.array_equal(n, count) or (n < 0).any() or not np.array_equal(
+            c, len(before) + 1 + n + len(after)):
+        raise Unsupported("ragged rows that do not match their list counts")
+    columns: dict = {}
+    for i, (name, code) in enumerate(before):
+        columns[name] = values[s + i].astype("<" + code)
+    for i, (name, code) in enumerate(after):
+        columns[name] = values[s + len(before) + 1 + n + i].astype("<" + code)
+    starts = np.repeat(s + len(before) + 1 - np.cumsum(n) + n, n)
+    flat = values[starts + np.arange(n.sum())]
+    name, code = props[which]
+    columns[name] = ("ragged", flat.astype("<" + code[1]), n)
+    return columns
+
+
+def _column(e: _Element, name: str):
+    """A scalar column of an element (trimesh indexes ASCII columns as (n, 1))."""
+    try:
+        return e.data[name]
+    except (KeyError, ValueError):
+        raise Unsupported(f"rows without {name}") from None
+
+
+def read_ply(path: str | Path) -> list[ReadPart]:
+    """The mesh of a PLY file (binary little/big endian or ASCII) as trimesh 5.2.5
+    ``load(process=False)`` builds it, or as `meshio`'s tristrips reading does for a
+    file whose triangles are an ``element tristrips``. Raises `Unsupported` (see the
+    module docstring)."""
+    data = Path(path).read_bytes()
+    elements, ascii_, endian, pos = _ply_header(data)
+    if ascii_:
+        _ply_ascii(elements, data, pos)
+    else:
+        _ply_binary(elements, data, pos, endian)
+    by_name = {e.name: e for e in elements}
+    if "edge" in by_name:
+        raise Unsupported("edge element")
+    vertex = by_name.get("vertex")
+    if vertex is None or vertex.length == 0:
+        raise Unsupported("no vertices")
+    vnames = {p[0] for p in vertex.props}
+    if not {"x", "y", "z"} <= vnames or vertex.data is None or any(
+            isinstance(code, tuple) for _, code in vertex.props):
+        raise Unsupported("vertex element without x, y, z scalars")
+    positions = np.column_stack([_column(vertex, k) for k in "xyz"])
+    normals = (np.column_stack([_column(vertex, k) for k in ("nx", "ny", "nz")])
+               if {"nx", "ny", "nz"} <= vnames else None)
+    face = by_name.get("face")
+    if face is None or face.length == 0:
+        return _ply_strips(by_name, positions, normals, Path(path).stem)
+    faces, ragged = _ply_faces(face, ascii_)
+    if ragged:  # trimesh triangulates mixed polygons before it looks for UVs
+        faces = _triangulate_ragged(*faces)
+    n = len(positions)
+    if faces.size == 0 or faces.min() < 0 or faces.max() >= n:
+        raise Unsupported("face indices outside the vertices")  # trimesh: see meshio
+    uvs = None
+    for u, v in _PLY_UV_NAMES:
+        if u in vnames and v in vnames:
+            corner = faces.reshape(-1)
+            texcoord = np.stack((_column(vertex, u)[corner], _column(vertex, v)[corner]),
+                                axis=-1).reshape((faces.shape[0], -1))
+            # trimesh (fix_texture): one vertex per distinct (vertex, rounded uv) pair
+            uv_all = texcoord.reshape((-1, 2))
+            unique, inverse = _unique_rows(uv_all)
+            faces, mask_v, mask_vt = _unmerge_faces(faces, inverse.reshape(faces.shape))
+            positions = positions[mask_v]
+            uvs = uv_all[unique][mask_vt].astype(np.float64)
+            break
+    positions = np.asarray(positions, dtype=np.float64)
+    # trimesh keeps the file's normals when their count still matches the vertices'
+    # (even after the UV split above reordered the vertices), else drops them
+    if normals is not None and normals.shape != positions.shape:
+        normals = None
+    faces = _triangulate(faces)
+    return [ReadPart("mesh", positions, faces,
+                     None if normals is None else np.asarray(normals, np.float64), uvs)]
+
+
+def _ply_faces(face: _Element, ascii_: bool):
+    """The face element's vertex indices: ((F, k) array, False), or ((flat, counts),
+    True) for ASCII rows of differing lengths. trimesh picks ``vertex_index`` or
+    ``vertex_indices`` (any name when it is the element's only property)."""
+    names = [p[0] for p in face.props]
+    if "texcoord" in names:
+        raise Unsupported("per-face texcoord")
+    if len(names) == 1 and not ascii_:
+        name = names[0]
+    else:
+        # ASCII: trimesh tries vertex_index first; binary: the first of the two in
+        # the header's order
+        order = ["vertex_index", "vertex_indices"] if ascii_ else names
+        found = [k for k in order if k in ("vertex_index", "vertex_indices") and k in names]
+        if not found:
+            raise Unsupported("no vertex_indices in face")
+        name = found[0]
+    code = dict(face.props)[name]
+    if not isinstance(code, tuple):
+        raise Unsupported("face indices not a list")
+    if ascii_:
+        col = face.data.get(name)
+        if col is None:
+            raise Unsupported("face rows shorter than their properties")
+        if isinstance(col, tuple):
+            return (col[1], col[2]), True
+        return col, False
+    return face.data[name]["f1"], False
+
+
+def _ply_strips(by_name: dict, positions, normals, stem: str) -> list[ReadPart]:
+    """A PLY without faces whose triangles are an ``element tristrips``, read as
+    `meshio` reads it (no UVs; the strips' ``vertex_indices``, -1 restarting)."""
+    from .meshio import strips_to_triangles
+
+    strips = by_name.get("tristrips")
+    if strips is None or strips.length == 0 or strips.data is None:
+        raise Unsupported("no faces")
+    if isinstance(strips.data, np.ndarray):
+        if "vertex_indices" not in strips.data.dtype.names:
+            raise Unsupported("tristrips without vertex_indices")
+        rows = strips.data["vertex_indices"]["f1"]
+        lists = [np.asarray(r, dtype=np.int64).ravel() for r in rows]
+    else:
+        col = strips.data.get("vertex_indices")
+        if col is None:
+            raise Unsupported("tristrips without vertex_indices")
+        if isinstance(col, tuple):
+            flat, n = col[1].astype(np.int64), col[2]
+            lists = np.split(flat, np.cumsum(n)[:-1])
+        else:
+            lists = [np.asarray(r, dtype=np.int64).ravel() for r in col]
+    faces = strips_to_triangles(lists)
+    if faces.size == 0 or faces.min() < 0 or faces.max() >= len(positions):
+        raise Unsupported("strip indices outside the vertices")  # meshio says so
+    positions = np.asarray(positions, dtype=np.float64)
+    return [ReadPart(stem, positions, faces,
+                     None if normals is None else np.asarray(normals, np.float64), None)]
+
+
+# ------------------------------------------------------------------------------- OBJ
+
+#: A face corner trimesh reads the way this module does: v, v/vt, v//vn or v/vt/vn.
+_CORNER = r"-?\d+(?:/-?\d+|//-?\d+|/-?\d+/-?\d+)?"
+_FACE_LINE = rf"[ \t]*{_CORNER}(?:[ \t]+{_CORNER})*[ \t]*"
+_FACE_LINES = re.compile(rf"{_FACE_LINE}(?:\n{_FACE_LINE})*")
+
+
+def read_obj(path: str | Path) -> list[ReadPart]:
+    """The meshes of a Wavefront OBJ file as trimesh 5.2.5 ``load(process=False)``
+    builds them: one part per ``usemtl`` material (named after the file, or after the
+    ``o`` object in force where trimesh picks it up), parts in trimesh's order (the
+    last group first). Raises `Unsupported` (see the module docstring)."""
+    p = Path(path)
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise Unsupported("not UTF-8") from None
+    # trimesh: one leading and trailing newline, CRLF as LF, backslash continuations
+    text = "\n{}\n".format(text.strip().replace("\r\n", "\n")).replace("\\\n", "")
+    at = text.find("mtllib")
+    if at >= 0:
+        name = text[at + 6: text.find("\n", at)].strip()
+        if any((p.parent / c).is_file() for c in (name, name.lstrip("/"),
+                                                     name.replace("\\", "/").split("/")[-1])):
+            raise Unsupported("mtllib with a material file")
+    v, vt, vn = _obj_vertices(text)
+    groups = _obj_group_by_material(_obj_face_chunks(text))
+    if not groups or v is None:
+        raise Unsupported("no faces")
+    geometry: dict[str, ReadPart] = {}
+    while groups:  # trimesh pops its chunks from the end
+        _material, obj, _group, chunk = groups.pop()
+        faces, faces_tex, faces_norm = _obj_chunk_faces(chunk)
+        name = _unique_name(obj if obj is not None else p.name, geometry)
+        geometry[name] = _obj_part(name, v, vt, vn, faces, faces_tex, faces_norm)
+    parts = list(geometry.values())
+    if len(parts) == 1:  # trimesh returns the Trimesh itself: its metadata has no name
+        parts[0].name = "mesh"
+    return parts
+
+
+def _obj_vertices(text: str):
+    """(v, vt, vn) arrays, or None each, as trimesh's _parse_vertices reads them: the
+    lines starting with "v ", "vt ", "vn " exactly, each kind as one (n, k) block whose
+    width is its first line's; v keeps 3 columns (colours dropped), vt 2."""
+    starts = {k: text.find(f"\n{k} ") for k in ("v", "vt", "vn")}
+    if not any(s >= 0 for s in starts.values()):
+        return None, None, None
+    ends = [text.find("\n", text.rfind(f"\n{k} ") + 2 + len(k))
+            for k, s in starts.items() if s >= 0]
+    start = min(s for s in starts.values() if s >= 0)
+    chunk = text[start: max(ends)].replace("+e", "e").replace("-e", "e")
+    result = {}
+    for k, s in starts.items():
+        if s < 0:
+            result[k] = None
+            continue
+        lines = re.findall(rf"\n{k} ([^\n]*)", chunk)
+        per_row = len(lines[0].split())
+        array = _floats(" ".join(lines))
+        if per_row == 0 or len(array) != len(lines) * per_row:
+            raise Unsupported(f"{k} lines of differing lengths")
+        result[k] = array.reshape(len(lines), per_row)
+    v, vt, vn = result["v"], result["vt"], result["vn"]
+    if v is not None:
+        if v.shape[1] < 3:
+            raise Unsupported("v with fewer than 3 values")
+        v = v[:, :3]
+    if vt is not None:
+        if vt.shape[1] < 2:
+            raise Unsupported("vt with one value")
+        vt = vt[:, :2]
+    if vn is not None and vn.shape[1] != 3:
+        raise Unsupported("vn without 3 values")
+    return v, vt, vn
+
+
+def _obj_face_chunks(text: str) -> list:
+    """trimesh's _preprocess_faces(text): the text from the first usemtl/o/f/g/s line
+    to the last face, split before every "usemtl " (wherever it occurs); each piece
+    that starts with an o, usemtl or g line sets that name for it and later pieces.
+    Returns (material, object, group, text) for the pieces holding faces."""
+    f_start = len(text)
+    for st in ("\nusemtl ", "\no ", "\nf ", "\ng ", "\ns "):
+        search = text.find(st, 0, f_start)
+        if 0 <= search < f_start:
+            f_start = search
+    f_end = text.find("\n", text.rfind("\nf ") + 3)
+    f_chunk = text[f_start:f_end] if f_end >= 0 else text[f_start:]
+    starts = [m.start(0) for m in re.finditer("usemtl ", f_chunk)]
+    splits = np.unique(np.array([0, len(f_chunk), *starts], dtype=np.int64)).tolist()
+    current_obj = current_mtl = current_group = None
+    tuples = []
+    for start, end in zip(splits[:-1], splits[1:], strict=True):
+        chunk = f_chunk[start:end].strip() + "\n"
+        if chunk.startswith("o "):
+            current_obj, chunk = chunk.split("\n", 1)
+            current_obj = current_obj[2:].strip()
+        elif chunk.startswith("usemtl"):
+            current_mtl, chunk = chunk.split("\n", 1)
+            current_mtl = current_mtl[6:].strip()
+        elif chunk.startswith("g "):
+            current_group, chunk = chunk.split("\n", 1)
+            current_group = current_group[2:].strip()
+        if chunk.startswith("f ") or "\nf" in chunk:
+            tuples.append((current_mtl, current_obj, current_group, chunk))
+    return tuples
+
+
+def _obj_group_by_material(tuples: list) -> list:
+    """trimesh's _group_by(use_mtl=True): the pieces of one material joined, in order
+    of each material's first piece; object and group names from its last piece."""
+    grouped: dict = {}
+    for material, obj, group, chunk in tuples:
+        entry = grouped.setdefault(material, [material, obj, group, []])
+        entry[1], entry[2] = obj, group
+        entry[3].append(chunk)
+    return [[m, o, g, "\n".join(c)] for m, o, g, c in grouped.values()]
+
+
+def _obj_chunk_faces(chunk: str):
+    """(faces, faces_tex, faces_norm) of a piece's face lines, 0-based where the file
+    counts from 1 (negative indices kept: numpy counts them from the end, as trimesh
+    lets it). Lines of one length: trimesh's vectorised reading, (n, k) polygons whose
+    corner form is judged from the first line. Lines of differing lengths: its line by
+    line reading, as triangles (quads as (0, 1, 2), (2, 3, 0); larger polygons as fans;
+    lines of fewer than 3 corners skipped)."""
+    if re.search(r"^f(?! )", chunk, re.M):
+        raise Unsupported("a line starting with f that is not a face")
+    lines = re.findall(r"^f ([^\n]*)", chunk, re.M)
+    joined = "\n".join(lines).strip(" \t")
+    if not lines or not joined.isascii() or not _FACE_LINES.fullmatch(joined):
+        raise Unsupported("face corners of another form")
+    numbers = _floats(joined.replace("/", " "), np.int64)
+    columns = _token_counts(joined.replace("/", " "))
+    corners = _token_counts(joined)
+    if len(numbers) != columns.sum():
+        raise Unsupported("face numbers")
+    numbers[numbers > 0] -= 1
+    if (columns == columns[0]).all():
+        return _obj_faces_flat(numbers, int(columns[0]), lines[0])
+    # differing lengths: every corner must have one form (trimesh reads vt and vn for
+    # a line only when every corner has them)
+    per_corner = np.repeat(columns // np.maximum(corners, 1), corners)
+    if not ((columns % np.maximum(corners, 1)) == 0).all() or (
+            per_corner != per_corner[0]).any():
+        raise Unsupported("faces of mixed corner forms")
+    first = lines[0].split()[0]
+    k = int(per_corner[0])
+    if k == 2 and joined.count("//") not in (0, len(per_corner)):
+        raise Unsupported("faces of mixed corner forms")
+    table = numbers.reshape(-1, k)
+    if (corners < 3).any():
+        raise Unsupported("a face of fewer than 3 corners")
+    starts = np.cumsum(corners) - corners
+    n_tri = corners - 2
+    line_first = np.repeat(starts, n_tri)
+    j = np.arange(n_tri.sum()) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri)
+    tri = np.stack([line_first, line_first + j + 1, line_first + j + 2], axis=1)
+    quad2 = (np.repeat(corners, n_tri) == 4) & (j == 1)
+    tri[quad2] = np.stack([line_first[quad2] + 2, line_first[quad2] + 3,
+                           line_first[quad2]], axis=1)
+    faces = table[tri, 0]
+    has_vt = k == 3 or (k == 2 and "//" not in first)
+    has_vn = k == 3 or (k == 2 and "//" in first)
+    faces_tex = table[tri, 1] if has_vt else None
+    faces_norm = table[tri, k - 1] if has_vn else None
+    return faces, faces_tex, faces_norm
+
+
+def _obj_faces_flat(array: np.ndarray, columns: int, sample_line: str):
+    """trimesh's _parse_faces_vectorized: (n, columns) numbers, split into corner
+    columns by the first line's corner count and slash pattern."""
+    array = array.reshape((-1, columns))
+    group_count = len(sample_line.strip().split())
+    per_ref = int(columns / group_count)
+    index = np.arange(group_count) * per_ref
+    faces = array[:, index]
+    faces_tex = faces_norm = None
+    if columns == group_count * 2:
+        count = "".join(i.strip("/") for i in sample_line.split()).count("/")
+        if count == columns:
+            faces_norm = array[:, index + 1]
+        elif count == int(columns / 2):
+            faces_tex = array[:, index + 1]
+    elif columns == group_count * 3:
+        faces_tex = array[:, index + 1]
+        faces_norm = array[:, index + 2]
+    return faces, faces_tex, faces_norm
+
+
+def _obj_part(name, v, vt, vn, faces, faces_tex, faces_norm) -> ReadPart:
+    """One part as trimesh's load_obj builds it: with vt, one vertex per distinct
+    (v, vt[, vn]) corner (`_unmerge_faces`); with vn only, one per (v, vn); else the
+    referenced vertices in file order. Indices outside the lists are Unsupported
+    (trimesh raises, or drops the UVs or normals, and meshio words the result)."""
+    if faces.size == 0:
+        raise Unsupported("a group without faces")
+    mask_vn = None
+    try:
+        if faces_tex is not None and vt is not None:
+            if faces_norm is not None:
+                if vn is None:
+                    raise Unsupported("vn indices without vn lines")
+                new_faces, mask_v, mask_vt, mask_vn = _unmerge_faces(faces, faces_tex,
+                                                                     faces_norm)
+            else:
+                new_faces, mask_v, mask_vt = _unmerge_faces(faces, faces_tex)
+            uv = vt[mask_vt]
+            positions = v[mask_v]
+        elif faces_tex is not None:
+            raise Unsupported("vt indices without vt lines")
+        else:
+            uv = None
+            if vn is not None and faces_norm is not None:
+                new_faces, mask_v, mask_vn = _unmerge_faces(faces, faces_norm)
+            else:
+                mask_v = np.zeros(len(v), dtype=bool)
+                mask_v[faces] = True
+                inverse = np.zeros(len(v), dtype=np.int64)
+                inverse[mask_v] = np.arange(mask_v.sum())
+                new_faces = inverse[faces]
+            positions = v[mask_v]
+        normals = vn[mask_vn] if mask_vn is not None else None
+    except IndexError:
+        raise Unsupported("an index outside its list") from None
+    return ReadPart(name, np.ascontiguousarray(positions), _triangulate(new_faces),
+                    normals, uv)
