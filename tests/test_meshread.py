@@ -142,7 +142,7 @@ def _ply(vertex: dict, faces, face_props=(), fmt="binary_little_endian",
              "short": "i2", "int": "i4", "uint": "u4", "float32": "f4", "uint8": "u1",
              "int32": "i4"}
     nv = len(next(iter(vertex.values()))[1])
-    head = [f"ply", f"format {fmt} 1.0", "comment made by test_meshread",
+    head = ["ply", f"format {fmt} 1.0", "comment made by test_meshread",
             f"element vertex {nv}"]
     head += [f"property {t} {k}" for k, (t, _) in vertex.items()]
     head += [f"element face {len(faces)}", f"property list {count} {index} {name}"]
@@ -254,7 +254,6 @@ def written_cases(folder: Path) -> list[Path]:
     """Meshes as the tests and the samples make them: write_mesh OBJ and trimesh PLY of
     the test builders' meshes, and the sample assets."""
     import trimesh
-
     from analytic import bumpy_sphere_pair, rounded_box_pair
     from hitpairs import closed_mouth
 
