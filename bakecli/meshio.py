@@ -2,7 +2,9 @@
 
 A mesh is loaded without merging or reordering vertices (trimesh ``process=False``): a
 UV seam or a hard edge is a split vertex, and merging it would destroy the UVs and
-normals the engine will use. Scenes (glTF, multi-object OBJ) are flattened with their
+normals the engine will use. PLY and OBJ are read by `meshread` with numpy alone (the
+arrays trimesh gave, bit for bit, without the ~0.6 s import of trimesh); the files it
+declines and the other formats are loaded by trimesh (`_load_with_trimesh`). Scenes (glTF, multi-object OBJ) are flattened with their
 node transforms applied; each node becomes a *part* whose name is kept for bake groups.
 A file with a single mesh is one part named after the file stem (see
 `_single_part_name`).
@@ -19,8 +21,8 @@ What is refused and what is tolerated (a build farm is fed whatever artists expo
   than 3 corners, a vertex with fewer than 3 coordinates) or a face index past the
   vertices, a mesh without triangles (only points, only lines, or nothing), and NaN or
   infinite positions, normals or UVs (the message counts the bad vertices);
-- tolerated: polygons with more than 3 corners (trimesh triangulates them on load, as a
-  fan, which is exact for the convex quads and n-gons exporters write); degenerate
+- tolerated: polygons with more than 3 corners (triangulated on load in trimesh's
+  order, as a fan, which is exact for the convex quads and n-gons exporters write); degenerate
   (zero-area) triangles and zero-area UV triangles, which own no texels, so they bake
   nothing and harm nothing. UVs outside [0, 1] and overlapping UV islands are warnings
   raised by the pipeline, not here.

@@ -131,6 +131,16 @@ def obj_cases() -> dict[str, str]:
                                f"usemtl blue\n{f(b)}\n")
     cases["groups"] = f"{v_part}\ng one\n{f(a)}\ng two\ns off\n{f(b)}\n"
     cases["usemtl_same_name_as_file"] = f"{v_part}\nusemtl a\n{f(a)}\nusemtl b_1\n{f(b)}\n"
+    # objects each with their own v block after the first faces (exporters of scenes)
+    v2 = "\n".join(f"v {float(x)!r} {float(y)!r} 1.0" for x, y in uv[:4])
+    cases["objects_interleaved"] = (
+        f"{v_part}\no first_high\n{f(a)}\no second\n{v2}\n"
+        + " ".join(["f", *(f"{n + i}/{i}/{i}" for i in (1, 2, 3, 4))])
+        + "\nf -4/-4/-4 -2/-2/-2 -1/-1/-1\n")
+    # corners of two forms with as many numbers each (trimesh reads them all in the
+    # first line's form)
+    cases["forms_equal_columns"] = (f"{v_part}\nf 1/1 2/2 9/9\nf 1//1 9//9 8//8\n"
+                                    "f 2/2 3/3 10/10\n")
     return cases
 
 
@@ -214,6 +224,24 @@ def ply_cases() -> dict[str, bytes]:
     cases["ascii_mixed_face_props"] = _ply(xyz, mixed, fmt="ascii", face_props=[
         ("flags", "int", list(range(len(mixed))))])
     cases["ascii_crlf"] = _ply(xyzn, tris, fmt="ascii").replace(b"\n", b"\r\n")
+    # a face scalar before the index list (the list's count is read past it)
+    flags = ("flags", "uchar", [k % 3 for k in range(len(tris))])
+    for fmt in ("binary_little_endian", "ascii"):
+        data = _ply(xyz, tris, fmt=fmt, face_props=[flags])
+        head, body = data.split(b"end_header\n", 1)
+        head = head.replace(b"property list uchar int vertex_indices\nproperty uchar flags",
+                            b"property uchar flags\nproperty list uchar int vertex_indices")
+        if fmt == "ascii":
+            rows = body.decode().splitlines()
+            nv = len(pos)
+            rows[nv:] = [" ".join([r.split()[-1], *r.split()[:-1]]) for r in rows[nv:]]
+            body = ("\n".join(rows) + "\n").encode()
+        else:
+            va, fa = body[: len(pos) * 12], np.frombuffer(body[len(pos) * 12:], np.uint8)
+            fa = fa.reshape(len(tris), 14)[:, [13, *range(13)]]
+            body = va + fa.tobytes()
+        cases[f"{'ascii' if fmt == 'ascii' else 'le'}_scalar_before_list"] = (
+            head + b"end_header\n" + body)
     # trimesh's own exports (the sample assets and many tests are written this way)
     box = trimesh.creation.box()
     cases["trimesh_box_binary"] = box.export(file_type="ply")
@@ -424,6 +452,63 @@ def test_triangulation_equals_trimesh():
     ragged = np.split(flat, np.cumsum(counts)[:-1])
     np.testing.assert_array_equal(meshread._triangulate_ragged(flat, counts),
                                   triangulate_quads(np.array(ragged, dtype=object)))
+
+
+# ------------------------------------------------- files meshread leaves to trimesh
+
+
+def declined_cases(folder: Path) -> dict[str, Path]:
+    """Files meshread declines on purpose: trimesh loads them (or refuses them) as
+    before."""
+    pos, quads = _grid()
+    body = _obj(pos, [_corners(q, "v/t") for q in quads], pos[:, :2])
+    files = {
+        "mtllib.obj": "mtllib two.mtl\n" + body.replace("\nf ", "\nusemtl red\nf ", 1),
+        "vt_one_value.obj": _obj(pos, [_corners(q, "v/t") for q in quads], pos[:, :1]),
+        "ragged_forms.obj": _obj(pos, [_corners(quads[0], "v/t"),
+                                       _corners(quads[1][:3], "v//n")], pos[:, :2],
+                                 pos + 1),
+        "comment_after_face.obj": body.replace("\nf 1/1 ", "\nf 1/1 ", 1).rstrip("\n")
+        + " # end\n",
+        "texcoord.ply": None,
+        "two_lists.ply": None,
+    }
+    (folder / "two.mtl").write_text("newmtl red\nKd 1 0 0\nnewmtl blue\nKd 0 0 1\n")
+    xyz = {k: ("float", pos[:, i]) for i, k in enumerate("xyz")}
+    tri = [[0, 1, 2], [2, 3, 0]]
+    data = _ply(xyz, tri, fmt="ascii").replace(
+        b"vertex_indices\n", b"vertex_indices\nproperty list uchar float texcoord\n")
+    files["texcoord.ply"] = data.replace(b"3 0 1 2\n", b"3 0 1 2 6 0 0 1 0 1 1\n").replace(
+        b"3 2 3 0\n", b"3 2 3 0 6 0 0 1 0 1 1\n")
+    data = _ply(xyz, tri, fmt="ascii").replace(
+        b"vertex_indices\n", b"vertex_indices\nproperty list uchar int other\n")
+    files["two_lists.ply"] = data.replace(b"3 0 1 2\n", b"3 0 1 2 1 5\n").replace(
+        b"3 2 3 0\n", b"3 2 3 0 1 6\n")
+    out = {}
+    for name, text in files.items():
+        out[name] = folder / name
+        if isinstance(text, bytes):
+            out[name].write_bytes(text)
+        else:
+            out[name].write_text(text)
+    return out
+
+
+@pytest.mark.parametrize("name", ["mtllib.obj", "vt_one_value.obj", "ragged_forms.obj",
+                                  "comment_after_face.obj", "texcoord.ply", "two_lists.ply"])
+def test_declined_files_load_as_before(tmp_path, name):
+    path = declined_cases(tmp_path)[name]
+    reader = meshread.read_ply if path.suffix == ".ply" else meshread.read_obj
+    with pytest.raises(meshread.Unsupported):
+        reader(path)
+    try:
+        before = _outcome(_load_mesh_by_trimesh, path)
+    except ModuleNotFoundError as exc:  # textured scene parts copied without Pillow
+        assert "PIL" in str(exc)
+        with pytest.raises(ModuleNotFoundError):
+            meshio.load_mesh(path)
+        return
+    assert _outcome(meshio.load_mesh, path) == before
 
 
 # ------------------------------------------------------------------------ bad input
