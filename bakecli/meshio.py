@@ -4,8 +4,10 @@ A mesh is loaded without merging or reordering vertices (trimesh ``process=False
 UV seam or a hard edge is a split vertex, and merging it would destroy the UVs and
 normals the engine will use. PLY and OBJ are read by `meshread` with numpy alone (the
 arrays trimesh gave, bit for bit, without the ~0.6 s import of trimesh); the files it
-declines and the other formats are loaded by trimesh (`_load_with_trimesh`). Scenes (glTF, multi-object OBJ) are flattened with their
-node transforms applied; each node becomes a *part* whose name is kept for bake groups.
+declines and the other formats are loaded by trimesh (`_load_with_trimesh`).
+
+Scenes (glTF, OBJ with several ``usemtl`` materials) are flattened with their node
+transforms applied; each node becomes a *part* whose name is kept for bake groups.
 A file with a single mesh is one part named after the file stem (see
 `_single_part_name`).
 

@@ -183,12 +183,13 @@ _ODD_SPACE = re.compile(r"[\x0b\x0c\x1c-\x1f\x85]")
 def _token_counts(text: str) -> np.ndarray:
     """Whitespace-separated tokens on each "\\n"-separated line of ASCII `text`."""
     b = np.frombuffer(text.encode("ascii"), dtype=np.uint8)
-    space = (b == 32) | (b == 9) | (b == 13)
-    newline = b == 10
-    solid = ~(space | newline)
-    token_start = solid & np.r_[True, ~solid[:-1]] if len(b) else solid
-    line = np.cumsum(newline) - newline  # line number of each byte
-    return np.bincount(line[token_start], minlength=int(newline.sum()) + 1)
+    sep = (b == 32) | (b == 9) | (b == 13) | (b == 10)
+    after_sep = np.empty_like(sep)
+    after_sep[:1] = True
+    after_sep[1:] = sep[:-1]
+    starts = np.flatnonzero(~sep & after_sep)
+    ends = np.searchsorted(starts, np.flatnonzero(b == 10))
+    return np.diff(np.concatenate(([0], ends, [len(starts)])))
 
 
 # ------------------------------------------------------------------------------- PLY
@@ -290,8 +291,12 @@ def _ply_binary(elements: list[_Element], data: bytes, pos: int, endian: str) ->
     if offset != len(data):  # trimesh: "PLY is unexpected length!"
         raise Unsupported("binary PLY of unexpected length")
     for e, dtype in zip(elements, layouts, strict=True):
-        e.data = np.frombuffer(data, dtype, e.length, pos)
-        pos += e.length * dtype.itemsize
+        # each element from its own (aligned) copy, as trimesh reads it: numpy copies
+        # fields out of a buffer at an odd offset (the header's length) several times
+        # slower
+        size = e.length * dtype.itemsize
+        e.data = np.frombuffer(data[pos: pos + size], dtype, e.length)
+        pos += size
 
 
 def _ply_ascii(elements: list[_Element], data: bytes, pos: int) -> None:
@@ -411,12 +416,15 @@ def read_ply(path: str | Path) -> list[ReadPart]:
     faces, ragged = _ply_faces(face, ascii_)
     if ragged:  # trimesh triangulates mixed polygons before it looks for UVs
         faces = _triangulate_ragged(*faces)
-    n = len(positions)
-    if faces.size == 0 or faces.min() < 0 or faces.max() >= n:
-        raise Unsupported("face indices outside the vertices")  # trimesh: see meshio
+    if faces.size == 0:
+        raise Unsupported("no face indices")
     uvs = None
     for u, v in _PLY_UV_NAMES:
         if u in vnames and v in vnames:
+            # trimesh indexes the UVs by the faces: an index outside the vertices is an
+            # IndexError there (without UVs, meshio's validate_mesh refuses it)
+            if faces.min() < 0 or faces.max() >= len(positions):
+                raise Unsupported("face indices outside the vertices")
             corner = faces.reshape(-1)
             texcoord = np.stack((_column(vertex, u)[corner], _column(vertex, v)[corner]),
                                 axis=-1).reshape((faces.shape[0], -1))
@@ -499,12 +507,6 @@ def _ply_strips(by_name: dict, positions, normals, stem: str) -> list[ReadPart]:
 
 # ------------------------------------------------------------------------------- OBJ
 
-#: A face corner trimesh reads the way this module does: v, v/vt, v//vn or v/vt/vn.
-_CORNER = r"-?\d+(?:/-?\d+|//-?\d+|/-?\d+/-?\d+)?"
-_FACE_LINE = rf"[ \t]*{_CORNER}(?:[ \t]+{_CORNER})*[ \t]*"
-_FACE_LINES = re.compile(rf"{_FACE_LINE}(?:\n{_FACE_LINE})*")
-
-
 def read_obj(path: str | Path) -> list[ReadPart]:
     """The meshes of a Wavefront OBJ file as trimesh 5.2.5 ``load(process=False)``
     builds them: one part per ``usemtl`` material (named after the file, or after the
@@ -555,12 +557,14 @@ def _obj_vertices(text: str):
         if s < 0:
             result[k] = None
             continue
-        lines = re.findall(rf"\n{k} ([^\n]*)", chunk)
-        per_row = len(lines[0].split())
-        array = _floats(" ".join(lines))
-        if per_row == 0 or len(array) != len(lines) * per_row:
+        n, first, joined = _obj_lines(chunk, k)
+        per_row = len(first.split())
+        array = _floats(joined)
+        # trimesh checks the total only (then reads line by line, clipping to the
+        # shortest: declined here)
+        if per_row == 0 or len(array) != n * per_row:
             raise Unsupported(f"{k} lines of differing lengths")
-        result[k] = array.reshape(len(lines), per_row)
+        result[k] = array.reshape(n, per_row)
     v, vt, vn = result["v"], result["vt"], result["vn"]
     if v is not None:
         if v.shape[1] < 3:
@@ -573,6 +577,25 @@ def _obj_vertices(text: str):
     if vn is not None and vn.shape[1] != 3:
         raise Unsupported("vn without 3 values")
     return v, vt, vn
+
+
+def _obj_lines(text: str, kind: str, sep: str = " ") -> tuple[int, str, str]:
+    """(count, first, joined): the lines of `text` that start with `kind` and a space
+    (their text after it), joined by `sep`. `text` starts with a newline. Exporters
+    write each kind as one block of lines: then it is one slice, without a string per
+    line (a 1.3M-face OBJ has 1.3M lines)."""
+    tag = f"\n{kind} "
+    first_at = text.find(tag)
+    if first_at < 0:
+        return 0, "", ""
+    end = text.find("\n", text.rfind(tag) + len(tag))
+    block = text[first_at: end if end >= 0 else len(text)]
+    n = block.count(tag)
+    if block.count("\n") == n:  # one block: no other line in between
+        first = block[len(tag): block.find("\n", 1) if n > 1 else len(block)]
+        return n, first, block[len(tag):].replace(tag, sep)
+    lines = re.findall(rf"\n{kind} ([^\n]*)", block)
+    return len(lines), lines[0], sep.join(lines)
 
 
 def _obj_face_chunks(text: str) -> list:
@@ -621,37 +644,60 @@ def _obj_group_by_material(tuples: list) -> list:
 def _obj_chunk_faces(chunk: str):
     """(faces, faces_tex, faces_norm) of a piece's face lines, 0-based where the file
     counts from 1 (negative indices kept: numpy counts them from the end, as trimesh
-    lets it). Lines of one length: trimesh's vectorised reading, (n, k) polygons whose
-    corner form is judged from the first line. Lines of differing lengths: its line by
+    lets it). Lines of one width: trimesh's vectorised reading, (n, k) polygons whose
+    corner form is judged from the first line. Lines of differing widths: its line by
     line reading, as triangles (quads as (0, 1, 2), (2, 3, 0); larger polygons as fans;
-    lines of fewer than 3 corners skipped)."""
-    if re.search(r"^f(?! )", chunk, re.M):
+    lines of fewer than 3 corners skipped).
+
+    The numbers are read with one np.fromstring: a line break is read as the marker
+    0.5 (corner indices are integers), which gives each line's count of numbers, the
+    width trimesh compares."""
+    if chunk.count("\nf") + chunk.startswith("f") != chunk.count("\nf ") + chunk.startswith(
+            "f "):
         raise Unsupported("a line starting with f that is not a face")
-    lines = re.findall(r"^f ([^\n]*)", chunk, re.M)
-    joined = "\n".join(lines).strip(" \t")
-    if not lines or not joined.isascii() or not _FACE_LINES.fullmatch(joined):
-        raise Unsupported("face corners of another form")
-    numbers = _floats(joined.replace("/", " "), np.int64)
-    columns = _token_counts(joined.replace("/", " "))
-    corners = _token_counts(joined)
-    if len(numbers) != columns.sum():
-        raise Unsupported("face numbers")
+    n_lines, sample_line, joined = _obj_lines("\n" + chunk.lstrip("\n"), "f", "\n")
+    if not n_lines or not joined.isascii() or joined.encode().translate(
+            None, b"0123456789-/ \t\n"):
+        raise Unsupported("face lines with other characters")
+    # a minus sign only starts a number (else np.fromstring splits "1-2" in two)
+    if "-" in joined and re.search(r"[^ \t\n/]-|-[^0-9]|-$", joined):
+        raise Unsupported("a minus sign inside a number")
+    marked = _floats(joined.replace("/", " ").replace("\n", " 0.5 "))
+    breaks = np.flatnonzero(marked == 0.5)
+    columns = np.diff(np.concatenate(([-1], breaks, [len(marked)]))) - 1
+    numbers = np.delete(marked, breaks).astype(np.int64)
     numbers[numbers > 0] -= 1
     if (columns == columns[0]).all():
-        return _obj_faces_flat(numbers, int(columns[0]), lines[0])
-    # differing lengths: every corner must have one form (trimesh reads vt and vn for
-    # a line only when every corner has them)
-    per_corner = np.repeat(columns // np.maximum(corners, 1), corners)
-    if not ((columns % np.maximum(corners, 1)) == 0).all() or (
-            per_corner != per_corner[0]).any():
+        return _obj_faces_flat(numbers, int(columns[0]), sample_line)
+    return _obj_faces_ragged(joined, numbers, columns)
+
+
+def _obj_faces_ragged(joined: str, numbers: np.ndarray, columns: np.ndarray):
+    """trimesh's line-by-line face reading (`_obj_chunk_faces`) for lines of differing
+    widths, where every corner has one form: v, v/vt, v//vn or v/vt/vn (trimesh reads vt
+    and vn for a line only when every corner has them; other mixes are declined).
+    Corners are counted with a second marker, 0.25 for each space or tab."""
+    marked = _floats(joined.replace(" ", " 0.25 ").replace("\t", " 0.25 ")
+                     .replace("\n", " 0.5 ").replace("/", " "))
+    is_mark = (marked == 0.25) | (marked == 0.5)
+    at = np.flatnonzero(is_mark)
+    per_token = np.diff(np.concatenate(([-1], at, [len(marked)]))) - 1
+    line_of = np.concatenate(([0], np.cumsum(marked[at] == 0.5)))  # of each segment
+    tokens = per_token > 0
+    per_token, line_of = per_token[tokens], line_of[tokens]
+    k = int(per_token[0])
+    n_tok = len(per_token)
+    ends_slash = re.search(r"(^|[ \t\n])/|/($|[ \t\n])|///", joined)
+    forms = {1: "/" not in joined,
+             2: (joined.count("//") == n_tok) if "//" in joined else
+             (joined.count("/") == n_tok),
+             3: "//" not in joined and joined.count("/") == 2 * n_tok}
+    if (per_token != k).any() or ends_slash or not forms.get(k, False):
         raise Unsupported("faces of mixed corner forms")
-    first = lines[0].split()[0]
-    k = int(per_corner[0])
-    if k == 2 and joined.count("//") not in (0, len(per_corner)):
-        raise Unsupported("faces of mixed corner forms")
-    table = numbers.reshape(-1, k)
+    corners = np.bincount(line_of, minlength=len(columns))
     if (corners < 3).any():
         raise Unsupported("a face of fewer than 3 corners")
+    table = numbers.reshape(-1, k)
     starts = np.cumsum(corners) - corners
     n_tri = corners - 2
     line_first = np.repeat(starts, n_tri)
@@ -661,8 +707,8 @@ def _obj_chunk_faces(chunk: str):
     tri[quad2] = np.stack([line_first[quad2] + 2, line_first[quad2] + 3,
                            line_first[quad2]], axis=1)
     faces = table[tri, 0]
-    has_vt = k == 3 or (k == 2 and "//" not in first)
-    has_vn = k == 3 or (k == 2 and "//" in first)
+    has_vt = k == 3 or (k == 2 and "//" not in joined)
+    has_vn = k == 3 or (k == 2 and "//" in joined)
     faces_tex = table[tri, 1] if has_vt else None
     faces_norm = table[tri, k - 1] if has_vn else None
     return faces, faces_tex, faces_norm
