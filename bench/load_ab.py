@@ -16,6 +16,13 @@ best. Figures:
 
 Usage: python bench/load_ab.py OLD_TREE [--runs N]
        (OLD_TREE: a checkout's root, e.g. ``git archive bead5d8 bakecli | tar -x -C DIR``)
+
+Measured 2026-12-16 on the shared 2-core machine (load average 5-6: wall times noisy),
+``--runs 5`` against bead5d8 (trimesh loads every mesh), best of 5 (median):
+load_high 1.256 (1.550) s before, 0.217 (0.271) s with meshread; load_high_again 0.141
+(0.531) vs 0.206 (0.518): the read itself is no faster, the gain is trimesh's import;
+bake_load 1.418 (1.716) vs 0.287 (0.340); bake CPU 3.444 (3.697) vs 2.993 (3.344);
+imports of a crate bake 1.165 (2.311) vs 1.549 (1.764), trimesh among them 5/5 vs 0/5.
 """
 
 from __future__ import annotations
