@@ -246,9 +246,7 @@ def _timed_bake(tree: Path, cache: Path, out: Path) -> tuple[float, float]:
     machine."""
     env = dict(os.environ, PYTHONPATH=str(tree), BAKECLI_CACHE_DIR=str(cache),
                NUMBA_CACHE_DIR=str(cache))
-    # -P: no script folder (here the cwd, this tree) ahead of PYTHONPATH, which names the
-    # tree to time
-    cmd = [sys.executable, "-P", "-c", "from bakecli.cli.main import main; main()", "-q",
+    cmd = [sys.executable, "-c", "from bakecli.cli.main import main; main()", "-q",
            *START_BAKE, "-o", str(out)]
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
