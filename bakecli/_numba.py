@@ -76,6 +76,40 @@ def _fallback_dir() -> Path:
     return Path(tempfile.gettempdir()) / f"bakecli-{os.getuid()}" / f"numba-{source_key()}"
 
 
+#: Set by the CLI (`skip_blas_probe`): this process runs bakecli's kernels only.
+_no_blas_probe = False
+
+
+def skip_blas_probe() -> None:
+    """Tell numba, before it first loads a kernel in this process, that there is no BLAS.
+
+    Whenever numba's CPU target loads a kernel (from the cache too) it imports
+    ``numba.np.arraymath``, which probes for BLAS by importing ``scipy.linalg``: 0.3-0.45 s
+    of a small bake's 1.5 s warm process (``-X importtime``, 2 cores). bakecli's kernels
+    call no BLAS (no ``np.dot``, no ``np.linalg`` inside a kernel; one that did would fail
+    to compile in the tests), so the probe buys nothing. Only the CLI calls this: a
+    program that imports bakecli as a library may use numba's linear algebra itself.
+    """
+    global _no_blas_probe
+    _no_blas_probe = True
+    if _configured:
+        _skip_blas_probe()
+
+
+def _skip_blas_probe() -> None:
+    if "numba.np.arraymath" in sys.modules:
+        return  # probed already
+    try:
+        import numba.np.linalg as linalg
+    except ImportError:
+        return
+
+    def no_blas() -> None:
+        raise ImportError("bakecli's kernels use no BLAS")
+
+    linalg.ensure_blas = no_blas
+
+
 def numba_module() -> Any:
     """numba, with bakecli's kernels located in `cache_dir` (set up once per process);
     folders of other source states left unused for `STALE_AFTER_S` are removed."""
@@ -84,6 +118,8 @@ def numba_module() -> Any:
 
     if not _configured:
         _configured = True
+        if _no_blas_probe:
+            _skip_blas_probe()
         _install_locator()
         folder = cache_dir()
         if folder.exists():

@@ -12,8 +12,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .frames import LowFrames
 from . import tiles
+from .frames import LowFrames
 from .groups import faces_of_parts, match_groups
 from .meshio import MeshArrays
 from .normals import face_corner_normals, faces_with_area, vertex_normals

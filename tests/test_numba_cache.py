@@ -139,3 +139,32 @@ def test_folders_of_other_source_states_are_swept_only_when_stale(tmp_path):
     _numba._sweep_stale(root / "numba-new")
     assert not stale.exists() and recent.exists() and other.exists()
     assert not old_lib.exists() and new_lib.exists()
+
+
+def test_the_cli_skips_numbas_blas_probe_and_its_kernels_still_run(tmp_path):
+    """A CLI bake loads its kernels without numba importing scipy.linalg (its BLAS probe,
+    0.3-0.45 s of a warm process), and bakes the same maps as the library, which keeps
+    the probe."""
+    root = Path(__file__).resolve().parent.parent
+    low, high = root / "sample_assets" / "crate_low.obj", root / "sample_assets" / "crate_high.ply"
+    code = (
+        "import atexit, sys\n"
+        "atexit.register(lambda: print('linalg', 'scipy.linalg' in sys.modules))\n"
+        "from bakecli.cli.main import main\n"
+        "main()\n")
+    proc = subprocess.run([sys.executable, "-c", code, "-q", "bake", str(low), str(high),
+                           "--size", "64", "--samples", "1", "-o", str(tmp_path / "cli")],
+                          capture_output=True, text=True, cwd=root, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "linalg False" in proc.stdout
+    import numpy as np
+
+    import bakecli
+    from bakecli.imagefile import read_image
+
+    lib = bakecli.bake(low, high, bakecli.BakeSettings(size=64, samples=1),
+                       out_dir=tmp_path / "lib")
+    exrs = [Path(p) for p in lib.files if str(p).endswith(".exr")]
+    assert len(exrs) == 3
+    for path in exrs:
+        assert np.array_equal(read_image(path)[0], read_image(tmp_path / "cli" / path.name)[0])

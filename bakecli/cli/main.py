@@ -111,7 +111,10 @@ def main(argv: list[str] | None = None) -> None:
     SIGINT / SIGTERM end the run within a fraction of a second even during imports or
     kernel compilation (interrupts.py).
     """
+    from .._numba import skip_blas_probe
     from ..interrupts import call_interruptibly, on_interrupt_document
+
+    skip_blas_probe()
 
     args = sys.argv[1:] if argv is None else list(argv)
     if "--json" in args:
