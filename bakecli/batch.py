@@ -31,6 +31,7 @@ to that cluster; its workers need bakecli installed and the same paths visible.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import time
@@ -41,22 +42,16 @@ from typing import Any
 
 from .errors import BakeError, InputError
 from .samefile import file_key
-from .settings import TARGET_TANGENT_BASES, TARGETS, BakeSettings, available_cores, read_toml
+from .settings import BakeSettings, available_cores, read_toml, resolve_target
 
 log = logging.getLogger("bakecli")
 
-#: Manifest keys naming bake settings (option long names, - as _) -> BakeSettings field.
-SETTING_KEYS = {
-    "size": "size", "maps": "maps", "samples": "samples", "front": "front", "rear": "rear",
-    "cage": "cage", "padding": "padding", "format": "format", "bit_depth": "bit_depth",
-    "exr_compression": "exr_compression", "normal_encoding": "normal_encoding",
-    "unwrap": "unwrap", "y_down": "y_down", "bitangent": "bitangent",
-    "tangent_basis": "tangent_basis",
-    "ray_normals": "ray_normals", "hit": "hit", "ignore_backfaces": "ignore_backfaces",
-    "max_miss": "max_miss", "height_range": "height_range", "debug_rays": "debug_rays",
-    "threads": "threads",
-}
-#: Keys with a meaning of their own: `target` (engine preset), `no_groups`.
+#: Manifest keys naming bake settings: the BakeSettings fields, which are the bake's
+#: option long names with - as _ (`groups` and `extra` are set through the keys below).
+SETTING_KEYS = tuple(f.name for f in dataclasses.fields(BakeSettings)
+                     if f.name not in ("groups", "extra"))
+#: Keys with a meaning of their own, as the bake's options: `target` (engine preset),
+#: `no_groups`.
 SPECIAL_KEYS = ("target", "no_groups")
 JOB_KEYS = ("name", "low", "high", "out")
 #: Seconds a job process gets to remove its temp files after a SIGTERM, before SIGKILL.
@@ -168,26 +163,19 @@ def _job(defaults: dict, entry: dict, base: Path, where: str, label: str) -> Job
     highs = high if isinstance(high, list) else [high]
     if not highs:
         raise InputError(f"{label}: 'high' lists no mesh", where)
-    fields = {SETTING_KEYS[k]: v for k, v in merged.items() if k in SETTING_KEYS}
+    fields = {k: v for k, v in merged.items() if k in SETTING_KEYS}
     if "cage" in fields and fields["cage"] is not None:
         fields["cage"] = path_of(fields["cage"], "cage")
-    target = merged.get("target")
-    if target is not None:
-        if target not in TARGETS:
-            raise InputError(f"{label}: target {target!r} is not one of "
-                             f"{', '.join(sorted(TARGETS))}", where)
-        preset_y, preset_b = TARGETS[target]
-        fields.setdefault("y_down", preset_y)
-        fields.setdefault("bitangent", preset_b)
-        fields.setdefault("tangent_basis", TARGET_TANGENT_BASES.get(target, "mikktspace"))
     if merged.get("no_groups"):
         fields["groups"] = False
-    for key in ("size", "height_range"):
-        if isinstance(fields.get(key), list):
-            fields[key] = tuple(fields[key])
-    if isinstance(fields.get("height_range"), str):
-        fields["height_range"] = tuple(fields["height_range"].split(","))
+    if isinstance(fields.get("size"), list):
+        fields["size"] = tuple(fields["size"])
     try:
+        y_down, bitangent, basis = resolve_target(
+            merged.get("target"), fields.get("y_down"), fields.get("bitangent"),
+            fields.get("tangent_basis"))
+        fields.update({k: v for k, v in (("y_down", y_down), ("bitangent", bitangent),
+                                         ("tangent_basis", basis)) if v is not None})
         settings = BakeSettings(**fields)
     except InputError as exc:
         raise InputError(f"{label}: {exc}", where) from None

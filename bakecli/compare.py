@@ -12,9 +12,8 @@ The kind comes from the ``bakecli:map`` metadata, else from the channel count (3
 normal, 1: height). Two maps are compared texel by texel over a mask of covered texels:
 normal maps by the angle between the vectors (degrees), height maps by the absolute
 difference (object units). The mask is the low-poly's UV coverage when a mesh is given,
-else every texel that is not background in either map (the background is what the bake
-leaves where no UV triangle lies: (0, 0, 0) object-space, (0, 0, 1) tangent-space, 0
-height).
+else every texel that is not background in either map (`MapFile.foreground`: the
+background is what the bake leaves where no UV triangle lies, `mapfile.BACKGROUNDS`).
 """
 
 from __future__ import annotations
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .mapfile import MapFile, read_map
 
 log = logging.getLogger("bakecli")
 
@@ -43,44 +43,6 @@ _HEAT_ANCHORS = np.array([
     [0.267, 0.005, 0.329], [0.229, 0.322, 0.546], [0.128, 0.567, 0.551],
     [0.369, 0.789, 0.383], [0.993, 0.906, 0.144],
 ], np.float32)
-
-
-@dataclass
-class MapData:
-    """A map file decoded into values.
-
-    values : (H, W, 3) float32 normal vectors (not renormalised) or (H, W) float32
-        heights in object units (a PNG without a stored range: its codes in [0, 1]).
-    kind : "normal" or "height".
-    map_name : the ``bakecli:map`` metadata ("normal-tangent", ...), or "" when absent.
-    meta : every attribute of the file, as strings.
-    path : the file.
-    backgrounds : the values a texel no UV triangle covers decodes to in this file
-        (after the file's quantisation), (3,) or () float32 each.
-    encoding : how a normal map's vectors were decoded, "encoded" or "raw" (see
-        `mapfile.normal_encoding`); None for height maps.
-    """
-
-    values: np.ndarray
-    kind: str
-    map_name: str
-    meta: dict[str, str]
-    path: str
-    backgrounds: list[np.ndarray] = field(default_factory=list)
-    encoding: str | None = None
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height) in texels."""
-        return int(self.values.shape[1]), int(self.values.shape[0])
-
-    def foreground(self) -> np.ndarray:
-        """(H, W) bool: texels whose value is none of the background values."""
-        fg = np.ones(self.values.shape[:2], bool)
-        for bg in self.backgrounds:
-            same = self.values == bg
-            fg &= ~(same.all(axis=-1) if self.kind == "normal" else same)
-        return fg
 
 
 @dataclass
@@ -102,23 +64,15 @@ class Comparison:
         return bool(self.stats.get("ok"))
 
 
-def load_map(path: str | os.PathLike) -> MapData:
-    """Read a map file and decode it with `mapfile.read_map` (its metadata decides the
-    encoding); the backgrounds are the bake's background pushed through this file's
-    encoding, so they decode like the texels. Raises `InputError`."""
-    from .mapfile import read_map
-
+def load_map(path: str | os.PathLike) -> MapFile:
+    """Read a map file with `mapfile.read_map` (its metadata decides the encoding), with a
+    warning for an 8/16-bit height map that carries no range (its heights are codes in
+    [0, 1], so a difference is in codes, not object units). Raises `InputError`."""
     m = read_map(path)
-    if m.kind == "normal":
-        raw = {"normal-object": [(0, 0, 0)], "normal-tangent": [(0, 0, 1)]}.get(
-            m.map_name, [(0, 0, 0), (0, 0, 1)])
-        backgrounds = [m.stored(np.float32(b)) for b in raw]
-    else:
-        if not m.is_float and m.height_range is None:
-            log.warning("%s: no bakecli:height_range metadata; heights read as codes in "
-                        "[0, 1]", path)
-        backgrounds = [m.stored(0.0)]
-    return MapData(m.values, m.kind, m.map_name, m.meta, str(path), backgrounds, m.encoding)
+    if m.kind == "height" and m.units != "object":
+        log.warning("%s: no bakecli:height_range metadata; heights read as codes in "
+                    "[0, 1]", path)
+    return m
 
 
 def angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -143,8 +97,8 @@ def mesh_mask(mesh_path: str | os.PathLike, size: tuple[int, int]) -> np.ndarray
 
 
 def compare_maps(
-    baked: MapData,
-    reference: MapData,
+    baked: MapFile,
+    reference: MapFile,
     *,
     mask: np.ndarray | None = None,
     max_mean_deg: float = DEFAULT_MAX_MEAN_DEG,

@@ -32,12 +32,11 @@ import numpy as np
 from ._numba import njit
 from .errors import InputError
 from .frames import CornerFrames, low_frames
+from .mapfile import BACKGROUNDS, NORMAL_MAP_OF_SPACE
 from .meshio import MeshArrays
+from .settings import SPACES, default_padding
 from .shading import encode_tangent, frame_at
 
-SPACES = ("tangent", "object")
-#: Neutral value of each space, written where a texel has no normal.
-BACKGROUND = {"tangent": (0.0, 0.0, 1.0), "object": (0.0, 0.0, 0.0)}
 #: Rows converted per band (plus the padding halo above and below).
 BAND_ROWS = 256
 #: Input vectors shorter than this are "no normal" (a unit normal quantised to 8 bits
@@ -59,11 +58,6 @@ class ConvertReport:
         return {"texels_covered": self.covered, "texels_padded": self.padded,
                 "texels_empty": self.empty, "texels_outside": self.outside,
                 "padding": self.radius}
-
-
-def default_radius(size: tuple[int, int]) -> int:
-    """The bake's default padding for a map of `size` (width, height): width / 128."""
-    return max(2, round(max(size) / 128))
 
 
 def convert_normal_map(
@@ -89,7 +83,7 @@ def convert_normal_map(
         when `to` is "tangent", the input when it is "object".
     bitangent : "per-pixel" or "per-vertex", as in `frames.frame_at`.
     radius : padding texels to convert around the islands; default the bake's default
-        for this size (`default_radius`).
+        for this size (`settings.default_padding`).
     frames : precomputed `low_frames(low)` (saves the MikkTSpace pass when converting
         several maps).
 
@@ -112,14 +106,14 @@ def convert_normal_map(
     h, w = normals.shape[:2]
     if frames is None:
         frames = low_frames(low)
-    radius = default_radius((w, h)) if radius is None else int(radius)
+    radius = default_padding((w, h)) if radius is None else int(radius)
     if radius < 0:
         raise InputError(f"padding radius {radius} must be >= 0")
 
     index = TriangleIndex(uv_to_texel(low.uvs[low.faces], (w, h)), (w, h))
     offsets = sample_offsets(1)  # the texel centre
     out = np.empty((h, w, 3), np.float32)
-    out[:] = np.asarray(BACKGROUND[to], np.float32)
+    out[:] = np.asarray(BACKGROUNDS[NORMAL_MAP_OF_SPACE[to]], np.float32)
     n_cov = n_pad = n_zero = 0
     for r0 in range(0, h, BAND_ROWS):
         r1 = min(h, r0 + BAND_ROWS)

@@ -16,6 +16,12 @@ EXIT_BAKE_FAILED = 1
 EXIT_INPUT_ERROR = 2
 
 
+def one_line(text: object) -> str:
+    """`text` (a message from a library, which may span lines) as one line: its non-blank
+    lines, stripped, joined by "; " (errors are reported on one line, see cli/main.py)."""
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
 class BakeError(Exception):
     """Base class of the errors bakecli reports as one line."""
 

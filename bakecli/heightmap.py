@@ -14,17 +14,18 @@ Units and directions (the project's conventions):
 - A map of W x H texels spans ``extent = (width, height)`` object units (default the 1 x 1
   UV square), so one texel is dx = width / W by dy = height / H object units.
 - Heights are object units times ``strength`` (a float height map holds object units; an
-  8/16-bit map reads as 0..1, see `read_height_map`).
+  8/16-bit map reads as 0..1 unless it stores its range, see `read_height_map`).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import InputError
+from .mapfile import MapFile, read_map
+from .settings import WRAP_DEFAULT
 
 METHODS = ("central", "sobel")
 #: Smallest texel and largest map extent (object units) `height_to_normal` accepts: a
@@ -38,7 +39,7 @@ def height_to_normal(
     *,
     strength: float = 1.0,
     extent: tuple[float, float] = (1.0, 1.0),
-    wrap: bool = False,
+    wrap: bool = WRAP_DEFAULT,
     method: str = "central",
     y_down: bool = False,
 ) -> np.ndarray:
@@ -54,8 +55,9 @@ def height_to_normal(
         (width, height) of the area the map covers, object units; dx = extent[0] / W,
         dy = extent[1] / H.
     wrap : bool
-        Neighbours of border texels from the opposite border (a tiling texture); if False
-        (clamp) the edge texel is repeated, so a border derivative is one-sided and halved:
+        Neighbours of border texels from the opposite border (a tiling texture, and the
+        repeat addressing engines sample with: the default, `settings.WRAP_DEFAULT`); if
+        False (clamp) the edge texel is repeated, so a border derivative is one-sided and halved:
         (h[1] - h[0]) / (2 dx).
     method : "central" or "sobel"
         central: dh/dx = (h[x+1] - h[x-1]) / (2 dx), dh/dy = (h[row-1] - h[row+1]) / (2 dy)
@@ -113,48 +115,24 @@ def height_to_normal(
     return n.astype(np.float32)
 
 
-@dataclass
-class HeightMapInfo:
-    """What `read_height_map` found in a file.
-
-    Attributes
-    ----------
-    units : "object" (float map, or a PNG with ``bakecli:height_range``) or "normalised"
-        (an 8/16-bit map without a range, read as 0..1).
-    height_range : (lo, hi) object units the 0..1 codes were mapped to, or None.
-    is_float : whether the file holds float pixels (EXR).
-    bit_depth : bits per channel of an integer file (8, 16); 32 for float files (read as float).
-    channel : which channel was read (0: the first, e.g. R or Y).
-    metadata : the file's attributes (strings), e.g. ``bakecli:settings``.
-    """
-
-    units: str
-    height_range: tuple[float, float] | None
-    is_float: bool
-    bit_depth: int
-    channel: int = 0
-    metadata: dict[str, str] = field(default_factory=dict)
-
-
-def read_height_map(path: str | os.PathLike) -> tuple[np.ndarray, HeightMapInfo]:
-    """Read a height map: ((H, W) float32 heights, `HeightMapInfo`).
+def read_height_map(path: str | os.PathLike, *,
+                    height_range: tuple[float, float] | None = None
+                    ) -> tuple[np.ndarray, MapFile]:
+    """Read a height map with `mapfile.read_map`: ((H, W) float32 heights, the `MapFile`).
 
     - EXR (float): the raw values, object units.
-    - 8/16-bit PNG: codes / (2^bits - 1), i.e. 0..1. If the file carries the metadata
-      ``bakecli:height_range`` = [lo, hi] (a height PNG written by ``bakecli bake``), the
-      0..1 values are mapped back to lo + v * (hi - lo) object units, undoing the bake's
-      normalisation.
+    - 8/16-bit PNG: codes / (2^bits - 1), i.e. 0..1 (`MapFile.units` "normalised"). If
+      the file carries the metadata ``bakecli:height_range`` = [lo, hi] (a height PNG
+      written by ``bakecli bake``), or else `height_range` is given, the 0..1 values are
+      mapped back to lo + v * (hi - lo) object units, undoing the bake's normalisation.
 
     Only the first channel is read (R, or Y of a one-channel file). Row 0 is the top of
-    the texture (v = 1). Raises `InputError` naming the file when it is missing, unreadable
-    or holds non-finite values.
+    the texture (v = 1). Raises `InputError` naming the file when it is missing,
+    unreadable, not a height map or holds non-finite values.
     """
-    from .mapfile import read_map
-
-    m = read_map(path, kind="height")
+    m = read_map(path, kind="height", height_range=height_range)
     height = m.values
     if not np.isfinite(height).all():
         bad = int((~np.isfinite(height)).sum())
         raise InputError(f"height map has {bad} NaN or infinite texels", path)
-    return height, HeightMapInfo(m.units, m.height_range, m.is_float,
-                                 m.bits or 32, 0, m.meta)
+    return height, m

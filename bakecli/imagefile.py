@@ -1,4 +1,4 @@
-"""imagefile.py: write and read maps with OpenImageIO, atomically, with bake metadata.
+"""imagefile.py: write and read images with OpenImageIO, atomically, with their attributes.
 
 This module moves pixels and attributes; what they mean (the normal and height
 encodings, ``bakecli:normal_encoding``) is decided in `bakecli.mapfile`, which encodes
@@ -41,6 +41,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from .errors import BakeFailed, InputError
+from .errors import one_line as _one_line
 from .interrupts import commit_guard, committed
 
 T = TypeVar("T")
@@ -422,10 +423,6 @@ def _disk_space_hint(path: str, nbytes: int) -> str:
     return f"; the disk is full ({free // 1024} KiB free)" if free < nbytes else ""
 
 
-def _one_line(text: str) -> str:
-    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
-
-
 @functools.cache
 def _umask() -> int:
     """The process umask, read once (reading it means setting it and putting it back,
@@ -760,24 +757,3 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, str], boo
 def _has_png_signature(path: Path) -> bool:
     with open(path, "rb") as f:
         return f.read(8) == _PNG_SIGNATURE
-
-
-def bake_metadata(map_name: str, settings_json: str, extra: dict | None = None) -> dict[str, str]:
-    """The attributes every written map carries: its kind and the bake settings."""
-    meta = {"bakecli:map": map_name, "bakecli:settings": settings_json}
-    for key, value in sorted((extra or {}).items()):
-        meta[f"bakecli:{key}"] = value if isinstance(value, str) else json.dumps(value)
-    return meta
-
-
-def stored_settings(meta: dict[str, str]) -> dict:
-    """The bake settings a map stores in its metadata (``bakecli:settings``), or {} when
-    it has none or they do not parse."""
-    raw = meta.get("bakecli:settings")
-    if not raw:
-        return {}
-    try:
-        data = json.loads(raw)
-    except ValueError:
-        return {}
-    return data if isinstance(data, dict) else {}

@@ -1,9 +1,12 @@
 """mapfile.py: what a map file means. The one place that encodes, labels and decodes maps.
 
-Every writer of a normal or height map goes through `write_map`, and every reader
-(convert, check, info, preview, displace, height2normal) through `read_map`, so the
-encodings below are decided here and nowhere else. `imagefile` moves the pixels
-(OpenImageIO, atomic writes); this module says what the pixels stand for.
+Every writer of a map goes through `write_map` (or `encode_map`, for the bake's
+streamed maps and the texture of an --export-tangents glb): the bake's maps and its
+--debug-rays maps (output.py), convert and height2normal; every reader (check, info,
+convert, preview, displace, height2normal: `compare.load_map`,
+`heightmap.read_height_map`, `preview.read_maps`) through `read_map`. So the encodings,
+metadata and conventions below are decided here and nowhere else. `imagefile` moves the
+pixels (OpenImageIO, atomic writes); this module says what the pixels stand for.
 
 Encodings
 ---------
@@ -20,10 +23,21 @@ Encodings
   (h - lo) / (hi - lo) for the range [lo, hi] stored as ``bakecli:height_range``.
 - Row 0 of every array and file is the top of the texture (v = 1).
 
-Conventions read from the metadata (`MapFile` fields): the map kind (``bakecli:map``),
-tangent-space green direction (``y_down`` in the settings, else ``bakecli:convention``)
-and bitangent (``bakecli:bitangent``). Decoded vectors keep the file's green direction;
-callers that transform them pass `MapFile.y_down` on.
+- Background: what a texel no UV triangle covers holds (`BACKGROUNDS`): (0, 0, 0) in an
+  object-space map, (0, 0, 1) "no detail" in a tangent-space one, height 0.
+
+Conventions: every tangent-space map records the green direction as ``bakecli:convention``
+(``opengl-y-up`` or ``directx-y-down``), the bitangent as ``bakecli:bitangent`` and the
+basis as ``bakecli:tangent_basis`` (`conventions_metadata` writes them); `read_map` reads
+them back with `recorded_conventions`, the attribute first and the stored bake settings
+(``y_down``, ``bitangent``, ``tangent_basis``) second, for maps without the attribute.
+Decoded vectors keep the file's green direction; callers that transform them pass
+`MapFile.y_down` on.
+
+Metadata: ``bakecli:map`` (the map's name), ``bakecli:settings`` (what made it, compact
+JSON with sorted keys) and the ``bakecli:`` attributes above (`bake_metadata`). Other
+images bakecli writes (the check heat map, the preview picture) are pictures for people,
+not maps: they go through `imagefile.write_image` directly.
 """
 
 from __future__ import annotations
@@ -38,8 +52,8 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .imagefile import bake_metadata, quantize, read_image, stored_settings, write_image
-from .settings import NORMAL_ENCODINGS, TANGENT_BASES
+from .imagefile import quantize, read_image, write_image
+from .settings import BITANGENT_MODES, NORMAL_ENCODINGS, TANGENT_BASES, check_height_range
 
 log = logging.getLogger("bakecli")
 
@@ -49,6 +63,80 @@ NORMAL_ENCODING_TAGS = {"encoded": "n*0.5+0.5", "raw": "raw"}
 _TAG_ENCODINGS = {tag: name for name, tag in NORMAL_ENCODING_TAGS.items()}
 #: Rows per chunk when encoding: bounded float temporaries for 8K maps (4 Mi values).
 _CHUNK_VALUES = 1 << 22
+#: What a texel no UV triangle covers holds, per map: the object-space "no normal", the
+#: tangent-space "no detail" (the unperturbed surface normal) and height 0 (on the
+#: low-poly). The bake leaves it where no ray reached and padding did not fill.
+BACKGROUNDS: dict[str, tuple[float, float, float] | float] = {
+    "normal-object": (0.0, 0.0, 0.0), "normal-tangent": (0.0, 0.0, 1.0), "height": 0.0}
+#: The normal map of each space ("tangent", "object").
+NORMAL_MAP_OF_SPACE = {"tangent": "normal-tangent", "object": "normal-object"}
+#: ``bakecli:convention`` of a tangent-space map, by its green direction (y_down).
+CONVENTION_TAGS = {False: "opengl-y-up", True: "directx-y-down"}
+
+
+def bake_metadata(map_name: str, settings_json: str, extra: dict | None = None) -> dict[str, str]:
+    """The attributes every written map carries: ``bakecli:map`` (its name),
+    ``bakecli:settings`` (`settings_json`) and ``bakecli:<key>`` for each key of `extra`
+    (strings as they are, other values as JSON)."""
+    meta = {"bakecli:map": map_name, "bakecli:settings": settings_json}
+    for key, value in sorted((extra or {}).items()):
+        meta[f"bakecli:{key}"] = value if isinstance(value, str) else json.dumps(value)
+    return meta
+
+
+def stored_settings(meta: dict[str, str]) -> dict:
+    """The bake settings a map stores in its metadata (``bakecli:settings``), or {} when
+    it has none or they do not parse."""
+    raw = meta.get("bakecli:settings")
+    if not raw:
+        return {}
+    try:
+        data = json.loads(raw)
+    except ValueError:
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+@dataclass(frozen=True)
+class Conventions:
+    """The tangent-space conventions a map's metadata records; None where it records
+    none (or a value bakecli does not know).
+
+    y_down : green points down (DirectX). bitangent : one of `settings.BITANGENT_MODES`.
+    tangent_basis : one of `settings.TANGENT_BASES`.
+    """
+
+    y_down: bool | None = None
+    bitangent: str | None = None
+    tangent_basis: str | None = None
+
+
+def recorded_conventions(meta: dict[str, str], settings: dict[str, Any]) -> Conventions:
+    """What the metadata `meta` (with its parsed bake `settings`) records about the
+    tangent-space conventions: each ``bakecli:`` attribute first (``convention``,
+    ``bitangent``, ``tangent_basis``), else the bake setting of the same meaning
+    (``y_down``, ``bitangent``, ``tangent_basis``)."""
+    tag = meta.get("bakecli:convention")
+    if tag in (CONVENTION_TAGS[False], CONVENTION_TAGS[True]):
+        y_down: bool | None = tag == CONVENTION_TAGS[True]
+    else:
+        y_down = settings.get("y_down") if isinstance(settings.get("y_down"), bool) else None
+    bitangent = meta.get("bakecli:bitangent", settings.get("bitangent"))
+    basis = meta.get("bakecli:tangent_basis", settings.get("tangent_basis"))
+    return Conventions(y_down, bitangent if bitangent in BITANGENT_MODES else None,
+                       basis if basis in TANGENT_BASES else None)
+
+
+def conventions_metadata(y_down: bool, bitangent: str | None = None,
+                         tangent_basis: str | None = None) -> dict[str, str]:
+    """The ``bakecli:`` attributes (keys without the prefix) that record a tangent-space
+    map's conventions, as `recorded_conventions` reads them; None leaves one out."""
+    extra = {"convention": CONVENTION_TAGS[bool(y_down)]}
+    if bitangent is not None:
+        extra["bitangent"] = bitangent
+    if tangent_basis is not None:
+        extra["tangent_basis"] = tangent_basis
+    return extra
 
 
 def normal_encoding(meta: dict[str, str], is_float: bool,
@@ -124,12 +212,13 @@ class MapFile:
     meta : every attribute of the file, as strings; `settings` the parsed bake settings.
     is_float : float pixels (EXR); `bits` the integer bit depth (8, 16), 0 for float.
     encoding : "encoded" or "raw" for normal maps (see `normal_encoding`), None for heights.
-    units : heights' units, "object" or "normalised"; `height_range` the PNG's [lo, hi].
+    units : heights' units, "object" or "normalised"; `height_range` the [lo, hi] an
+        8/16-bit map's codes 0 and 1 were mapped to (its ``bakecli:height_range``, or the
+        range `read_map` was given for a map without one).
     space : "tangent" or "object" (normal maps; "tangent" when the metadata does not say).
-    y_down, bitangent : the tangent-space conventions the metadata records (OpenGL and
-        per-pixel when it records none).
-    tangent_basis : ``bakecli:tangent_basis`` when it names one of
-        `settings.TANGENT_BASES`, else "mikktspace".
+    recorded : the tangent-space conventions the metadata records (`recorded_conventions`);
+        `y_down`, `bitangent` and `tangent_basis` are those, or OpenGL, per-pixel and
+        "mikktspace" where it records none.
     """
 
     values: np.ndarray
@@ -147,6 +236,30 @@ class MapFile:
     bitangent: str = "per-pixel"
     tangent_basis: str = "mikktspace"
     settings: dict[str, Any] = field(default_factory=dict)
+    recorded: Conventions = field(default_factory=Conventions)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) in texels."""
+        return int(self.values.shape[1]), int(self.values.shape[0])
+
+    def backgrounds(self) -> list[np.ndarray]:
+        """The values a texel no UV triangle covers decodes to in this file (`BACKGROUNDS`
+        after the file's quantisation): one per map this file can be, (3,) or () float32
+        each (a normal map without ``bakecli:map`` may be either space)."""
+        if self.kind == "height":
+            return [self.stored(0.0)]
+        names = [self.map_name] if self.map_name in BACKGROUNDS else list(
+            NORMAL_MAP_OF_SPACE.values())
+        return [self.stored(np.float32(BACKGROUNDS[n])) for n in names]
+
+    def foreground(self) -> np.ndarray:
+        """(H, W) bool: texels whose value is none of the `backgrounds`."""
+        fg = np.ones(self.values.shape[:2], bool)
+        for bg in self.backgrounds():
+            same = self.values == bg
+            fg &= ~(same.all(axis=-1) if self.kind == "normal" else same)
+        return fg
 
     def stored(self, value: np.ndarray | float) -> np.ndarray:
         """`value` (a vector or a height) as this file would store and decode it: the
@@ -163,12 +276,17 @@ class MapFile:
         return np.float32(lo + float(code) / ((1 << self.bits) - 1) * (hi - lo))
 
 
-def read_map(path: str | os.PathLike, kind: str | None = None) -> MapFile:
+def read_map(path: str | os.PathLike, kind: str | None = None, *,
+             height_range: tuple[float, float] | None = None) -> MapFile:
     """Read a normal or height map and decode it by its metadata (see the module docstring).
 
     kind : "normal" or "height" to insist on one (an `InputError` for the other), None
         to take it from ``bakecli:map``, else from the channel count (3 or 4: normal, 1:
         height).
+    height_range : [lo, hi] object units the codes 0 and 1 of an 8/16-bit height map
+        without ``bakecli:height_range`` stand for (checked as --height-range); without
+        it such a map reads as codes in [0, 1] (`units` "normalised"). The file's own
+        range wins.
 
     Raises `InputError` naming the file when it is missing, unreadable, of the wrong kind,
     or carries metadata that contradicts its pixels.
@@ -199,28 +317,27 @@ def read_map(path: str | os.PathLike, kind: str | None = None) -> MapFile:
         if channels < 3:
             raise InputError(f"a normal map needs 3 channels, this one has {channels}", path)
         encoding = normal_encoding(meta, is_float, path)
-        conv = meta.get("bakecli:convention", "")
-        y_down = settings.get("y_down")
-        bitangent = meta.get("bakecli:bitangent", settings.get("bitangent"))
-        basis = meta.get("bakecli:tangent_basis", settings.get("tangent_basis"))
+        recorded = recorded_conventions(meta, settings)
         return MapFile(
             decode_normals(pixels, is_float, encoding), "normal", map_name, meta, str(path),
             is_float, bits, encoding=encoding,
-            space="object" if map_name == "normal-object" else "tangent",
-            y_down=bool(y_down) if isinstance(y_down, bool) else conv.startswith("directx"),
-            bitangent=bitangent if bitangent in ("per-pixel", "per-vertex") else "per-pixel",
-            tangent_basis=basis if basis in TANGENT_BASES else "mikktspace",
-            settings=settings)
+            space="object" if map_name == NORMAL_MAP_OF_SPACE["object"] else "tangent",
+            y_down=bool(recorded.y_down), bitangent=recorded.bitangent or "per-pixel",
+            tangent_basis=recorded.tangent_basis or "mikktspace", settings=settings,
+            recorded=recorded)
     plane = pixels[..., 0]
-    height_range = None
     units = "object"
     if is_float:
         height = plane.astype(np.float32)
+        height_range = None
     else:
         height = plane.astype(np.float64) / float((1 << bits) - 1)
         units = "normalised"
         if "bakecli:height_range" in meta:
             height_range = _height_range(meta, path)
+        elif height_range is not None:
+            height_range = check_height_range(*height_range)
+        if height_range is not None:
             lo, hi = height_range
             height = lo + height * (hi - lo)
             units = "object"
@@ -256,7 +373,9 @@ def encode_map(
     parameters): what `write_map` writes, also for maps that go elsewhere (the texture
     embedded in an --export-tangents glb)."""
     extra = dict(extra or {})
-    if map_name == "height":
+    if map_name not in BACKGROUNDS:  # a --debug-rays map: its pixels are stored as given
+        pixels = np.asarray(data)
+    elif map_name == "height":
         if fmt == "png":
             if height_range is None:
                 raise ValueError("a PNG height map needs its height_range")
@@ -289,7 +408,8 @@ def write_map(
 ) -> Path:
     """Encode and write one map with its metadata, atomically (`imagefile.write_image`).
 
-    map_name : "normal-tangent", "normal-object" or "height".
+    map_name : "normal-tangent", "normal-object" or "height"; any other name (the
+        --debug-rays maps "rays" and "ray-length") stores `data` as given, in its dtype.
     data : (H, W, 3) unit vectors, or (H, W) heights in object units.
     fmt, bit_depth, compression : "exr" (16/32, `compression` its codec) or "png" (8/16).
     settings_json : the bake settings, stored as ``bakecli:settings``.

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .errors import one_line as _one_line
 
 log = logging.getLogger("bakecli")
 
@@ -578,11 +579,6 @@ def _corrupt_reason(p: Path, exc: Exception) -> str:
         text = _one_line(str(exc))
         detail = f"{type(exc).__name__}: {text}" if len(text) < 24 else text
     return f"not a valid {fmt} file ({detail[:160]})"
-
-
-def _one_line(text: str) -> str:
-    lines = [line.strip() for line in text.strip().splitlines() if line.strip()]
-    return lines[0] if lines else ""
 
 
 def _flatten(loaded, path: Path | None = None, role: str = "mesh"

@@ -26,8 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .imagefile import bake_metadata, write_image
-from .mapfile import encode_map, write_map
+from .mapfile import conventions_metadata, encode_map, write_map
 from .meshio import MeshArrays, write_mesh
 from .settings import BakeSettings, available_cores
 
@@ -126,8 +125,7 @@ def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
     settings = json.loads(st.to_json())
     settings.update({"y_down": False, "format": "png", "bit_depth": depth,
                      "exr_compression": "zip", "normal_encoding": "encoded"})
-    extra = {"tangent_basis": st.tangent_basis, "convention": "opengl-y-up",
-             "bitangent": st.bitangent}
+    extra = conventions_metadata(False, st.bitangent, st.tangent_basis)
     pixels, meta = encode_map(
         "normal-tangent", data, fmt="png", bit_depth=depth, extra=extra,
         settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")))
@@ -166,13 +164,8 @@ def height_range(result: BakeResult) -> tuple[float, float]:
 
 def map_extras(settings: BakeSettings, front: float, rear: float) -> dict[str, dict]:
     """Map name -> the ``bakecli:`` attributes its file carries besides the settings."""
-    common = {
-        "tangent_basis": settings.tangent_basis,
-        "convention": "directx-y-down" if settings.y_down else "opengl-y-up",
-        "bitangent": settings.bitangent,
-        "front": front,
-        "rear": rear,
-    }
+    common = {**conventions_metadata(settings.y_down, settings.bitangent,
+                                     settings.tangent_basis), "front": front, "rear": rear}
     extras = {}
     for name in settings.maps:
         extras[name] = dict(common)
@@ -272,9 +265,10 @@ def write_debug_maps(result: BakeResult, out_dir: Path) -> list[str]:
     paths = debug_paths(result.low, out_dir)
     common = {"front": result.stats["front"], "rear": result.stats["rear"]}
     codes = result.debug["rays"]
-    write_image(paths["rays"], DEBUG_RAY_COLOURS[np.minimum(codes, 7)],
-                bake_metadata("rays", settings_json, {**common, "legend": DEBUG_RAY_LEGEND}))
-    write_image(paths["ray-length"], result.debug["ray-length"].astype(np.float32),
-                bake_metadata("ray-length", settings_json,
-                              {**common, "units": "object units, origin to tmax"}))
+    write_map(paths["rays"], "rays", DEBUG_RAY_COLOURS[np.minimum(codes, 7)], fmt="png",
+              bit_depth=8, settings_json=settings_json,
+              extra={**common, "legend": DEBUG_RAY_LEGEND})
+    write_map(paths["ray-length"], "ray-length", result.debug["ray-length"].astype(np.float32),
+              fmt="exr", bit_depth=32, settings_json=settings_json,
+              extra={**common, "units": "object units, origin to tmax"})
     return [str(paths["rays"]), str(paths["ray-length"])]

@@ -33,6 +33,7 @@ import numpy as np
 from . import __version__
 from .errors import BakeFailed, InputError
 from .groups import faces_of_parts, match_groups
+from .mapfile import BACKGROUNDS
 from .meshio import MeshArrays, combine, load_mesh, validate_mesh
 from .normals import (
     face_corner_normals,
@@ -53,9 +54,6 @@ DEFAULT_FRONT_FRACTION = 0.02
 DEFAULT_REAR_FRACTION = 0.02
 #: Samples per tile: ~0.5 M keeps a tile's arrays (about 100 bytes a sample) in tens of MB.
 TILE_SAMPLES = 1 << 19
-#: Background of texels that no ray reached and padding did not fill.
-BACKGROUND = {"normal-object": (0.0, 0.0, 0.0), "normal-tangent": (0.0, 0.0, 1.0),
-              "height": 0.0}
 
 
 @dataclass
@@ -412,8 +410,8 @@ class _Accumulator:
     def finish_rows(self, row0: int, row1: int) -> int:
         """Averages of the summed samples of rows [row0, row1), in place (no second copy
         of a map): normals renormalised after averaging, heights divided by their sample
-        count; texels without a hit get their map's BACKGROUND until padding reaches
-        them. Returns how many object-space normals cancelled exactly (see
+        count; texels without a hit get their map's `mapfile.BACKGROUNDS` until padding
+        reaches them. Returns how many object-space normals cancelled exactly (see
         `finish_averages` and `_settle_cancelled`). Runs in the tile's thread (the
         kernel releases the GIL)."""
         from .shading import finish_averages
@@ -423,7 +421,7 @@ class _Accumulator:
         self.hit[row0:row1] = self.count[row0:row1] > 0
         cancelled = 0
         for name, s in self.sums.items():
-            bg = BACKGROUND[name]
+            bg = BACKGROUNDS[name]
             n = finish_averages(s[row0:row1].reshape((row1 - row0) * w, -1), count,
                                 normalise=name != "height",
                                 background=bg if isinstance(bg, tuple) else (bg,))

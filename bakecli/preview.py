@@ -77,7 +77,6 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .imagefile import stored_settings
 from .meshio import MeshArrays
 from .settings import BakeSettings
 
@@ -92,8 +91,9 @@ MIN_VIEW_COS = 0.1
 #: Default tessellation of the displacement mode: edges this many pixels long at the
 #: distance of the bounding sphere's centre.
 DISPLACE_EDGE_PIXELS = 2.0
-#: Default linear background (a dark blue-grey).
-BACKGROUND = (0.030, 0.034, 0.042)
+#: Colour (linear RGB) behind the object in a preview: a dark blue-grey. A picture's
+#: backdrop, not a map's background (`mapfile.BACKGROUNDS`).
+BACKDROP = (0.030, 0.034, 0.042)
 
 
 # ------------------------------------------------------------------------------------------
@@ -200,7 +200,7 @@ class Shading:
     ambient: float = 0.06
     specular: float = 0.25
     shininess: float = 48.0
-    background: tuple[float, float, float] = BACKGROUND
+    background: tuple[float, float, float] = BACKDROP
 
 
 def shade(n: np.ndarray, view: np.ndarray, light: np.ndarray, shading: Shading) -> np.ndarray:
@@ -274,20 +274,14 @@ def read_maps(normal_path: str | os.PathLike | None,
         maps.tangent_basis = m.tangent_basis
         maps.ray_normals = str(m.settings.get("ray_normals", BakeSettings.ray_normals))
     if height_path is not None:
-        height, info = read_height_map(height_path)
+        height, info = read_height_map(height_path, height_range=height_range)
         if info.units != "object":
-            if height_range is None:
-                raise InputError("8/16-bit height map without bakecli:height_range: its units "
-                                 "are unknown; give --height-range LO,HI (object units)",
-                                 height_path)
-            from .settings import check_height_range
-
-            lo, hi = check_height_range(*height_range)
-            height = (lo + height * (hi - lo)).astype(np.float32)
+            raise InputError("8/16-bit height map without bakecli:height_range: its units "
+                             "are unknown; give --height-range LO,HI (object units)",
+                             height_path)
         maps.height = height
-        hs = stored_settings(info.metadata)
-        if hs:
-            maps.ray_normals = str(hs.get("ray_normals", maps.ray_normals))
+        if info.settings:
+            maps.ray_normals = str(info.settings.get("ray_normals", maps.ray_normals))
     return maps
 
 
@@ -649,7 +643,7 @@ def compose_sheet(panels: list[tuple[str, np.ndarray]], *, columns: int | None =
     cols = columns or (len(panels) if len(panels) <= 3 else 3)
     rows = -(-len(panels) // cols)
     cell_h = h + LABEL_HEIGHT
-    bar = to_srgb8(np.asarray(BACKGROUND, np.float32) * 0.5)
+    bar = to_srgb8(np.asarray(BACKDROP, np.float32) * 0.5)
     sheet = np.tile(bar, (rows * cell_h, cols * w, 1))
     for k, (label, img) in enumerate(panels):
         r, c = divmod(k, cols)

@@ -35,6 +35,8 @@ UNWRAP_MODES = ("auto", "always", "never")
 RAY_NORMALS = ("averaged", "hybrid", "mesh")  # see normals.ray_normals
 HIT_MODES = ("front", "first", "nearest")
 BITANGENT_MODES = ("per-pixel", "per-vertex")
+#: The spaces a normal map is in: the low-poly's tangent space or object space.
+SPACES = ("tangent", "object")
 #: EXR compressions, all lossless and opened by every OpenEXR reader: zip (the default,
 #: blocks of 16 rows), zips (single rows), piz (wavelet: small files for noisy data), rle
 #: and none (the fastest to write, the largest files).
@@ -64,6 +66,55 @@ TARGETS = {
 }
 
 Distance = float | str | None
+
+#: Texture addressing at a map's borders when a tool samples across them (displace) or
+#: takes neighbours there (height2normal): repeat, as engines sample by default and as
+#: the bake treats UVs outside [0, 1]; --clamp repeats the edge texel instead.
+WRAP_DEFAULT = True
+
+
+def resolve_target(target: str | None, y_down: bool | None = None,
+                   bitangent: str | None = None, tangent_basis: str | None = None
+                   ) -> tuple[bool | None, str | None, str | None]:
+    """(y_down, bitangent, tangent_basis) of the tangent-space side: each value given, else
+    the engine preset `target`'s (`TARGETS`, `TARGET_TANGENT_BASES`), else None (the
+    caller's default: the bake's OpenGL, per-pixel and mikktspace, or what a map's
+    metadata records). Raises `InputError` for an unknown target."""
+    if target is None:
+        return y_down, bitangent, tangent_basis
+    if target not in TARGETS:
+        raise InputError(f"target {target!r} is not one of {', '.join(sorted(TARGETS))}")
+    preset_y, preset_b = TARGETS[target]
+    return (preset_y if y_down is None else y_down, bitangent or preset_b,
+            tangent_basis or TARGET_TANGENT_BASES.get(target, "mikktspace"))
+
+
+def default_padding(size: tuple[int, int]) -> int:
+    """The edge padding of a map of `size` (width, height) texels when none is given:
+    max(2, round(max(width, height) / 128)): the larger side / 128 rounded, 16 texels at
+    2048, never less than 2."""
+    return max(2, round(max(size) / 128))
+
+
+def canonical_json(doc: dict[str, Any]) -> str:
+    """`doc` as compact JSON with sorted keys: the ``bakecli:settings`` of a map, the same
+    bytes for the same settings."""
+    return json.dumps(doc, sort_keys=True, separators=(",", ":"))
+
+
+def parse_height_range(value: str | tuple | list | None, what: str = "--height-range"
+                       ) -> tuple[float, float] | None:
+    """A height range as given (None, "LO,HI" or a pair of numbers; object units) ->
+    (lo, hi) checked by `check_height_range`. Raises `InputError` naming `what`."""
+    if value is None:
+        return None
+    parts = value.split(",") if isinstance(value, str) else list(value)
+    try:
+        lo, hi = (float(x) for x in parts)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} {value!r} is not LO,HI (two numbers, object units)"
+                         ) from None
+    return check_height_range(lo, hi, what)
 
 
 #: Largest magnitude of a height range's ends, object units. A PNG height map stores
@@ -221,7 +272,7 @@ class BakeSettings:
     samples: int = 4  # supersamples per texel: 1, 4, 9 or 16 (stratified, rotated grid)
     front: Distance = None  # ray start outside the low-poly; None = 2% of the bbox diagonal
     rear: Distance = None  # ray reach inside the low-poly; None = 2% of the bbox diagonal
-    padding: int | None = None  # texels of edge padding; None = width / 128 (16 at 2048)
+    padding: int | None = None  # texels of edge padding; None = default_padding(size)
     format: str = "exr"  # exr (float) or png (8/16-bit linear)
     bit_depth: int | None = None  # png: 8 or 16 (default 16); exr: 16 (half) or 32 (default)
     exr_compression: str = "zip"  # one of EXR_COMPRESSIONS (EXR maps only)
@@ -262,17 +313,16 @@ class BakeSettings:
             raise InputError(f"--max-miss {self.max_miss} must be a fraction between 0 and 1")
         if self.threads is not None and self.threads < 1:
             raise InputError(f"--threads {self.threads} must be at least 1")
-        if self.height_range is not None:
-            object.__setattr__(self, "height_range", check_height_range(*self.height_range))
+        object.__setattr__(self, "height_range", parse_height_range(self.height_range))
         if self.cage is not None and self.front is not None:
             raise InputError("--cage and --front contradict each other: a cage sets the ray start")
 
     @property
     def padding_texels(self) -> int:
-        """Edge padding in texels: the explicit value or width / 128 (16 at 2048)."""
+        """Edge padding in texels: the explicit value or `default_padding` (16 at 2048)."""
         if self.padding is not None:
             return int(self.padding)
-        return max(2, round(max(self.size) / 128))
+        return default_padding(self.size)
 
     def replace(self, **changes: Any) -> BakeSettings:
         """A copy with some fields changed (validated again). A new `format` without a
@@ -299,7 +349,7 @@ class BakeSettings:
         """
         d = self.to_dict()
         d.pop("threads")
-        return json.dumps(d, sort_keys=True, separators=(",", ":"))
+        return canonical_json(d)
 
 
 def check_exr_compression(fmt: str, compression: str | None) -> str:

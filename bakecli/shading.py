@@ -21,6 +21,7 @@ import numpy as np
 
 from ._numba import device, njit
 from .barycentric import lerp3, unit3
+from .normals import normalize as normalize_rows  # the one definition (normals.py)
 
 
 def interpolate(corner_values: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
@@ -33,12 +34,6 @@ def interpolate(corner_values: np.ndarray, face: np.ndarray, bary: np.ndarray) -
     b1 = bary[:, 0:1].astype(np.float32, copy=False)
     b2 = bary[:, 1:2].astype(np.float32, copy=False)
     return c[:, 0] + b1 * (c[:, 1] - c[:, 0]) + b2 * (c[:, 2] - c[:, 0])
-
-
-def normalize_rows(v: np.ndarray) -> np.ndarray:
-    """(n, 3) rows scaled to unit length (zero rows stay zero), float32."""
-    n = np.sqrt(np.einsum("ij,ij->i", v, v))[:, None]
-    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
 
 
 def dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -22,13 +22,14 @@ from click.testing import CliRunner
 
 from bakecli import BakeSettings, InputError, bake
 from bakecli.cli.main import cli
-from bakecli.convert import BACKGROUND, convert_normal_map, default_radius
+from bakecli.convert import convert_normal_map
 from bakecli.frames import frame_at, low_frames
 from bakecli.imagefile import read_image
-from bakecli.mapfile import read_map
+from bakecli.mapfile import BACKGROUNDS, read_map
 from bakecli.meshio import load_mesh
 from bakecli.normals import normalize
 from bakecli.rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
+from bakecli.settings import default_padding
 from bakecli.shading import object_to_tangent, tangent_to_object
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,10 +66,10 @@ def test_object_to_tangent_reproduces_the_tangent_bake(sample):
     assert report.covered == result.covered.sum()
     filled = has_normal(obj)  # covered + padding
     assert report.covered + report.padded == filled.sum()
-    assert report.padded > 0 and report.radius == default_radius((SIZE, SIZE))
+    assert report.padded > 0 and report.radius == default_padding((SIZE, SIZE))
     err = angle_deg(converted[filled], tan[filled])
     assert err.max() < 1e-3, err.max()  # padding texels too: same frames as the bake
-    assert np.array_equal(converted[~filled], np.broadcast_to(BACKGROUND["tangent"],
+    assert np.array_equal(converted[~filled], np.broadcast_to(BACKGROUNDS["normal-tangent"],
                                                               converted[~filled].shape))
 
 

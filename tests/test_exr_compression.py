@@ -11,8 +11,8 @@ from analytic import heightfield_pair
 from clitools import run_main
 
 import bakecli
-from bakecli.imagefile import read_image, stored_settings
-from bakecli.mapfile import encode_normals
+from bakecli.imagefile import read_image
+from bakecli.mapfile import encode_normals, stored_settings
 from bakecli.settings import EXR_COMPRESSIONS
 
 

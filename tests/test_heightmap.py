@@ -60,7 +60,7 @@ def test_analytic_height_field_through_exr(tmp_path: Path, method: str, bound: f
     path = write_image(tmp_path / "h.exr", h.astype(np.float32))
     height, info = read_height_map(path)
     assert info.units == "object" and info.is_float
-    n = height_to_normal(height, method=method)
+    n = height_to_normal(height, method=method, wrap=False)
     err = angle_deg(n.astype(np.float64), truth)[4:-4, 4:-4]  # away from the borders
     assert err.mean() < 0.5
     assert err.mean() < bound, f"{method}: mean {err.mean():.4f} deg"
@@ -114,7 +114,7 @@ def test_central_differences_by_hand_clamp() -> None:
     dhdy = [[-0.25, -0.25, -1.25, 0.75],
             [-1.5, 0, 1, 1],
             [-1.25, 0.25, 2.25, 0.25]]
-    n = height_to_normal(HAND, extent=(4.0, 6.0))
+    n = height_to_normal(HAND, extent=(4.0, 6.0), wrap=False)
     np.testing.assert_allclose(n, expected(dhdx, dhdy), rtol=0, atol=1e-7)
 
 
@@ -133,7 +133,7 @@ def test_central_differences_by_hand_wrap() -> None:
 def test_sobel_by_hand() -> None:
     """Texel (1, 1): gx = (4 + 2*9 + 0) - (0 + 2*1 + 6) = 14, / 8dx = 1.75;
     gy = (0 + 2*2 + 4) - (6 + 2*2 + 0) = -2 (top row minus bottom row), / 8dy = -0.125."""
-    n = height_to_normal(HAND, extent=(4.0, 6.0), method="sobel")
+    n = height_to_normal(HAND, extent=(4.0, 6.0), method="sobel", wrap=False)
     np.testing.assert_allclose(n[1, 1], expected(1.75, -0.125), rtol=0, atol=1e-7)
 
 
@@ -141,16 +141,16 @@ def test_plus_v_is_up_the_image() -> None:
     """Heights rising towards row 0 (+V) tilt the normal towards -V: n.y < 0 (OpenGL),
     and the exact value from dh/dy = +1 per unit (default extent: dy = 1/4)."""
     ramp = np.repeat(np.array([[3.0], [2.0], [1.0], [0.0]]), 4, axis=1) * 0.25  # h = v
-    n = height_to_normal(ramp)
+    n = height_to_normal(ramp, wrap=False)
     inner = n[1:-1]
     np.testing.assert_allclose(inner, np.broadcast_to(expected(0.0, 1.0), inner.shape),
                                atol=1e-7)
     assert (inner[..., 1] < 0).all()
     # the DirectX map has green pointing the other way
-    assert (height_to_normal(ramp, y_down=True)[1:-1, :, 1] > 0).all()
+    assert (height_to_normal(ramp, y_down=True, wrap=False)[1:-1, :, 1] > 0).all()
     # and heights rising in u (h = u) tilt it towards -U
     ramp_u = ramp.T[:, ::-1]
-    assert (height_to_normal(ramp_u)[:, 1:-1, 0] < 0).all()
+    assert (height_to_normal(ramp_u, wrap=False)[:, 1:-1, 0] < 0).all()
 
 
 def test_y_down_flips_green_exactly() -> None:
@@ -177,7 +177,7 @@ def test_integer_png_reads_as_unit_range(tmp_path: Path, bits: int) -> None:
     codes = rng.integers(0, top + 1, (12, 10)).astype(np.uint8 if bits == 8 else np.uint16)
     path = write_image(tmp_path / "h.png", codes)
     height, info = read_height_map(path)
-    assert info.units == "normalised" and info.bit_depth == bits
+    assert info.units == "normalised" and info.bits == bits
     np.testing.assert_allclose(height, codes / top, atol=1e-7)
     np.testing.assert_allclose(height_to_normal(height, strength=0.2),
                                height_to_normal(codes / top * 0.2), atol=1e-6)

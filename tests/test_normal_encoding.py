@@ -14,8 +14,8 @@ import pytest
 from clitools import run_main
 
 from bakecli.compare import angle_error
-from bakecli.imagefile import bake_metadata, read_image, write_image
-from bakecli.mapfile import encode_normals, read_map
+from bakecli.imagefile import read_image, write_image
+from bakecli.mapfile import bake_metadata, encode_normals, read_map
 
 ASSETS = Path(__file__).resolve().parent.parent / "sample_assets"
 LOW = ASSETS / "drum_low.obj"

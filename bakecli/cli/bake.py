@@ -9,27 +9,34 @@ import click
 
 from ..settings import (
     HIT_MODES,
+    MAP_NAMES,
     RAY_NORMALS,
     SAMPLE_COUNTS,
-    TARGET_TANGENT_BASES,
-    TARGETS,
+    UNWRAP_MODES,
     BakeSettings,
     check_exr_compression,
     check_normal_encoding,
+    resolve_target,
 )
 from .options import (
     bit_depth_option,
+    bitangent_option,
     config_option,
     echo_json,
     exr_compression_option,
     format_option,
+    height_range_option,
     json_option,
     normal_encoding_option,
-    parse_pair,
+    say,
     size_option,
     tangent_basis_option,
+    target_option,
     y_down_option,
 )
+
+#: --maps by default: every map, in the order BakeSettings lists them.
+_DEFAULT_MAPS = ",".join(BakeSettings.maps)
 
 
 @click.command("bake")
@@ -39,11 +46,12 @@ from .options import (
               help="Output folder (created if missing). Maps are <low stem>_<map>.<ext>.")
 @config_option
 @size_option()
-@click.option("--maps", default="normal-object,normal-tangent,height", show_default=True,
-              help="Comma-separated maps: normal-object, normal-tangent, height.")
-@click.option("--samples", type=click.Choice([str(s) for s in SAMPLE_COUNTS]), default="4",
-              show_default=True, help="Supersamples per texel (stratified rotated grid), "
-              "averaged; normals renormalised after averaging.")
+@click.option("--maps", default=_DEFAULT_MAPS, show_default=True,
+              help=f"Comma-separated maps: {', '.join(MAP_NAMES)}.")
+@click.option("--samples", type=click.Choice([str(s) for s in SAMPLE_COUNTS]),
+              default=str(BakeSettings.samples), show_default=True,
+              help="Supersamples per texel (stratified rotated grid), averaged; normals "
+              "renormalised after averaging.")
 @click.option("--front", default=None, metavar="D",
               help="How far outside the low-poly rays start: object units, or a percentage of "
               "the low-poly's bounding-box diagonal (2%). Default 2%.")
@@ -53,20 +61,19 @@ from .options import (
               help="Cage mesh with the low-poly's topology: rays go from each cage point "
               "through the low-poly point and --rear beyond.")
 @click.option("--padding", type=int, default=None, metavar="PX",
-              help="Edge padding in texels around UV islands. Default: width/128 (16 at 2048).")
-@format_option
+              help="Edge padding in texels around UV islands. Default: max(2, round(max(W, "
+              "H) / 128)), 16 at 2048.")
+@format_option()
 @bit_depth_option
 @exr_compression_option
 @normal_encoding_option
-@click.option("--unwrap", type=click.Choice(["auto", "always", "never"]), default="auto",
+@click.option("--unwrap", type=click.Choice(UNWRAP_MODES), default=BakeSettings.unwrap,
               show_default=True, help="auto: unwrap with xatlas only when the low-poly has no "
               "UVs; the unwrapped low-poly is written beside the maps.")
 @y_down_option
-@click.option("--target", type=click.Choice(sorted(TARGETS)), default=None,
-              help="Engine preset: sets --y-down and --bitangent as that engine decodes.")
-@click.option("--bitangent", type=click.Choice(["per-pixel", "per-vertex"]), default=None,
-              help="Bitangent as the shader builds it: per-pixel sign*cross(N,T) (MikkTSpace "
-              "default) or an interpolated per-vertex bitangent.")
+@target_option("Engine preset: sets --y-down, --bitangent and --tangent-basis as that "
+               "engine decodes.")
+@bitangent_option()
 @tangent_basis_option
 @click.option("--ray-normals", type=click.Choice(RAY_NORMALS),
               default=BakeSettings.ray_normals, show_default=True,
@@ -85,8 +92,7 @@ from .options import (
               "seen from behind.")
 @click.option("--max-miss", type=float, default=None, metavar="FRACTION",
               help="Exit 1 when more than this fraction of rays miss (e.g. 0.01).")
-@click.option("--height-range", default=None, metavar="LO,HI",
-              help="PNG height range in object units (default: the baked data's range).")
+@height_range_option("PNG height range in object units (default: the baked data's range).")
 @click.option("--no-groups", is_flag=True, help="Ignore *_low/*_high part names: every low "
               "part sees every high part.")
 @click.option("--debug-rays", is_flag=True, help="Also write <low>_rays.png (per texel: green "
@@ -118,18 +124,17 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     from ..pipeline import bake
     from ..settings import BakeSettings
 
-    preset_y, preset_b = TARGETS.get(target, (False, "per-pixel"))
+    y_down, bitangent, tangent_basis = resolve_target(target, y_down, bitangent, tangent_basis)
     settings = BakeSettings(
         size=size, maps=maps, samples=int(samples), front=front, rear=rear, padding=padding,
         format=fmt, bit_depth=int(bit_depth) if bit_depth else None,
         exr_compression=check_exr_compression(fmt, exr_compression),
         normal_encoding=check_normal_encoding(fmt, normal_encoding), unwrap=unwrap,
-        y_down=preset_y if y_down is None else bool(y_down),
-        bitangent=bitangent or preset_b,
-        tangent_basis=tangent_basis or TARGET_TANGENT_BASES.get(target, "mikktspace"),
+        y_down=bool(y_down), bitangent=bitangent or BakeSettings.bitangent,
+        tangent_basis=tangent_basis or BakeSettings.tangent_basis,
         ray_normals=ray_normals, hit=hit,
         ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss,
-        height_range=parse_pair(height_range, "--height-range"), threads=threads,
+        height_range=height_range, threads=threads,
         groups=not no_groups, debug_rays=debug_rays,
         extra={"export_tangents": True} if export_tangents else {},
     )
@@ -163,7 +168,6 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
 
 def _print_summary(result) -> None:
     st = result.stats
-    say = lambda text: click.echo(f"bakecli: {text}", err=True)  # noqa: E731
     say(f"rays from {st['front']:.4g} outside to {st['rear']:.4g} inside (object units; "
         f"bbox diagonal {st['bbox_diagonal']:.4g})")
     say(f"{st['rays']:,} rays, {st['rays_missed']:,} missed ({100 * st['miss_fraction']:.2f}%), "

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .options import echo_json, json_option
+from .options import echo_json, json_option, say
 
 
 @click.command("batch")
@@ -22,8 +22,7 @@ from .options import echo_json, json_option
               default=60.0, show_default=True, metavar="S", help="With --scheduler: fail the "
               "unfinished jobs when the cluster has had no worker for S seconds.")
 @json_option
-@click.pass_context
-def command(ctx: click.Context, manifest, workers, scheduler, job_timeout, no_worker_timeout,
+def command(manifest, workers, scheduler, job_timeout, no_worker_timeout,
             as_json) -> None:
     """Run the bake jobs of MANIFEST (TOML: [defaults] and [[job]] entries).
 
@@ -45,16 +44,17 @@ def command(ctx: click.Context, manifest, workers, scheduler, job_timeout, no_wo
     from ..errors import BakeFailed
 
     jobs = load_manifest(manifest)
-    verbosity = ctx.obj.get("verbosity", 0) if ctx.obj else 0
 
     def on_done(report: dict) -> None:
-        if verbosity < 0 or as_json:
+        if as_json:
             return
         if report["ok"]:
-            click.echo(f"bakecli: ok     {report['name']}: {len(report['files'])} files, "
-                       f"{report['seconds']:.2f} s", err=True)
+            say(f"ok     {report['name']}: {len(report['files'])} files, "
+                f"{report['seconds']:.2f} s")
+            for f in report["files"]:
+                say(f"wrote {f}")
         else:
-            click.echo(f"bakecli: FAILED {report['name']}: {report['error']}", err=True)
+            say(f"FAILED {report['name']}: {report['error']}")
 
     if scheduler:
         reports = run_dask(jobs, scheduler, on_done, job_timeout=job_timeout,
@@ -65,10 +65,6 @@ def command(ctx: click.Context, manifest, workers, scheduler, job_timeout, no_wo
     if as_json:
         echo_json({"ok": not failed, "jobs": reports, "jobs_failed": len(failed),
                    "jobs_total": len(reports)})
-    else:  # results on stdout: the files written, one a line
-        for r in reports:
-            for f in r.get("files", []):
-                click.echo(f)
     if failed:
         names = ", ".join(r["name"] for r in failed)
         raise BakeFailed(f"{len(failed)} of {len(reports)} jobs failed: {names}")

@@ -2,35 +2,41 @@
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ..errors import InputError
 from ..settings import (
-    TARGET_TANGENT_BASES,
-    TARGETS,
+    SPACES,
+    canonical_json,
     check_exr_compression,
     check_normal_encoding,
+    default_padding,
     resolve_bit_depth,
+    resolve_target,
 )
 from .options import (
     bit_depth_option,
+    bitangent_option,
     echo_json,
     exr_compression_option,
+    format_option,
     json_option,
     normal_encoding_option,
     output_format,
     say,
     tangent_basis_option,
+    target_option,
     y_down_option,
 )
 
-log = logging.getLogger("bakecli")
+if TYPE_CHECKING:
+    from ..mapfile import MapFile
 
-_MAP_OF_SPACE = {"tangent": "normal-tangent", "object": "normal-object"}
+log = logging.getLogger("bakecli")
 
 
 @click.command("convert")
@@ -38,23 +44,19 @@ _MAP_OF_SPACE = {"tangent": "normal-tangent", "object": "normal-object"}
 @click.argument("low", type=click.Path())
 @click.option("-o", "--out", "out_path", required=True, type=click.Path(dir_okay=False),
               help="Converted map to write (.exr or .png).")
-@click.option("--to", "to", required=True, type=click.Choice(["tangent", "object"]),
+@click.option("--to", "to", required=True, type=click.Choice(SPACES),
               help="Target space: tangent (MAP is object space) or object (MAP is tangent "
               "space).")
 @y_down_option
-@click.option("--bitangent", type=click.Choice(["per-pixel", "per-vertex"]), default=None,
-              help="Bitangent of the tangent-space side: per-pixel sign*cross(N,T) "
-              "(MikkTSpace default) or an interpolated per-vertex bitangent.")
-@click.option("--target", type=click.Choice(sorted(TARGETS)), default=None,
-              help="Engine preset for the tangent-space side: sets --y-down, --bitangent "
-              "and --tangent-basis.")
+@bitangent_option("Bitangent of the tangent-space side")
+@target_option("Engine preset for the tangent-space side: sets --y-down, --bitangent and "
+               "--tangent-basis.")
 @tangent_basis_option
 @click.option("--padding", type=int, default=None, metavar="PX",
               help="Texels around the UV islands converted with the nearest island texel's "
-              "frame. Default: the map's bake padding (metadata), else width/128.")
-@click.option("--format", "fmt", type=click.Choice(["exr", "png"]), default=None,
-              help="exr (float) or png (8/16-bit linear); normals rgb = n*0.5+0.5 in both "
-              "unless --normal-encoding raw. Default: from -o's extension.")
+              "frame. Default: the map's bake padding (metadata), else the bake's default "
+              "(max(2, round(max(W, H) / 128)): 16 at 2048).")
+@format_option(from_extension=True)
 @bit_depth_option
 @exr_compression_option
 @normal_encoding_option
@@ -77,9 +79,9 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
           -o out/crate_normal_unreal.png --to tangent --target unreal
       bakecli convert wrong_space.png crate_low.obj -o object.exr --to object
     """
-    from ..convert import convert_normal_map, default_radius
+    from ..convert import convert_normal_map
     from ..frames import low_frames
-    from ..mapfile import read_map, write_map
+    from ..mapfile import NORMAL_MAP_OF_SPACE, conventions_metadata, read_map, write_map
     from ..meshio import load_mesh
 
     out = Path(out_path)
@@ -96,16 +98,15 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
 
     source = read_map(map_path, kind="normal")
     kind = source.map_name
-    if kind == _MAP_OF_SPACE[to]:
+    if kind == NORMAL_MAP_OF_SPACE[to]:
         raise InputError(f"map is already {to}-space ({kind}, from its metadata)", map_path)
     source_settings = source.settings
-    y_down, bitangent = _tangent_conventions(to, y_down, bitangent, target, source,
-                                             map_path)
-    basis = _tangent_basis(to, tangent_basis, target, source, map_path)
-    h, w = source.values.shape[:2]
+    y_down, bitangent, basis = _tangent_side(to, y_down, bitangent, tangent_basis, target,
+                                             source)
+    w, h = source.size
     if padding is None:
         padding = source_settings.get("padding") if isinstance(
-            source_settings.get("padding"), int) else default_radius((w, h))
+            source_settings.get("padding"), int) else default_padding((w, h))
 
     low_mesh = load_mesh(low, role="low-poly")
     converted, report = convert_normal_map(source.values, low_mesh, to, y_down=y_down,
@@ -116,64 +117,44 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
                          "the mesh the map was baked on?", low)
 
     settings = dict(source_settings)
-    settings.update({"size": [w, h], "maps": [_MAP_OF_SPACE[to]], "format": fmt,
+    settings.update({"size": [w, h], "maps": [NORMAL_MAP_OF_SPACE[to]], "format": fmt,
                      "bit_depth": depth, "exr_compression": compression,
                      "normal_encoding": encoding, "padding": padding})
-    if to == "tangent":
-        settings.update({"y_down": y_down, "bitangent": bitangent, "tangent_basis": basis})
     extra = {
         "converted_from": str(map_path),
         "low_poly": str(low),
     }
     if to == "tangent":
-        extra.update({"tangent_basis": basis, "bitangent": bitangent,
-                      "convention": "directx-y-down" if y_down else "opengl-y-up"})
-    write_map(out, _MAP_OF_SPACE[to], converted, fmt=fmt, bit_depth=depth,
-              settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")),
-              extra=extra, compression=compression, normal_encoding=encoding)
+        settings.update({"y_down": y_down, "bitangent": bitangent, "tangent_basis": basis})
+        extra.update(conventions_metadata(y_down, bitangent, basis))
+    write_map(out, NORMAL_MAP_OF_SPACE[to], converted, fmt=fmt, bit_depth=depth,
+              settings_json=canonical_json(settings), extra=extra, compression=compression,
+              normal_encoding=encoding)
     doc = {"ok": True, "file": str(out), "to": to, "size": [w, h], "y_down": y_down,
            "bitangent": bitangent, **report.as_dict()}
     if as_json:
         echo_json(doc)
     else:
-        say(f"bakecli: wrote {out} ({w}x{h}, {to} space, {report.covered:,} texels "
+        say(f"wrote {out} ({w}x{h}, {to} space, {report.covered:,} texels "
             f"on the UVs, {report.padded:,} padding texels)")
 
 
-def _tangent_basis(to, given, target, source, map_path) -> str:
-    """--tangent-basis of the tangent-space side: the flag, else --target's, else (when
-    reading a tangent-space map) the basis its metadata records, else mikktspace."""
-    preset = TARGET_TANGENT_BASES.get(target, "mikktspace") if target else None
-    basis = given or preset
-    if to == "object" and ("bakecli:tangent_basis" in source.meta
-                           or "tangent_basis" in source.settings):
-        if basis is not None and basis != source.tangent_basis:
-            log.warning("%s: --tangent-basis %s differs from the map's metadata (%s)",
-                        map_path, basis, source.tangent_basis)
-        basis = basis or source.tangent_basis
-    return basis or "mikktspace"
+def _tangent_side(to: str, y_down: bool | None, bitangent: str | None, basis: str | None,
+                  target: str | None, source: MapFile) -> tuple[bool, str, str]:
+    """(y_down, bitangent, tangent_basis) of the tangent-space side: each flag, else
+    --target's preset (`settings.resolve_target`), else (when MAP is the tangent-space
+    side) what its metadata records (`MapFile.recorded`), else OpenGL, per-pixel and
+    mikktspace. A flag or preset that contradicts the metadata wins, with a warning."""
+    from ..mapfile import Conventions
 
-
-def _tangent_conventions(to, y_down, bitangent, target, source, map_path
-                         ) -> tuple[bool, str]:
-    """--y-down / --bitangent of the tangent-space side: the flags, else --target, else
-    (when reading a tangent-space map) what its metadata records (`mapfile.read_map`),
-    else OpenGL and per-pixel."""
-    preset_y, preset_b = TARGETS.get(target, (None, None))
-    y = y_down if y_down is not None else preset_y
-    b = bitangent or preset_b
-    if to == "object":  # the input is tangent space: its metadata says how it was made
-        meta = source.meta
-        recorded = "bakecli:convention" in meta or "y_down" in source.settings
-        meta_y = source.y_down if recorded else None
-        meta_b = source.bitangent if (meta.get("bakecli:bitangent") or source.settings.get(
-            "bitangent")) else None
-        for name, given, stored in (("--y-down", y, meta_y), ("--bitangent", b, meta_b)):
-            if given is not None and stored is not None and given != stored:
-                log.warning("%s: %s %s differs from the map's metadata (%s)", map_path, name,
-                            given, stored)
-        y = meta_y if y is None else y
-        b = meta_b if b is None else b
-    return bool(y), b or "per-pixel"
-
-
+    given = resolve_target(target, y_down, bitangent, basis)
+    rec = source.recorded if to == "object" else Conventions()
+    chosen = []
+    for name, flag, stored in zip(("--y-down", "--bitangent", "--tangent-basis"), given,
+                                  (rec.y_down, rec.bitangent, rec.tangent_basis), strict=True):
+        if flag is not None and stored is not None and flag != stored:
+            log.warning("%s: %s %s differs from the map's metadata (%s)", source.path, name,
+                        flag, stored)
+        chosen.append(stored if flag is None else flag)
+    y, b, t = chosen
+    return bool(y), b or "per-pixel", t or "mikktspace"

@@ -9,7 +9,7 @@ import click
 
 from ..errors import InputError
 from ..settings import RAY_NORMALS, BakeSettings
-from .options import echo_json, json_option, say
+from .options import echo_json, high_option, high_path, json_option, say, wrap_option
 
 
 @click.command("displace")
@@ -29,31 +29,29 @@ from .options import echo_json, json_option, say
               help="Displacement directions, as the bake's --ray-normals (default: what the "
               "height map's metadata says it was baked with, else "
               f"{BakeSettings.ray_normals}).")
-@click.option("--wrap/--clamp", default=True, show_default=True,
-              help="Texture addressing at the map's borders: repeat, or clamp to the edge.")
-@click.option("--compare", "high", type=click.Path(), default=None,
-              help="High-poly mesh: print the mean and max distance from the displaced "
-              "surface to it.")
+@wrap_option()
+@high_option("High-poly mesh: print the mean and max distance from the displaced surface "
+             "to it (--compare, the old name, still works).", old_name="--compare")
 @click.option("--points", type=click.IntRange(1, 1_000_000), default=20_000,
-              show_default=True, help="With --compare: surface points sampled (fixed seed).")
+              show_default=True, help="With --high: surface points sampled (fixed seed).")
 @json_option
-def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap, high, points,
-            as_json) -> None:
+def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap, high,
+            high_alias, points, as_json) -> None:
     """Tessellate LOW and move its vertices along their normals by the height map HEIGHT.
 
     The result is the high-poly rebuilt from the bake, for engines without tessellation.
-    Prints `triangles=N` and, with --compare, `mean=D max=D` (object units), on stdout.
+    Prints `triangles=N` and, with --high, `mean=D max=D` (object units), on stdout.
 
     \b
     Example:
       bakecli displace rock_low.obj out/rock_low_height.exr -o rock_disp.obj --level 5 \\
-          --compare rock_high.ply
+          --high rock_high.ply
     """
     from ..displace import compare_to, displace_mesh
     from ..heightmap import read_height_map
-    from ..imagefile import stored_settings
     from ..meshio import MESH_EXTENSIONS, load_mesh, write_mesh
 
+    high = high_path(high, high_alias)
     if level is not None and max_edge is not None:
         raise click.UsageError("--level and --max-edge contradict each other; give one")
     if level is None and max_edge is None:
@@ -69,13 +67,9 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     t0 = time.perf_counter()
     low_mesh = load_mesh(low, role="low-poly")
     high_mesh = load_mesh(high, role="high-poly") if high else None
-    h, info = read_height_map(height)
-    kind = info.metadata.get("bakecli:map", "")
-    if kind and kind != "height":
-        raise InputError(f"is a {kind} map (bakecli:map), not a height map", height)
+    h, info = read_height_map(height)  # refuses a normal map, naming its kind
     if ray_normals is None:
-        ray_normals = str(stored_settings(info.metadata).get("ray_normals",
-                                                             BakeSettings.ray_normals))
+        ray_normals = str(info.settings.get("ray_normals", BakeSettings.ray_normals))
     if low_mesh.uvs is None:
         raise InputError("low-poly has no UVs; displace needs the UVs the height map was "
                          "baked for (bake writes <low>_unwrapped.obj when it unwraps)", low)
@@ -94,4 +88,4 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     if high_mesh is not None:
         line += f" mean={doc['mean']:.6g} max={doc['max']:.6g}"
     click.echo(line)
-    say(f"bakecli: wrote {out} ({doc['vertices']:,} vertices, {doc['seconds']:.2f} s)")
+    say(f"wrote {out} ({doc['vertices']:,} vertices, {doc['seconds']:.2f} s)")

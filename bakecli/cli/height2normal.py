@@ -2,20 +2,26 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import click
 
 from ..errors import InputError
-from ..settings import check_exr_compression, check_normal_encoding, resolve_bit_depth
+from ..settings import (
+    canonical_json,
+    check_exr_compression,
+    check_normal_encoding,
+    resolve_bit_depth,
+)
 from .options import (
     bit_depth_option,
     exr_compression_option,
+    format_option,
     normal_encoding_option,
     output_format,
     say,
+    wrap_option,
     y_down_option,
 )
 
@@ -27,18 +33,15 @@ from .options import (
 @click.option("--strength", type=float, default=1.0, show_default=True,
               help="Height scale: EXR heights are object units times S; 8/16-bit PNG heights "
               "read as 0..1 times S (a bake's PNG with bakecli:height_range: object units).")
-@click.option("--wrap/--clamp", default=False, show_default=True,
-              help="Border texels: neighbours from the opposite border (tiling) or the edge "
-              "texel repeated.")
+@wrap_option("Border texels: neighbours from the opposite border (repeat addressing, as "
+             "engines sample and a tiling texture needs) or the edge texel repeated.")
 @click.option("--method", type=click.Choice(["central", "sobel"]), default="central",
               show_default=True, help="central differences, or the 3x3 Sobel kernel at the "
               "same derivative scale.")
 @y_down_option
 @click.option("--extent", default="1", show_default=True, metavar="W[xH]",
               help="Object units the map spans (default the 1x1 UV square; W alone = WxW).")
-@click.option("--format", "fmt", type=click.Choice(["exr", "png"]), default=None,
-              help="exr (float) or png (8/16-bit linear); rgb = n*0.5+0.5 in both unless "
-              "--normal-encoding raw. Default: from -o's extension.")
+@format_option(from_extension=True)
 @bit_depth_option
 @exr_compression_option
 @normal_encoding_option
@@ -54,7 +57,7 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
       bakecli height2normal rock_height.exr -o rock_normal.png --strength 2 --wrap
     """
     from ..heightmap import height_to_normal, read_height_map
-    from ..mapfile import write_map
+    from ..mapfile import conventions_metadata, write_map
 
     out = Path(out_path)
     fmt = output_format(out, fmt)
@@ -79,14 +82,12 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
         "source_height_range": list(info.height_range) if info.height_range else None,
         "size": [h.shape[1], h.shape[0]],
     }
-    extra = {
-        "tangent_basis": "uv-square (T = +U, B = +V)",
-        "convention": "directx-y-down" if y_down else "opengl-y-up",
-    }
+    # the frame of the UV square, not a mesh's MikkTSpace basis: recorded as such
+    extra = conventions_metadata(bool(y_down), tangent_basis="uv-square (T = +U, B = +V)")
     write_map(out, "normal-tangent", normals, fmt=fmt, bit_depth=depth,
-              settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")),
-              extra=extra, compression=compression, normal_encoding=encoding)
-    say(f"bakecli: wrote {out} ({h.shape[1]}x{h.shape[0]}, {method}, "
+              settings_json=canonical_json(settings), extra=extra, compression=compression,
+              normal_encoding=encoding)
+    say(f"wrote {out} ({h.shape[1]}x{h.shape[0]}, {method}, "
         f"{'wrap' if wrap else 'clamp'}, strength {strength:g})")
 
 

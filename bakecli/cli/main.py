@@ -17,6 +17,13 @@ import click
 from .. import __version__
 from ..logs import configure_logging
 
+#: The -v count (less the -q count) from which a failure shows its traceback: -vv, also
+#: spelled -v -v, --verbose --verbose or -vvv.
+TRACEBACK_VERBOSITY = 2
+#: The verbosity the group parsed for the running command (click's counts, set by `cli`);
+#: the error boundary in `_run` reads it after click has unwound.
+_verbosity = 0
+
 #: subcommand -> (module, one-line help). Modules are imported only when needed.
 COMMANDS = {
     "bake": ("bakecli.cli.bake", "Bake maps of high-poly meshes onto a low-poly's UVs."),
@@ -73,17 +80,14 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
     Example:
       bakecli bake crate_low.obj crate_high.ply -o out --size 2048 --samples 4
     """
-    verbosity = verbose - quiet
+    global _verbosity
+    verbosity = _verbosity = verbose - quiet
     ctx.ensure_object(dict)
     ctx.obj["verbosity"] = verbosity
     level = max(logging.DEBUG, logging.WARNING - 10 * verbosity)
     if verbosity < 0:
         level = logging.ERROR
     configure_logging(level)
-
-
-def _one_line(text: str) -> str:
-    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 
 def _fail(args: list[str], message: str, code: int, kind: str = "error: ") -> int:
@@ -133,9 +137,10 @@ def _interrupted_document(message: str, code: int) -> str | None:
 
 def _run(args: list[str]) -> int:
     """The CLI on `args` behind the error boundary of `main`; the exit code."""
-    from ..errors import EXIT_BAKE_FAILED, EXIT_INPUT_ERROR, BakeError
+    from ..errors import EXIT_BAKE_FAILED, EXIT_INPUT_ERROR, BakeError, one_line
 
-    debug = "-vv" in args or args.count("-v") >= 2 or "--verbose=2" in args
+    global _verbosity
+    _verbosity = 0
     try:
         cli.main(args=args, prog_name="bakecli", standalone_mode=False)
     except click.exceptions.Exit as exc:
@@ -147,26 +152,26 @@ def _run(args: list[str]) -> int:
         hint = ""
         if isinstance(exc, click.UsageError) and exc.ctx is not None:
             hint = f" (see '{exc.ctx.command_path} --help')"
-        return _fail(args, f"{_one_line(exc.format_message())}{hint}", exc.exit_code)
+        return _fail(args, f"{one_line(exc.format_message())}{hint}", exc.exit_code)
     except click.Abort:  # click's wrapper of an EOF at a prompt
         click.echo("bakecli: aborted", err=True)
         return 130
     except BakeError as exc:
-        return _fail(args, _one_line(str(exc)), exc.exit_code)
+        return _fail(args, one_line(str(exc)), exc.exit_code)
     except MemoryError:
         return _fail(args, "out of memory; try a smaller --size", EXIT_BAKE_FAILED)
     except OSError as exc:
-        if debug:
+        if _verbosity >= TRACEBACK_VERBOSITY:
             raise
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        return _fail(args, f"{where}{_one_line(exc.strerror or str(exc))}",
+        return _fail(args, f"{where}{one_line(exc.strerror or str(exc))}",
                      EXIT_INPUT_ERROR if isinstance(exc, (FileNotFoundError, PermissionError,
                                                           IsADirectoryError))
                      else EXIT_BAKE_FAILED)
     except Exception as exc:  # a bug: one line unless -vv
-        if debug:
+        if _verbosity >= TRACEBACK_VERBOSITY:
             raise
-        return _fail(args, f"{type(exc).__name__}: {_one_line(str(exc))} (run with -vv for "
+        return _fail(args, f"{type(exc).__name__}: {one_line(str(exc))} (run with -vv for "
                      "the traceback)", EXIT_BAKE_FAILED, "internal error: ")
     return 0
 

@@ -1,16 +1,24 @@
 """options.py: click options shared by several subcommands, so a flag means one thing.
 
-| option           | commands                        | meaning                              |
-|------------------|---------------------------------|--------------------------------------|
-| --size           | bake, convert, preview          | WIDTH[xHEIGHT] in texels / pixels    |
-| --y-down         | bake, convert, height2normal    | DirectX green-down normal maps       |
-| --format         | bake, convert, height2normal    | exr or png                           |
-| --bit-depth      | bake, convert, height2normal    | png 8/16, exr 16 (half)/32 (float)   |
-| --exr-compression| bake, convert, height2normal    | lossless EXR codec (default zip)     |
-| --normal-encoding| bake, convert, height2normal    | EXR normals n*0.5+0.5 (default) / raw|
-| --tangent-basis  | bake, convert                   | mikktspace.c or Blender's pairing    |
-| --json           | bake, check, info, batch        | one JSON document on stdout          |
-| --config         | bake                            | TOML file of option defaults         |
+Their choices come from bakecli.settings (the single source: a new format, codec, basis
+or engine preset there is a new choice here).
+
+| option            | commands                              | meaning                            |
+|-------------------|---------------------------------------|------------------------------------|
+| --size            | bake, preview                         | WIDTH[xHEIGHT] in texels / pixels  |
+| --y-down          | bake, convert, height2normal, preview | DirectX green-down normal maps     |
+| --bitangent       | bake, convert                         | per-pixel or per-vertex bitangent  |
+| --target          | bake, convert                         | sets y-down, bitangent and basis   |
+| --tangent-basis   | bake, convert                         | mikktspace.c or Blender's pairing  |
+| --format          | bake, convert, height2normal          | exr or png                         |
+| --bit-depth       | bake, convert, height2normal          | png 8/16, exr 16 (half)/32 (float) |
+| --exr-compression | bake, convert, height2normal          | lossless EXR codec (default zip)   |
+| --normal-encoding | bake, convert, height2normal          | EXR normals n*0.5+0.5 / raw        |
+| --height-range    | bake, preview                         | LO,HI: a PNG height map's range    |
+| --high            | displace, preview                     | the high-poly to compare with      |
+| --wrap/--clamp    | displace, height2normal               | border addressing (default wrap)   |
+| --json            | all but height2normal                 | one JSON document on stdout        |
+| --config          | bake                                  | TOML file of option defaults       |
 """
 
 from __future__ import annotations
@@ -24,6 +32,16 @@ from typing import Any
 import click
 
 from ..errors import InputError
+from ..settings import (
+    BIT_DEPTHS,
+    BITANGENT_MODES,
+    EXR_COMPRESSIONS,
+    FORMATS,
+    NORMAL_ENCODINGS,
+    TANGENT_BASES,
+    TARGETS,
+    WRAP_DEFAULT,
+)
 
 
 def size_option(default: str | None = "2048", help_text: str | None = None) -> Callable:
@@ -37,31 +55,85 @@ y_down_option = click.option(
     "--y-down", is_flag=True, default=None,
     help="DirectX convention: green points down (-V). Default: OpenGL, green up (+V).",
 )
-format_option = click.option(
-    "--format", "fmt", type=click.Choice(["exr", "png"]), default="exr", show_default=True,
-    help="exr: float; png: 8/16-bit linear (not sRGB). Normals are rgb = n*0.5+0.5 in "
-    "both (see --normal-encoding); heights are object units in EXR.",
-)
+
+
+def format_option(from_extension: bool = False) -> Callable:
+    """--format: "exr" by default (bake), or from -o's extension (`output_format`)."""
+    return click.option(
+        "--format", "fmt", type=click.Choice(FORMATS), default=None if from_extension
+        else FORMATS[0], show_default=not from_extension,
+        help="exr: float; png: 8/16-bit linear (not sRGB). Normals are rgb = n*0.5+0.5 in "
+        "both (see --normal-encoding); heights are object units in EXR."
+        + (" Default: from -o's extension." if from_extension else ""),
+    )
+
+
 bit_depth_option = click.option(
-    "--bit-depth", type=click.Choice(["8", "16", "32"]), default=None,
+    "--bit-depth", type=click.Choice(sorted({str(d) for ds in BIT_DEPTHS.values() for d in ds},
+                                            key=int)), default=None,
     help="png: 8 or 16 (default 16); exr: 16 (half) or 32 (float, default).",
 )
 exr_compression_option = click.option(
-    "--exr-compression", type=click.Choice(["zip", "zips", "piz", "rle", "none"]), default=None,
+    "--exr-compression", type=click.Choice(EXR_COMPRESSIONS), default=None,
     help="EXR compression, all lossless: zip (default), zips, piz (small files for noisy "
     "maps), rle, none (fastest to write, largest files).",
 )
 normal_encoding_option = click.option(
-    "--normal-encoding", type=click.Choice(["encoded", "raw"]), default=None,
+    "--normal-encoding", type=click.Choice(NORMAL_ENCODINGS), default=None,
     help="Normal maps: encoded rgb = n*0.5+0.5 (default, as engines and Blender's Normal "
     "Map node decode any image) or raw: the unit vector itself (EXR only).",
 )
 tangent_basis_option = click.option(
-    "--tangent-basis", type=click.Choice(["mikktspace", "mikktspace-blender"]), default=None,
+    "--tangent-basis", type=click.Choice(TANGENT_BASES), default=None,
     help="Tangent basis: mikktspace (mikktspace.c bit for bit: Unity, Unreal, Godot, most "
     "tools) or mikktspace-blender (every twin edge paired, as Blender's MikkTSpace). "
     "Default: --target blender's, else mikktspace.",
 )
+
+
+def bitangent_option(what: str = "Bitangent as the shader builds it") -> Callable:
+    return click.option(
+        "--bitangent", type=click.Choice(BITANGENT_MODES), default=None,
+        help=f"{what}: per-pixel sign*cross(N,T) (MikkTSpace default) or an interpolated "
+        "per-vertex bitangent.",
+    )
+
+
+def target_option(help_text: str) -> Callable:
+    return click.option("--target", type=click.Choice(sorted(TARGETS)), default=None,
+                        help=help_text)
+
+
+def height_range_option(help_text: str) -> Callable:
+    return click.option("--height-range", default=None, metavar="LO,HI", help=help_text)
+
+
+def high_option(help_text: str, old_name: str | None = None) -> Callable:
+    """--high HIGH, the high-poly a command compares with. `old_name` (displace's
+    --compare) stays accepted as a hidden alias, so scripts written for it keep working:
+    the command gets it as ``high_alias`` and merges the two with `high_path`."""
+    def decorate(fn: Callable) -> Callable:
+        if old_name is not None:
+            fn = click.option(old_name, "high_alias", type=click.Path(), default=None,
+                              hidden=True)(fn)
+        return click.option("--high", type=click.Path(), default=None, help=help_text)(fn)
+    return decorate
+
+
+def high_path(high: str | None, high_alias: str | None) -> str | None:
+    """The high-poly path of --high or its hidden old name (the same file twice is fine;
+    two different ones are a usage error)."""
+    if high is not None and high_alias is not None and high != high_alias:
+        raise click.UsageError("--compare is the old name of --high; give one of them")
+    return high if high is not None else high_alias
+
+
+def wrap_option(help_text: str = "Texture addressing at the map's borders: repeat, as "
+                "engines sample by default, or clamp to the edge texel.") -> Callable:
+    return click.option("--wrap/--clamp", default=WRAP_DEFAULT, show_default=True,
+                        help=help_text)
+
+
 json_option = click.option(
     "--json", "as_json", is_flag=True, help="Print one JSON document on stdout (sorted keys).",
 )
@@ -80,12 +152,23 @@ def echo_json(doc: Any) -> None:
 json_printed = False
 
 
-def say(text: str) -> None:
-    """A status line on stderr ("bakecli: wrote ..."): shown unless -q."""
+def verbosity() -> int:
+    """The -v count less the -q count of this run (0 outside a command)."""
     ctx = click.get_current_context(silent=True)
     root = ctx.find_root() if ctx is not None else None
-    if ((root.obj or {}).get("verbosity", 0) if root is not None else 0) >= 0:
-        click.echo(text, err=True)
+    return (root.obj or {}).get("verbosity", 0) if root is not None else 0
+
+
+def say(text: str) -> None:
+    """A status line on stderr, ``bakecli: <text>``, shown unless -q.
+
+    The rule for every command: stdout carries only what the command was asked for (its
+    --json document, or figures such as check's and displace's), so it can be piped;
+    everything about the run goes to stderr through here, and each file a command
+    writes is one such line, ``bakecli: wrote PATH`` (bake and batch list every file
+    they wrote; --json documents list them too, under "files" or "file")."""
+    if verbosity() >= 0:
+        click.echo(f"bakecli: {text}", err=True)
 
 
 def _to_json(obj: Any) -> Any:
@@ -138,17 +221,6 @@ config_option = click.option(
     expose_value=False, help="TOML file with option defaults (same names as the options; "
     "options on the command line win).",
 )
-
-
-def parse_pair(value: str | None, option: str) -> tuple[float, float] | None:
-    """"LO,HI" -> (lo, hi)."""
-    if value is None:
-        return None
-    try:
-        lo, hi = (float(x) for x in value.split(","))
-    except ValueError:
-        raise click.BadParameter(f"{value!r} is not LO,HI", param_hint=option) from None
-    return lo, hi
 
 
 MAP_FORMATS = {".exr": "exr", ".png": "png"}

@@ -8,7 +8,15 @@ from __future__ import annotations
 
 import click
 
-from .options import echo_json, json_option, parse_pair, size_option, y_down_option
+from .options import (
+    echo_json,
+    height_range_option,
+    high_option,
+    json_option,
+    say,
+    size_option,
+    y_down_option,
+)
 
 MODE_CHOICES = ("flat", "normal", "parallax", "pom", "displacement", "high", "sheet")
 
@@ -21,8 +29,7 @@ MODE_CHOICES = ("flat", "normal", "parallax", "pom", "displacement", "high", "sh
 @click.option("--height-map", "height_map", type=click.Path(), default=None,
               help="Height map baked for LOW (EXR object units, or PNG with "
               "bakecli:height_range); needed by parallax, pom and displacement.")
-@click.option("--high", type=click.Path(), default=None,
-              help="The high-poly: the `high` reference mode, and the similarity figures.")
+@high_option("The high-poly: the `high` reference mode, and the similarity figures.")
 @click.option("--mode", type=click.Choice(MODE_CHOICES), default="sheet", show_default=True,
               help="What to render; sheet: every mode the inputs allow, labelled, side by "
               "side.")
@@ -49,12 +56,10 @@ MODE_CHOICES = ("flat", "normal", "parallax", "pom", "displacement", "high", "sh
               help="displacement: split edges longer than L object units (default: two "
               "pixels at the object's distance from the camera).")
 @y_down_option
-@click.option("--height-range", default=None, metavar="LO,HI",
-              help="Object units of an 8/16-bit height map without bakecli:height_range.")
+@height_range_option("Object units of an 8/16-bit height map without bakecli:height_range.")
 @json_option
-@click.pass_context
-def command(ctx: click.Context, low, normal_map, height_map, high, mode, out, light, view,
-            size, zoom, pom_steps, parallax_scale, level, max_edge, y_down, height_range,
+def command(low, normal_map, height_map, high, mode, out, light, view, size, zoom,
+            pom_steps, parallax_scale, level, max_edge, y_down, height_range,
             as_json) -> None:
     """Render LOW with its baked maps on the CPU (Embree ray casting), to a PNG.
 
@@ -69,20 +74,19 @@ def command(ctx: click.Context, low, normal_map, height_map, high, mode, out, li
     from ..meshio import load_mesh
     from ..preview import Shading, preview, read_maps
     from ..samefile import refuse_overwrite
-    from ..settings import parse_size
+    from ..settings import parse_height_range, parse_size
 
     refuse_overwrite([out], [low, normal_map, height_map, high], "input")
     light_dir = _parse_vector(light, "--light", 3) if light else None
     az, el = _parse_vector(view, "--view", 2)
     maps = read_maps(normal_map, height_map, y_down=y_down,
-                     height_range=parse_pair(height_range, "--height-range"))
+                     height_range=parse_height_range(height_range))
     low_mesh = load_mesh(low, role="low-poly")
     high_mesh = load_mesh(high, role="high-poly") if high else None
     result = preview(
         low_mesh, maps, mode, high=high_mesh, size=parse_size(size), view=(az, el),
         shading=Shading(light=light_dir), pom_steps=pom_steps, height_scale=parallax_scale,
         level=level, max_edge=max_edge, zoom=zoom, out=out)
-    verbosity = ctx.obj.get("verbosity", 0) if ctx.obj else 0
     if as_json:
         echo_json({"ok": True, "output": out, "mode": mode, **result.stats,
                    "similarity": result.similarity})
@@ -91,9 +95,8 @@ def command(ctx: click.Context, low, normal_map, height_map, high, mode, out, li
         psnr = "inf" if s["psnr_db"] is None else f"{s['psnr_db']:.3f}"
         click.echo(f"similarity mode={m} psnr_db={psnr} mean_error={s['mean_error']:.3f} "
                    f"pixels={s['pixels']}")
-    if verbosity >= 0:
-        h, w = result.image.shape[:2]
-        click.echo(f"bakecli: wrote {out} ({mode}, {w}x{h} sRGB PNG)", err=True)
+    h, w = result.image.shape[:2]
+    say(f"wrote {out} ({mode}, {w}x{h} sRGB PNG)")
 
 
 def _parse_vector(text: str, option: str, count: int) -> tuple[float, ...]:
