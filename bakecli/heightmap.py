@@ -25,9 +25,9 @@ import numpy as np
 
 from .errors import InputError
 from .mapfile import MapFile, read_map
+from .settings import HEIGHT_METHODS as METHODS
 from .settings import WRAP_DEFAULT
 
-METHODS = ("central", "sobel")
 #: Smallest texel and largest map extent (object units) `height_to_normal` accepts: a
 #: texel of 1e-300 made every slope overflow to inf and the normals NaN.
 MIN_TEXEL = 1e-30

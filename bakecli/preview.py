@@ -78,9 +78,9 @@ import numpy as np
 
 from .errors import InputError
 from .meshio import MeshArrays
+from .settings import PREVIEW_MODES as MODES
 from .settings import BakeSettings
 
-MODES = ("flat", "normal", "parallax", "pom", "displacement", "high")
 #: Modes that need a height map.
 HEIGHT_MODES = ("parallax", "pom", "displacement")
 #: Vertical field of view of the orbit camera, degrees.

@@ -37,6 +37,10 @@ HIT_MODES = ("front", "first", "nearest")
 BITANGENT_MODES = ("per-pixel", "per-vertex")
 #: The spaces a normal map is in: the low-poly's tangent space or object space.
 SPACES = ("tangent", "object")
+#: height2normal's finite differences (see heightmap.height_to_normal).
+HEIGHT_METHODS = ("central", "sobel")
+#: What a preview renders (see preview.preview); "sheet" is all of them side by side.
+PREVIEW_MODES = ("flat", "normal", "parallax", "pom", "displacement", "high")
 #: EXR compressions, all lossless and opened by every OpenEXR reader: zip (the default,
 #: blocks of 16 rows), zips (single rows), piz (wavelet: small files for noisy data), rle
 #: and none (the fastest to write, the largest files).

@@ -12,21 +12,15 @@ from ..errors import InputError
 from ..settings import (
     SPACES,
     canonical_json,
-    check_exr_compression,
-    check_normal_encoding,
     default_padding,
-    resolve_bit_depth,
     resolve_target,
 )
 from .options import (
-    bit_depth_option,
     bitangent_option,
     echo_json,
-    exr_compression_option,
-    format_option,
     json_option,
-    normal_encoding_option,
-    output_format,
+    map_output_options,
+    output_encoding,
     say,
     tangent_basis_option,
     target_option,
@@ -56,10 +50,7 @@ log = logging.getLogger("bakecli")
               help="Texels around the UV islands converted with the nearest island texel's "
               "frame. Default: the map's bake padding (metadata), else the bake's default "
               "(max(2, round(max(W, H) / 128)): 16 at 2048).")
-@format_option(from_extension=True)
-@bit_depth_option
-@exr_compression_option
-@normal_encoding_option
+@map_output_options
 @json_option
 def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basis, padding,
             fmt, bit_depth, exr_compression, normal_encoding, as_json) -> None:
@@ -85,10 +76,8 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
     from ..meshio import load_mesh
 
     out = Path(out_path)
-    fmt = output_format(out, fmt)
-    depth = resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None)
-    compression = check_exr_compression(fmt, exr_compression)
-    encoding = check_normal_encoding(fmt, normal_encoding)
+    fmt, depth, compression, encoding = output_encoding(out, fmt, bit_depth, exr_compression,
+                                                        normal_encoding)
     from ..samefile import refuse_overwrite
 
     refuse_overwrite([out], [map_path], "input map")

@@ -8,18 +8,10 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from ..settings import (
-    canonical_json,
-    check_exr_compression,
-    check_normal_encoding,
-    resolve_bit_depth,
-)
+from ..settings import HEIGHT_METHODS, canonical_json
 from .options import (
-    bit_depth_option,
-    exr_compression_option,
-    format_option,
-    normal_encoding_option,
-    output_format,
+    map_output_options,
+    output_encoding,
     say,
     wrap_option,
     y_down_option,
@@ -35,16 +27,13 @@ from .options import (
               "read as 0..1 times S (a bake's PNG with bakecli:height_range: object units).")
 @wrap_option("Border texels: neighbours from the opposite border (repeat addressing, as "
              "engines sample and a tiling texture needs) or the edge texel repeated.")
-@click.option("--method", type=click.Choice(["central", "sobel"]), default="central",
+@click.option("--method", type=click.Choice(HEIGHT_METHODS), default=HEIGHT_METHODS[0],
               show_default=True, help="central differences, or the 3x3 Sobel kernel at the "
               "same derivative scale.")
 @y_down_option
 @click.option("--extent", default="1", show_default=True, metavar="W[xH]",
               help="Object units the map spans (default the 1x1 UV square; W alone = WxW).")
-@format_option(from_extension=True)
-@bit_depth_option
-@exr_compression_option
-@normal_encoding_option
+@map_output_options
 def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_depth,
             exr_compression, normal_encoding) -> None:
     """Make a tangent-space normal map from the height map HEIGHT (EXR or 8/16-bit PNG).
@@ -60,10 +49,8 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     from ..mapfile import conventions_metadata, write_map
 
     out = Path(out_path)
-    fmt = output_format(out, fmt)
-    depth = resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None)
-    compression = check_exr_compression(fmt, exr_compression)
-    encoding = check_normal_encoding(fmt, normal_encoding)
+    fmt, depth, compression, encoding = output_encoding(out, fmt, bit_depth, exr_compression,
+                                                        normal_encoding)
     ext = _parse_extent(extent)
     if not math.isfinite(strength):
         raise InputError(f"--strength {strength} must be a finite number")

@@ -91,6 +91,14 @@ tangent_basis_option = click.option(
 )
 
 
+def map_output_options(fn: Callable) -> Callable:
+    """--format (default: from -o's extension), --bit-depth, --exr-compression and
+    --normal-encoding: how convert and height2normal write their normal map (checked by
+    `output_encoding`)."""
+    return format_option(from_extension=True)(
+        bit_depth_option(exr_compression_option(normal_encoding_option(fn))))
+
+
 def bitangent_option(what: str = "Bitangent as the shader builds it") -> Callable:
     return click.option(
         "--bitangent", type=click.Choice(BITANGENT_MODES), default=None,
@@ -237,3 +245,18 @@ def output_format(out: Path, fmt: str | None) -> str:
     if inferred is not None and inferred != fmt:
         raise InputError(f"--format {fmt} contradicts the extension {out.suffix!r}", out)
     return fmt
+
+
+def output_encoding(out: Path, fmt: str | None, bit_depth: str | None,
+                    exr_compression: str | None, normal_encoding: str | None
+                    ) -> tuple[str, int, str, str]:
+    """(format, bit depth, EXR codec, normal encoding) a command writes the normal map
+    `out` with: --format or the extension (`output_format`), then --bit-depth,
+    --exr-compression and --normal-encoding checked against that format, as the bake
+    checks them (settings.py)."""
+    from ..settings import check_exr_compression, check_normal_encoding, resolve_bit_depth
+
+    fmt = output_format(out, fmt)
+    return (fmt, resolve_bit_depth(fmt, int(bit_depth) if bit_depth else None),
+            check_exr_compression(fmt, exr_compression),
+            check_normal_encoding(fmt, normal_encoding))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import click
 
+from ..settings import PREVIEW_MODES
 from .options import (
     echo_json,
     height_range_option,
@@ -18,7 +19,7 @@ from .options import (
     y_down_option,
 )
 
-MODE_CHOICES = ("flat", "normal", "parallax", "pom", "displacement", "high", "sheet")
+MODE_CHOICES = (*PREVIEW_MODES, "sheet")
 
 
 @click.command("preview")
