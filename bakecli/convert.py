@@ -34,7 +34,7 @@ from .errors import InputError
 from .frames import CornerFrames, low_frames
 from .mapfile import BACKGROUNDS, NORMAL_MAP_OF_SPACE
 from .meshio import MeshArrays
-from .settings import SPACES, default_padding
+from .settings import BITANGENT_MODES, SPACES, default_padding
 from .shading import encode_tangent, frame_at
 
 #: Rows converted per band (plus the padding halo above and below).
@@ -94,7 +94,7 @@ def convert_normal_map(
     """
     if to not in SPACES:
         raise ValueError(f"to must be one of {SPACES}, got {to!r}")
-    if bitangent not in ("per-pixel", "per-vertex"):
+    if bitangent not in BITANGENT_MODES:
         raise ValueError(f"bitangent must be per-pixel or per-vertex, got {bitangent!r}")
     from .padding import nearest_filled
     from .rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel

@@ -347,15 +347,17 @@ def read_map(path: str | os.PathLike, kind: str | None = None, *,
 
 
 def _height_range(meta: dict[str, str], path: str | os.PathLike) -> tuple[float, float]:
-    """[lo, hi] object units that PNG codes 0 and 1 stand for (``bakecli:height_range``)."""
+    """[lo, hi] object units that PNG codes 0 and 1 stand for (``bakecli:height_range``),
+    checked as --height-range is (`settings.check_height_range`)."""
     raw = meta["bakecli:height_range"]
     try:
         lo, hi = (float(x) for x in json.loads(raw))
     except (ValueError, TypeError):
         raise InputError(f"bakecli:height_range {raw!r} is not [lo, hi]", path) from None
-    if not hi > lo:
-        raise InputError(f"bakecli:height_range {raw!r} is empty", path)
-    return lo, hi
+    try:
+        return check_height_range(lo, hi, "bakecli:height_range")
+    except InputError as exc:
+        raise InputError(str(exc), path) from None
 
 
 def encode_map(

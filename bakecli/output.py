@@ -26,7 +26,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .mapfile import conventions_metadata, encode_map, write_map
+from .mapfile import (
+    CONVENTION_TAGS,
+    NORMAL_ENCODING_TAGS,
+    conventions_metadata,
+    encode_map,
+    write_map,
+)
 from .meshio import MeshArrays, write_mesh
 from .settings import BakeSettings, available_cores
 
@@ -130,8 +136,10 @@ def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
         "normal-tangent", data, fmt="png", bit_depth=depth, extra=extra,
         settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")))
     content = png_bytes(pixels, meta)
-    return content, {"normal_texture": {"map": "normal-tangent", "convention": "opengl-y-up",
-                                        "encoding": "n*0.5+0.5", "bit_depth": depth,
+    return content, {"normal_texture": {"map": "normal-tangent",
+                                        "convention": CONVENTION_TAGS[False],
+                                        "encoding": NORMAL_ENCODING_TAGS["encoded"],
+                                        "bit_depth": depth,
                                         "bitangent": st.bitangent}}
 
 

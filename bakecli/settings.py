@@ -1,8 +1,12 @@
 """settings.py: every option of a bake, its unit, its default and what 0 or None means.
 
-The CLI flags mirror these fields one to one (`--front` is `front`, `--y-down` is
-`y_down`), and every written map stores them in its metadata, so a map says how it was
-made.
+The single source of the options' values: the CLI flags mirror these fields one to one
+(`--front` is `front`, `--y-down` is `y_down`), their click choices are the tuples below
+(cli/options.py, cli/bake.py), a batch manifest's keys are the `BakeSettings` fields
+(batch.py), an engine preset is resolved by `resolve_target` wherever one is given, and
+the padding default is `default_padding`; the other commands' choice lists live here too
+(`SPACES`, `HEIGHT_METHODS`, `PREVIEW_MODES`, `WRAP_DEFAULT`). Every written map stores
+its settings in its metadata, so a map says how it was made.
 
 Conventions
 -----------

@@ -282,6 +282,13 @@ def test_height_range_for_a_png_without_one(tmp_path: Path) -> None:
     assert read_map(stored, height_range=(-1.0, 3.0)).height_range == (0.0, 1.0)
     with pytest.raises(InputError, match="the low end must be below the high"):
         read_map(path, height_range=(3.0, -1.0))
+    # the file's own range is checked alike, naming the file
+    for raw, message in (("[1, 1]", "the low end must be below the high"),
+                         ("[0, 1e300]", "within"), ("[0]", "is not \\[lo, hi\\]")):
+        bad = write_image(tmp_path / "bad.png", codes, {"bakecli:height_range": raw})
+        with pytest.raises(InputError, match=message) as exc:
+            read_map(bad)
+        assert str(exc.value).startswith(str(bad))
 
 
 def test_backgrounds_are_one_table() -> None:
@@ -291,3 +298,22 @@ def test_backgrounds_are_one_table() -> None:
     assert pipeline.BACKGROUNDS is BACKGROUNDS
     assert BACKGROUNDS == {"normal-object": (0.0, 0.0, 0.0),
                            "normal-tangent": (0.0, 0.0, 1.0), "height": 0.0}
+
+
+def test_info_schema_enums_are_the_settings_and_mapfile_tables() -> None:
+    """The --json schema of `info` names the values settings.py and mapfile.py define."""
+    from bakecli.mapfile import CONVENTION_TAGS, NORMAL_ENCODING_TAGS
+
+    schema = json.loads((Path(st.__file__).parent / "schemas" / "info.json").read_text())
+    props = schema["properties"]
+    meta = props["bakecli"]["properties"]
+    stored = meta["settings"]["properties"]
+    assert props["normal_encoding"]["enum"] == list(st.NORMAL_ENCODINGS)
+    assert meta["normal_encoding"]["enum"] == list(NORMAL_ENCODING_TAGS.values())
+    assert meta["convention"]["enum"] == [CONVENTION_TAGS[False], CONVENTION_TAGS[True]]
+    assert meta["bitangent"]["enum"] == list(st.BITANGENT_MODES)
+    assert stored["normal_encoding"]["enum"] == list(st.NORMAL_ENCODINGS)
+    assert stored["format"]["enum"] == list(st.FORMATS)
+    assert stored["exr_compression"]["enum"] == list(st.EXR_COMPRESSIONS)
+    assert stored["bit_depth"]["enum"] == sorted({d for ds in st.BIT_DEPTHS.values()
+                                                  for d in ds})
