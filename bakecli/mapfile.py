@@ -22,15 +22,16 @@ Encodings
 - Height maps: EXR holds signed object units (raw, never encoded); PNG holds
   (h - lo) / (hi - lo) for the range [lo, hi] stored as ``bakecli:height_range``.
 - Row 0 of every array and file is the top of the texture (v = 1).
-
 - Background: what a texel no UV triangle covers holds (`BACKGROUNDS`): (0, 0, 0) in an
   object-space map, (0, 0, 1) "no detail" in a tangent-space one, height 0.
 
-Conventions: every tangent-space map records the green direction as ``bakecli:convention``
-(``opengl-y-up`` or ``directx-y-down``), the bitangent as ``bakecli:bitangent`` and the
-basis as ``bakecli:tangent_basis`` (`conventions_metadata` writes them); `read_map` reads
-them back with `recorded_conventions`, the attribute first and the stored bake settings
-(``y_down``, ``bitangent``, ``tangent_basis``) second, for maps without the attribute.
+Conventions: a baked or converted tangent-space map records the green direction as
+``bakecli:convention`` (``opengl-y-up`` or ``directx-y-down``), the bitangent as
+``bakecli:bitangent`` and the basis as ``bakecli:tangent_basis`` (a height2normal map:
+its convention, and the UV square's frame as its basis); `conventions_metadata` writes
+them and `read_map` reads them back with `recorded_conventions`, the attribute first and
+the stored bake settings (``y_down``, ``bitangent``, ``tangent_basis``) second, for maps
+without the attribute.
 Decoded vectors keep the file's green direction; callers that transform them pass
 `MapFile.y_down` on.
 

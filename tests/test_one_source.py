@@ -171,15 +171,15 @@ def test_displace_takes_high_like_preview_and_compare_stays_hidden() -> None:
 @pytest.fixture(scope="module")
 def small_bake(tmp_path_factory):
     """A heightfield pair baked at 16 texels: (folder, low, high, height map)."""
-    root = tmp_path_factory.mktemp("one_source")
-    low, high, _, _ = heightfield_pair(n=21)
-    write_mesh(low, root / "q_low.obj")
-    write_mesh(high, root / "q_high.ply")
     from bakecli import BakeSettings, bake
 
-    result = bake(str(root / "q_low.obj"), [str(root / "q_high.ply")],
+    root = tmp_path_factory.mktemp("one_source")
+    paths = [root / "q_low.obj", root / "q_high.ply"]
+    for mesh, path in zip(heightfield_pair(n=21)[:2], paths, strict=True):
+        write_mesh(mesh, path)
+    result = bake(str(paths[0]), [str(paths[1])],
                   BakeSettings(size=16, samples=1, maps=("height",)), out_dir=root / "maps")
-    return root, root / "q_low.obj", root / "q_high.ply", Path(result.files[0])
+    return root, *paths, Path(result.files[0])
 
 
 def test_displace_compare_is_high(small_bake, capsys) -> None:
