@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import click
 
-from .options import echo_json, json_option, say
+from .options import echo_json, json_option
 
 
 @click.command("check")
@@ -65,6 +65,6 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
         click.echo(f"  mean {st['mean']:.4g}  p99 {st['p99']:.4g}  max {st['max']:.4g} {unit}")
         click.echo(f"  {'ok' if result.ok else 'FAILED'}: limits {limits}")
         if heatmap:
-            say(f"wrote {st['heatmap']}")
+            click.echo(f"  heat map: {st['heatmap']}")
     if not result.ok:
         raise BakeFailed(f"{baked}: differs from {reference}: " + "; ".join(st["failed"]))

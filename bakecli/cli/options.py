@@ -171,10 +171,11 @@ def say(text: str) -> None:
     """A status line on stderr, ``bakecli: <text>``, shown unless -q.
 
     The rule for every command: stdout carries only what the command was asked for (its
-    --json document, or figures such as check's and displace's), so it can be piped;
-    everything about the run goes to stderr through here, and each file a command
-    writes is one such line, ``bakecli: wrote PATH`` (bake and batch list every file
-    they wrote; --json documents list them too, under "files" or "file")."""
+    --json document, or a report such as check's, whose last line names its --heatmap,
+    and displace's figures), so it can be piped; everything about the run goes to stderr
+    through here, and each file a command writes is one such line, ``bakecli: wrote
+    PATH`` (bake and batch list every file they wrote; --json documents list them too,
+    under "files" or "file")."""
     if verbosity() >= 0:
         click.echo(f"bakecli: {text}", err=True)
 
