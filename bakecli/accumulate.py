@@ -16,17 +16,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .mapfile import BACKGROUNDS
 from .rasterize import TriangleIndex, rasterize_tile
 from .settings import BakeSettings
 
 if TYPE_CHECKING:
     from .frames import LowFrames
     from .mapstream import RowStore
-
-#: Background of texels that no ray reached and padding did not fill.
-BACKGROUND = {"normal-object": (0.0, 0.0, 0.0), "normal-tangent": (0.0, 0.0, 1.0),
-              "height": 0.0}
-
 
 class Accumulator:
     """Per-texel sums of the samples' values, filled tile by tile (disjoint rows), and
@@ -83,7 +79,7 @@ class Accumulator:
     def finish_rows(self, row0: int, row1: int) -> int:
         """Averages of the summed samples of rows [row0, row1), in place (no second copy
         of a map): normals renormalised after averaging, heights divided by their sample
-        count; texels without a hit get their map's BACKGROUND until padding reaches
+        count; texels without a hit get their map's `mapfile.BACKGROUNDS` until padding reaches
         them. Returns how many object-space normals cancelled exactly (see
         `shading.finish_averages` and `settle_cancelled`). Runs in the tile's thread (the
         kernel releases the GIL)."""
@@ -94,7 +90,7 @@ class Accumulator:
         self.hit[row0:row1] = self.count[row0:row1] > 0
         cancelled = 0
         for name, s in self.sums.items():
-            bg = BACKGROUND[name]
+            bg = BACKGROUNDS[name]
             n = finish_averages(s[row0:row1].reshape((row1 - row0) * w, -1), count,
                                 normalise=name != "height",
                                 background=bg if isinstance(bg, tuple) else (bg,))
