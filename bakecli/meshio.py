@@ -42,6 +42,7 @@ import numpy as np
 
 from .errors import InputError
 from .errors import one_line as _one_line
+from .meshread import strips_to_triangles
 
 log = logging.getLogger("bakecli")
 
@@ -216,25 +217,6 @@ def _strip_lists(data) -> list[np.ndarray]:
     if getattr(column, "dtype", None) is not None and column.dtype.names:
         column = column[column.dtype.names[-1]]  # (count, indices): the indices
     return [np.asarray(row, dtype=np.int64).ravel() for row in column]
-
-
-def strips_to_triangles(strips: list[np.ndarray]) -> np.ndarray:
-    """(F, 3) int64 triangles of triangle strips (index lists, -1 restarts), with the
-    alternating winding of a strip; triangles with a repeated index dropped."""
-    if not strips:
-        return np.zeros((0, 3), np.int64)
-    a = np.concatenate([np.append(s, -1) for s in strips])
-    k = np.arange(len(a))
-    restart = a < 0
-    # index of the first vertex of each position's run: one past the last restart
-    run_start = np.maximum.accumulate(np.where(restart, k + 1, 0))
-    pos = k - run_start  # position within the run
-    last = np.nonzero((pos >= 2) & ~restart)[0]
-    v0, v1, v2 = a[last - 2], a[last - 1], a[last]
-    odd = (pos[last] - 2) % 2 == 1
-    tri = np.stack([np.where(odd, v1, v0), np.where(odd, v0, v1), v2], axis=1)
-    keep = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
-    return tri[keep]
 
 
 def _gltf_with_uv_materials(p: Path):

@@ -478,8 +478,6 @@ def _ply_faces(face: _Element, ascii_: bool):
 def _ply_strips(by_name: dict, positions, normals, stem: str) -> list[ReadPart]:
     """A PLY without faces whose triangles are an ``element tristrips``, read as
     `meshio` reads it (no UVs; the strips' ``vertex_indices``, -1 restarting)."""
-    from .meshio import strips_to_triangles
-
     strips = by_name.get("tristrips")
     if strips is None or strips.length == 0 or strips.data is None:
         raise Unsupported("no faces")
@@ -772,3 +770,22 @@ def _obj_part(name, v, vt, vn, faces, faces_tex, faces_norm) -> ReadPart:
         raise Unsupported("an index outside its list") from None
     return ReadPart(name, np.ascontiguousarray(positions), _triangulate(new_faces),
                     normals, uv)
+
+
+def strips_to_triangles(strips: list[np.ndarray]) -> np.ndarray:
+    """(F, 3) int64 triangles of triangle strips (index lists, -1 restarts), with the
+    alternating winding of a strip; triangles with a repeated index dropped."""
+    if not strips:
+        return np.zeros((0, 3), np.int64)
+    a = np.concatenate([np.append(s, -1) for s in strips])
+    k = np.arange(len(a))
+    restart = a < 0
+    # index of the first vertex of each position's run: one past the last restart
+    run_start = np.maximum.accumulate(np.where(restart, k + 1, 0))
+    pos = k - run_start  # position within the run
+    last = np.nonzero((pos >= 2) & ~restart)[0]
+    v0, v1, v2 = a[last - 2], a[last - 1], a[last]
+    odd = (pos[last] - 2) % 2 == 1
+    tri = np.stack([np.where(odd, v1, v0), np.where(odd, v0, v1), v2], axis=1)
+    keep = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
+    return tri[keep]

@@ -293,9 +293,9 @@ def test_height_range_for_a_png_without_one(tmp_path: Path) -> None:
 
 def test_backgrounds_are_one_table() -> None:
     """The bake fills with, compare masks out and convert writes the same background."""
-    from bakecli import pipeline
+    from bakecli import accumulate
 
-    assert pipeline.BACKGROUNDS is BACKGROUNDS
+    assert accumulate.BACKGROUNDS is BACKGROUNDS
     assert BACKGROUNDS == {"normal-object": (0.0, 0.0, 0.0),
                            "normal-tangent": (0.0, 0.0, 1.0), "height": 0.0}
 
