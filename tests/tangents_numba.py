@@ -78,7 +78,7 @@ import numpy as np
 
 from bakecli.settings import TANGENT_BASES
 
-__all__ = ["corner_tangents", "mesh_tangents"]
+__all__ = ["corner_tangents"]
 
 # MikkTSpace computes in single precision; so do we, to make the same discrete decisions.
 _F32 = np.float32
@@ -981,34 +981,3 @@ def corner_tangents(
 
     _copy_to_degenerate(weld_ids, degenerate, tangents, signs)
     return tangents, signs
-
-
-def mesh_tangents(
-    vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, uvs: np.ndarray, *,
-    basis: str = "mikktspace",
-) -> tuple[np.ndarray, np.ndarray]:
-    """MikkTSpace tangents for an indexed mesh, returned per face corner.
-
-    Parameters
-    ----------
-    vertices : (V, 3) float
-    faces : (F, 3) int
-        Vertex indices of each triangle.
-    normals : (V, 3) float
-        Unit vertex normals.
-    uvs : (V, 2) float
-        Vertex texture coordinates.
-    basis : "mikktspace" or "mikktspace-blender", as in :func:`corner_tangents`.
-
-    Returns
-    -------
-    tangents : (F, 3, 3) float32
-    signs : (F, 3) float32
-        As :func:`corner_tangents`, for corner ``k`` of face ``f``.
-    """
-    faces = np.asarray(faces)
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
-    return corner_tangents(
-        np.asarray(vertices)[faces], np.asarray(normals)[faces], np.asarray(uvs)[faces],
-        basis=basis)
