@@ -360,6 +360,26 @@ def lane_backface(rf, ru, W, j):  # pragma: no cover
     return ru[18 * W + j] != 0xFFFFFFFF and d > 0.0
 
 
+def packet_buffers(W: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                   np.ndarray, np.ndarray, np.ndarray]:
+    """`new_packet` and `new_rule_buffers`, allocated by numpy outside the kernels:
+    (rf, ru, valid, args, lane_tmax, kept_words, kept). A kernel that takes them as
+    arguments compiles no ``np.zeros`` of its own: numba compiles that function once per
+    element type and shape (about 1 s of a first bake for the six types of a tile
+    kernel's buffers). The same words, aligned the same way."""
+    align = 4 * W
+    buf = np.zeros(24 * W + W, np.float32)
+    off = ((align - buf.ctypes.data % align) % align) // 4
+    rf = buf[off: off + 22 * W]
+    vbuf = np.zeros(2 * W, np.int32)
+    voff = ((align - vbuf.ctypes.data % align) % align) // 4
+    args = np.zeros(16, np.uint32)
+    args[0] = _QUERY_FLAGS
+    args[1] = _FEATURE_FLAG_ALL
+    return (rf, rf.view(np.uint32), vbuf[voff: voff + W], args, np.zeros(W, np.float32),
+            np.zeros((W, 8), np.uint32), np.zeros(W, np.bool_))
+
+
 @device
 def new_rule_buffers(W):  # pragma: no cover - compiled
     """What `trace_rule` keeps per lane: the tmax of each ray, the words of its first
@@ -427,5 +447,5 @@ def trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax, kept_wor
 
 __all__ = ["MAX_BACK_LAYERS", "RULE_FIRST", "RULE_FRONT", "Scene", "available",
            "clock_available", "lane_backface", "lane_hit", "monotonic_seconds",
-           "new_packet", "new_rule_buffers", "packet_width", "set_ray", "trace_packet",
-           "trace_rule", "trace_valid"]
+           "new_packet", "new_rule_buffers", "packet_buffers", "packet_width", "set_ray",
+           "trace_packet", "trace_rule", "trace_valid"]

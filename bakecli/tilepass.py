@@ -25,8 +25,7 @@ from ._numba import njit, subroutine
 from .embree import (
     lane_hit,
     monotonic_seconds,
-    new_packet,
-    new_rule_buffers,
+    packet_buffers,
     set_ray,
     trace_rule,
 )
@@ -52,13 +51,15 @@ def bake_tile(face_img: np.ndarray, bary_img: np.ndarray, scene, frames, front: 
     """
     direct = scene.direct
     has_cage = frames.cage is not None
-    out = np.zeros(7, np.float64)
+    W = embree.packet_width()
+    # rays, misses, height min/max, seconds, back-face hits, rays started inside
+    out = np.array([0.0, 0.0, math.inf, -math.inf, 0.0, 0.0, 0.0])
     _tile_kernel(
-        face_img, bary_img, RAY_BLOCK, embree.packet_width(), direct.handle, rule,
-        np.float32(scene.eps),
+        face_img, bary_img, RAY_BLOCK, W, direct.handle, rule, np.float32(scene.eps),
         scene.face_ids, scene.identity_ids, frames.position, frames.ray_normal,
         frames.cage if has_cage else frames.position, has_cage, float(front), float(rear),
-        np.asarray(scene.center, np.float64), covered, out,
+        np.asarray(scene.center, np.float64), covered, out, *packet_buffers(W),
+        *_lane_buffers(W),
         *shade_arguments(high_normals, frames.normal, frames.tangent, frames.sign,
                          frames.bitangent, sums, count, per_vertex_bitangent, y_down))
     return {"rays": int(out[0]), "misses": int(out[1]), "height_min": float(out[2]),
@@ -66,25 +67,26 @@ def bake_tile(face_img: np.ndarray, bary_img: np.ndarray, scene, frames, front: 
             "backfaces": int(out[5]), "started_inside": int(out[6])}
 
 
+def _lane_buffers(W: int) -> tuple[np.ndarray, ...]:
+    """What each lane's sample needs once its ray has been traced (back face, texel,
+    face, barycentrics, surface distance) and the clock's two words, allocated here and
+    not in `_tile_kernel` (see `embree.packet_buffers`)."""
+    return (np.zeros(W, np.bool_), np.zeros(W, np.int64), np.zeros(W, np.int64),
+            np.zeros(W, np.float32), np.zeros(W, np.float32), np.zeros(W, np.float32),
+            np.zeros(2, np.int64))
+
+
 @njit(cache=True, nogil=True)
 def _tile_kernel(face_img, bary_img, block, W, handle, rule, eps, face_ids, identity, position,
-                 ray_normal, cage, has_cage, front, rear, center, covered, out,
+                 ray_normal, cage, has_cage, front, rear, center, covered, stats,
+                 rf, ru, valid, args, lane_tmax, kept_words, kept,
+                 lane_back, lane_texel, lane_face, lane_b1, lane_b2, lane_surface, clock,
                  high_normals, frame_n, frame_t, frame_s, frame_b, want_obj, want_tan,
                  want_h, per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
                  count):  # pragma: no cover
+    """`bake_tile`'s loop; `stats` (its `out`) starts as rays 0, misses 0, height min
+    +inf, max -inf, seconds 0, back faces 0, started inside 0 and is summed into."""
     n_s, n_r, n_c = face_img.shape
-    rf, ru, valid, args = new_packet(W)
-    lane_tmax, kept_words, kept = new_rule_buffers(W)
-    lane_back = np.zeros(W, np.bool_)
-    # what each lane's sample needs once its ray has been traced
-    lane_texel = np.zeros(W, np.int64)
-    lane_face = np.zeros(W, np.int64)
-    lane_b1 = np.zeros(W, np.float32)
-    lane_b2 = np.zeros(W, np.float32)
-    lane_surface = np.zeros(W, np.float32)
-    clock = np.zeros(2, np.int64)
-    # rays, misses, height min/max, seconds, back-face hits, rays started inside
-    stats = np.array([0.0, 0.0, math.inf, -math.inf, 0.0, 0.0, 0.0])
     j = 0
     for br in range(0, n_r, block):
         for bc in range(0, n_c, block):
@@ -126,8 +128,6 @@ def _tile_kernel(face_img, bary_img, block, W, handle, rule, eps, face_ids, iden
                          high_normals, frame_n, frame_t, frame_s, frame_b, want_obj,
                          want_tan, want_h, per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
                          count)
-    for i in range(7):
-        out[i] = stats[i]
 
 
 @subroutine

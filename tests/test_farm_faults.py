@@ -942,8 +942,16 @@ def test_dask_job_timeout_fails_the_slow_job(work, scheduler):
                    cwd=work, timeout=300)
     assert proc.returncode == 1, proc.stderr
     assert "bakecli: FAILED slow: took longer than --job-timeout 3 s" in proc.stderr
-    assert not (work / "out_slow").exists() or not any(
-        p.name.endswith(".exr") for p in (work / "out_slow").iterdir())
+    # the worker's bake runs on after the client gave up on it (a Dask task cannot be
+    # stopped): wait until it has finished (its streamed maps' hidden temp files are
+    # gone), then no map of it may have landed
+    out = work / "out_slow"
+    give_up = time.monotonic() + 240
+    while out.exists() and time.monotonic() < give_up and any(
+            p.name.startswith(".") for p in out.iterdir()):
+        time.sleep(0.2)
+    assert not out.exists() or not [p.name for p in out.iterdir()
+                                    if p.name.endswith(".exr")], list(out.iterdir())
 
 
 def _glb_with_node(work: Path, node: dict) -> Path:
