@@ -192,8 +192,9 @@ class Scene:
         ray traced alone (rtcIntersect1), the reference the packets are tested against.
         Runs without the GIL: call it from several threads on disjoint slices.
         """
-        return _intersect_loop(self.handle, 1 if single else packet_width(), origins, dirs,
-                               tnear, tfar, prim, t, u, v, back, rule, np.float32(eps))
+        W = 1 if single else packet_width()
+        return _intersect_loop(self.handle, W, origins, dirs, tnear, tfar, prim, t, u, v,
+                               back, rule, np.float32(eps), *packet_buffers(W))
 
 
 _rtc_intersect1 = None
@@ -234,10 +235,8 @@ def packet_width() -> int:
 
 @njit(cache=True, nogil=True)
 def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v, back, rule,
-                    eps):  # pragma: no cover
-    rf, ru, valid, args = new_packet(W)
-    lane_tmax, kept_words, kept = new_rule_buffers(W)
-    lane_back = np.zeros(W, np.bool_)
+                    eps, rf, ru, valid, args, lane_tmax, kept_words, kept,
+                    lane_back):  # pragma: no cover
     n = origins.shape[0]
     first_back = 0
     for s in range(0, n, W):
@@ -253,29 +252,6 @@ def _intersect_loop(handle, W, origins, dirs, tnear, tfar, prim, t, u, v, back, 
             prim[s + j], t[s + j], u[s + j], v[s + j] = lane_hit(rf, ru, W, j)
             back[s + j] = lane_back[j]
     return first_back
-
-
-@device
-def new_packet(W):  # pragma: no cover - compiled
-    """Buffers for one packet of W rays: the RTCRayHitW (as float32 and uint32 views of
-    the same words), the valid mask and the RTCIntersectArguments (incoherent).
-
-    RTCRayHitW is structure-of-arrays, aligned to 4W bytes: 12 ray fields of W lanes (org
-    xyz, tnear, dir xyz, time, tfar, mask, id, flags), then the hit (Ng xyz, u, v, primID,
-    geomID, instID, ...), each field W consecutive 32-bit words."""
-    align = 4 * W
-    buf = np.zeros(24 * W + W, np.float32)
-    off = ((align - buf.ctypes.data % align) % align) // 4
-    rf = buf[off: off + 22 * W]
-    ru = rf.view(np.uint32)
-    vbuf = np.zeros(2 * W, np.int32)
-    voff = ((align - vbuf.ctypes.data % align) % align) // 4
-    valid = vbuf[voff: voff + W]  # -1: lane active, 0: lane idle
-    # RTCIntersectArguments: flags, feature_mask, then null context/filter/intersect
-    args = np.zeros(16, np.uint32)
-    args[0] = _QUERY_FLAGS
-    args[1] = _FEATURE_FLAG_ALL
-    return rf, ru, valid, args
 
 
 @device
@@ -361,12 +337,22 @@ def lane_backface(rf, ru, W, j):  # pragma: no cover
 
 
 def packet_buffers(W: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                   np.ndarray, np.ndarray, np.ndarray]:
-    """`new_packet` and `new_rule_buffers`, allocated by numpy outside the kernels:
-    (rf, ru, valid, args, lane_tmax, kept_words, kept). A kernel that takes them as
-    arguments compiles no ``np.zeros`` of its own: numba compiles that function once per
-    element type and shape (about 1 s of a first bake for the six types of a tile
-    kernel's buffers). The same words, aligned the same way."""
+                                   np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Buffers for one packet of W rays, allocated by numpy and passed to the kernels:
+    (rf, ru, valid, args, lane_tmax, kept_words, kept, lane_back).
+
+    rf, ru: the RTCRayHitW as float32 and uint32 views of the same words. It is
+    structure-of-arrays, aligned to 4W bytes: 12 ray fields of W lanes (org xyz, tnear,
+    dir xyz, time, tfar, mask, id, flags), then the hit (Ng xyz, u, v, primID, geomID,
+    instID, ...), each field W consecutive 32-bit words. valid: the lane mask (-1
+    active, 0 idle), aligned alike. args: the RTCIntersectArguments (flags, feature mask,
+    then null context/filter/intersect: incoherent). lane_tmax, kept_words, kept: what
+    `trace_rule` keeps per lane (the ray's tmax, the words of its first back-face hit:
+    tfar, Ng xyz, u, v, primID, geomID, and whether it has one); lane_back: whether the
+    lane's hit is on a back face.
+
+    Allocated here, not inside the kernels: numba compiles ``np.zeros`` once per element
+    type and shape, about 1 s of a first bake for the tile kernel's buffers."""
     align = 4 * W
     buf = np.zeros(24 * W + W, np.float32)
     off = ((align - buf.ctypes.data % align) % align) // 4
@@ -377,14 +363,7 @@ def packet_buffers(W: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     args[0] = _QUERY_FLAGS
     args[1] = _FEATURE_FLAG_ALL
     return (rf, rf.view(np.uint32), vbuf[voff: voff + W], args, np.zeros(W, np.float32),
-            np.zeros((W, 8), np.uint32), np.zeros(W, np.bool_))
-
-
-@device
-def new_rule_buffers(W):  # pragma: no cover - compiled
-    """What `trace_rule` keeps per lane: the tmax of each ray, the words of its first
-    (back-face) hit (tfar, Ng xyz, u, v, primID, geomID) and whether it has one."""
-    return np.zeros(W, np.float32), np.zeros((W, 8), np.uint32), np.zeros(W, np.bool_)
+            np.zeros((W, 8), np.uint32), np.zeros(W, np.bool_), np.zeros(W, np.bool_))
 
 
 @device
@@ -447,5 +426,5 @@ def trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax, kept_wor
 
 __all__ = ["MAX_BACK_LAYERS", "RULE_FIRST", "RULE_FRONT", "Scene", "available",
            "clock_available", "lane_backface", "lane_hit", "monotonic_seconds",
-           "new_packet", "new_rule_buffers", "packet_buffers", "packet_width", "set_ray",
-           "trace_packet", "trace_rule", "trace_valid"]
+           "packet_buffers", "packet_width", "set_ray", "trace_packet", "trace_rule",
+           "trace_valid"]

@@ -68,12 +68,11 @@ def bake_tile(face_img: np.ndarray, bary_img: np.ndarray, scene, frames, front: 
 
 
 def _lane_buffers(W: int) -> tuple[np.ndarray, ...]:
-    """What each lane's sample needs once its ray has been traced (back face, texel,
-    face, barycentrics, surface distance) and the clock's two words, allocated here and
-    not in `_tile_kernel` (see `embree.packet_buffers`)."""
-    return (np.zeros(W, np.bool_), np.zeros(W, np.int64), np.zeros(W, np.int64),
-            np.zeros(W, np.float32), np.zeros(W, np.float32), np.zeros(W, np.float32),
-            np.zeros(2, np.int64))
+    """What each lane's sample needs once its ray has been traced (texel, face,
+    barycentrics, surface distance) and the clock's two words, allocated here and not in
+    `_tile_kernel` (see `embree.packet_buffers`)."""
+    return (np.zeros(W, np.int64), np.zeros(W, np.int64), np.zeros(W, np.float32),
+            np.zeros(W, np.float32), np.zeros(W, np.float32), np.zeros(2, np.int64))
 
 
 @njit(cache=True, nogil=True)

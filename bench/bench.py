@@ -196,7 +196,8 @@ def _raw_kernels() -> dict:
     """Compiled loops for the raw figure: pack rays into Embree packets, trace packets."""
     import numba
 
-    from bakecli.embree import new_packet, set_ray, trace_packet
+    from bakecli import embree
+    from bakecli.embree import set_ray, trace_packet
 
     @numba.njit(nogil=True)
     def pack(origins, dirs, tmax, W, buf):  # buf: 22 W words a packet, 4W-byte aligned
@@ -209,13 +210,23 @@ def _raw_kernels() -> dict:
                     dirs[i, 2], 0.0, tmax[i])
 
     @numba.njit(nogil=True)
-    def trace(handle, W, buf, n):
-        _, _, valid, args = new_packet(W)
+    def trace_with(handle, W, buf, n, valid, args):
         for p in range(-(-n // W)):
             for j in range(W):
                 valid[j] = -1
             base = p * 22 * W
             trace_packet(handle, W, min(W, n - p * W), buf[base: base + 22 * W], valid, args)
+
+    if hasattr(embree, "packet_buffers"):
+        def trace(handle, W, buf, n):
+            trace_with(handle, W, buf, n, *embree.packet_buffers(W)[2:4])
+    else:  # an earlier tree (--against) allocates its packets inside its kernels
+        new_packet = embree.new_packet
+
+        @numba.njit(nogil=True)
+        def trace(handle, W, buf, n):
+            _, _, valid, args = new_packet(W)
+            trace_with(handle, W, buf, n, valid, args)
 
     return {"pack": pack, "trace": trace}
 
