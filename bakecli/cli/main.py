@@ -81,6 +81,8 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
       bakecli bake crate_low.obj crate_high.ply -o out --size 2048 --samples 4
     """
     global _verbosity
+    if ctx.invoked_subcommand != "batch":
+        _collector_off()
     verbosity = _verbosity = verbose - quiet
     ctx.ensure_object(dict)
     ctx.obj["verbosity"] = verbosity
@@ -88,6 +90,19 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
     if verbosity < 0:
         level = logging.ERROR
     configure_logging(level)
+
+
+def _collector_off() -> None:
+    """Turn Python's cyclic garbage collector off for the rest of this process.
+
+    Each of its passes walks the objects it tracks, and a command's imports and first
+    kernel loads (numpy, numba) create some 100,000 of them: its passes cost 50-80 ms
+    of a 0.8 s small bake (measured with gc.callbacks). One command's garbage is freed by
+    reference counting (the maps, the meshes), and what cycles it leaves go when the
+    process exits. Not for `batch`, which runs many bakes in one process."""
+    import gc
+
+    gc.disable()
 
 
 def _fail(args: list[str], message: str, code: int, kind: str = "error: ") -> int:
