@@ -7,7 +7,8 @@ Each workload runs under both hit rules, the default `--hit front` and the rule 
 own; the 2048 case three times per rule, reporting the fastest run and listing all), and
 prints:
 wall time (loading included), rays, the bake's ray-stage throughput, the raw throughput
-of the same Embree scene on the same rays in the same process, their ratio, the time by
+of the same Embree scene on the same rays in the same process, their ratio (also in a
+second bake that writes no files: the streaming writer shares the cores), the time by
 stage, and peak RSS. Finally it times `bakecli --help`, and the cold and warm start of
 a small bake (`start_times`: the sample crate at 256 x 256, 1 sample, whole process wall
 time; cold = a fresh, empty kernel cache folder, warm = the same bake again with that
@@ -189,6 +190,12 @@ def run_one(size: int, samples: int, hit: str | None = "front") -> dict:
         del packed
         doc["raw_mrays_s"] = n_rays / raw / 1e6
         doc["ratio"] = doc["bake_mrays_s"] / doc["raw_mrays_s"]
+        # the ray stage again in a bake that writes nothing: a streaming bake's writer
+        # (zip compression on OpenEXR's threads) shares the cores with the tile threads,
+        # which then wait for a core inside Embree as elsewhere; the raw figure runs alone
+        alone = bakecli.bake(low_path, [high_path], settings).stats
+        doc["alone_mrays_s"] = alone["rays"] / alone["timings"]["rays"] / 1e6
+        doc["ratio_alone"] = doc["alone_mrays_s"] / doc["raw_mrays_s"]
     return doc
 
 
@@ -394,12 +401,13 @@ def main() -> int:
           f"maps: normal-object, normal-tangent, height (EXR float); {rows[0]['threads']} "
           f"threads; Embree packets of {rows[0]['packet']} rays")
     head = (f"{'size':>11} {'spp':>3} {'run':>12} {'wall s':>7} {'bake s':>7} {'rays':>11} "
-            f"{'ray Mr/s':>8} {'raw Mr/s':>8} {'ratio':>5} {'e2e Mr/s':>8} {'e2e Ms/s':>8} "
-            f"{'RSS MiB':>7}")
+            f"{'ray Mr/s':>8} {'raw Mr/s':>8} {'ratio':>5} {'unwritten':>9} {'e2e Mr/s':>8} "
+            f"{'e2e Ms/s':>8} {'RSS MiB':>7}")
     print(head)
     for r in rows:
         raw = f"{r['raw_mrays_s']:8.2f} {r['ratio']:5.2f}" if "raw_mrays_s" in r else (
             f"{'-':>8} {'-':>5}")
+        raw += f" {r['ratio_alone']:9.2f}" if "ratio_alone" in r else f" {'-':>9}"
         print(f"{r['size']:>5}x{r['size']:<5} {r['samples']:>3} {r['label']:>12} "
               f"{r['wall_s']:7.2f} "
               f"{r['bake_s']:7.2f} {r['rays']:>11,} {r['bake_mrays_s']:8.2f} {raw} "
@@ -413,7 +421,9 @@ def main() -> int:
     print("wall s: the whole bake, loading included. bake s: after loading and the BVH "
           "(rasterise + rays + shading + padding + write).\nray Mr/s: rays / the ray "
           "stage's time (inside Embree); raw Mr/s: the same Embree scene on the same rays "
-          "in the same packets, alone (packed beforehand), in the same process.\ne2e "
+          "in the same packets, alone (packed beforehand), in the same process; "
+          "unwritten: the ratio in a second bake of the same maps that writes no files "
+          "(the streaming writer's compression shares the cores).\ne2e "
           "Mr/s: rays (covered samples) / bake s; e2e Ms/s: all texel samples "
           "(size^2 x spp) / bake s.")
     print("\ntime by stage (s; per-tile stages are CPU seconds / threads; shading includes "
