@@ -95,9 +95,10 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
 def _collector_off() -> None:
     """Turn Python's cyclic garbage collector off for the rest of this process.
 
-    Each of its passes walks the objects it tracks, and a command's imports and first
-    kernel loads (numpy, numba) create some 100,000 of them: its passes cost 50-80 ms
-    of a 0.8 s small bake (measured with gc.callbacks). One command's garbage is freed by
+    Each of its passes walks the objects it tracks, and a command's imports, kernel
+    loads and compiles (numpy, numba) create them by the hundred thousand: in the 256
+    crate bake its passes took 49 ms of a 0.8 s warm process and 1.24 s of a cold one,
+    numba compiling (measured with gc.callbacks). One command's garbage is freed by
     reference counting (the maps, the meshes), and what cycles it leaves go when the
     process exits. Not for `batch`, which runs many bakes in one process."""
     import gc
