@@ -190,12 +190,15 @@ def run_one(size: int, samples: int, hit: str | None = "front") -> dict:
         del packed
         doc["raw_mrays_s"] = n_rays / raw / 1e6
         doc["ratio"] = doc["bake_mrays_s"] / doc["raw_mrays_s"]
-        # the ray stage again in a bake that writes nothing: a streaming bake's writer
-        # (zip compression on OpenEXR's threads) shares the cores with the tile threads,
-        # which then wait for a core inside Embree as elsewhere; the raw figure runs alone
+        # the ray stage again in a bake that writes nothing (a second bake in this warm
+        # process, its maps kept whole and padded after the tiles, one run): a streaming
+        # bake's writer (zip compression on OpenEXR's threads) shares the cores with the
+        # tile threads, which then wait for a core inside Embree as elsewhere; the raw
+        # figure runs alone
         alone = bakecli.bake(low_path, [high_path], settings).stats
-        doc["alone_mrays_s"] = alone["rays"] / alone["timings"]["rays"] / 1e6
-        doc["ratio_alone"] = doc["alone_mrays_s"] / doc["raw_mrays_s"]
+        if alone["timings"].get("rays"):
+            doc["alone_mrays_s"] = alone["rays"] / alone["timings"]["rays"] / 1e6
+            doc["ratio_alone"] = doc["alone_mrays_s"] / doc["raw_mrays_s"]
     return doc
 
 
@@ -422,8 +425,9 @@ def main() -> int:
           "(rasterise + rays + shading + padding + write).\nray Mr/s: rays / the ray "
           "stage's time (inside Embree); raw Mr/s: the same Embree scene on the same rays "
           "in the same packets, alone (packed beforehand), in the same process; "
-          "unwritten: the ratio in a second bake of the same maps that writes no files "
-          "(the streaming writer's compression shares the cores).\ne2e "
+          "unwritten: the ratio in a second bake of the same maps in the same process that "
+          "writes no files (one run; the streaming writer's compression shares the "
+          "cores).\ne2e "
           "Mr/s: rays (covered samples) / bake s; e2e Ms/s: all texel samples "
           "(size^2 x spp) / bake s.")
     print("\ntime by stage (s; per-tile stages are CPU seconds / threads; shading includes "

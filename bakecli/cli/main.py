@@ -82,7 +82,7 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
     """
     global _verbosity
     if ctx.invoked_subcommand != "batch":
-        _collector_off()
+        _collector_off(ctx)
     verbosity = _verbosity = verbose - quiet
     ctx.ensure_object(dict)
     ctx.obj["verbosity"] = verbosity
@@ -92,18 +92,23 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
     configure_logging(level)
 
 
-def _collector_off() -> None:
-    """Turn Python's cyclic garbage collector off for the rest of this process.
+def _collector_off(ctx: click.Context) -> None:
+    """Turn Python's cyclic garbage collector off while the command of `ctx` runs; as it
+    was again when the context closes (a program or test calling the CLI in-process
+    keeps its own setting).
 
     Each of its passes walks the objects it tracks, and a command's imports, kernel
     loads and compiles (numpy, numba) create them by the hundred thousand: in the 256
     crate bake its passes took 49 ms of a 0.8 s warm process and 1.24 s of a cold one,
     numba compiling (measured with gc.callbacks). One command's garbage is freed by
-    reference counting (the maps, the meshes), and what cycles it leaves go when the
-    process exits. Not for `batch`, which runs many bakes in one process."""
+    reference counting (the maps, the meshes); the few cycles it leaves wait for the
+    collector's passes once it is on again, or for the process's exit. Not for `batch`,
+    which runs many bakes in one process."""
     import gc
 
-    gc.disable()
+    if gc.isenabled():
+        gc.disable()
+        ctx.call_on_close(gc.enable)
 
 
 def _fail(args: list[str], message: str, code: int, kind: str = "error: ") -> int:
