@@ -169,9 +169,9 @@ class TileBaker:
         written with zeros first (`_touch`)."""
         sums = {}
         for name, s in self.acc.sums.items():
-            _touch(s[rows])
-            sums[name] = s[rows].reshape(n_tex, -1) if name != "height" else s[rows].reshape(
-                n_tex)
+            block = s[rows]
+            _touch(block)
+            sums[name] = block.reshape(n_tex) if name == "height" else block.reshape(n_tex, -1)
         return sums
 
     def _count(self, *figures: float) -> None:

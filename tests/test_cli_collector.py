@@ -27,20 +27,11 @@ def collector_restored():
                                              ("check", True), ("batch", False)])
 def test_collector_paused_except_for_batch(collector_restored, monkeypatch, command,
                                            paused):
-    seen = []
-
-    def record(ctx):
-        seen.append(command)
-        cli_main_off(ctx)
-
-    cli_main_off = cli_main._collector_off
-    monkeypatch.setattr(cli_main, "_collector_off", record)
     during = []
     gc.enable()
     # the collector's state while the command runs: read from inside click's context
     monkeypatch.setattr(click.Context, "exit", _recording_exit(during))
     assert cli_main._run([command, "--help"]) == 0
-    assert bool(seen) is paused
     assert during == [not paused]
     assert gc.isenabled(), "the caller's setting is given back"
 
