@@ -2,11 +2,12 @@
 object-space normals that cancelled.
 
 Tiles of texel rows are disjoint, so each tile adds its samples' values into its own rows
-of the sums (`Accumulator`) and averages them as it finishes (`Accumulator.finish_rows`):
-normals renormalised after averaging, heights divided by their sample count. Where the
-samples of a hit texel cancel exactly (coincident faces facing opposite ways), the
-object-space average has no direction: `settle_cancelled` gives it one, in row order, in
-the bake's thread, before padding uses the texel as a source.
+of the sums (`Accumulator`) and combines them as it finishes (`Accumulator.finish_rows`),
+as each map kind says (`MapKind.combine`): normals renormalised after summing, heights
+divided by their sample count, values made from the counts left as the tile wrote them.
+Where the samples of a hit texel cancel exactly (coincident faces facing opposite ways),
+the object-space average has no direction: `settle_cancelled` gives it one, in row
+order, in the bake's thread, before padding uses the texel as a source.
 """
 
 from __future__ import annotations
@@ -16,35 +17,37 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .mapfile import BACKGROUNDS
+from .maps.kind import FINAL, FROM_COVERED, RENORMALISE, MapKind
 from .rasterize import TriangleIndex, rasterize_tile
-from .settings import BakeSettings
 
 if TYPE_CHECKING:
     from .frames import LowFrames
     from .mapstream import RowStore
 
+
 class Accumulator:
     """Per-texel sums of the samples' values, filled tile by tile (disjoint rows), and
-    averaged by each tile as it finishes (`finish_rows`). The maps in `streamed` live in
+    combined by each tile as it finishes (`finish_rows`). The maps in `streamed` live in
     `mapstream.RowStore`s (`stores`), whose rows a streaming bake gives back once
     written.
 
-    sums : map name -> (H, W, 3) float32 normal sums or (H, W) float32 height sums, the
-        averages once `finish_rows` has run over their rows.
+    kinds : the map kinds, in the bake's order (`plan.BakePlan.kinds`).
+    sums : map name -> (H, W, C) or (H, W) float32 sums (`MapKind.shape`), the texels'
+        values once `finish_rows` has run over their rows.
     count : (H, W) uint8 hit samples per texel (<= 16); covered, hit : (H, W) bool.
     debug : (H, W) uint8 --debug-rays codes (raydebug.py), or None.
     rays, misses, backfaces, started_inside, overlaps : the bake's ray counts so far;
     height_min, height_max : the range of the heights of the hits (object units).
     """
 
-    def __init__(self, settings: BakeSettings, streamed: list[str] = ()) -> None:
-        w, h = settings.size
-        self.settings = settings
+    def __init__(self, size: tuple[int, int], kinds: tuple[MapKind, ...],
+                 streamed: tuple[str, ...] = (), debug: bool = False) -> None:
+        w, h = size
+        self.kinds = {k.name: k for k in kinds}
         self.sums: dict[str, np.ndarray] = {}
         self.stores: dict[str, RowStore] = {}
-        for name in settings.maps:
-            shape = (h, w) if name == "height" else (h, w, 3)
+        for kind in kinds:
+            name, shape = kind.name, kind.shape(size)
             if name in streamed:
                 from .mapstream import RowStore
 
@@ -55,7 +58,7 @@ class Accumulator:
         self.count = np.zeros((h, w), np.uint8)  # hit samples per texel (<= 16)
         self.covered = np.zeros((h, w), bool)
         self.hit = np.zeros((h, w), bool)  # count > 0, set by finish_rows
-        self.debug = np.zeros((h, w), np.uint8) if settings.debug_rays else None
+        self.debug = np.zeros((h, w), np.uint8) if debug else None
         self.rays = 0
         self.misses = 0
         self.backfaces = 0
@@ -77,26 +80,42 @@ class Accumulator:
             self.height_max = max(self.height_max, height_max)
 
     def finish_rows(self, row0: int, row1: int) -> int:
-        """Averages of the summed samples of rows [row0, row1), in place (no second copy
-        of a map): normals renormalised after averaging, heights divided by their sample
-        count; texels without a hit get their map's `mapfile.BACKGROUNDS` until padding reaches
-        them. Returns how many object-space normals cancelled exactly (see
-        `shading.finish_averages` and `settle_cancelled`). Runs in the tile's thread (the
-        kernel releases the GIL)."""
+        """The texels' values from the summed samples of rows [row0, row1), in place (no
+        second copy of a map), as each kind combines them (`MapKind.combine`): normals
+        renormalised, heights divided by their sample count; texels without a hit get
+        their kind's background until padding reaches them; `FINAL` kinds are left as the
+        tile wrote them. Returns how many texels of a `repairs_cancelled` kind (object
+        normals) cancelled exactly (see `shading.finish_averages` and
+        `settle_cancelled`). Runs in the tile's thread (the kernel releases the GIL)."""
         from .shading import finish_averages
 
-        w = self.settings.size[0]
+        w = self.count.shape[1]
         count = self.count[row0:row1].reshape(-1)
         self.hit[row0:row1] = self.count[row0:row1] > 0
         cancelled = 0
         for name, s in self.sums.items():
-            bg = BACKGROUNDS[name]
+            kind = self.kinds[name]
+            if kind.combine == FINAL:
+                continue
             n = finish_averages(s[row0:row1].reshape((row1 - row0) * w, -1), count,
-                                normalise=name != "height",
-                                background=bg if isinstance(bg, tuple) else (bg,))
-            if name == "normal-object":
+                                normalise=kind.combine == RENORMALISE,
+                                background=kind.background)
+            if kind.repairs_cancelled:
                 cancelled = n
         return cancelled
+
+    def padding_sources(self, names: list[str]) -> dict[str, np.ndarray]:
+        """Map name -> the (H, W) bool mask of the texels padding fills that map from
+        (`MapKind.padding_from`): `hit`, or `covered` for a kind whose misses are values."""
+        return {name: self.covered if self.kinds[name].padding_from == FROM_COVERED
+                else self.hit for name in names}
+
+    def cancel_repaired(self) -> np.ndarray | None:
+        """The sums `settle_cancelled` repairs (the `repairs_cancelled` kind's), or None."""
+        for name, kind in self.kinds.items():
+            if kind.repairs_cancelled:
+                return self.sums[name]
+        return None
 
 
 def settle_cancelled(normals: np.ndarray, hit: np.ndarray, index: TriangleIndex,

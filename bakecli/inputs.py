@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 
 from .errors import BakeFailed, InputError
+from .maps import KINDS
 from .meshio import MeshArrays, combine, load_mesh, validate_mesh
 from .settings import BakeSettings
 from .system import address_space_left, available_cores, available_memory
@@ -27,7 +28,7 @@ def memory_needed(settings: BakeSettings, streamed: list[str]) -> int:
     per_texel = 2 + 4  # coverage/hit masks, counts, debug
     kept = [name for name in settings.maps if name not in streamed]
     for name in kept:
-        per_texel += 4 if name == "height" else 12
+        per_texel += 4 * KINDS[name].channels  # float32 sums
     if kept:
         per_texel += max(per_texel // 2, 4)  # encoded copy for writing, one map at a time
     need = w * h * per_texel + 512 * 2**20  # + tiles, BVH and interpreter

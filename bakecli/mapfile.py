@@ -54,23 +54,26 @@ import numpy as np
 
 from .errors import InputError
 from .imagefile import quantize, read_image, write_image
-from .settings import BITANGENT_MODES, NORMAL_ENCODINGS, TANGENT_BASES, check_height_range
+from .maps import KINDS, kind_of
+from .maps.codecs import (
+    NORMAL_ENCODING_KEY,
+    NORMAL_ENCODING_TAGS,
+    decode_normals,
+    encode_normals,
+)
+from .settings import BITANGENT_MODES, TANGENT_BASES, check_height_range
 
 log = logging.getLogger("bakecli")
 
-#: The metadata key naming a normal map's encoding, and its value per setting.
-NORMAL_ENCODING_KEY = "bakecli:normal_encoding"
-NORMAL_ENCODING_TAGS = {"encoded": "n*0.5+0.5", "raw": "raw"}
-_TAG_ENCODINGS = {tag: name for name, tag in NORMAL_ENCODING_TAGS.items()}
-#: Rows per chunk when encoding: bounded float temporaries for 8K maps (4 Mi values).
-_CHUNK_VALUES = 1 << 22
-#: What a texel no UV triangle covers holds, per map: the object-space "no normal", the
-#: tangent-space "no detail" (the unperturbed surface normal) and height 0 (on the
-#: low-poly). The bake leaves it where no ray reached and padding did not fill.
-BACKGROUNDS: dict[str, tuple[float, float, float] | float] = {
-    "normal-object": (0.0, 0.0, 0.0), "normal-tangent": (0.0, 0.0, 1.0), "height": 0.0}
+#: What a texel no UV triangle covers holds, per map kind (`MapKind.background`): the
+#: object-space "no normal", the tangent-space "no detail" (the unperturbed surface
+#: normal), height 0 (on the low-poly). The bake leaves it where no ray reached and
+#: padding did not fill.
+BACKGROUNDS: dict[str, tuple[float, ...] | float] = {
+    name: kind.background_value for name, kind in KINDS.items()}
 #: The normal map of each space ("tangent", "object").
-NORMAL_MAP_OF_SPACE = {"tangent": "normal-tangent", "object": "normal-object"}
+NORMAL_MAP_OF_SPACE = {k.space: name for name, k in KINDS.items() if k.space}
+_TAG_ENCODINGS = {tag: name for name, tag in NORMAL_ENCODING_TAGS.items()}
 #: ``bakecli:convention`` of a tangent-space map, by its green direction (y_down).
 CONVENTION_TAGS = {False: "opengl-y-up", True: "directx-y-down"}
 
@@ -159,46 +162,6 @@ def normal_encoding(meta: dict[str, str], is_float: bool,
         raise InputError(f"{NORMAL_ENCODING_KEY} raw in an integer image (raw vectors "
                          "need float pixels)", path)
     return encoding
-
-
-def encode_normals(normals: np.ndarray, fmt: str, bit_depth: int,
-                   encoding: str = "encoded") -> np.ndarray:
-    """(H, W, 3) vectors -> the stored pixel values for `fmt`, `bit_depth` and `encoding`.
-
-    PNG: uint8/uint16 codes of n * 0.5 + 0.5 (only "encoded" is possible). EXR: float32
-    (32) or float16 (16) of n * 0.5 + 0.5 ("encoded"), or of n itself ("raw"). The encoded
-    float is computed in float32 and rounded once to the stored type, in row chunks.
-    """
-    if encoding not in NORMAL_ENCODINGS:
-        raise ValueError(f"encoding must be one of {NORMAL_ENCODINGS}, got {encoding!r}")
-    if fmt != "exr":
-        if encoding != "encoded":
-            raise ValueError("integer images hold encoded normals only")
-        return quantize(normals, bit_depth, 0.5, 0.5)
-    dtype = np.float16 if bit_depth == 16 else np.float32
-    if encoding == "raw":
-        return normals.astype(dtype, copy=False)
-    out = np.empty(normals.shape, dtype)
-    rows = max(1, _CHUNK_VALUES // max(1, normals[0].size)) if normals.ndim else 1
-    for r in range(0, max(1, len(normals)), rows):
-        chunk = normals[r: r + rows].astype(np.float32) * np.float32(0.5)
-        chunk += np.float32(0.5)
-        out[r: r + rows] = chunk
-    return out
-
-
-def decode_normals(pixels: np.ndarray, is_float: bool, encoding: str) -> np.ndarray:
-    """Stored pixel values (file dtype: float, or uint8/uint16 codes) -> (H, W, 3) float32
-    vectors, not renormalised: ``2 * c - 1`` for encoded values c in [0, 1], the values
-    themselves for raw ones."""
-    rgb = pixels[..., :3]
-    if not is_float:
-        top = np.float32(np.iinfo(rgb.dtype).max)
-        return rgb.astype(np.float32) / top * np.float32(2) - np.float32(1)
-    rgb = rgb.astype(np.float32)
-    if encoding == "raw":
-        return rgb
-    return rgb * np.float32(2) - np.float32(1)
 
 
 @dataclass
@@ -376,23 +339,14 @@ def encode_map(
     parameters): what `write_map` writes, also for maps that go elsewhere (the texture
     embedded in an --export-tangents glb)."""
     extra = dict(extra or {})
-    if map_name not in BACKGROUNDS:  # a --debug-rays map: its pixels are stored as given
+    kind = kind_of(map_name)
+    if kind is None:  # a --debug-rays map: its pixels are stored as given
         pixels = np.asarray(data)
-    elif map_name == "height":
-        if fmt == "png":
-            if height_range is None:
-                raise ValueError("a PNG height map needs its height_range")
-            lo, hi = height_range
-            extra["height_range"] = [lo, hi]
-            pixels = quantize(data, bit_depth, 1.0 / (hi - lo), -lo / (hi - lo))
-        else:
-            pixels = data.astype(np.float16 if bit_depth == 16 else np.float32, copy=False)
     else:
-        if fmt == "png" and normal_encoding != "encoded":
-            raise InputError(f"--normal-encoding {normal_encoding} applies to EXR output, "
-                             "and this writes PNG")
-        extra["normal_encoding"] = NORMAL_ENCODING_TAGS[normal_encoding]
-        pixels = encode_normals(data, fmt, bit_depth, normal_encoding)
+        pixels, added = kind.codec.encode(data, fmt, bit_depth,
+                                          normal_encoding=normal_encoding,
+                                          height_range=height_range)
+        extra.update(added)
     return pixels, bake_metadata(map_name, settings_json, extra)
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .imagefile import ImageStream, stream_image
-from .padding import pad_rows
+from .padding import pad_rows, padding_groups
 
 #: Rows padded, encoded and written at a time (a multiple of EXR's 16- and 32-row zip
 #: and piz blocks; each band's padding transform also reads `radius` rows either side).
@@ -71,17 +71,20 @@ class MapStream:
 
     maps : map name -> RowStore of its averaged rows (the rows above `rows_done`'s
         argument are complete, the rest may still be baking).
-    hit : (H, W) bool, texels with a hit (padding's sources), set with the averages.
+    sources : map name -> (H, W) bool, the texels padding fills that map from (set with
+        the averages); maps that share a mask are padded together.
     radius : padding in texels. paths : map name -> output file. encode : see `Encoder`.
     Use as a context manager inside an `imagefile.atomic_batch`: every file is renamed
     into place when the batch ends, and on an exception none is.
     """
 
-    def __init__(self, maps: dict[str, RowStore], hit: np.ndarray, radius: int,
-                 paths: dict[str, Path], encode: Encoder, compression: str) -> None:
-        self.maps, self.hit, self.radius = maps, hit, max(0, radius)
+    def __init__(self, maps: dict[str, RowStore], sources: dict[str, np.ndarray],
+                 radius: int, paths: dict[str, Path], encode: Encoder,
+                 compression: str) -> None:
+        self.maps, self.radius = maps, max(0, radius)
+        self.groups = padding_groups({n: s.array for n, s in maps.items()}, sources)
         self.paths, self.encode, self.compression = paths, encode, compression
-        self.height = hit.shape[0]
+        self.height = next(iter(sources.values())).shape[0]
         self.padded = 0  # rows [0, padded) are padded and written
         self.released = 0  # rows [0, released) are given back
         self.seconds = {"padding": 0.0, "write": 0.0}
@@ -106,7 +109,8 @@ class MapStream:
                                                    and self.padded < self.height):
             r0, r1 = self.padded, min(limit, self.padded + BAND_ROWS)
             t0 = time.perf_counter()
-            pad_rows([m.array for m in self.maps.values()], self.hit, self.radius, r0, r1)
+            for arrays, mask in self.groups:
+                pad_rows(arrays, mask, self.radius, r0, r1)
             t1 = time.perf_counter()
             for name, store in self.maps.items():
                 self._write(name, store.array, r0, r1)

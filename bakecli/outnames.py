@@ -1,7 +1,8 @@
 """outnames.py: the names of a bake's output files, and the checks on them before a bake.
 
-Names: ``OUTDIR/<low stem>_<map>.<ext>`` with map ``normal_object``, ``normal_tangent``
-or ``height``; an unwrapped low-poly is written as ``OUTDIR/<low stem>_unwrapped.obj``
+Names: ``OUTDIR/<low stem>_<file name>.<ext>``, the map kind's `MapKind.file_name`
+(``normal_object``, ``normal_tangent``, ``height``, ...); an unwrapped low-poly is
+written as ``OUTDIR/<low stem>_unwrapped.obj``
 (plus the input's own format where trimesh can write it with UVs); with
 --export-tangents the low-poly and its MikkTSpace tangents go to
 ``OUTDIR/<low stem>_tangents.glb``; with --debug-rays ``<low stem>_rays.png`` and
@@ -20,19 +21,19 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .maps import kind_of
 from .meshio import MeshArrays
 from .settings import BakeSettings
 
-MAP_FILE_NAMES = {"normal-object": "normal_object", "normal-tangent": "normal_tangent",
-                  "height": "height"}
 #: Input formats trimesh can write back with UVs.
 _UV_FORMATS = (".ply", ".glb", ".gltf", ".off")
 
 
-def map_path(low: MeshArrays, out_dir: Path, settings: BakeSettings, name: str) -> Path:
-    """Where map `name` ("normal-object", "rays", ...) of a bake is written."""
-    file_name = MAP_FILE_NAMES.get(name, name.replace("-", "_"))
-    return out_dir / f"{low.name}_{file_name}.{settings.format}"
+def map_path(low: MeshArrays, out_dir: Path, fmt: str, name: str) -> Path:
+    """Where map `name` ("normal-object", ...) of a bake in format `fmt` is written."""
+    kind = kind_of(name)
+    file_name = kind.file_name if kind else name.replace("-", "_")
+    return out_dir / f"{low.name}_{file_name}.{fmt}"
 
 
 def unwrapped_paths(low: MeshArrays, out_dir: Path) -> list[Path]:
@@ -63,7 +64,7 @@ def planned_outputs(low: MeshArrays | str | os.PathLike, out_dir: Path,
     if not isinstance(low, MeshArrays):
         low = MeshArrays(np.zeros((0, 3)), np.zeros((0, 3), np.int64), path=str(low))
     out_dir = Path(out_dir)
-    paths = [map_path(low, out_dir, settings, n) for n in settings.maps]
+    paths = [map_path(low, out_dir, settings.format, n) for n in settings.maps]
     if settings.debug_rays:
         paths += list(debug_paths(low, out_dir).values())
     if settings.export_tangents:

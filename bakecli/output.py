@@ -24,16 +24,17 @@ from .mapfile import (
     encode_map,
     write_map,
 )
+from .maps.codecs import HEIGHTS
 from .meshio import MeshArrays, write_mesh
 from .outnames import debug_paths, map_path, tangents_path, unwrapped_paths
+from .plan import BakePlan
 from .raydebug import DEBUG_RAY_COLOURS, DEBUG_RAY_LEGEND
 from .result import BakeResult
-from .settings import BakeSettings
-from .system import available_cores
 
 if TYPE_CHECKING:
+    from .accumulate import Accumulator
     from .frames import LowFrames
-    from .mapstream import MapStream, RowStore
+    from .mapstream import MapStream
 
 log = logging.getLogger("bakecli")
 
@@ -104,31 +105,43 @@ def height_range(result: BakeResult) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def map_extras(settings: BakeSettings, front: float, rear: float) -> dict[str, dict]:
-    """Map name -> the ``bakecli:`` attributes its file carries besides the settings."""
-    common = {**conventions_metadata(settings.y_down, settings.bitangent,
-                                     settings.tangent_basis), "front": front, "rear": rear}
+def png_height_range(result: BakeResult) -> tuple[float, float] | None:
+    """The [lo, hi] the bake's PNG height map is normalised to (`height_range`), or None
+    when it wrote none (EXR, or no map of the height codec)."""
+    if result.plan.encoding.format != "png" or not any(
+            k.codec is HEIGHTS for k in result.plan.kinds):
+        return None
+    return height_range(result)
+
+
+def map_extras(plan: BakePlan) -> dict[str, dict]:
+    """Map name -> the ``bakecli:`` attributes its file carries besides the settings and
+    its codec's own (`MapKind.records`: the tangent-space conventions, the reach from the
+    plan; `MapKind.units`)."""
+    fr, reach = plan.frame, plan.reach
+    recorded = {
+        "conventions": conventions_metadata(fr.y_down, fr.bitangent, fr.tangent_basis),
+        "reach": {"front": reach.front, "rear": reach.rear},
+    }
     extras = {}
-    for name in settings.maps:
-        extras[name] = dict(common)
-        if name == "height":
-            extras[name]["units"] = "object units, positive outward"
+    for kind in plan.kinds:
+        extras[kind.name] = {k: v for part in kind.records for k, v in recorded[part].items()}
+        if kind.units is not None:
+            extras[kind.name]["units"] = kind.units
     return extras
 
 
-def map_encoder(settings: BakeSettings, front: float, rear: float,
-                png_range: tuple[float, float] | None = None):
+def map_encoder(plan: BakePlan, png_range: tuple[float, float] | None = None):
     """encode(map name, rows) -> (stored pixels, metadata) as `write_outputs` writes the
     maps: for a streaming bake (mapstream.MapStream), which encodes row bands. A PNG
     height map needs `png_range` (the data range is known only after the bake)."""
-    settings_json = settings.to_json()
-    extras = map_extras(settings, front, rear)
+    enc = plan.encoding
+    extras = map_extras(plan)
 
     def encode(name: str, rows: np.ndarray) -> tuple[np.ndarray, dict[str, str]]:
-        return encode_map(name, rows, fmt=settings.format, bit_depth=settings.bit_depth,
-                          settings_json=settings_json, extra=extras[name],
-                          normal_encoding=settings.normal_encoding,
-                          height_range=png_range if name == "height" else None)
+        return encode_map(name, rows, fmt=enc.format, bit_depth=enc.bit_depth,
+                          settings_json=enc.settings_json, extra=extras[name],
+                          normal_encoding=enc.normal_encoding, height_range=png_range)
 
     return encode
 
@@ -139,17 +152,17 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
     `streamed`: maps a streaming bake has written already (name -> path), listed in
     the paths in their place but not written again."""
     st = result.settings
-    settings_json = st.to_json()
-    extras = map_extras(st, result.stats["front"], result.stats["rear"])
+    extras = map_extras(result.plan)
     streamed = streamed or {}
     jobs: list[tuple[Path, str, dict]] = []
+    png_range = png_height_range(result)
+    if png_range is not None:
+        log.info("height map range [%g, %g] object units -> PNG [0, 1]", *png_range)
     for name in st.maps:
-        if name == "height" and st.format == "png":
-            log.info("height map range [%g, %g] object units -> PNG [0, 1]",
-                     *height_range(result))
         if name not in streamed:
-            jobs.append((map_path(result.low, out_dir, st, name), name, extras[name]))
-    written = dict(zip([name for _, name, _ in jobs], _write_maps(result, jobs, settings_json),
+            jobs.append((map_path(result.low, out_dir, st.format, name), name,
+                         extras[name]))
+    written = dict(zip([name for _, name, _ in jobs], _write_maps(result, jobs),
                        strict=True))
     files = [str(streamed[name]) if name in streamed else written[name] for name in st.maps]
     if result.debug:
@@ -168,14 +181,10 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
         files.append(str(write_tangent_mesh(result.low, result.frames,
                                             tangents_path(result.low, out_dir), png, extras,
                                             st.tangent_basis)))
-    result.stats["files"] = files
-    if st.format == "png" and "height" in st.maps:
-        result.stats["height_range"] = list(height_range(result))
     return files
 
 
-def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
-                settings_json: str) -> list[str]:
+def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]]) -> list[str]:
     """Encode and write the maps (path, map name, extra metadata) concurrently with
     `mapfile.write_map` (OpenImageIO compresses without holding the GIL); each map is
     encoded in its writing thread, so at most `threads` encoded copies exist at once."""
@@ -183,16 +192,16 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
 
     from .imagefile import in_this_batch
 
-    st = result.settings
-    png_range = height_range(result) if st.format == "png" else None
+    enc = result.plan.encoding
+    png_range = height_range(result) if enc.format == "png" else None
 
     def write(path: Path, name: str, extra: dict) -> Path:
-        return write_map(path, name, result.maps[name], fmt=st.format, bit_depth=st.bit_depth,
-                         settings_json=settings_json, extra=extra,
-                         compression=st.exr_compression, normal_encoding=st.normal_encoding,
-                         height_range=png_range if name == "height" else None)
+        return write_map(path, name, result.maps[name], fmt=enc.format,
+                         bit_depth=enc.bit_depth, settings_json=enc.settings_json,
+                         extra=extra, compression=enc.compression,
+                         normal_encoding=enc.normal_encoding, height_range=png_range)
 
-    workers = max(1, min(len(jobs), st.threads or available_cores()))
+    workers = max(1, min(len(jobs), result.plan.threads))
     if not jobs:
         return []
     if workers == 1:
@@ -204,9 +213,10 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
 
 def write_debug_maps(result: BakeResult, out_dir: Path) -> list[str]:
     """Write the --debug-rays maps of `result.debug` (raydebug.py says what they hold)."""
-    settings_json = result.settings.to_json()
+    settings_json = result.plan.encoding.settings_json
     paths = debug_paths(result.low, out_dir)
-    common = {"front": result.stats["front"], "rear": result.stats["rear"]}
+    reach = result.plan.reach
+    common = {"front": reach.front, "rear": reach.rear}
     codes = result.debug["rays"]
     write_map(paths["rays"], "rays", DEBUG_RAY_COLOURS[np.minimum(codes, 7)], fmt="png",
               bit_depth=8, settings_json=settings_json,
@@ -217,23 +227,13 @@ def write_debug_maps(result: BakeResult, out_dir: Path) -> list[str]:
     return [str(paths["rays"]), str(paths["ray-length"])]
 
 
-def streamed_maps(settings: BakeSettings) -> list[str]:
-    """The maps a bake with keep_maps=False streams to their files (mapstream.py): all,
-    except with --debug-rays or --export-tangents (which use the whole maps), and except a
-    PNG height map without --height-range (its codes need the whole bake's range)."""
-    if settings.debug_rays or settings.export_tangents:
-        return []
-    return [name for name in settings.maps if not (
-        name == "height" and settings.format == "png" and settings.height_range is None)]
-
-
-def open_stream(files: contextlib.ExitStack, stores: dict[str, RowStore], hit: np.ndarray,
-                low: MeshArrays, out_dir: str | os.PathLike | None, front: float, rear: float,
-                settings: BakeSettings) -> MapStream | None:
+def open_stream(files: contextlib.ExitStack, acc: Accumulator, low: MeshArrays,
+                out_dir: str | os.PathLike | None, plan: BakePlan) -> MapStream | None:
     """The `mapstream.MapStream` of a streaming bake, inside an atomic batch entered on
     `files` (so its maps and the bake's other files are renamed into place together),
-    or None when the bake streams no map. `stores`: map name -> its `mapstream.RowStore`
-    (the accumulator's), `hit` the (H, W) mask padding fills from."""
+    or None when the bake streams no map: the accumulator's `RowStore`s, each padded
+    from its kind's sources (`Accumulator.padding_sources`)."""
+    stores = acc.stores
     if not stores or out_dir is None:
         return None
     from .imagefile import atomic_batch
@@ -241,10 +241,11 @@ def open_stream(files: contextlib.ExitStack, stores: dict[str, RowStore], hit: n
 
     files.enter_context(_created_folders_removed_on_error(Path(out_dir)))
     files.enter_context(atomic_batch())
-    paths = {name: map_path(low, Path(out_dir), settings, name) for name in stores}
+    paths = {name: map_path(low, Path(out_dir), plan.encoding.format, name)
+             for name in stores}
     return files.enter_context(MapStream(
-        stores, hit, settings.padding_texels, paths,
-        map_encoder(settings, front, rear, settings.height_range), settings.exr_compression))
+        stores, acc.padding_sources(list(stores)), plan.padding, paths,
+        map_encoder(plan, plan.encoding.height_range), plan.encoding.compression))
 
 
 @contextlib.contextmanager

@@ -159,6 +159,22 @@ def pad_maps(maps: list[np.ndarray], filled: np.ndarray, radius: int,
         list(pool.map(pad_band, bands))
 
 
+def padding_groups(maps: dict[str, np.ndarray], sources: dict[str, np.ndarray]
+                   ) -> list[tuple[list[np.ndarray], np.ndarray]]:
+    """The maps (name -> array) grouped by the mask padding fills them from (`sources`,
+    name -> mask): [(arrays, mask)], in the maps' order, one group per distinct mask."""
+    groups: list[tuple[list[np.ndarray], np.ndarray]] = []
+    for name, array in maps.items():
+        mask = sources[name]
+        for arrays, m in groups:
+            if m is mask:
+                arrays.append(array)
+                break
+        else:
+            groups.append(([array], mask))
+    return groups
+
+
 def pad_rows(maps: list[np.ndarray], filled: np.ndarray, radius: int, row0: int,
              row1: int) -> None:
     """Pad rows [row0, row1) of each (H, W[, C]) map in place (see `pad_maps`).

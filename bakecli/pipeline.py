@@ -4,8 +4,10 @@
  2. refuse outputs that would overwrite an input                   outnames
  3. unwrap the low-poly if it has no UVs (or when asked), check    uvs
     its UVs
- 4. ray reach; the low-poly's per-corner frames (positions,         raygen, frames
-    shading and ray normals, cage, MikkTSpace tangents)
+ 4. the plan: every decision made once (reach in object units,     plan, frames
+    map kinds, tiles, padding, threads, streaming, encoding); the
+    low-poly's per-corner frames (positions, shading and ray
+    normals, cage, MikkTSpace tangents)
  5. the high-poly's scenes, one per bake group, winding checked     scenes
  6. the tiles of texel rows on a thread pool: rasterise the UV      tiles (rasterize,
     samples, make rays, cast them, shade the hits, sum them into    raygen, raycast,
@@ -35,17 +37,16 @@ from .imagefile import atomic_batch, check_output_folder
 from .inputs import check_memory, load_inputs
 from .meshio import MeshArrays
 from .outnames import refuse_overwriting_inputs
-from .output import open_stream, streamed_maps, write_debug_maps, write_outputs
-from .padding import pad_maps
+from .output import open_stream, png_height_range, write_debug_maps, write_outputs
+from .padding import pad_maps, padding_groups
+from .plan import make_plan, streamed_maps
 from .rasterize import TriangleIndex, sample_offsets, uv_to_texel
-from .raydebug import debug_counts, ray_lengths
-from .raygen import ray_reach
-from .report import bake_stats, check_misses, warn_rays
+from .raydebug import ray_lengths
+from .report import bake_stats, check_misses, record_files, record_timings, warn_rays
 from .result import BakeResult
 from .scenes import prepare_high
 from .settings import BakeSettings
-from .system import available_cores
-from .tiles import TileBaker, queue_depth, run_tiles, tile_rows, tiles_of
+from .tiles import TileBaker, queue_depth, run_tiles
 from .uvs import check_uvs, unwrap_if_needed
 
 
@@ -86,7 +87,7 @@ def bake(
         return now
 
     # 1-2. cheap checks first, so a long load is not wasted: memory, the output folder
-    streamed = streamed_maps(settings) if out_dir is not None and not keep_maps else []
+    streamed = streamed_maps(settings, streaming=out_dir is not None and not keep_maps)
     check_memory(settings, streamed)
     if out_dir is not None:
         check_output_folder(out_dir)
@@ -101,42 +102,41 @@ def bake(
     t0 = lap("unwrap", t0)
     uv_report = check_uvs(low_mesh)
 
-    # 4. the low-poly's frames
-    front, rear, diag = ray_reach(low_mesh.positions, settings.front, settings.rear)
+    # 4. the plan (the reach resolved), the low-poly's frames
+    plan = make_plan(settings, low_mesh.positions, streamed)
     low_mesh = with_normals(low_mesh)
     frames = low_frames(low_mesh, cage=cage_mesh, ray_normals=settings.ray_normals,
-                        tangents="normal-tangent" in settings.maps or settings.export_tangents,
-                        basis=settings.tangent_basis)
+                        tangents=plan.needs_tangents or settings.export_tangents,
+                        basis=plan.frame.tangent_basis)
     t0 = lap("frames", t0)
 
     # 5. the high-poly's scenes
-    high_side = prepare_high(low_mesh, high_mesh, frames, front, rear, settings)
+    high_side = prepare_high(low_mesh, high_mesh, frames, plan)
     t0 = lap("bvh", t0)
 
     # 6. the tiles
-    offsets = sample_offsets(settings.samples)
-    index = TriangleIndex(uv_to_texel(low_mesh.uvs[low_mesh.faces], settings.size),
-                          settings.size)
-    acc = Accumulator(settings, streamed)
+    offsets = sample_offsets(plan.samples)
+    index = TriangleIndex(uv_to_texel(low_mesh.uvs[low_mesh.faces], plan.size), plan.size)
+    acc = Accumulator(plan.size, plan.kinds, plan.streamed, plan.tracing.debug_rays)
     tile_fn = TileBaker(index, offsets, frames, high_side.scenes, high_side.face_scene,
-                        high_side.normals, front, rear, settings, acc)
-    threads = settings.threads or available_cores()
+                        high_side.normals, plan, acc)
+    threads = plan.threads
+    repaired = acc.cancel_repaired()
     with contextlib.ExitStack() as files:
-        stream = open_stream(files, acc.stores, acc.hit, low_mesh, out_dir, front, rear,
-                             settings)
+        stream = open_stream(files, acc, low_mesh, out_dir, plan)
 
         def tile_done(tile: tuple[int, int], cancelled: int) -> None:
             # in row order, in this thread: settle the tile's cancelled object-space
             # normals (they are padding's sources), then pad and write what is complete
             if cancelled:
-                settle_cancelled(acc.sums["normal-object"], acc.hit, index, offsets,
-                                 frames, front, rear, rows=tile)
+                settle_cancelled(repaired, acc.hit, index, offsets, frames,
+                                 plan.reach.front, plan.reach.rear, rows=tile)
             if stream is not None:
                 stream.rows_done(tile[1])
 
         t0 = time.perf_counter()
-        run_tiles(tile_fn, tiles_of(settings), threads, progress, tile_done,
-                  queue_depth(threads, stream is not None, tile_rows(settings)))
+        run_tiles(tile_fn, plan.tiles, threads, progress, tile_done,
+                  queue_depth(threads, stream is not None, plan.tile_rows))
         t_tiles = time.perf_counter() - t0
         for stage, secs in tile_fn.timings.items():
             timings[stage] = secs / threads  # CPU seconds spread over the threads
@@ -144,22 +144,22 @@ def bake(
 
         # 7. padding of the maps kept whole (a streaming bake's ran during the tiles)
         t0 = time.perf_counter()
-        maps = {name: s for name, s in acc.sums.items() if name not in streamed}
-        pad_maps(list(maps.values()), acc.hit, settings.padding_texels, settings.threads)
+        maps = {name: s for name, s in acc.sums.items() if name not in plan.streamed}
+        for arrays, mask in padding_groups(maps, acc.padding_sources(list(maps))):
+            pad_maps(arrays, mask, plan.padding, plan.threads)
         t0 = lap("padding", t0)
         if stream is not None:
             timings["padding"] += stream.seconds["padding"]
             timings["stream_write"] = stream.seconds["write"]
 
         # 8. figures, debug maps, the miss check
-        stats = bake_stats(settings, acc, front, rear, diag, uv_report, unwrapped)
-        stats["high_winding_reversed"] = high_side.winding_reversed
+        stats = bake_stats(plan, acc, uv_report, unwrapped, high_side.winding_reversed)
         result = BakeResult(maps, acc.covered, acc.hit, stats, settings, low_mesh,
-                            frames=frames)
-        if settings.debug_rays:
+                            frames=frames, plan=plan)
+        if plan.tracing.debug_rays:
             result.debug = {"rays": acc.debug, "ray-length": ray_lengths(
-                index, offsets, frames, front, rear, acc.covered, tile_rows(settings))}
-            stats["debug_rays"] = debug_counts(acc.debug)
+                index, offsets, frames, plan.reach.front, plan.reach.rear, acc.covered,
+                plan.tile_rows)}
         try:
             check_misses(result, high_side.mesh.path)
         except BakeFailed as exc:
@@ -175,7 +175,7 @@ def bake(
             with atomic_batch() if stream is None else contextlib.nullcontext():
                 result.files = write_outputs(result, Path(out_dir), unwrapped,
                                              streamed=stream.paths if stream else None)
+            record_files(stats, result.files, png_height_range(result))
             t0 = lap("write", t0)
-    stats["timings"] = {k: round(v, 4) for k, v in timings.items()}
-    stats["seconds"] = round(time.perf_counter() - t_start, 4)
+    record_timings(stats, timings, time.perf_counter() - t_start)
     return result

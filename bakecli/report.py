@@ -1,6 +1,9 @@
-"""report.py: a bake's figures (rays, misses, back faces, coverage, distances) for people
-and --json, the warnings they call for, and the check that fails a bake on its misses
-(--max-miss, or rays that all missed: exit 1).
+"""report.py: a bake's figures (rays, misses, back faces, coverage, distances, files,
+timings) for people and --json, the warnings they call for, and the check that fails a
+bake on its misses (--max-miss, or rays that all missed: exit 1).
+
+The figures (`BakeResult.stats`) are made and added to here alone: `bake_stats` from the
+plan and the accumulator, `record_files` and `record_timings` as the bake ends.
 """
 
 from __future__ import annotations
@@ -11,35 +14,38 @@ from typing import Any
 from ._version import __version__
 from .accumulate import Accumulator
 from .errors import BakeFailed
+from .plan import BakePlan
+from .raydebug import debug_counts
 from .result import BakeResult
 from .settings import BakeSettings
 
 log = logging.getLogger("bakecli")
 
 
-def bake_stats(settings: BakeSettings, acc: Accumulator, front: float, rear: float,
-               diag: float, uv_report: dict[str, float], unwrapped: bool) -> dict[str, Any]:
-    """The bake's figures for people and --json: rays, misses, coverage, distances."""
+def bake_stats(plan: BakePlan, acc: Accumulator, uv_report: dict[str, float],
+               unwrapped: bool, winding_reversed: bool) -> dict[str, Any]:
+    """The bake's figures for people and --json: rays, misses, coverage, the reach the
+    rays had (the plan's), the high-poly's winding, the --debug-rays codes' counts."""
     covered = int(acc.covered.sum())
     hit = int(acc.hit.sum())
     stats: dict[str, Any] = {
         "version": __version__,
-        "size": list(settings.size),
-        "samples": settings.samples,
+        "size": list(plan.size),
+        "samples": plan.samples,
         "rays": int(acc.rays),
         "rays_missed": int(acc.misses),
         "miss_fraction": (acc.misses / acc.rays) if acc.rays else 0.0,
         "backface_hits": int(acc.backfaces),
         "backface_fraction": (acc.backfaces / acc.rays) if acc.rays else 0.0,
         "rays_started_inside": int(acc.started_inside),
-        "hit_rule": settings.hit,
+        "hit_rule": plan.tracing.hit,
         "texels_covered": covered,
         "texels_hit": hit,
         "texels_missed": covered - hit,
         "uv_overlap_fraction": (acc.overlaps / acc.rays) if acc.rays else 0.0,
-        "front": front,
-        "rear": rear,
-        "bbox_diagonal": diag,
+        "front": plan.reach.front,
+        "rear": plan.reach.rear,
+        "bbox_diagonal": plan.reach.diagonal,
         "unwrapped": unwrapped,
         **uv_report,
     }
@@ -49,7 +55,25 @@ def bake_stats(settings: BakeSettings, acc: Accumulator, front: float, rear: flo
     if stats["uv_overlap_fraction"] > 0.001:
         log.warning("UV islands overlap: %.1f%% of covered samples lie in more than one "
                     "triangle", 100 * stats["uv_overlap_fraction"])
+    stats["high_winding_reversed"] = winding_reversed
+    if acc.debug is not None:
+        stats["debug_rays"] = debug_counts(acc.debug)
     return stats
+
+
+def record_files(stats: dict[str, Any], files: list[str],
+                 height_range: tuple[float, float] | None) -> None:
+    """Add the files a bake wrote, and the [lo, hi] its PNG height map is normalised to
+    (None: no such map), to its figures."""
+    stats["files"] = files
+    if height_range is not None:
+        stats["height_range"] = list(height_range)
+
+
+def record_timings(stats: dict[str, Any], timings: dict[str, float], seconds: float) -> None:
+    """Add the seconds of each stage and of the whole bake to its figures."""
+    stats["timings"] = {k: round(v, 4) for k, v in timings.items()}
+    stats["seconds"] = round(seconds, 4)
 
 
 #: Fraction of a bake's rays above which misses or back-face hits are warned about.

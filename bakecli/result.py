@@ -13,6 +13,7 @@ from .settings import BakeSettings
 
 if TYPE_CHECKING:
     from .frames import LowFrames
+    from .plan import BakePlan
 
 
 @dataclass
@@ -28,6 +29,8 @@ class BakeResult:
     low : the low-poly as baked (with the UVs the maps belong to).
     frames : the low-poly's per-corner frames the maps were baked in
         (`frames.LowFrames`; --export-tangents writes its tangents).
+    plan : the bake's decisions (`plan.BakePlan`: reach, kinds, encoding, ...), which
+        the writers read.
     debug : with --debug-rays, maps that are not normal/height maps (unpadded):
         "rays" (H, W) uint8 per-texel codes (`raydebug.DEBUG_CODES`) and "ray-length"
         (H, W) float32, the mean reach of the texel's rays in object units (front + rear,
@@ -43,3 +46,4 @@ class BakeResult:
     files: list[str] = field(default_factory=list)
     debug: dict[str, np.ndarray] = field(default_factory=dict)
     frames: LowFrames | None = None
+    plan: BakePlan | None = None

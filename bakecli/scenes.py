@@ -8,6 +8,7 @@ Casting is raycast.py's (`HighScene`); this module decides what goes into the sc
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -17,9 +18,9 @@ from .frames import LowFrames
 from .groups import faces_of_parts, match_groups
 from .meshio import MeshArrays
 from .normals import face_corner_normals, faces_with_area, vertex_normals
+from .plan import BakePlan
 from .rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
 from .raycast import RULES, HighScene, scene_center
-from .settings import BakeSettings
 
 log = logging.getLogger("bakecli")
 
@@ -42,27 +43,32 @@ class HighPoly:
     winding_reversed: bool
 
 
-def prepare_high(low: MeshArrays, high: MeshArrays, frames: LowFrames, front: float,
-                 rear: float, settings: BakeSettings) -> HighPoly:
+def prepare_high(low: MeshArrays, high: MeshArrays, frames: LowFrames, plan: BakePlan
+                 ) -> HighPoly:
     """The scenes of `high` for rays from `low` (`build_scenes`); under --hit front, with
     the winding reversed when the probe finds it inside-out (`inside_out`)."""
-    scenes, face_scene = build_scenes(low, high, settings)
+    quality = build_quality(plan.size, plan.samples)
+    groups = plan.tracing.groups
+    scenes, face_scene = build_scenes(low, high, groups, quality)
     reversed_winding = False
-    fused = tiles.FUSED_PASS and tiles.fused_pass_applies(scenes, settings)
-    if settings.hit == "front" and inside_out(low, frames, scenes, face_scene, front, rear,
-                                              high.path, fused=fused):
+    fused = tiles.FUSED_PASS and tiles.fused_pass_applies(scenes, plan.tracing)
+    if plan.tracing.hit == "front" and inside_out(
+            low, frames, scenes, face_scene, plan.reach.front, plan.reach.rear, high.path,
+            fused=fused):
         high = replace(high, faces=np.ascontiguousarray(high.faces[:, ::-1]))
-        scenes, face_scene = build_scenes(low, high, settings)
+        scenes, face_scene = build_scenes(low, high, groups, quality)
         reversed_winding = True
     return HighPoly(high, scenes, face_scene, high_corner_normals(high), reversed_winding)
 
 
-def build_scenes(low: MeshArrays, high: MeshArrays, settings: BakeSettings
-                  ) -> tuple[list, np.ndarray]:
-    """One Embree scene per bake group; (scenes, low face -> scene index). All scenes
-    share one shift (the high-poly's bounding-box centre), so rays are made once."""
+def build_scenes(low: MeshArrays, high: MeshArrays, groups: bool,
+                 quality: Callable[[int], str]) -> tuple[list, np.ndarray]:
+    """One Embree scene per bake group (all the high-poly in one unless `groups`);
+    (scenes, low face -> scene index). `quality(n_triangles)` is a scene's BVH build
+    quality (`build_quality`). All scenes share one shift (the high-poly's bounding-box
+    centre), so rays are made once."""
     center = scene_center(high.positions)
-    if settings.groups:
+    if groups:
         groups = match_groups(low.part_names, high.part_names)
     else:
         groups = [(list(range(len(low.part_names))), list(range(len(high.part_names))))]
@@ -75,7 +81,7 @@ def build_scenes(low: MeshArrays, high: MeshArrays, settings: BakeSettings
         face_scene[faces_of_parts(low.face_part, low_parts)] = g
         hsel = np.flatnonzero(faces_of_parts(high.face_part, high_parts) & has_area)
         scenes.append(HighScene(high.positions, high.faces[hsel], face_ids=hsel,
-                                center=center, quality=build_quality(settings, len(hsel))))
+                                center=center, quality=quality(len(hsel))))
     if len(groups) > 1:
         log.info("bake groups: %d", len(groups))
     return scenes, face_scene
@@ -148,13 +154,19 @@ def _report_inside_out(hits: int, back: int, high_path: str) -> bool:
 HIGH_QUALITY_RAYS_PER_TRIANGLE = 16
 
 
-def build_quality(settings: BakeSettings, n_triangles: int) -> str:
-    """Embree build quality for a bake: "high" (a better tree, slower to build) when the
-    bake casts many rays per triangle, else "medium". Rays are estimated as half the
-    map's samples (a typical UV coverage)."""
-    w, h = settings.size
-    rays = 0.5 * w * h * settings.samples
-    return "high" if rays >= HIGH_QUALITY_RAYS_PER_TRIANGLE * max(1, n_triangles) else "medium"
+def build_quality(size: tuple[int, int], samples: int) -> Callable[[int], str]:
+    """quality(n_triangles) -> the Embree build quality of a scene of a bake of `size`
+    (width, height) texels and `samples` per texel: "high" (a better tree, slower to
+    build) when the bake casts many rays per triangle, else "medium". Rays are estimated
+    as half the map's samples (a typical UV coverage)."""
+    w, h = size
+    rays = 0.5 * w * h * samples
+
+    def quality(n_triangles: int) -> str:
+        return ("high" if rays >= HIGH_QUALITY_RAYS_PER_TRIANGLE * max(1, n_triangles)
+                else "medium")
+
+    return quality
 
 
 def high_corner_normals(high: MeshArrays) -> np.ndarray:

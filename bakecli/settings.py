@@ -29,8 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
+from .maps import DEFAULT_MAPS, MAP_NAMES
+from .maps.codecs import NORMAL_ENCODINGS
 
-MAP_NAMES = ("normal-object", "normal-tangent", "height")
 SAMPLE_COUNTS = (1, 4, 9, 16)
 MAX_SIZE = 16384
 FORMATS = ("exr", "png")
@@ -55,9 +56,6 @@ EXR_COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
 TANGENT_BASES = ("mikktspace", "mikktspace-blender")
 #: The basis each --target preset decodes with (others: "mikktspace").
 TARGET_TANGENT_BASES = {"blender": "mikktspace-blender"}
-#: How normal maps store their vectors: encoded rgb = n * 0.5 + 0.5 (the default, in every
-#: format, as engines and Blender decode any image) or the raw vector (EXR only).
-NORMAL_ENCODINGS = ("encoded", "raw")
 
 #: Engine presets: (y_down, bitangent), as each one's shaders decode a MikkTSpace map.
 #: Sources are cited in the README table. Per-vertex: the shader builds the bitangent in
@@ -276,7 +274,7 @@ class BakeSettings:
     """The options of one bake. Defaults are what `bakecli bake` uses with no flags."""
 
     size: tuple[int, int] = (2048, 2048)  # (width, height) in texels
-    maps: tuple[str, ...] = ("normal-object", "normal-tangent", "height")
+    maps: tuple[str, ...] = DEFAULT_MAPS  # map kinds (bakecli/maps/kinds/), in this order
     samples: int = 4  # supersamples per texel: 1, 4, 9 or 16 (stratified, rotated grid)
     front: Distance = None  # ray start outside the low-poly; None = 2% of the bbox diagonal
     rear: Distance = None  # ray reach inside the low-poly; None = 2% of the bbox diagonal

@@ -21,6 +21,7 @@ import numpy as np
 
 from ._numba import device, njit
 from .barycentric import lerp3, unit3
+from .maps.kind import HEIGHT, OBJECT_NORMAL, TANGENT_NORMAL
 from .normals import normalize as normalize_rows  # the one definition (normals.py)
 
 
@@ -135,9 +136,10 @@ def accumulate_samples(
     and (b1, b2); hit_face/hit_u/hit_v: the Embree hit (hit_face -1 = miss, skipped);
     height (n,) float32. high_normals (Fh, 3, 3) per-corner high-poly normals; frame_*
     (F, 3, 3) per-corner low-poly N, T, sign (F, 3, 1) and per-vertex B. `sums` maps
-    "normal-object" / "normal-tangent" to (n_tex, 3) float32 and "height" to (n_tex,)
-    float32 arrays; count (n_tex,) counts the hit samples per texel. The normals added are
-    unit vectors (the caller renormalises the sums), exactly `object_to_tangent`'s.
+    what a sample contributes (`maps.kind.OBJECT_NORMAL`, `TANGENT_NORMAL`: (n_tex, 3)
+    float32; `HEIGHT`: (n_tex,) float32) to the arrays it is added into; count (n_tex,)
+    counts the hit samples per texel. The normals added are unit vectors (the caller
+    renormalises the sums), exactly `object_to_tangent`'s.
     """
     _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, *shade_arguments(
         high_normals, frame_n, frame_t, frame_s, frame_b, sums, count,
@@ -153,9 +155,9 @@ def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
     others."""
     dummy3 = np.zeros((1, 3), np.float32)
     dummy1 = np.zeros(1, np.float32)
-    want_obj = "normal-object" in sums
-    want_tan = "normal-tangent" in sums
-    want_h = "height" in sums
+    want_obj = OBJECT_NORMAL in sums
+    want_tan = TANGENT_NORMAL in sums
+    want_h = HEIGHT in sums
     if want_tan:
         assert frame_t is not None and frame_s is not None and frame_b is not None
     # the sign's stand-in is contiguous like a real sign array (F, 3, 1), so that bakes
@@ -164,8 +166,8 @@ def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
             frame_s if want_tan else np.ascontiguousarray(frame_n[:, :, :1]),
             frame_b if want_tan else frame_n,
             want_obj, want_tan, want_h, per_vertex_bitangent, y_down,
-            sums.get("normal-object", dummy3), sums.get("normal-tangent", dummy3),
-            sums.get("height", dummy1), count)
+            sums.get(OBJECT_NORMAL, dummy3), sums.get(TANGENT_NORMAL, dummy3),
+            sums.get(HEIGHT, dummy1), count)
 
 
 @njit(cache=True, nogil=True)

@@ -22,26 +22,11 @@ import numpy as np
 
 from .accumulate import Accumulator
 from .frames import LowFrames
+from .maps.kind import COUNTS
+from .plan import BakePlan, Tracing
 from .rasterize import TriangleIndex, rasterize_tile, ray_order
 from .raycast import RULES
 from .raydebug import debug_codes
-from .settings import BakeSettings
-
-#: Samples per tile: ~0.5 M keeps a tile's arrays (about 100 bytes a sample) in tens of MB.
-TILE_SAMPLES = 1 << 19
-
-
-def tile_rows(settings: BakeSettings) -> int:
-    """Texel rows per tile: TILE_SAMPLES samples, at least one row."""
-    w, h = settings.size
-    return max(1, min(h, TILE_SAMPLES // max(1, w * settings.samples)))
-
-
-def tiles_of(settings: BakeSettings) -> list[tuple[int, int]]:
-    """The bake's tiles, (row0, row1) in row order, `tile_rows` rows each."""
-    h = settings.size[1]
-    rows = tile_rows(settings)
-    return [(r, min(h, r + rows)) for r in range(0, h, rows)]
 
 
 def queue_depth(threads: int, streaming: bool, rows_per_tile: int) -> int:
@@ -106,14 +91,16 @@ class TileBaker:
 
     def __init__(self, index: TriangleIndex, offsets: np.ndarray, frames: LowFrames,
                  scenes: list, face_scene: np.ndarray, high_normals: np.ndarray,
-                 front: float, rear: float, settings: BakeSettings,
-                 acc: Accumulator) -> None:
+                 plan: BakePlan, acc: Accumulator) -> None:
         self.index, self.offsets, self.frames = index, offsets, frames
         self.scenes, self.face_scene, self.high_normals = scenes, face_scene, high_normals
-        self.front, self.rear, self.settings, self.acc = front, rear, settings, acc
+        self.front, self.rear = plan.reach.front, plan.reach.rear
+        self.tracing, self.frame, self.width = plan.tracing, plan.frame, plan.size[0]
+        self.counted = [k.name for k in plan.kinds if k.sample == COUNTS]
+        self.acc = acc
         self.timings: dict[str, float] = {}
         self._lock = threading.Lock()
-        self.fused = FUSED_PASS and fused_pass_applies(scenes, settings)
+        self.fused = FUSED_PASS and fused_pass_applies(scenes, plan.tracing)
 
     def _lap(self, stage: str, t0: float) -> float:
         now = time.perf_counter()
@@ -140,8 +127,7 @@ class TileBaker:
         from .tilepass import bake_tile
 
         row0, row1 = tile
-        st, acc = self.settings, self.acc
-        w = st.size[0]
+        acc, w = self.acc, self.width
         t0 = time.perf_counter()
         face_img, bary_img, overlaps = rasterize_tile(self.index, row0, row1, self.offsets)
         t0 = self._lap("raster", t0)
@@ -152,12 +138,13 @@ class TileBaker:
         covered = np.zeros(n_tex, bool)
         res = bake_tile(face_img, bary_img, self.scenes[0], self.frames, self.front,
                         self.rear, self.high_normals, sums, count, covered,
-                        per_vertex_bitangent=st.bitangent == "per-vertex", y_down=st.y_down,
-                        rule=RULES[st.hit])
+                        per_vertex_bitangent=self.frame.bitangent == "per-vertex",
+                        y_down=self.frame.y_down, rule=RULES[self.tracing.hit])
         elapsed = time.perf_counter() - t0
         self._add("rays", res["ray_seconds"])
         self._add("shading", elapsed - res["ray_seconds"])  # includes making the rays
         t0 = time.perf_counter()
+        self._fill_counted(rows, count, face_img)
         acc.count[rows] = count.reshape(row1 - row0, w)
         acc.covered[rows] = covered.reshape(row1 - row0, w)
         self._count(res["rays"], res["misses"], res["backfaces"], res["started_inside"],
@@ -165,14 +152,30 @@ class TileBaker:
         self._lap("scatter", t0)
 
     def _tile_sums(self, rows: slice, n_tex: int) -> dict[str, np.ndarray]:
-        """The tile's rows of each map's sums, flat: (n_tex, 3) normals, (n_tex,) heights,
-        written with zeros first (`_touch`)."""
+        """The tile's rows of the sums the shading kernels add samples into, by what each
+        sample contributes (`MapKind.sample`), flat: (n_tex, 3) vectors or (n_tex,)
+        values; every map's rows are written with zeros first (`_touch`)."""
         sums = {}
         for name, s in self.acc.sums.items():
             block = s[rows]
             _touch(block)
-            sums[name] = block.reshape(n_tex) if name == "height" else block.reshape(n_tex, -1)
+            kind = self.acc.kinds[name]
+            if kind.sample != COUNTS:
+                sums[kind.sample] = (block.reshape(n_tex) if kind.channels == 1
+                                     else block.reshape(n_tex, -1))
         return sums
+
+    def _fill_counted(self, rows: slice, count: np.ndarray, face_img: np.ndarray) -> None:
+        """Write the tile's rows of the maps made from counts (`MapKind.from_counts`):
+        each texel's hit samples `count` (n_tex,) and the samples it cast, those of
+        `face_img` (S, rows, W) that lie in a UV triangle."""
+        if not self.counted:
+            return
+        cast = np.count_nonzero(face_img >= 0, axis=0).reshape(-1)
+        for name in self.counted:
+            block = self.acc.sums[name][rows]
+            block.reshape(len(cast), -1)[:] = self.acc.kinds[name].from_counts(
+                count, cast).reshape(len(cast), -1)
 
     def _count(self, *figures: float) -> None:
         """Add a tile's figures to the bake's (`Accumulator.add_counts`, same order)."""
@@ -185,8 +188,7 @@ class TileBaker:
         from .shading import accumulate_samples
 
         row0, row1 = tile
-        st, fr, acc = self.settings, self.frames, self.acc
-        w = st.size[0]
+        tr, fr, acc, w = self.tracing, self.frames, self.acc, self.width
         t0 = time.perf_counter()
         face_img, bary_img, overlaps = rasterize_tile(self.index, row0, row1, self.offsets)
         flat = face_img.reshape(-1)
@@ -216,13 +218,13 @@ class TileBaker:
             parts = [(scene, np.flatnonzero(groups == g)) for g, scene in enumerate(self.scenes)]
         started_inside = 0
         for scene, sel in parts:
-            if st.hit in RULES and not st.ignore_backfaces:
+            if tr.hit in RULES and not tr.ignore_backfaces:
                 hits = scene.cast(origins[sel], dirs[sel], tmax[sel], centered=True,
-                                  rule=st.hit)
+                                  rule=tr.hit)
             else:
                 hits = scene.cast_selected(
-                    origins[sel], dirs[sel], tmax[sel], skip_backfaces=st.ignore_backfaces,
-                    nearest_to=surface_t[sel] if st.hit == "nearest" else None,
+                    origins[sel], dirs[sel], tmax[sel], skip_backfaces=tr.ignore_backfaces,
+                    nearest_to=surface_t[sel] if tr.hit == "nearest" else None,
                     centered=True)
             hit_face[sel], hit_t[sel], hit_u[sel], hit_v[sel], back[sel] = (
                 hits.face, hits.t, hits.u, hits.v, hits.backface)
@@ -237,8 +239,10 @@ class TileBaker:
         accumulate_samples(
             texel, face, bary, hit_face, hit_u, hit_v, height, self.high_normals,
             fr.normal, fr.tangent, fr.sign, fr.bitangent, sums, count,
-            per_vertex_bitangent=st.bitangent == "per-vertex", y_down=st.y_down)
+            per_vertex_bitangent=self.frame.bitangent == "per-vertex",
+            y_down=self.frame.y_down)
         t0 = self._lap("shading", t0)
+        self._fill_counted(rows, count, face_img)
 
         covered = np.zeros(n_tex, bool)
         covered[texel] = True
@@ -267,12 +271,13 @@ def _touch(rows: np.ndarray) -> None:
     rows[...] = 0
 
 
-def fused_pass_applies(scenes: list, settings: BakeSettings) -> bool:
+def fused_pass_applies(scenes: list, tracing: Tracing) -> bool:
     """True when one compiled pass can bake the tiles (tilepass.py): one Embree scene
-    traced directly, the first hit wins, back faces are not skipped or reported."""
+    traced directly, under the first or the front hit rule, back faces not skipped, no
+    --debug-rays codes to record."""
     if len(scenes) != 1 or scenes[0].direct is None:
         return False
     from .embree import clock_available
 
-    return (clock_available() and settings.hit in RULES and not settings.ignore_backfaces
-            and not settings.debug_rays)
+    return (clock_available() and tracing.hit in RULES and not tracing.ignore_backfaces
+            and not tracing.debug_rays)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from analytic import bumpy_sphere_pair, heightfield_pair
 
-from bakecli import BakeSettings, bake, tiles
+from bakecli import BakeSettings, bake, plan
 from bakecli.imagefile import read_image
 from bakecli.meshio import write_mesh
 
@@ -35,7 +35,7 @@ def test_threads_and_tiles_do_not_change_the_files(heightfield, tmp_path, monkey
     settings = BakeSettings(size=SIZE, samples=4, format=fmt, bit_depth=bits)
     one_tile = bake(low, high, settings, out_dir=tmp_path / "a", threads=1)
     # 4 rows a tile: 16 tiles over 3 threads, finishing in any order
-    monkeypatch.setattr(tiles, "TILE_SAMPLES", SIZE * 4 * 4)
+    monkeypatch.setattr(plan, "TILE_SAMPLES", SIZE * 4 * 4)
     tiled = bake(low, high, settings, out_dir=tmp_path / "b", threads=3)
     bake(low, high, settings, out_dir=tmp_path / "c", threads=3)
     a, b, c = (file_bytes(tmp_path / d) for d in "abc")

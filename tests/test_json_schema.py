@@ -116,10 +116,10 @@ def test_quiet_and_no_progress_bar_off_a_terminal(pair, tmp_path, capsys):
 
 
 def test_progress_bar_on_a_terminal(pair, tmp_path, capsys, monkeypatch):
-    from bakecli import tiles
+    from bakecli import plan
 
     low, high, _ = pair
-    monkeypatch.setattr(tiles, "TILE_SAMPLES", 16 * 4)  # 4 tiles of 4 rows
+    monkeypatch.setattr(plan, "TILE_SAMPLES", 16 * 4)  # 4 tiles of 4 rows
     capsys.readouterr()
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     code, out, err = run_main(["bake", low, high, "-o", tmp_path, "--size", 16, "--samples",

@@ -11,7 +11,7 @@ import pytest
 from analytic import bumpy_sphere_pair
 from clitools import run_main
 
-from bakecli import BakeSettings, bake, mapstream, tiles
+from bakecli import BakeSettings, bake, mapstream, plan
 from bakecli.errors import BakeFailed
 from bakecli.imagefile import TEMP_GLOB, stream_image, write_image
 from bakecli.meshio import MeshArrays, write_mesh
@@ -32,7 +32,7 @@ def small_bands(monkeypatch):
     """Bands of 24 rows (not a multiple of EXR's 16- or 32-row blocks) and tiles of 5
     rows: many bands, each padded with a halo that crosses tiles and bands."""
     monkeypatch.setattr(mapstream, "BAND_ROWS", 24)
-    monkeypatch.setattr(tiles, "TILE_SAMPLES", 5 * 96 * 4)
+    monkeypatch.setattr(plan, "TILE_SAMPLES", 5 * 96 * 4)
 
 
 CASES = [

@@ -292,12 +292,14 @@ def test_height_range_for_a_png_without_one(tmp_path: Path) -> None:
 
 
 def test_backgrounds_are_one_table() -> None:
-    """The bake fills with, compare masks out and convert writes the same background."""
-    from bakecli import accumulate
+    """The bake fills with (each kind's `MapKind.background`, which the accumulator
+    reads), compare masks out and convert writes (mapfile.BACKGROUNDS) the same
+    background: the table is made from the kinds."""
+    from bakecli.maps import KINDS
 
-    assert accumulate.BACKGROUNDS is BACKGROUNDS
-    assert BACKGROUNDS == {"normal-object": (0.0, 0.0, 0.0),
-                           "normal-tangent": (0.0, 0.0, 1.0), "height": 0.0}
+    assert BACKGROUNDS == {name: kind.background_value for name, kind in KINDS.items()}
+    assert {n: BACKGROUNDS[n] for n in ("normal-object", "normal-tangent", "height")} == {
+        "normal-object": (0.0, 0.0, 0.0), "normal-tangent": (0.0, 0.0, 1.0), "height": 0.0}
 
 
 def test_info_schema_enums_are_the_settings_and_mapfile_tables() -> None:

@@ -1,0 +1,125 @@
+"""codecs.py: how a map kind's values are stored in each format, and read back.
+
+Three codecs cover every kind so far, each with a family that `mapfile.read_map`
+decodes by:
+
+- `NORMALS` ("normal"): unit vectors. ``encoded`` (the default): rgb = n * 0.5 + 0.5,
+  PNG as 8/16-bit linear codes, EXR as float32/half values in [0, 1]; ``raw`` (EXR only):
+  the vector itself. Recorded as ``bakecli:normal_encoding`` (`NORMAL_ENCODING_TAGS`).
+- `HEIGHTS` ("height"): signed object units. EXR raw; PNG (h - lo) / (hi - lo) for the
+  range [lo, hi] recorded as ``bakecli:height_range`` (the bake's data range unless
+  --height-range gives one, so a PNG height map needs the whole bake before it encodes).
+- `UNIT` ("unit"): values in [0, 1] (fractions, masks). EXR raw; PNG linear codes
+  value * (2^bits - 1).
+
+Row 0 is the top of the texture (v = 1) in every array and file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..imagefile import quantize
+
+#: How normal maps store their vectors: encoded rgb = n * 0.5 + 0.5 (the default, in every
+#: format, as engines and Blender decode any image) or the raw vector (EXR only).
+NORMAL_ENCODINGS = ("encoded", "raw")
+#: The metadata key naming a normal map's encoding, and its value per setting.
+NORMAL_ENCODING_KEY = "bakecli:normal_encoding"
+NORMAL_ENCODING_TAGS = {"encoded": "n*0.5+0.5", "raw": "raw"}
+#: Rows per chunk when encoding: bounded float temporaries for 8K maps (4 Mi values).
+_CHUNK_VALUES = 1 << 22
+
+
+@dataclass(frozen=True)
+class Codec:
+    """How one family of map values is stored (see the module docstring).
+
+    family : "normal", "height" or "unit": what `mapfile.read_map` decodes the file as.
+    """
+
+    family: str
+
+    def encode(self, data: np.ndarray, fmt: str, bit_depth: int, *,
+               normal_encoding: str = "encoded",
+               height_range: tuple[float, float] | None = None
+               ) -> tuple[np.ndarray, dict[str, Any]]:
+        """(stored pixels, the ``bakecli:`` attributes the encoding adds) for `data`,
+        (H, W, 3) vectors or (H, W) values, in `fmt` ("exr"/"png") at `bit_depth`."""
+        if self.family == "normal":
+            if fmt == "png" and normal_encoding != "encoded":
+                raise InputError(f"--normal-encoding {normal_encoding} applies to EXR "
+                                 "output, and this writes PNG")
+            return (encode_normals(data, fmt, bit_depth, normal_encoding),
+                    {"normal_encoding": NORMAL_ENCODING_TAGS[normal_encoding]})
+        if fmt == "exr":
+            return data.astype(np.float16 if bit_depth == 16 else np.float32, copy=False), {}
+        if self.family == "unit":
+            return quantize(data, bit_depth), {}
+        if height_range is None:
+            raise ValueError("a PNG height map needs its height_range")
+        lo, hi = height_range
+        return (quantize(data, bit_depth, 1.0 / (hi - lo), -lo / (hi - lo)),
+                {"height_range": [lo, hi]})
+
+    def needs_whole_map(self, fmt: str, height_range: tuple[float, float] | None) -> bool:
+        """True when the encoding depends on the whole map (a PNG height map without a
+        given range takes the bake's data range), so it cannot be written in bands."""
+        return self.family == "height" and fmt == "png" and height_range is None
+
+
+NORMALS = Codec("normal")
+HEIGHTS = Codec("height")
+UNIT = Codec("unit")
+
+
+def encode_normals(normals: np.ndarray, fmt: str, bit_depth: int,
+                   encoding: str = "encoded") -> np.ndarray:
+    """(H, W, 3) vectors -> the stored pixel values for `fmt`, `bit_depth` and `encoding`.
+
+    PNG: uint8/uint16 codes of n * 0.5 + 0.5 (only "encoded" is possible). EXR: float32
+    (32) or float16 (16) of n * 0.5 + 0.5 ("encoded"), or of n itself ("raw"). The encoded
+    float is computed in float32 and rounded once to the stored type, in row chunks.
+    """
+    if encoding not in NORMAL_ENCODINGS:
+        raise ValueError(f"encoding must be one of {NORMAL_ENCODINGS}, got {encoding!r}")
+    if fmt != "exr":
+        if encoding != "encoded":
+            raise ValueError("integer images hold encoded normals only")
+        return quantize(normals, bit_depth, 0.5, 0.5)
+    dtype = np.float16 if bit_depth == 16 else np.float32
+    if encoding == "raw":
+        return normals.astype(dtype, copy=False)
+    out = np.empty(normals.shape, dtype)
+    rows = max(1, _CHUNK_VALUES // max(1, normals[0].size)) if normals.ndim else 1
+    for r in range(0, max(1, len(normals)), rows):
+        chunk = normals[r: r + rows].astype(np.float32) * np.float32(0.5)
+        chunk += np.float32(0.5)
+        out[r: r + rows] = chunk
+    return out
+
+
+def decode_normals(pixels: np.ndarray, is_float: bool, encoding: str) -> np.ndarray:
+    """Stored pixel values (file dtype: float, or uint8/uint16 codes) -> (H, W, 3) float32
+    vectors, not renormalised: ``2 * c - 1`` for encoded values c in [0, 1], the values
+    themselves for raw ones."""
+    rgb = pixels[..., :3]
+    if not is_float:
+        top = np.float32(np.iinfo(rgb.dtype).max)
+        return rgb.astype(np.float32) / top * np.float32(2) - np.float32(1)
+    rgb = rgb.astype(np.float32)
+    if encoding == "raw":
+        return rgb
+    return rgb * np.float32(2) - np.float32(1)
+
+
+def decode_unit(plane: np.ndarray, is_float: bool) -> np.ndarray:
+    """Stored values of a `UNIT` map (float, or uint8/uint16 codes) -> (H, W) float32 in
+    [0, 1]: codes divided by 2^bits - 1, floats as they are."""
+    if is_float:
+        return plane.astype(np.float32)
+    return (plane.astype(np.float64) / float(np.iinfo(plane.dtype).max)).astype(np.float32)

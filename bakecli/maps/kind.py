@@ -1,0 +1,118 @@
+"""kind.py: `MapKind`, everything the bake and the readers need to know about one map kind.
+
+A map kind is declared once, in a module of its own under ``bakecli/maps/kinds/`` (one
+`MapKind` named ``KIND``), and every stage reads what it needs from that declaration:
+settings (the ``--maps`` names), the accumulator (channels, how samples combine,
+background), the tiles (what each sample contributes), padding (which texels are its
+sources), the writers (file name, codec, metadata) and the readers (the codec's family).
+
+What a sample contributes (`MapKind.sample`) is one of the values the tile pass
+computes at each primary hit (`SAMPLES`): the high-poly's object-space normal, the same
+in the low-poly's MikkTSpace frame, the height along the ray, or, for kinds made from
+the texel's counts alone, nothing per sample (`COUNTS`: the tile hands the kind the
+number of its samples that hit and the number it cast, `MapKind.from_counts`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .codecs import Codec
+
+#: Per-sample values the tile pass computes at a primary hit, by name: the high-poly's
+#: unit normal in object space, the same in the low-poly's tangent frame, the signed
+#: distance from the low-poly surface to the hit (object units, positive outward).
+OBJECT_NORMAL = "object-normal"
+TANGENT_NORMAL = "tangent-normal"
+HEIGHT = "height"
+#: A kind computed from a texel's sample counts (hits, samples cast), not from samples.
+COUNTS = "counts"
+SAMPLES = (OBJECT_NORMAL, TANGENT_NORMAL, HEIGHT, COUNTS)
+
+#: How a texel's samples combine: the renormalised sum (a mean direction), the mean, or
+#: nothing (the value is final when the tile writes it: `COUNTS` kinds).
+RENORMALISE = "renormalise"
+MEAN = "mean"
+FINAL = "final"
+COMBINES = (RENORMALISE, MEAN, FINAL)
+
+#: The texels padding fills from: those where a ray hit (the others hold no value), or
+#: every covered texel (a miss is a value too: the opacity map's 0).
+FROM_HIT = "hit"
+FROM_COVERED = "covered"
+
+#: What a kind's file records besides its settings (see `output.map_extras`): the
+#: tangent-space conventions and the ray reach (front, rear).
+RECORDS = ("conventions", "reach")
+
+
+@dataclass(frozen=True)
+class MapKind:
+    """One map kind.
+
+    name : the ``--maps`` name and the file's ``bakecli:map`` ("normal-tangent").
+    file_name : the file is ``<low stem>_<file_name>.<ext>``.
+    order : position among the kinds (``--maps`` help, `KINDS`); the defaults bake in
+        this order when ``--maps`` is not given.
+    summary : one line for ``--help`` and the docs.
+    channels : values per texel: 3 (a vector) or 1.
+    codec : how the values are stored per format and read back (codecs.py); its family
+        ("normal", "height", "unit") is what `mapfile.read_map` decodes it as.
+    background : what a texel no ray reached holds until padding fills it (and keeps
+        where padding does not reach), one value per channel.
+    sample : what each sample contributes (`SAMPLES`).
+    combine : how a texel's samples combine (`COMBINES`).
+    from_counts : for `COUNTS` kinds, (hits, samples) per texel -> the texel's values;
+        called with int arrays of the tile's texels, samples > 0 where covered.
+    padding_from : `FROM_HIT` or `FROM_COVERED`.
+    records : what the file records besides the settings (`RECORDS`).
+    units : what one stored unit is, recorded as ``bakecli:units`` (None: none recorded).
+    space : "object" or "tangent" for normal maps (None otherwise).
+    needs_tangents : the kind needs the low-poly's MikkTSpace frames.
+    repairs_cancelled : a texel whose unit samples cancel gets a direction
+        (`accumulate.settle_cancelled`): object-space normals, which padding reads.
+    default : baked when ``--maps`` is not given.
+    """
+
+    name: str
+    file_name: str
+    order: int
+    summary: str
+    channels: int
+    codec: Codec
+    background: tuple[float, ...]
+    sample: str
+    combine: str
+    from_counts: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    padding_from: str = FROM_HIT
+    records: tuple[str, ...] = RECORDS
+    units: str | None = None
+    space: str | None = None
+    needs_tangents: bool = False
+    repairs_cancelled: bool = False
+    default: bool = False
+
+    def __post_init__(self) -> None:
+        if self.sample not in SAMPLES:
+            raise ValueError(f"{self.name}: sample {self.sample!r} is not one of {SAMPLES}")
+        if self.combine not in COMBINES:
+            raise ValueError(f"{self.name}: combine {self.combine!r} is not one of {COMBINES}")
+        if (self.sample == COUNTS) != (self.from_counts is not None):
+            raise ValueError(f"{self.name}: from_counts goes with sample {COUNTS!r}")
+        if len(self.background) != self.channels:
+            raise ValueError(f"{self.name}: {len(self.background)} background values for "
+                             f"{self.channels} channels")
+
+    def shape(self, size: tuple[int, int]) -> tuple[int, ...]:
+        """The (H, W) or (H, W, C) shape of this kind's map of `size` (width, height)."""
+        w, h = size
+        return (h, w) if self.channels == 1 else (h, w, self.channels)
+
+    @property
+    def background_value(self) -> tuple[float, ...] | float:
+        """The background as the map's arrays hold it: a tuple per texel, or a float for
+        one channel."""
+        return self.background[0] if self.channels == 1 else self.background
