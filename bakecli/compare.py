@@ -135,9 +135,9 @@ def compare_maps(
     if baked.kind == "normal":
         err = angle_error(baked.values, reference.values)
         units = "degrees"
-    else:
+    else:  # heights (object units) and unit maps (values in [0, 1])
         err = np.abs(baked.values - reference.values).astype(np.float32)
-        units = "object units"
+        units = "object units" if baked.kind == "height" else "unit interval"
     err = np.where(mask, err, np.float32(0))
     sel = err[mask].astype(np.float64)
     stats: dict[str, Any] = {

@@ -59,6 +59,7 @@ from .maps.codecs import (
     NORMAL_ENCODING_KEY,
     NORMAL_ENCODING_TAGS,
     decode_normals,
+    decode_unit,
     encode_normals,
 )
 from .settings import BITANGENT_MODES, TANGENT_BASES, check_height_range
@@ -169,14 +170,17 @@ class MapFile:
     """A map file decoded into what it means.
 
     values : (H, W, 3) float32 normal vectors (not renormalised, the file's green
-        direction) or (H, W) float32 heights: object units, or codes in [0, 1] for an
-        8/16-bit map without ``bakecli:height_range`` (`units` "normalised").
-    kind : "normal" or "height".
-    map_name : ``bakecli:map`` ("normal-tangent", "normal-object", "height"), or "".
+        direction), (H, W) float32 heights: object units, or codes in [0, 1] for an
+        8/16-bit map without ``bakecli:height_range`` (`units` "normalised"), or (H, W)
+        float32 values in [0, 1] of a "unit" map (`units` the kind's).
+    kind : the codec family the map decodes as (`maps.codecs`): "normal", "height" or
+        "unit".
+    map_name : ``bakecli:map`` ("normal-tangent", "normal-object", "height", ...), or "".
     meta : every attribute of the file, as strings; `settings` the parsed bake settings.
     is_float : float pixels (EXR); `bits` the integer bit depth (8, 16), 0 for float.
     encoding : "encoded" or "raw" for normal maps (see `normal_encoding`), None for heights.
-    units : heights' units, "object" or "normalised"; `height_range` the [lo, hi] an
+    units : heights' units, "object" or "normalised" (a unit map's: its kind's
+        `MapKind.units`, else "unit interval"); `height_range` the [lo, hi] an
         8/16-bit map's codes 0 and 1 were mapped to (its ``bakecli:height_range``, or the
         range `read_map` was given for a map without one).
     space : "tangent" or "object" (normal maps; "tangent" when the metadata does not say).
@@ -211,8 +215,9 @@ class MapFile:
         """The values a texel no UV triangle covers decodes to in this file (`BACKGROUNDS`
         after the file's quantisation): one per map this file can be, (3,) or () float32
         each (a normal map without ``bakecli:map`` may be either space)."""
-        if self.kind == "height":
-            return [self.stored(0.0)]
+        if self.kind != "normal":
+            kind = kind_of(self.map_name)
+            return [self.stored(kind.background[0] if kind else 0.0)]
         names = [self.map_name] if self.map_name in BACKGROUNDS else list(
             NORMAL_MAP_OF_SPACE.values())
         return [self.stored(np.float32(BACKGROUNDS[n])) for n in names]
@@ -242,11 +247,11 @@ class MapFile:
 
 def read_map(path: str | os.PathLike, kind: str | None = None, *,
              height_range: tuple[float, float] | None = None) -> MapFile:
-    """Read a normal or height map and decode it by its metadata (see the module docstring).
+    """Read a map and decode it by its metadata (see the module docstring).
 
-    kind : "normal" or "height" to insist on one (an `InputError` for the other), None
-        to take it from ``bakecli:map``, else from the channel count (3 or 4: normal, 1:
-        height).
+    kind : "normal", "height" or "unit" to insist on one (an `InputError` for another),
+        None to take it from ``bakecli:map`` (its kind's codec family), else from the
+        channel count (3 or 4: normal, 1: height).
     height_range : [lo, hi] object units the codes 0 and 1 of an 8/16-bit height map
         without ``bakecli:height_range`` stand for (checked as --height-range); without
         it such a map reads as codes in [0, 1] (`units` "normalised"). The file's own
@@ -258,12 +263,12 @@ def read_map(path: str | os.PathLike, kind: str | None = None, *,
     pixels, meta, is_float = read_image(path)
     map_name = meta.get("bakecli:map", "")
     channels = pixels.shape[-1]
-    if map_name.startswith("normal"):
-        found = "normal"
-    elif map_name == "height":
-        found = "height"
+    map_kind = kind_of(map_name)
+    if map_kind is not None:
+        found = map_kind.codec.family
     elif map_name:
-        raise InputError(f"a {map_name!r} map is neither a normal nor a height map", path)
+        raise InputError(f"a {map_name!r} map is not a map kind bakecli reads (one of "
+                         f"{', '.join(KINDS)})", path)
     elif kind is not None:
         found = kind
     elif channels in (3, 4):
@@ -290,6 +295,10 @@ def read_map(path: str | os.PathLike, kind: str | None = None, *,
             tangent_basis=recorded.tangent_basis or "mikktspace", settings=settings,
             recorded=recorded)
     plane = pixels[..., 0]
+    if found == "unit":
+        return MapFile(decode_unit(plane, is_float), "unit", map_name, meta, str(path),
+                       is_float, bits, units=(map_kind.units if map_kind and map_kind.units
+                                              else "unit interval"), settings=settings)
     units = "object"
     if is_float:
         height = plane.astype(np.float32)
