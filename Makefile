@@ -38,8 +38,8 @@ test-blender: $(STAMP) $(BLENDER_STAMP)
 	BAKECLI_BPY_PYTHON=$(BLENDER_VENV)/bin/python $(BIN)/python -m pytest -q tests_blender
 	@cat out/test-blender/psnr.md
 
-# The --ray-normals choices measured on hard-edged pairs (README: Ray directions at hard
-# edges); rewrites docs/skew.png.
+# The --ray-normals choices measured on hard-edged pairs (docs/conventions/rays-and-hits.md:
+# Ray directions at hard edges); rewrites docs/skew.png.
 skew: $(STAMP) $(BLENDER_STAMP)
 	$(BIN)/python bench/skew.py
 

@@ -60,11 +60,12 @@ TARGET_TANGENT_BASES = {"blender": "mikktspace-blender"}
 NORMAL_ENCODINGS = ("encoded", "raw")
 
 #: Engine presets: (y_down, bitangent), as each one's shaders decode a MikkTSpace map.
-#: Sources are cited in the README table. Per-vertex: the shader builds the bitangent in
-#: the vertex stage and interpolates it (Godot 4's scene shaders, the Khronos glTF
-#: Sample Viewer); per-pixel: sign * cross(N, T) in the pixel stage (Blender/Cycles,
-#: Unity URP/HDRP, Unreal's AssembleTangentToWorld). Unity's built-in render pipeline
-#: Standard shader is per-vertex: use --target unity --bitangent per-vertex there.
+#: Sources are cited in the table of docs/conventions/tangent-space.md. Per-vertex: the
+#: shader builds the bitangent in the vertex stage and interpolates it (Godot 4's scene
+#: shaders, the Khronos glTF Sample Viewer); per-pixel: sign * cross(N, T) in the pixel
+#: stage (Blender/Cycles, Unity URP/HDRP, Unreal's AssembleTangentToWorld). Unity's
+#: built-in render pipeline Standard shader is per-vertex: use --target unity
+#: --bitangent per-vertex there.
 TARGETS = {
     "blender": (False, "per-pixel"),
     "gltf": (False, "per-vertex"),
@@ -290,7 +291,7 @@ class BakeSettings:
     bitangent: str = "per-pixel"  # MikkTSpace default; per-vertex interpolates B instead
     tangent_basis: str = "mikktspace"  # TANGENT_BASES: mikktspace.c, or Blender's pairing
     ray_normals: str = "mesh"  # ray directions: the shading normals (see normals.ray_normals)
-    hit: str = "front"  # front: first front-facing hit; first: first hit; nearest (see README)
+    hit: str = "front"  # front: first front-facing hit; first: first hit; nearest (see docs/)
     ignore_backfaces: bool = False  # skip hits on high-poly faces facing away from the ray
     cage: str | None = None  # path of a cage mesh with the low-poly's topology
     max_miss: float | None = None  # fail (exit 1) when more than this fraction of rays miss

@@ -153,7 +153,7 @@ def psnr(image: np.ndarray, reference: np.ndarray) -> float:
 
 
 def table(results: dict) -> str:
-    """The markdown table of the README: one row per pair and choice."""
+    """The markdown table of docs/conventions/rays-and-hits.md: one row per pair and choice."""
     lines = ["| pair | rays | misses | vs Blender's bake: mean / p99 (deg) | PSNR preview "
              "(dB, 3 views) | PSNR Cycles (dB, 3 views) |", "|---|---|---:|---:|---|---|"]
     for name, rows in results.items():

@@ -1,4 +1,4 @@
-"""make_hit_rule.py: docs/hit_rule.png, the README's before/after of the hit rule.
+"""make_hit_rule.py: docs/hit_rule.png, the hit rule's before/after (docs/conventions/).
 
 The closed mouth of tests/hitpairs.py (two lips 0.5% of the bounding-box diagonal
 apart): the lower lip's low-poly is baked against both lips' high-poly at 512 x 512,

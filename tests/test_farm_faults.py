@@ -815,7 +815,7 @@ def test_input_errors_that_were_internal_errors(work, case):
 
 @pytest.mark.parametrize("command", ["bake", "check", "info", "batch"])
 def test_json_prints_one_document_on_every_exit(work, command):
-    """Before: --json printed nothing on exit 2 (the README promises a document on
+    """Before: --json printed nothing on exit 2 (docs/pipelines.md promises a document on
     failure). Now stdout is one JSON document with "ok": false and the exit code."""
     import json
 

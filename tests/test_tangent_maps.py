@@ -36,7 +36,7 @@ from bakecli.tangents import corner_tangents
 
 SIZE = 512
 
-#: The README's engine table: target -> (green convention, bitangent).
+#: The engine table of docs/conventions/tangent-space.md: target -> (green convention, bitangent).
 DOCUMENTED_TARGETS = {
     "blender": ("opengl-y-up", "per-pixel"),
     "gltf": ("opengl-y-up", "per-vertex"),

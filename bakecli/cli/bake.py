@@ -82,7 +82,7 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
               "fills them), averaged (normals averaged over split vertices: no gaps at hard "
               "edges, but rays slant across flat faces and detail shifts sideways) or hybrid "
               "(averaged where the UVs run on across a hard edge, the mesh's own where they "
-              "are split). README: the measured trade-off.")
+              "are split). docs/conventions/rays-and-hits.md: the measured trade-off.")
 @click.option("--hit", type=click.Choice(HIT_MODES), default=BakeSettings.hit,
               show_default=True, help="front: the first surface the ray meets from the "
               "front (a ray that starts inside the high-poly goes on past the back face it "

@@ -114,7 +114,7 @@ def _collector_off(ctx: click.Context) -> None:
 def _fail(args: list[str], message: str, code: int, kind: str = "error: ") -> int:
     """A failed run: ``bakecli: <kind><message>`` on stderr, and `code` to exit with; with --json
     also one document on stdout, {"ok": false, "error", "exit_code"}, unless the command
-    printed its own (the README promises a document on every exit)."""
+    printed its own (docs/pipelines.md promises a document on every exit)."""
     from . import options
 
     click.echo(f"bakecli: {kind}{message}", err=True)
