@@ -60,12 +60,11 @@ TARGET_TANGENT_BASES = {"blender": "mikktspace-blender"}
 NORMAL_ENCODINGS = ("encoded", "raw")
 
 #: Engine presets: (y_down, bitangent), as each one's shaders decode a MikkTSpace map.
-#: Sources are cited in the table of docs/conventions/tangent-space.md. Per-vertex: the
-#: shader builds the bitangent in the vertex stage and interpolates it (Godot 4's scene
-#: shaders, the Khronos glTF Sample Viewer); per-pixel: sign * cross(N, T) in the pixel
-#: stage (Blender/Cycles, Unity URP/HDRP, Unreal's AssembleTangentToWorld). Unity's
-#: built-in render pipeline Standard shader is per-vertex: use --target unity
-#: --bitangent per-vertex there.
+#: Sources: docs/conventions/tangent-space.md. Per-vertex: the shader builds the bitangent in
+#: the vertex stage and interpolates it (Godot 4's scene shaders, the Khronos glTF
+#: Sample Viewer); per-pixel: sign * cross(N, T) in the pixel stage (Blender/Cycles,
+#: Unity URP/HDRP, Unreal's AssembleTangentToWorld). Unity's built-in render pipeline
+#: Standard shader is per-vertex: use --target unity --bitangent per-vertex there.
 TARGETS = {
     "blender": (False, "per-pixel"),
     "gltf": (False, "per-vertex"),
