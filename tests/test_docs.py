@@ -453,3 +453,40 @@ def test_a_broken_link_fails() -> None:
     assert link_problems(read_page(page, "[a](#no-such-heading)\n"))
     assert not link_problems(read_page(page, "![a](../sheet_crate.png) [b](bake.md#options)"
                                              " [c](https://example.com/x.md)\n"))
+
+
+def engine_table_problems(text: str) -> list[str]:
+    """The engine table of docs/conventions/tangent-space.md against the presets --target
+    sets (settings.TARGETS, TARGET_TANGENT_BASES)."""
+    from bakecli.settings import TARGET_TANGENT_BASES, TARGETS
+
+    problems = []
+    seen = set()
+    for row in re.findall(r"^\|(.*\(`--target (\w+)`\).*)\|$", text, re.M):
+        cells = [c.strip() for c in row[0].split("|")]
+        target = row[1]
+        seen.add(target)
+        if target not in TARGETS:
+            problems.append(f"--target {target}: no such preset")
+            continue
+        y_down, bitangent = TARGETS[target]
+        basis = TARGET_TANGENT_BASES.get(target, "mikktspace")
+        if not cells[2].startswith("-Y" if y_down else "+Y"):
+            problems.append(f"--target {target}: green {cells[2]!r}, the preset's y_down "
+                            f"is {y_down}")
+        if not cells[3].startswith(bitangent):
+            problems.append(f"--target {target}: bitangent {cells[3]!r}, the preset's is "
+                            f"{bitangent}")
+        if ("mikktspace-blender" in cells[1]) != (basis == "mikktspace-blender"):
+            problems.append(f"--target {target}: basis {cells[1]!r}, the preset's is {basis}")
+    problems += [f"--target {t}: not in the engine table" for t in sorted(set(TARGETS) - seen)]
+    return problems
+
+
+def test_the_engine_table_is_what_target_sets() -> None:
+    text = (DOCS / "conventions" / "tangent-space.md").read_text()
+    assert engine_table_problems(text) == []
+    wrong = text.replace("| Unreal (`--target unreal`) | MikkTSpace | -Y (DirectX)",
+                         "| Unreal (`--target unreal`) | MikkTSpace | +Y (OpenGL)")
+    assert wrong != text and engine_table_problems(wrong) == [
+        "--target unreal: green '+Y (OpenGL)', the preset's y_down is True"]
