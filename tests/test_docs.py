@@ -314,10 +314,17 @@ def link_problems(page: Page) -> list[str]:
     return problems
 
 
+#: The folder of the map-kind modules: each is documented by its page docs/maps/<name>.md
+#: (`test_every_map_kind_has_a_page`), not by a row of the architecture page.
+KINDS_FOLDER = "maps/kinds/"
+
+
 def modules() -> list[str]:
-    """Every Python module under bakecli/, relative to it (__init__.py files included)."""
-    return sorted(str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
-                  if "__pycache__" not in p.parts)
+    """Every Python module under bakecli/, relative to it (__init__.py files included),
+    but the map kinds' own modules (`KINDS_FOLDER`, whose pages document them)."""
+    return sorted(m for m in (str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
+                              if "__pycache__" not in p.parts)
+                  if not m.startswith(KINDS_FOLDER) or m == KINDS_FOLDER + "__init__.py")
 
 
 ROW = re.compile(r"^\|\s*`([^`]+\.py)`\s*\|", re.M)
@@ -346,12 +353,35 @@ def test_pages_exist() -> None:
         assert (DOCS / sub).is_file(), sub
 
 
+def kind_pages() -> set[Path]:
+    """docs/maps/<name>.md of every map kind: `test_every_map_kind_has_a_page` checks
+    them, so a new kind is its module, its test and its page, and no index to edit."""
+    from bakecli.maps import KINDS
+
+    return {(DOCS / "maps" / f"{name}.md").resolve() for name in KINDS}
+
+
 def test_every_page_is_linked_from_the_index() -> None:
     index = read_page(DOCS / "index.md")
     linked = {(DOCS / t.partition("#")[0]).resolve() for t in LINK.findall(index.prose)}
     missing = [rel(p) for p in DOCS.rglob("*.md") if p.resolve() not in linked
-               and p.name != "index.md"]
+               and p.name != "index.md" and p.resolve() not in kind_pages()]
     assert missing == [], f"docs/index.md does not link: {missing}"
+
+
+def test_every_map_kind_has_a_page() -> None:
+    """Each map kind (bakecli/maps/kinds/) has docs/maps/<name>.md, which names the
+    kind's module, and every page there is a kind's."""
+    from bakecli.maps import KINDS
+
+    for name, kind in KINDS.items():
+        page = DOCS / "maps" / f"{name}.md"
+        assert page.is_file(), f"map kind {name} has no page {rel(page)}"
+        module = f"bakecli/maps/kinds/{name.replace('-', '_')}.py"
+        assert (ROOT / module).is_file(), module
+        assert module in page.read_text(), f"{rel(page)} does not name {module}"
+    extra = {p.resolve() for p in (DOCS / "maps").glob("*.md")} - kind_pages()
+    assert not extra, f"pages of no map kind: {sorted(map(rel, extra))}"
 
 
 def test_documented_options_exist() -> None:
