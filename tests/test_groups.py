@@ -30,6 +30,11 @@ from bakecli.meshio import MeshArrays, combine
     ("big_door_high", ("big_door", "high")),
     ("door_high_low", ("door_high", "low")),  # the last suffix counts
     (" lid_hi ", ("lid", "high")),
+    ("Door_Lo", ("door", "low")),
+    ("door_LO.002", ("door", "low")),
+    ("DOOR_lo_3", ("door", "low")),
+    ("door_high2", ("door", "high")),
+    ("Door_HI.010", ("door", "high")),
 ])
 def test_group_key_reads_role_suffixes(name, key):
     assert group_key(name) == key
@@ -44,6 +49,14 @@ def test_names_without_a_role_suffix_have_no_key(name):
 def test_parts_match_by_key_case_insensitively():
     groups = match_groups(["a_low", "B_LO"], ["b_high", "A_High"])
     assert sorted(groups) == [([0], [1]), ([1], [0])]
+
+
+def test_numbered_parts_join_the_group_of_their_key():
+    """Blender's duplicates (.001) and numbered exports (_2) of one key, low and high, in
+    any case and either suffix form, make one group; a shared part joins it."""
+    groups = match_groups(["door_low.001", "Door_LO_2", "lid_lo"],
+                          ["DOOR_HI.001", "screws", "door_high_2", "Lid_High.003"])
+    assert sorted(groups) == [([0, 1], [0, 1, 2]), ([2], [1, 3])]
 
 
 def test_unsuffixed_high_parts_are_shared_by_every_group():
