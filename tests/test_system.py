@@ -83,11 +83,15 @@ def test_a_cgroup_over_its_limit_has_nothing_left(proc_files):
     assert system.available_memory() == 0
 
 
-def test_a_huge_cgroup_limit_is_no_limit(proc_files):
-    proc_files["/proc/meminfo"] = _meminfo(1024)
+def test_a_huge_cgroup_limit_is_no_limit(proc_files, monkeypatch):
+    """A limit of 2^60 or more is no limit: without MemAvailable the figure is sysconf's."""
+    monkeypatch.setattr(system.os, "sysconf",
+                        lambda name: {"SC_AVPHYS_PAGES": 256, "SC_PAGE_SIZE": 4096}[name])
     proc_files["/sys/fs/cgroup/memory.max"] = f"{1 << 62}\n"
     proc_files["/sys/fs/cgroup/memory.current"] = f"{1 << 61}\n"
     assert system.available_memory() == MiB
+    proc_files["/proc/meminfo"] = _meminfo(2048)
+    assert system.available_memory() == 2 * MiB
 
 
 def test_nothing_readable_falls_back_to_sysconf(proc_files, monkeypatch):
