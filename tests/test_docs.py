@@ -374,7 +374,7 @@ def test_every_map_kind_has_a_page() -> None:
     kind's module, and every page there is a kind's."""
     from bakecli.maps import KINDS
 
-    for name, kind in KINDS.items():
+    for name in KINDS:
         page = DOCS / "maps" / f"{name}.md"
         assert page.is_file(), f"map kind {name} has no page {rel(page)}"
         module = f"bakecli/maps/kinds/{name.replace('-', '_')}.py"

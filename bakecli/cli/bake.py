@@ -7,9 +7,9 @@ from pathlib import Path
 
 import click
 
+from ..maps import KINDS
 from ..settings import (
     HIT_MODES,
-    MAP_NAMES,
     RAY_NORMALS,
     SAMPLE_COUNTS,
     UNWRAP_MODES,
@@ -47,7 +47,8 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
 @config_option
 @size_option()
 @click.option("--maps", default=_DEFAULT_MAPS, show_default=True,
-              help=f"Comma-separated maps: {', '.join(MAP_NAMES)}.")
+              help="Comma-separated map kinds: " + "; ".join(
+                  f"{name}: {kind.summary}" for name, kind in KINDS.items()) + ".")
 @click.option("--samples", type=click.Choice([str(s) for s in SAMPLE_COUNTS]),
               default=str(BakeSettings.samples), show_default=True,
               help="Supersamples per texel (stratified rotated grid), averaged; normals "
