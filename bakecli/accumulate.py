@@ -18,11 +18,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .maps.kind import FINAL, FROM_COVERED, RENORMALISE, MapKind
-from .rasterize import TriangleIndex, rasterize_tile
 
 if TYPE_CHECKING:
     from .frames import LowFrames
     from .mapstream import RowStore
+    from .plan import Reach
 
 
 class Accumulator:
@@ -35,7 +35,8 @@ class Accumulator:
     sums : map name -> (H, W, C) or (H, W) float32 sums (`MapKind.shape`), the texels'
         values once `finish_rows` has run over their rows.
     count : (H, W) uint8 hit samples per texel (<= 16); covered, hit : (H, W) bool.
-    debug : (H, W) uint8 --debug-rays codes (raydebug.py), or None.
+    debug : (H, W) uint8 --debug-rays codes (raydebug.py), or None; reach : with them,
+        (H, W) float32 mean reach of each covered texel's rays (object units), or None.
     rays, misses, backfaces, started_inside, overlaps : the bake's ray counts so far;
     height_min, height_max : the range of the heights of the hits (object units).
     """
@@ -59,6 +60,7 @@ class Accumulator:
         self.covered = np.zeros((h, w), bool)
         self.hit = np.zeros((h, w), bool)  # count > 0, set by finish_rows
         self.debug = np.zeros((h, w), np.uint8) if debug else None
+        self.reach = np.zeros((h, w), np.float32) if debug else None
         self.rays = 0
         self.misses = 0
         self.backfaces = 0
@@ -118,35 +120,36 @@ class Accumulator:
         return None
 
 
-def settle_cancelled(normals: np.ndarray, hit: np.ndarray, index: TriangleIndex,
-                     offsets: np.ndarray, frames: LowFrames, front: float, rear: float,
-                     rows: tuple[int, int] | None = None) -> int:
-    """Give a unit normal to the object-space texels whose samples cancelled exactly.
+def settle_cancelled(normals: np.ndarray, hit: np.ndarray, face_img: np.ndarray,
+                     bary_img: np.ndarray, frames: LowFrames, reach: Reach, row0: int) -> int:
+    """Give a unit normal to the object-space texels of a tile whose samples cancelled
+    exactly, from the tile's own raster.
 
     That takes coincident faces facing opposite ways, hit by a texel's rays in equal
     numbers: no direction is more right than the other. Such a texel gets the object
     space's "no detail" value, the low-poly's shading normal at its first covered
     sample, or, where that is zero (a fold of the low-poly), the direction back along
-    that sample's ray. The texels are found by a scan of the map's `rows` (row0, row1;
-    all rows when None), which runs only when `finish_averages` counted some there.
-    `frames` is the bake's `frames.LowFrames`. Returns how many were set.
+    that sample's ray. normals (H, W, 3) the map's combined values, hit (H, W) bool;
+    face_img (S, rows, W), bary_img (S, rows, W, 2) the raster of the tile that starts
+    at row `row0` (`rasterize.rasterize_tile`); `frames` the bake's `frames.LowFrames`,
+    `reach` its `plan.Reach`. Returns how many were set.
     """
     from .raygen import make_rays
     from .shading import interpolate, normalize_rows
 
-    row0, row1 = rows or (0, len(hit))
+    row1 = row0 + face_img.shape[1]
     bad = hit[row0:row1] & ~np.any(normals[row0:row1] != 0.0, axis=2)
-    for r in np.unique(np.nonzero(bad)[0]) + row0:
-        cols = np.flatnonzero(bad[r - row0])
-        face_img, bary_img, _ = rasterize_tile(index, int(r), int(r) + 1, offsets)
-        covered = face_img[:, 0, cols] >= 0  # (S, n): every hit texel has one
-        first = np.argmax(covered, axis=0)
-        face = face_img[first, 0, cols]
-        bary = bary_img[first, 0, cols]
-        shading = normalize_rows(interpolate(frames.normal, face, bary))
-        _, dirs, _, _ = make_rays(face, bary, frames.position, frames.ray_normal,
-                                  frames.cage, front, rear, np.zeros(3))
-        zero = ~np.any(shading != 0.0, axis=1)
-        shading[zero] = -dirs[zero]
-        normals[r, cols] = shading
-    return int(bad.sum())
+    r, c = np.nonzero(bad)
+    if not len(r):
+        return 0
+    covered = face_img[:, r, c] >= 0  # (S, n): every hit texel has one
+    first = np.argmax(covered, axis=0)
+    face = face_img[first, r, c]
+    bary = bary_img[first, r, c]
+    shading = normalize_rows(interpolate(frames.normal, face, bary))
+    _, dirs, _, _ = make_rays(face, bary, frames.position, frames.ray_normal, frames.cage,
+                              reach.front, reach.rear, np.zeros(3))
+    zero = ~np.any(shading != 0.0, axis=1)
+    shading[zero] = -dirs[zero]
+    normals[row0 + r, c] = shading
+    return int(len(r))

@@ -8,10 +8,10 @@
     map kinds, tiles, padding, threads, streaming, encoding); the
     low-poly's per-corner frames (positions, shading and ray
     normals, cage, MikkTSpace tangents)
- 5. the high-poly's scenes, one per bake group, winding checked     scenes
+ 5. the high-poly's scenes, one per bake group, winding checked     scenes, winding
  6. the tiles of texel rows on a thread pool: rasterise the UV      tiles (rasterize,
     samples, make rays, cast them, shade the hits, sum them into    raygen, raycast,
-    the texels and average them (repairing cancelled normals);      shading, tilepass),
+    the texels and combine them (repairing cancelled normals);      shading, tilepass),
     a streaming bake pads and writes the finished bands meanwhile   accumulate, output
  7. pad the islands of the maps kept whole                          padding
  8. the figures, the --debug-rays maps, the miss check              report, raydebug
@@ -30,7 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .accumulate import Accumulator, settle_cancelled
+from .accumulate import Accumulator
 from .errors import BakeFailed
 from .frames import low_frames, with_normals
 from .imagefile import atomic_batch, check_output_folder
@@ -41,13 +41,12 @@ from .output import open_stream, png_height_range, write_debug_maps, write_outpu
 from .padding import pad_maps, padding_groups
 from .plan import make_plan, streamed_maps
 from .rasterize import TriangleIndex, sample_offsets, uv_to_texel
-from .raydebug import ray_lengths
 from .report import bake_stats, check_misses, record_files, record_timings, warn_rays
 from .result import BakeResult
-from .scenes import prepare_high
 from .settings import BakeSettings
-from .tiles import TileBaker, queue_depth, run_tiles
+from .tiles import TileBaker, make_tracer, queue_depth, run_tiles
 from .uvs import check_uvs, unwrap_if_needed
+from .winding import prepare_high
 
 
 def bake(
@@ -118,19 +117,15 @@ def bake(
     offsets = sample_offsets(plan.samples)
     index = TriangleIndex(uv_to_texel(low_mesh.uvs[low_mesh.faces], plan.size), plan.size)
     acc = Accumulator(plan.size, plan.kinds, plan.streamed, plan.tracing.debug_rays)
-    tile_fn = TileBaker(index, offsets, frames, high_side.scenes, high_side.face_scene,
-                        high_side.normals, plan, acc)
+    tracer = make_tracer(frames, high_side.scenes, high_side.face_scene, high_side.normals,
+                         plan.reach, plan.tracing, plan.frame)
+    tile_fn = TileBaker(index, offsets, tracer, plan, acc)
     threads = plan.threads
-    repaired = acc.cancel_repaired()
     with contextlib.ExitStack() as files:
         stream = open_stream(files, acc, low_mesh, out_dir, plan)
 
-        def tile_done(tile: tuple[int, int], cancelled: int) -> None:
-            # in row order, in this thread: settle the tile's cancelled object-space
-            # normals (they are padding's sources), then pad and write what is complete
-            if cancelled:
-                settle_cancelled(repaired, acc.hit, index, offsets, frames,
-                                 plan.reach.front, plan.reach.rear, rows=tile)
+        def tile_done(tile: tuple[int, int], _repaired: int) -> None:
+            # in row order, in this thread: pad and write what is complete
             if stream is not None:
                 stream.rows_done(tile[1])
 
@@ -157,9 +152,7 @@ def bake(
         result = BakeResult(maps, acc.covered, acc.hit, stats, settings, low_mesh,
                             frames=frames, plan=plan)
         if plan.tracing.debug_rays:
-            result.debug = {"rays": acc.debug, "ray-length": ray_lengths(
-                index, offsets, frames, plan.reach.front, plan.reach.rear, acc.covered,
-                plan.tile_rows)}
+            result.debug = {"rays": acc.debug, "ray-length": acc.reach}
         try:
             check_misses(result, high_side.mesh.path)
         except BakeFailed as exc:

@@ -6,8 +6,8 @@ Two maps, written beside the bake's maps whatever --format says (names: outnames
   (`CODES`). Red and yellow show where --front / --rear or the cage are too short;
   magenta where rays start inside the high-poly.
 - ``<low stem>_raylength.exr``, float32: the mean reach of the texel's rays in object
-  units (front + rear, or the cage distance + rear), 0 where no UV covers the texel
-  (`ray_lengths`).
+  units (front + rear, or the cage distance + rear), 0 where no UV covers the texel,
+  recorded by the tiles as they trace (`tiles.mean_reach`).
 
 The codes are 0 (no UV), 1 (all hit), 2 (some missed), 3 (all missed), plus 4 when a hit
 was on a back face: 4 and 7 cannot happen (a back-face hit is a hit).
@@ -15,14 +15,7 @@ was on a back face: 4 and 7 cannot happen (a back-face hit is a hit).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
-
-from .rasterize import TriangleIndex, rasterize_tile
-
-if TYPE_CHECKING:
-    from .frames import LowFrames
 
 #: code -> (name in --json and the map's metadata, colour name, 8-bit RGB, meaning).
 CODES = {
@@ -61,35 +54,3 @@ def debug_counts(codes: np.ndarray) -> dict[str, int]:
     """Texels per debug code, by name (codes that do not occur are left out)."""
     n = np.bincount(codes.ravel(), minlength=8)
     return {name: int(n[c]) for c, name in DEBUG_CODES.items() if n[c]}
-
-
-def ray_lengths(index: TriangleIndex, offsets: np.ndarray, frames: LowFrames, front: float,
-                rear: float, covered: np.ndarray, rows_per_tile: int) -> np.ndarray:
-    """(H, W) float32 mean reach of each covered texel's rays, object units (the ray runs
-    from its origin to tmax): front + rear without a cage, |P - C| + rear with one (front +
-    rear where the cage point coincides with the low-poly point, as the rays do).
-    `frames` is the bake's `frames.LowFrames`; rows are rasterised `rows_per_tile` at a
-    time, as the bake's tiles are."""
-    from .shading import interpolate
-
-    h, w = covered.shape
-    out = np.zeros((h, w), np.float32)
-    if frames.cage is None:
-        out[covered] = front + rear
-        return out
-    for row0 in range(0, h, rows_per_tile):
-        row1 = min(h, row0 + rows_per_tile)
-        face_img, bary_img, _ = rasterize_tile(index, row0, row1, offsets)
-        flat = face_img.reshape(-1)
-        sidx = np.flatnonzero(flat >= 0)
-        face, bary = flat[sidx], bary_img.reshape(-1, 2)[sidx]
-        n_tex = (row1 - row0) * w
-        texel = sidx % n_tex  # samples are stored sample-major: (S, rows, W)
-        d = interpolate(frames.position, face, bary) - interpolate(frames.cage, face, bary)
-        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        length = np.where(dist > 1e-12, dist, front) + rear
-        total = np.bincount(texel, length, minlength=n_tex)
-        count = np.bincount(texel, minlength=n_tex)
-        out[row0:row1] = np.divide(total, count, out=np.zeros(n_tex),
-                                   where=count > 0).reshape(row1 - row0, w)
-    return out

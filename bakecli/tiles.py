@@ -17,13 +17,14 @@ import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 
-from .accumulate import Accumulator
+from .accumulate import Accumulator, settle_cancelled
 from .frames import LowFrames
 from .maps.kind import COUNTS
-from .plan import BakePlan, Tracing
+from .plan import BakePlan, Frame, Reach, Tracing
 from .rasterize import TriangleIndex, rasterize_tile, ray_order
 from .raycast import RULES
 from .raydebug import debug_codes
@@ -80,76 +81,223 @@ def run_tiles(tile_fn: Callable[[tuple[int, int]], int], tiles: list[tuple[int, 
 FUSED_PASS = True
 
 
-class TileBaker:
-    """Bakes one tile of rows: rasterise, rays, cast, shade, accumulate.
+@dataclass(frozen=True)
+class Tracer:
+    """The tile stage's one tracing entry (`trace`): the rays of a rasterised tile's
+    samples made, traced at the high-poly's scenes and shaded into sums. The bake's
+    tiles (`TileBaker`) and the winding probe (winding.py) both trace through it.
 
-    Two paths give the same maps bit for bit: the staged one (each stage over the tile's
-    arrays: any hit rule, bake groups, debug maps, the embreex fallback) and, for an
-    ordinary bake, one compiled pass that makes, traces and shades the rays packet by
-    packet (tilepass.py, without the arrays between the stages).
+    Two paths give the same sums and counts bit for bit: the staged one (each stage over
+    the tile's arrays: any hit rule, bake groups, --debug-rays codes and reach, the
+    embreex fallback) and, for an ordinary bake (`fused_pass_applies`), one compiled
+    pass that makes, traces and shades the rays packet by packet (tilepass.py, without
+    the arrays between the stages). `fused` says which; `make_tracer` chooses.
+
+    frames : the low-poly's `frames.LowFrames`. scenes, face_scene : the high-poly's
+    scenes and each low face's scene (`scenes.HighPoly`). high_normals : (F, 3, 3)
+    per-corner high-poly normals (any (F, 3, 3) float32 array when nothing is shaded).
     """
 
-    def __init__(self, index: TriangleIndex, offsets: np.ndarray, frames: LowFrames,
-                 scenes: list, face_scene: np.ndarray, high_normals: np.ndarray,
-                 plan: BakePlan, acc: Accumulator) -> None:
-        self.index, self.offsets, self.frames = index, offsets, frames
-        self.scenes, self.face_scene, self.high_normals = scenes, face_scene, high_normals
-        self.front, self.rear = plan.reach.front, plan.reach.rear
-        self.tracing, self.frame, self.width = plan.tracing, plan.frame, plan.size[0]
-        self.counted = [k.name for k in plan.kinds if k.sample == COUNTS]
-        self.acc = acc
-        self.timings: dict[str, float] = {}
-        self._lock = threading.Lock()
-        self.fused = FUSED_PASS and fused_pass_applies(scenes, plan.tracing)
+    frames: LowFrames
+    scenes: list
+    face_scene: np.ndarray
+    high_normals: np.ndarray
+    reach: Reach
+    tracing: Tracing
+    frame: Frame
+    fused: bool
 
-    def _lap(self, stage: str, t0: float) -> float:
-        now = time.perf_counter()
-        self._add(stage, now - t0)
-        return now
+    def trace(self, face_img: np.ndarray, bary_img: np.ndarray,
+              sums: dict[str, np.ndarray], count: np.ndarray, covered: np.ndarray
+              ) -> dict:
+        """Trace and shade every covered sample of one rasterised tile, in place.
 
-    def _add(self, stage: str, seconds: float) -> None:
-        with self._lock:
-            self.timings[stage] = self.timings.get(stage, 0.0) + seconds
-
-    def __call__(self, tile: tuple[int, int]) -> int:
-        """Bake and average the tile's rows; returns `Accumulator.finish_rows`'s count."""
+        face_img (S, rows, W) int32 and bary_img (S, rows, W, 2) float32 as
+        `rasterize.rasterize_tile` returns them; `sums` maps what a sample contributes
+        (`maps.kind.SAMPLES`) to its flat (rows * W[, 3]) float32 sums; count (rows * W,)
+        int32 hit samples and covered (rows * W,) bool are filled. Returns {"rays",
+        "misses", "backfaces", "started_inside", "height_min", "height_max", "seconds"
+        (stage -> seconds in this thread), "debug" ((rows * W,) uint8 --debug-rays codes
+        or None), "reach" ((rows * W,) float32 mean ray reach of the covered texels, or
+        None): the last two with --debug-rays only}."""
         if self.fused:
-            self._fused(tile)
-        else:
-            self._staged(tile)
-        t0 = time.perf_counter()
-        cancelled = self.acc.finish_rows(*tile)
-        self._lap("finish", t0)
-        return cancelled
+            return self._trace_fused(face_img, bary_img, sums, count, covered)
+        return self._trace_staged(face_img, bary_img, sums, count, covered)
 
-    def _fused(self, tile: tuple[int, int]) -> None:
-        """Rasterise, then ray, trace and shade in one compiled pass (tilepass.py)."""
+    def _trace_fused(self, face_img, bary_img, sums, count, covered) -> dict:
+        """Ray, trace and shade in one compiled pass (tilepass.py)."""
         from .tilepass import bake_tile
 
+        t0 = time.perf_counter()
+        res = bake_tile(face_img, bary_img, self.scenes[0], self.frames, self.reach.front,
+                        self.reach.rear, self.high_normals, sums, count, covered,
+                        per_vertex_bitangent=self.frame.bitangent == "per-vertex",
+                        y_down=self.frame.y_down, rule=RULES[self.tracing.hit])
+        elapsed = time.perf_counter() - t0
+        ray_s = res.pop("ray_seconds")
+        # shading includes making the rays
+        return {**res, "seconds": {"rays": ray_s, "shading": elapsed - ray_s},
+                "debug": None, "reach": None}
+
+    def _trace_staged(self, face_img, bary_img, sums, count, covered) -> dict:
+        """Each stage over the whole tile's arrays (every hit rule and bake group)."""
+        from .raygen import make_rays
+        from .shading import accumulate_samples
+
+        tr, fr = self.tracing, self.frames
+        n_s, n_rows, w = face_img.shape
+        seconds: dict[str, float] = {}
+        t0 = time.perf_counter()
+        flat = face_img.reshape(-1)
+        order = ray_order(n_s, n_rows, w)
+        sidx = order[flat[order] >= 0]  # covered samples, in block order (coherent rays)
+        face = flat[sidx]
+        bary = bary_img.reshape(-1, 2)[sidx]
+        n_tex = n_rows * w
+        texel = sidx % n_tex  # samples are stored sample-major: (S, rows, W)
+        t0 = _lap(seconds, "raster", t0)
+
+        center = self.scenes[0].center
+        origins, dirs, tmax, surface_t = make_rays(
+            face, bary, fr.position, fr.ray_normal, fr.cage, self.reach.front,
+            self.reach.rear, center)
+        t0 = _lap(seconds, "raygen", t0)
+
+        n = len(face)
+        hit_face = np.empty(n, np.int64)
+        hit_t = np.empty(n, np.float32)
+        hit_u = np.empty(n, np.float32)
+        hit_v = np.empty(n, np.float32)
+        back = np.empty(n, bool)
+        if len(self.scenes) == 1:
+            parts = [(self.scenes[0], slice(None))]
+        else:  # bake groups: each sample's rays see only its group's high-poly parts
+            groups = self.face_scene[face]
+            parts = [(scene, np.flatnonzero(groups == g)) for g, scene in enumerate(self.scenes)]
+        started_inside = 0
+        for scene, sel in parts:
+            if tr.hit in RULES and not tr.ignore_backfaces:
+                hits = scene.cast(origins[sel], dirs[sel], tmax[sel], centered=True,
+                                  rule=tr.hit)
+            else:
+                hits = scene.cast_selected(
+                    origins[sel], dirs[sel], tmax[sel], skip_backfaces=tr.ignore_backfaces,
+                    nearest_to=surface_t[sel] if tr.hit == "nearest" else None,
+                    centered=True)
+            hit_face[sel], hit_t[sel], hit_u[sel], hit_v[sel], back[sel] = (
+                hits.face, hits.t, hits.u, hits.v, hits.backface)
+            started_inside += hits.started_inside
+        t0 = _lap(seconds, "rays", t0)
+
+        # shade the hits and sum them per texel; the division happens in finish_rows
+        height = surface_t - hit_t
+        accumulate_samples(
+            texel, face, bary, hit_face, hit_u, hit_v, height, self.high_normals,
+            fr.normal, fr.tangent, fr.sign, fr.bitangent, sums, count,
+            per_vertex_bitangent=self.frame.bitangent == "per-vertex",
+            y_down=self.frame.y_down)
+        covered[texel] = True
+        ok = hit_face >= 0
+        n_hit = int(np.count_nonzero(ok))
+        hit_heights = height[ok]
+        res = {"rays": n, "misses": n - n_hit,
+               "backfaces": int(np.count_nonzero(back & ok)),
+               "started_inside": started_inside,
+               "height_min": float(hit_heights.min()) if n_hit else math.inf,
+               "height_max": float(hit_heights.max()) if n_hit else -math.inf,
+               "seconds": seconds, "debug": None, "reach": None}
+        if tr.debug_rays:
+            res["debug"] = debug_codes(texel, ok, back, n_tex)
+            res["reach"] = mean_reach(texel, tmax, n_tex)
+        _lap(seconds, "shading", t0)
+        return res
+
+
+def make_tracer(frames: LowFrames, scenes: list, face_scene: np.ndarray,
+                high_normals: np.ndarray, reach: Reach, tracing: Tracing,
+                frame: Frame) -> Tracer:
+    """The `Tracer` of a bake: the fused pass where it applies (and `FUSED_PASS`)."""
+    return Tracer(frames, scenes, face_scene, high_normals, reach, tracing, frame,
+                  FUSED_PASS and fused_pass_applies(scenes, tracing))
+
+
+def mean_reach(texel: np.ndarray, tmax: np.ndarray, n_tex: int) -> np.ndarray:
+    """(n_tex,) float32 mean of the rays' reach `tmax` (n,) per texel (`texel` (n,) each
+    ray's), 0 where a texel has no ray: the --debug-rays ray-length map's values."""
+    total = np.bincount(texel, tmax.astype(np.float64), minlength=n_tex)
+    rays = np.bincount(texel, minlength=n_tex)
+    return np.divide(total, rays, out=np.zeros(n_tex), where=rays > 0).astype(np.float32)
+
+
+def _lap(seconds: dict[str, float], stage: str, t0: float) -> float:
+    """Add the time since `t0` to `seconds[stage]`; returns now."""
+    now = time.perf_counter()
+    seconds[stage] = seconds.get(stage, 0.0) + now - t0
+    return now
+
+
+class TileBaker:
+    """Bakes one tile of rows: rasterise, trace and shade (`Tracer.trace`), accumulate,
+    combine; for a tile where object-space normals cancelled, repair them from its own
+    raster (`accumulate.settle_cancelled`), before the tile is done (so before padding
+    reads the rows)."""
+
+    def __init__(self, index: TriangleIndex, offsets: np.ndarray, tracer: Tracer,
+                 plan: BakePlan, acc: Accumulator) -> None:
+        self.index, self.offsets, self.tracer = index, offsets, tracer
+        self.width = plan.size[0]
+        self.counted = [k.name for k in plan.kinds if k.sample == COUNTS]
+        self.acc = acc
+        self.repaired = acc.cancel_repaired()
+        self.timings: dict[str, float] = {}
+        self._lock = threading.Lock()
+
+    @property
+    def fused(self) -> bool:
+        """The tiles run the fused pass (tilepass.py)."""
+        return self.tracer.fused
+
+    def _add(self, seconds: dict[str, float]) -> None:
+        with self._lock:
+            for stage, secs in seconds.items():
+                self.timings[stage] = self.timings.get(stage, 0.0) + secs
+
+    def __call__(self, tile: tuple[int, int]) -> int:
+        """Bake and combine the tile's rows; returns how many cancelled object-space
+        normals it repaired."""
         row0, row1 = tile
         acc, w = self.acc, self.width
+        seconds: dict[str, float] = {}
         t0 = time.perf_counter()
         face_img, bary_img, overlaps = rasterize_tile(self.index, row0, row1, self.offsets)
-        t0 = self._lap("raster", t0)
+        t0 = _lap(seconds, "raster", t0)
         n_tex = (row1 - row0) * w
         rows = slice(row0, row1)
         sums = self._tile_sums(rows, n_tex)
         count = np.zeros(n_tex, np.int32)
         covered = np.zeros(n_tex, bool)
-        res = bake_tile(face_img, bary_img, self.scenes[0], self.frames, self.front,
-                        self.rear, self.high_normals, sums, count, covered,
-                        per_vertex_bitangent=self.frame.bitangent == "per-vertex",
-                        y_down=self.frame.y_down, rule=RULES[self.tracing.hit])
-        elapsed = time.perf_counter() - t0
-        self._add("rays", res["ray_seconds"])
-        self._add("shading", elapsed - res["ray_seconds"])  # includes making the rays
+        res = self.tracer.trace(face_img, bary_img, sums, count, covered)
+        for stage, secs in res["seconds"].items():
+            seconds[stage] = seconds.get(stage, 0.0) + secs
         t0 = time.perf_counter()
         self._fill_counted(rows, count, face_img)
         acc.count[rows] = count.reshape(row1 - row0, w)
         acc.covered[rows] = covered.reshape(row1 - row0, w)
-        self._count(res["rays"], res["misses"], res["backfaces"], res["started_inside"],
-                    overlaps, res["height_min"], res["height_max"])
-        self._lap("scatter", t0)
+        if acc.debug is not None:
+            acc.debug[rows] = res["debug"].reshape(row1 - row0, w)
+            acc.reach[rows] = res["reach"].reshape(row1 - row0, w)
+        with self._lock:
+            acc.add_counts(res["rays"], res["misses"], res["backfaces"],
+                           res["started_inside"], overlaps, res["height_min"],
+                           res["height_max"])
+        t0 = _lap(seconds, "scatter", t0)
+        cancelled = acc.finish_rows(row0, row1)
+        if cancelled:
+            settle_cancelled(self.repaired, acc.hit, face_img, bary_img, self.tracer.frames,
+                             self.tracer.reach, row0)
+        _lap(seconds, "finish", t0)
+        self._add(seconds)
+        return cancelled
 
     def _tile_sums(self, rows: slice, n_tex: int) -> dict[str, np.ndarray]:
         """The tile's rows of the sums the shading kernels add samples into, by what each
@@ -176,87 +324,6 @@ class TileBaker:
             block = self.acc.sums[name][rows]
             block.reshape(len(cast), -1)[:] = self.acc.kinds[name].from_counts(
                 count, cast).reshape(len(cast), -1)
-
-    def _count(self, *figures: float) -> None:
-        """Add a tile's figures to the bake's (`Accumulator.add_counts`, same order)."""
-        with self._lock:
-            self.acc.add_counts(*figures)
-
-    def _staged(self, tile: tuple[int, int]) -> None:
-        """Each stage over the whole tile's arrays (every hit rule and bake group)."""
-        from .raygen import make_rays
-        from .shading import accumulate_samples
-
-        row0, row1 = tile
-        tr, fr, acc, w = self.tracing, self.frames, self.acc, self.width
-        t0 = time.perf_counter()
-        face_img, bary_img, overlaps = rasterize_tile(self.index, row0, row1, self.offsets)
-        flat = face_img.reshape(-1)
-        order = ray_order(len(self.offsets), row1 - row0, w)
-        sidx = order[flat[order] >= 0]  # covered samples, in block order (coherent rays)
-        face = flat[sidx]
-        bary = bary_img.reshape(-1, 2)[sidx]
-        n_tex = (row1 - row0) * w
-        texel = sidx % n_tex  # samples are stored sample-major: (S, rows, W)
-        t0 = self._lap("raster", t0)
-
-        center = self.scenes[0].center
-        origins, dirs, tmax, surface_t = make_rays(
-            face, bary, fr.position, fr.ray_normal, fr.cage, self.front, self.rear, center)
-        t0 = self._lap("raygen", t0)
-
-        n = len(face)
-        hit_face = np.empty(n, np.int64)
-        hit_t = np.empty(n, np.float32)
-        hit_u = np.empty(n, np.float32)
-        hit_v = np.empty(n, np.float32)
-        back = np.empty(n, bool)
-        if len(self.scenes) == 1:
-            parts = [(self.scenes[0], slice(None))]
-        else:  # bake groups: each sample's rays see only its group's high-poly parts
-            groups = self.face_scene[face]
-            parts = [(scene, np.flatnonzero(groups == g)) for g, scene in enumerate(self.scenes)]
-        started_inside = 0
-        for scene, sel in parts:
-            if tr.hit in RULES and not tr.ignore_backfaces:
-                hits = scene.cast(origins[sel], dirs[sel], tmax[sel], centered=True,
-                                  rule=tr.hit)
-            else:
-                hits = scene.cast_selected(
-                    origins[sel], dirs[sel], tmax[sel], skip_backfaces=tr.ignore_backfaces,
-                    nearest_to=surface_t[sel] if tr.hit == "nearest" else None,
-                    centered=True)
-            hit_face[sel], hit_t[sel], hit_u[sel], hit_v[sel], back[sel] = (
-                hits.face, hits.t, hits.u, hits.v, hits.backface)
-            started_inside += hits.started_inside
-        t0 = self._lap("rays", t0)
-
-        # shade the hits and sum them per texel; the division happens in finish()
-        rows = slice(row0, row1)
-        height = surface_t - hit_t
-        sums = self._tile_sums(rows, n_tex)
-        count = np.zeros(n_tex, np.int32)
-        accumulate_samples(
-            texel, face, bary, hit_face, hit_u, hit_v, height, self.high_normals,
-            fr.normal, fr.tangent, fr.sign, fr.bitangent, sums, count,
-            per_vertex_bitangent=self.frame.bitangent == "per-vertex",
-            y_down=self.frame.y_down)
-        t0 = self._lap("shading", t0)
-        self._fill_counted(rows, count, face_img)
-
-        covered = np.zeros(n_tex, bool)
-        covered[texel] = True
-        acc.count[rows] = count.reshape(row1 - row0, w)
-        acc.covered[rows] = covered.reshape(row1 - row0, w)
-        ok = hit_face >= 0
-        if acc.debug is not None:
-            acc.debug[rows] = debug_codes(texel, ok, back, n_tex).reshape(row1 - row0, w)
-        n_hit = int(np.count_nonzero(ok))
-        hit_heights = height[ok]
-        self._count(n, n - n_hit, int(np.count_nonzero(back & ok)), started_inside, overlaps,
-                    float(hit_heights.min()) if n_hit else math.inf,
-                    float(hit_heights.max()) if n_hit else -math.inf)
-        self._lap("scatter", t0)
 
 
 def _touch(rows: np.ndarray) -> None:

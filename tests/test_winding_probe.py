@@ -1,16 +1,18 @@
-"""The winding probe (scenes.inside_out) of a bake on the fused pass traces its rays
-with that pass's kernel (so a default bake compiles no staged-path kernel for it), and
-counts exactly what the staged path's cast counts: hits and back-face hits."""
+"""The winding probe (winding.inside_out) traces through the tile stage's entry
+(`tiles.Tracer`): on a bake of the fused pass with that pass's kernel (so a default bake
+compiles no staged-path kernel for it), counting exactly what the staged path counts:
+hits and back-face hits."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
 from hitpairs import belt_and_shells, closed_mouth, inside_out, touching_feet
 
 import bakecli
-from bakecli import scenes
+from bakecli import winding
 from bakecli.meshio import MeshArrays, load_mesh
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -38,21 +40,21 @@ PAIRS = {"spot": lambda: _spot(False), "spot_inside_out": lambda: _spot(True),
 def test_fused_probe_counts_what_the_staged_probe_counts(name, monkeypatch):
     low, high = PAIRS[name]()
     counts = {}
-    real_report = scenes._report_inside_out
-    real_probe = scenes.inside_out
+    real_report = winding._report_inside_out
+    real_probe = winding.inside_out
 
-    def probe(*args, fused=False, **kwargs):
-        assert fused, "a default bake of one scene runs the fused pass"
+    def probe(low, tracer, high_path=""):
+        assert tracer.fused, "a default bake of one scene runs the fused pass"
         for f in (True, False):
             found = []
-            monkeypatch.setattr(scenes, "_report_inside_out",
+            monkeypatch.setattr(winding, "_report_inside_out",
                                 lambda *a, seen=found: seen.append(a[:2]) or real_report(*a))
-            verdict = real_probe(*args, fused=f, **kwargs)
+            verdict = real_probe(low, dataclasses.replace(tracer, fused=f), high_path)
             counts[f] = (found[0], verdict)
-        monkeypatch.setattr(scenes, "_report_inside_out", real_report)
+        monkeypatch.setattr(winding, "_report_inside_out", real_report)
         return counts[True][1]
 
-    monkeypatch.setattr(scenes, "inside_out", probe)
+    monkeypatch.setattr(winding, "inside_out", probe)
     result = bakecli.bake(low, high, bakecli.BakeSettings(size=64, samples=1))
     (hits, back), verdict = counts[True]
     assert counts[True] == counts[False]
