@@ -1,15 +1,16 @@
-"""mapfile.py: what a map file means. The one place that encodes, labels and decodes maps.
+"""mapfile.py: what a map file means. The one place that labels, encodes and decodes maps.
 
 Every writer of a map goes through `write_map` (or `encode_map`, for the bake's
 streamed maps and the texture of an --export-tangents glb): the bake's maps and its
 --debug-rays maps (output.py), convert and height2normal; every reader (check, info,
 convert, preview, displace, height2normal: `compare.load_map`,
-`heightmap.read_height_map`, `preview.read_maps`) through `read_map`. So the encodings,
-metadata and conventions below are decided here and nowhere else. `imagefile` moves the
-pixels (OpenImageIO, atomic writes); this module says what the pixels stand for.
+`heightmap.read_height_map`, `preview.read_maps`) through `read_map`. How each map
+kind's values are stored is its codec's (`maps.codecs`: `MapKind.codec`); the metadata
+and conventions below are decided here and nowhere else. `imagefile` moves the pixels
+(OpenImageIO, atomic writes); this module says what the pixels stand for.
 
-Encodings
----------
+Encodings (`maps.codecs`)
+-------------------------
 - Normal maps (tangent and object space), ``bakecli:normal_encoding`` in the metadata:
 
   * ``n*0.5+0.5`` (`normal_encoding="encoded"`, the default): rgb = n * 0.5 + 0.5, as
@@ -21,9 +22,11 @@ Encodings
   raw vector and a PNG (integer) one is encoded, which is how such maps were written.
 - Height maps: EXR holds signed object units (raw, never encoded); PNG holds
   (h - lo) / (hi - lo) for the range [lo, hi] stored as ``bakecli:height_range``.
+- Unit maps (opacity): values in [0, 1]; EXR holds them, PNG linear codes.
 - Row 0 of every array and file is the top of the texture (v = 1).
-- Background: what a texel no UV triangle covers holds (`BACKGROUNDS`): (0, 0, 0) in an
-  object-space map, (0, 0, 1) "no detail" in a tangent-space one, height 0.
+- Background: what a texel no UV triangle covers holds (`BACKGROUNDS`, each kind's
+  `MapKind.background`): (0, 0, 0) in an object-space map, (0, 0, 1) "no detail" in a
+  tangent-space one, height 0, opacity 0.
 
 Conventions: a baked or converted tangent-space map records the green direction as
 ``bakecli:convention`` (``opengl-y-up`` or ``directx-y-down``), the bitangent as

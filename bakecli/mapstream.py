@@ -2,7 +2,7 @@
 
 A streaming bake (`pipeline.bake` with ``keep_maps=False`` and an output folder) never
 holds a whole map: each map's per-texel sums live in a `RowStore`, whose rows are
-handed back to the system once written; the tiles average their own rows as they
+handed back to the system once written; the tiles combine their own rows as they
 finish, and `MapStream` pads, encodes and appends each band of rows to the map's file
 (`imagefile.stream_image`) as soon as the band and a halo of `radius` rows below it are
 averaged. An 8K bake of three maps then holds a band of rows of each map instead of

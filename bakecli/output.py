@@ -1,7 +1,9 @@
 """output.py: writing a bake's outputs with their metadata, whole or streamed.
 
 The files and their names are outnames.py's; what the --debug-rays maps hold is
-raydebug.py's. Maps are written by `mapfile.write_map` (whole, `write_outputs`) or in
+raydebug.py's; what each map records besides its settings is its kind's
+(`MapKind.records`, `map_extras`), with the reach and the encoding from the bake's plan
+(plan.py). Maps are written by `mapfile.write_map` (whole, `write_outputs`) or in
 bands of rows while the tiles are baked (`open_stream`, mapstream.py), inside one atomic
 batch: all of a bake's files replace the earlier bake's together, or none do.
 """

@@ -9,6 +9,9 @@ of Sampled Functions", 2012), compiled and run without the GIL. It replaced
 scipy.ndimage.distance_transform_edt, which gives the same distances but took 8x longer
 here and holds the GIL.
 
+Which texels are filled is each map kind's (`MapKind.padding_from`: those a ray hit, or
+every covered one); `padding_groups` groups a bake's maps by that mask.
+
 Memory stays bounded for 8K maps: the transform runs over bands of rows with a halo of
 `radius` rows above and below, which is exact because no texel farther than `radius`
 away can be nearest within `radius`.

@@ -1,12 +1,15 @@
 """tiles.py: the bake's tiles of texel rows, baked on a thread pool.
 
-Each tile rasterises its UV samples, makes their rays, casts them, shades the hits and
-adds them into its rows of the accumulator (accumulate.py), then averages those rows.
-Two paths give the same maps bit for bit: the staged one (each stage over the tile's
-arrays: rasterize, raygen, raycast, shading; any hit rule, bake groups, debug codes, the
-embreex fallback) and, for an ordinary bake, one compiled pass that makes, traces and
-shades the rays packet by packet (tilepass.py, without the arrays between the stages).
-Tiles run in parallel threads: Embree and the compiled kernels release the GIL.
+Each tile (`TileBaker`) rasterises its UV samples, then traces and shades them through
+the tile stage's one entry (`Tracer.trace`: make the rays, cast them, shade the hits
+into its rows of the accumulator's sums, accumulate.py), writes the maps made from
+counts, and combines its rows (repairing cancelled object normals from its own raster).
+Behind the entry two paths give the same maps bit for bit: the staged one (each stage
+over the tile's arrays: raygen, raycast, shading; any hit rule, bake groups, the
+--debug-rays codes and reach, the embreex fallback) and, for an ordinary bake, one
+compiled pass that makes, traces and shades the rays packet by packet (tilepass.py,
+without the arrays between the stages). The winding probe (winding.py) traces through
+the same entry. Tiles run in parallel threads: Embree and the kernels release the GIL.
 """
 
 from __future__ import annotations

@@ -97,7 +97,10 @@ def run_one(size: int, samples: int, hit: str | None = "front") -> dict:
     from bakecli.meshio import load_mesh
     try:  # the stage modules of issue 16
         from bakecli.frames import low_frames
-        from bakecli.tiles import TILE_SAMPLES
+        try:  # the plan of issue 22
+            from bakecli.plan import TILE_SAMPLES
+        except ImportError:
+            from bakecli.tiles import TILE_SAMPLES
 
         def _low_frames(low, cage, settings):
             return low_frames(low, cage=cage, ray_normals=settings.ray_normals,
