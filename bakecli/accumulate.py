@@ -1,13 +1,14 @@
-"""accumulate.py: the per-texel sums of a bake, their averages, and the repair of the
-object-space normals that cancelled.
+"""accumulate.py: the per-texel sums of a bake, their combined values, and the repair of
+the object-space normals that cancelled.
 
 Tiles of texel rows are disjoint, so each tile adds its samples' values into its own rows
 of the sums (`Accumulator`) and combines them as it finishes (`Accumulator.finish_rows`),
 as each map kind says (`MapKind.combine`): normals renormalised after summing, heights
 divided by their sample count, values made from the counts left as the tile wrote them.
 Where the samples of a hit texel cancel exactly (coincident faces facing opposite ways),
-the object-space average has no direction: `settle_cancelled` gives it one, in row
-order, in the bake's thread, before padding uses the texel as a source.
+the object-space average has no direction: `settle_cancelled` gives it one from the
+tile's own raster, in the tile's thread, before the tile is done (so before padding uses
+the texel as a source).
 """
 
 from __future__ import annotations
