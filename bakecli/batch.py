@@ -195,9 +195,9 @@ def run_job(job: Job, timeout: float | None = None) -> dict[str, Any]:
     files, seconds and stats, or error (the one-line message) and exit_code.
 
     `timeout` (seconds from now, --job-timeout): a bake still running then commits
-    nothing (`imagefile.commit_deadline`): a Dask task cannot be stopped once a worker
+    nothing (`atomic.commit_deadline`): a Dask task cannot be stopped once a worker
     runs it, so without this the maps of a job reported as timed out would still land."""
-    from .imagefile import commit_deadline
+    from .atomic import commit_deadline
     from .pipeline import bake
 
     t0 = time.perf_counter()

@@ -11,7 +11,7 @@ wait is not always interrupted). On the first signal the main thread:
    calls) ends first, and no temp file or rename starts after this point;
 2. runs the `on_interrupt` callbacks (e.g. batch stops its job processes);
 3. runs the `on_interrupt_cleanup` functions: the removal of the temp files of
-   unfinished writes (`imagefile.remove_temp_files`, registered when imagefile loads);
+   unfinished writes (`atomic.remove_temp_files`, registered when atomic loads);
 4. prints one line and ends the process with 128 + signum (`os._exit`: the worker thread,
    perhaps in the middle of a compile or a tile, is not waited for).
 
@@ -32,13 +32,13 @@ from typing import Any
 POLL_S = 0.05
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
-#: Held around every temp-file creation and rename of `imagefile`, and by the main thread
+#: Held around every temp-file creation and rename of `atomic`, and by the main thread
 #: from a signal until the process ends.
 commit_guard = threading.RLock()
 #: Destinations renamed into place by this process (for the interrupt message).
 committed: list[str] = []
 _callbacks: list[Callable[[], None]] = []
-#: Step 3 of a stop, after the callbacks (imagefile registers its temp-file removal).
+#: Step 3 of a stop, after the callbacks (atomic registers its temp-file removal).
 _cleanups: list[Callable[[], None]] = []
 #: What a stop prints on stdout after its line (the CLI's --json document), or None.
 _documents: list[Callable[[str, int], str | None]] = []

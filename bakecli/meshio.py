@@ -685,7 +685,7 @@ def write_mesh(mesh: MeshArrays, path: str | os.PathLike) -> Path:
     import trimesh
     import trimesh.visual
 
-    from .imagefile import atomic_path, write_bytes_verified
+    from .atomic import atomic_path, write_bytes_verified
 
     p = Path(path)
     visual = trimesh.visual.TextureVisuals(uv=mesh.uvs) if mesh.uvs is not None else None

@@ -75,7 +75,7 @@ def refuse_overwriting_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArray
                               out_dir: str | os.PathLike, settings: BakeSettings) -> None:
     """An output path equal to an input would destroy the input: refuse up front
     (`InputError` naming the path), as too long a file name is."""
-    from .imagefile import check_name_lengths
+    from .atomic import check_name_lengths
     from .samefile import same_file
 
     inputs = [m.path for m in (low, high, cage) if m is not None and m.path]

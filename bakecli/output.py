@@ -181,7 +181,7 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
     encoded in its writing thread, so at most `threads` encoded copies exist at once."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from .imagefile import in_this_batch
+    from .atomic import in_this_batch
 
     st = result.settings
     png_range = height_range(result) if st.format == "png" else None
@@ -236,7 +236,7 @@ def open_stream(files: contextlib.ExitStack, stores: dict[str, RowStore], hit: n
     (the accumulator's), `hit` the (H, W) mask padding fills from."""
     if not stores or out_dir is None:
         return None
-    from .imagefile import atomic_batch
+    from .atomic import atomic_batch
     from .mapstream import MapStream
 
     files.enter_context(_created_folders_removed_on_error(Path(out_dir)))
@@ -252,7 +252,7 @@ def _created_folders_removed_on_error(folder: Path) -> Iterator[None]:
     """On an exception, remove the folders up to `folder` that did not exist on entry
     (a streaming bake creates its output folder when it opens its files, before it can
     fail on its misses; a failed bake leaves no folder behind). Only empty ones go."""
-    from .imagefile import remove_temp_files
+    from .atomic import remove_temp_files
     from .interrupts import on_interrupt
 
     missing = []

@@ -29,9 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from .accumulate import Accumulator, settle_cancelled
+from .atomic import atomic_batch, check_output_folder
 from .errors import BakeFailed
 from .frames import low_frames, with_normals
-from .imagefile import atomic_batch, check_output_folder
 from .inputs import check_memory, load_inputs
 from .meshio import MeshArrays
 from .outnames import refuse_overwriting_inputs

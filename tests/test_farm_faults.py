@@ -5,7 +5,7 @@ exit code, exactly one ``bakecli: error:`` line on stderr naming the file and th
 problem, no traceback, inputs and earlier outputs byte-identical and no temp file left.
 Faults are real: ``ulimit -f`` (RLIMIT_FSIZE in the child, SIGXFSZ ignored as Python
 does, so write(2) fails with EFBIG as on a full disk), a small tmpfs (root only),
-SIGKILL with a rename slowed down through `bakecli.imagefile._rename`.
+SIGKILL with a rename slowed down through `bakecli.atomic._rename`.
 """
 
 from __future__ import annotations
@@ -255,15 +255,15 @@ def test_two_bakes_into_one_folder_leave_one_set(assets, tmp_path):
 
 _SLOW_FLUSH = """
 import sys, time
-import bakecli.imagefile as imagefile
-real, calls = imagefile._fsync, []
+import bakecli.atomic as atomic
+real, calls = atomic._fsync, []
 def slow(path):
     calls.append(path)
     if len(calls) == 2:
         sys.stderr.write("flushing\\n"); sys.stderr.flush()
         time.sleep(60)
     real(path)
-imagefile._fsync = slow
+atomic._fsync = slow
 from bakecli.cli.main import main
 sys.argv[0] = "bakecli"
 main()

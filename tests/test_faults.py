@@ -71,9 +71,9 @@ def assert_untouched(out: Path, before: dict[str, bytes]) -> None:
 
 def _fail_second_fsync(monkeypatch, error: int = errno.ENOSPC) -> list[str]:
     """Make the second file's flush fail like a full disk; returns the paths flushed."""
-    import bakecli.imagefile as imagefile
+    import bakecli.atomic as atomic
 
-    real = imagefile._fsync
+    real = atomic._fsync
     calls: list[str] = []
 
     def flush(path: str) -> None:
@@ -83,7 +83,7 @@ def _fail_second_fsync(monkeypatch, error: int = errno.ENOSPC) -> list[str]:
             raise OSError(error, os.strerror(error))
         real(path)
 
-    monkeypatch.setattr(imagefile, "_fsync", flush)
+    monkeypatch.setattr(atomic, "_fsync", flush)
     return calls
 
 
@@ -236,14 +236,14 @@ def test_signal_at_any_moment(meshes, earlier, tmp_path, cache):
 #: place (the renames are the last thing a bake does to the output folder).
 _AFTER_COMMIT = """
 import contextlib, sys, time
-import bakecli.imagefile as imagefile
-real = imagefile.atomic_batch
+import bakecli.atomic as atomic
+real = atomic.atomic_batch
 @contextlib.contextmanager
 def then_wait():
     with real():
         yield
     time.sleep(60)
-imagefile.atomic_batch = then_wait
+atomic.atomic_batch = then_wait
 from bakecli.cli.main import main
 sys.argv[0] = "bakecli"
 main()
@@ -332,14 +332,14 @@ def test_sigterm_stops_the_running_jobs_of_batch(meshes, tmp_path):
 #: next is on disk, unflushed.
 _SLOW_WRITES = """
 import sys, time
-import bakecli.imagefile as imagefile
-real, calls = imagefile._fsync, []
+import bakecli.atomic as atomic
+real, calls = atomic._fsync, []
 def slow(path):
     calls.append(path)
     if len(calls) == 2:
         time.sleep(60)
     real(path)
-imagefile._fsync = slow
+atomic._fsync = slow
 from bakecli.cli.main import main
 sys.argv[0] = "bakecli"
 main()
@@ -426,7 +426,7 @@ def test_atomic_batches_of_two_threads_stay_apart(tmp_path):
     import threading
     from concurrent.futures import ThreadPoolExecutor
 
-    from bakecli.imagefile import atomic_batch, atomic_path, in_this_batch
+    from bakecli.atomic import atomic_batch, atomic_path, in_this_batch
 
     def put(name: str) -> None:
         with atomic_path(tmp_path / name) as tmp:
@@ -480,8 +480,8 @@ def test_a_commit_past_its_deadline_renames_nothing(tmp_path):
     """`commit_deadline` (batch --job-timeout, for a Dask task that cannot be stopped once
     it runs): a map set finished after the deadline fails and leaves the earlier files
     and no temp file; within the deadline it commits as usual."""
+    from bakecli.atomic import atomic_batch, atomic_path, commit_deadline
     from bakecli.errors import BakeFailed
-    from bakecli.imagefile import atomic_batch, atomic_path, commit_deadline
 
     def put(name: str, text: str) -> None:
         with atomic_path(tmp_path / name) as tmp:

@@ -12,8 +12,9 @@ from analytic import bumpy_sphere_pair
 from clitools import run_main
 
 from bakecli import BakeSettings, bake, mapstream, tiles
+from bakecli.atomic import TEMP_GLOB
 from bakecli.errors import BakeFailed
-from bakecli.imagefile import TEMP_GLOB, stream_image, write_image
+from bakecli.imagefile import stream_image, write_image
 from bakecli.meshio import MeshArrays, write_mesh
 
 

@@ -185,8 +185,8 @@ def _check_depfile(path: Path, low: str, inputs: list[str | None], out_dir: Path
     """Before the bake: --depfile must be none of the inputs (meshes, --config) and none
     of the files the bake writes, and its folder must be writable. Raises `InputError`
     naming it."""
+    from ..atomic import check_name_lengths, check_output_folder
     from ..errors import InputError
-    from ..imagefile import check_name_lengths, check_output_folder
     from ..outnames import planned_outputs
     from ..samefile import same_file
 
@@ -204,7 +204,7 @@ def _write_depfile(path: Path, outputs: list[str], inputs: list[str]) -> None:
     """A Makefile rule `outputs: inputs`, written atomically. File names are escaped for
     make: ``$`` as ``$$``, and a backslash before space, ``#`` and ``:`` (a bare ``:`` in a
     name gave make "multiple target patterns")."""
-    from ..imagefile import atomic_path, write_bytes_verified
+    from ..atomic import atomic_path, write_bytes_verified
 
     def esc(p: str) -> str:
         return (str(p).replace("$", "$$").replace(" ", "\\ ").replace("#", "\\#")
