@@ -124,7 +124,7 @@ def test_preview_render_equals_single_ray_render(name, monkeypatch, request):
 
 
 #: The modules that trace rays, and what they call: the tests above cover each.
-TRACERS = {"embree.py", "raycast.py", "tilepass.py", "tiles.py", "scenes.py", "preview.py"}
+TRACERS = {"embree.py", "raycast.py", "tilepass.py", "tiles.py", "scenes.py", "render.py"}
 
 
 def test_every_ray_tracing_call_is_covered():

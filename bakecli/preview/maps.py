@@ -1,0 +1,78 @@
+"""maps.py: the decoded normal and height maps a preview applies, read through
+`mapfile.read_map` and `heightmap.read_height_map`."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..settings import BakeSettings
+
+
+@dataclass
+class PreviewMaps:
+    """The decoded maps a preview applies.
+
+    normal : (H, W, 3) float32 vectors (not renormalised), row 0 = top (v = 1), or None.
+    normal_space : "tangent" or "object".
+    y_down : the tangent map's green points down (DirectX).
+    bitangent : "per-pixel" (B = sign * cross(N, T)) or "per-vertex", as baked.
+    height : (H, W) float32, object units, positive outward, or None.
+    ray_normals : a `--ray-normals` choice: the direction the heights were measured along.
+    tangent_basis : "mikktspace" or "mikktspace-blender", as baked (`tangents`).
+    """
+
+    normal: np.ndarray | None = None
+    normal_space: str = "tangent"
+    y_down: bool = False
+    bitangent: str = "per-pixel"
+    height: np.ndarray | None = None
+    ray_normals: str = BakeSettings.ray_normals
+    tangent_basis: str = "mikktspace"
+
+
+def read_maps(normal_path: str | os.PathLike | None,
+              height_path: str | os.PathLike | None = None, *,
+              space: str | None = None, y_down: bool | None = None,
+              height_range: tuple[float, float] | None = None) -> PreviewMaps:
+    """Read a normal map and/or a height map with what their metadata says about them.
+
+    space : "tangent" or "object"; None reads ``bakecli:map`` (normal-tangent or
+        normal-object) and assumes tangent space for maps without it.
+    y_down : None reads the bake settings (``y_down``) or ``bakecli:convention``
+        (OpenGL when neither is there).
+    height_range : (lo, hi) object units for an 8/16-bit height map without
+        ``bakecli:height_range``; otherwise such a map is refused (its units are unknown).
+    """
+    from ..heightmap import read_height_map
+    from ..mapfile import read_map
+
+    maps = PreviewMaps()
+    if normal_path is not None:
+        m = read_map(normal_path, kind="normal")
+        maps.normal = m.values
+        maps.normal_space = space or m.space
+        maps.y_down = m.y_down if y_down is None else bool(y_down)
+        maps.bitangent = m.bitangent
+        maps.tangent_basis = m.tangent_basis
+        maps.ray_normals = str(m.settings.get("ray_normals", BakeSettings.ray_normals))
+    if height_path is not None:
+        height, info = read_height_map(height_path, height_range=height_range)
+        if info.units != "object":
+            raise InputError("8/16-bit height map without bakecli:height_range: its units "
+                             "are unknown; give --height-range LO,HI (object units)",
+                             height_path)
+        maps.height = height
+        if info.settings:
+            maps.ray_normals = str(info.settings.get("ray_normals", maps.ray_normals))
+    return maps
+
+
+def flat_normal_map(size: int = 4) -> np.ndarray:
+    """A tangent-space map of (0, 0, 1) everywhere: (size, size, 3) float32."""
+    m = np.zeros((size, size, 3), np.float32)
+    m[..., 2] = 1.0
+    return m
