@@ -42,7 +42,7 @@ import numpy as np
 
 from .errors import InputError
 from .errors import one_line as _one_line
-from .meshread import strips_to_triangles
+from .meshread import ply_header, strips_to_triangles
 
 log = logging.getLogger("bakecli")
 
@@ -189,7 +189,7 @@ def _ply_tristrips(p: Path, role: str) -> list:
 
     with open(p, "rb") as fh:
         head = fh.read(1 << 16)
-    if b"element tristrips" not in head.split(b"end_header", 1)[0]:
+    if all(e.name != "tristrips" for e in ply_header(head).elements):
         return []
     try:
         with open(p, "rb") as fh:
@@ -419,7 +419,7 @@ def _ascii_ply(p: Path) -> bool:
     if p.suffix.lower() != ".ply":
         return False
     with open(p, "rb") as fh:
-        return b"format ascii" in fh.read(512)
+        return "ascii" in ply_header(fh.read(1 << 16)).formats
 
 
 #: Bytes of each PLY scalar type.
@@ -461,27 +461,21 @@ def _ply_header_problem(head: bytes, size: int) -> str | None:
     ASCII: two characters per value)."""
     if not head.startswith(b"ply") or head[3:4] not in (b"\n", b"\r"):
         return "not a valid PLY file (it does not start with 'ply')"
-    end = head.find(b"end_header")
-    if end < 0:
+    header = ply_header(head)
+    if header.end < 0:
         return "not a valid PLY file (no end_header in its first 64 KiB)"
-    header = head[:end].decode("latin-1").splitlines()
-    binary = any(line.split()[1:2] and line.split()[1].startswith("binary")
-                 for line in header if line.startswith("format"))
     need, elements = 0, []
-    count = 0
-    for line in header:
-        words = line.split()
-        if words[:1] == ["element"] and len(words) >= 3 and words[2].isdigit():
-            count = int(words[2])
-            elements.append(f"{count:,} {words[1]}")
-        elif words[:1] == ["property"] and len(words) >= 3:
-            if not binary:
+    for element in header.elements:
+        count = element.count
+        elements.append(f"{count:,} {element.name}")
+        for words in element.props:
+            if not header.binary:
                 need += 2 * count
-            elif words[1] == "list" and len(words) >= 5:
-                need += _PLY_SIZES.get(words[2], 1) * count
-            else:
+            elif words[0] == "list" and len(words) >= 4:
                 need += _PLY_SIZES.get(words[1], 1) * count
-    have = size - end
+            else:
+                need += _PLY_SIZES.get(words[0], 1) * count
+    have = size - header.end
     if need > have:
         return (f"not a valid PLY file (its header declares {', '.join(elements)}, which "
                 f"need at least {need:,} bytes; it holds {have:,} after the header: "
@@ -554,10 +548,9 @@ def _declared_counts(p: Path) -> tuple[int, int] | None:
     except OSError:
         return None
     if ext == ".ply":
-        header = head.split(b"end_header", 1)[0].decode("latin-1")
-        counts = dict(re.findall(r"^\s*element\s+(\w+)\s+(\d+)", header, re.M))
+        counts = {e.name: e.count for e in ply_header(head).elements}
         if "vertex" in counts and "face" in counts:
-            return int(counts["vertex"]), int(counts["face"])
+            return counts["vertex"], counts["face"]
         return None
     if ext == ".off":
         lines = [ln.split(b"#", 1)[0].split() for ln in head.splitlines()]

@@ -8,6 +8,10 @@ the same vertices in the same order, the same triangles, normals, UVs, dtypes an
 names, quirks included, so the maps stay bit for bit the same. The rules reproduced are
 written beside the code that reproduces them ("trimesh: ...").
 
+It also holds the one reading of PLY headers (`ply_header`): the header checks of
+`meshio` (sizes against the file, declared counts, encoding, tristrips) read through it
+as `read_ply` does.
+
 It is a leaf: numpy and the standard library only. Anything it does not reproduce
 raises `Unsupported`, and `meshio` then loads the file through trimesh as before, so a
 file this reader declines loads (or is refused, with the same message) exactly as it
@@ -15,8 +19,10 @@ was. Declined on purpose (rare in bakes, or where trimesh's answer is an error m
 
 - PLY: per-face ``texcoord`` lists, ``edge`` elements, more than one list property in an
   element whose rows differ in length, binary lists whose lengths differ from the first
-  row's (trimesh refuses those files), a header line it does not parse, no vertices or
-  no faces (and no tristrips), index lists shorter than 3, indices outside the vertices;
+  row's (trimesh refuses those files), a header line it does not parse or that trimesh
+  could split otherwise (a line break other than ``\\n``, non-ASCII text outside
+  comments, anything before ``end_header`` on its line), no vertices or no faces (and
+  no tristrips), index lists shorter than 3, indices outside the vertices;
 - OBJ: text that is not UTF-8 or whose face lines are not plain ASCII, an ``mtllib``
   whose file exists (its materials would name parts), vertex lines of uneven length or
   with text in a number, ``vt`` with one value, ``vn`` without exactly three, face
@@ -212,10 +218,74 @@ class _Element:
     data: dict | np.ndarray | None = None
 
 
+@dataclass
+class PlyHeader:
+    """A PLY header as its lines read (`ply_header`).
+
+    end : offset of ``end_header`` in the bytes, -1 when they hold none.
+    lines : the words of each line before it (blank lines included, as []).
+    formats : the second word of each ``format`` line ("ascii", "binary_little_endian").
+    elements : each ``element NAME COUNT ...`` line, with its ``property`` lines.
+    odd : the lines read no other way than as ignorable: blank, of an unknown keyword,
+        an element line of other than 3 words, a property line of fewer than 3 words or
+        before every element.
+    """
+
+    end: int
+    lines: list[list[str]]
+    formats: list[str]
+    elements: list[PlyElement]
+    odd: list[str]
+
+    @property
+    def binary(self) -> bool:
+        """Whether a format line names a binary encoding."""
+        return any(f.startswith("binary") for f in self.formats)
+
+
+@dataclass
+class PlyElement:
+    """An element line of a PLY header: its name, its count and the words after
+    ``property`` of each of its property lines (e.g. ["float", "x"])."""
+
+    name: str
+    count: int
+    props: list[list[str]]
+
+
+#: The keywords of the header lines `ply_header` reads besides element and property.
+_PLY_KEYWORDS = ("format", "comment", "obj_info")
+
+
+def ply_header(data: bytes) -> PlyHeader:
+    """The header at the start of `data` (a PLY file's first bytes): its lines up to
+    ``end_header`` (all of `data` when none is there), decoded as Latin-1 and split at
+    any line break, words split at any white space; the first line is the magic
+    (``ply``), checked by the callers. Lenient: nothing is refused, what cannot be read
+    is listed in `PlyHeader.odd`. The one reading of PLY headers: the
+    checks of `meshio` (sizes, counts, encoding) and `read_ply` use it."""
+    end = data.find(b"end_header")
+    raw = (data[:end] if end >= 0 else data).decode("latin-1").splitlines()
+    lines = [line.split() for line in raw]
+    header = PlyHeader(end, lines, [], [], [])
+    for line, words in zip(raw[1:], lines[1:], strict=True):
+        if words[:1] == ["element"] and len(words) >= 3 and words[2].isdigit():
+            header.elements.append(PlyElement(words[1], int(words[2]), []))
+            if len(words) != 3:
+                header.odd.append(line)
+        elif words[:1] == ["property"] and len(words) >= 3 and header.elements:
+            header.elements[-1].props.append(words[1:])
+        elif words[:1] == ["format"] and len(words) >= 2:
+            header.formats.append(words[1])
+        elif not words or words[0] not in _PLY_KEYWORDS:
+            header.odd.append(line)
+    return header
+
+
 def _ply_header(data: bytes) -> tuple[list[_Element], bool, str, int]:
-    """(elements, ascii, endian, offset of the data) from a PLY header, parsed line by
-    line as trimesh does (its lines end at "\\n"; anything it would trip on or skip is
-    Unsupported)."""
+    """(elements, ascii, endian, offset of the data) from a PLY header, as trimesh
+    parses it (its lines end at "\n"), read by `ply_header`: anything trimesh would trip
+    on, skip or read otherwise is Unsupported."""
     end = data.find(b"end_header")
     if end < 0:
         raise Unsupported("no end_header")
@@ -231,39 +301,37 @@ def _ply_header(data: bytes) -> tuple[list[_Element], bool, str, int]:
     encoding = lines[1].strip().lower()
     ascii_ = "ascii" in encoding
     endian = ">" if "big" in encoding else "<"
-    elements: list[_Element] = []
-    for i, raw in enumerate(lines[2:], 3):
-        words = raw.strip().split()
-        if not words:
-            raise Unsupported("blank header line")
-        if "end_header" in words:
-            if i != len(lines):  # the first line with that word ends trimesh's header
-                raise Unsupported("end_header inside another line")
-            break
-        if "element" in words[0]:
-            if len(words) != 3 or not words[2].isdigit():
-                raise Unsupported(f"header line {raw!r}")
-            elements.append(_Element(words[1], int(words[2]), []))
-        elif "property" in words[0]:
-            if not elements:
-                raise Unsupported("property before element")
-            if len(words) == 3 and words[1] in _PLY_TYPES:
-                elements[-1].props.append((words[2], _PLY_TYPES[words[1]]))
-            elif (len(words) == 5 and "list" in words[1] and words[2] in _PLY_TYPES
-                  and words[3] in _PLY_TYPES):
-                elements[-1].props.append(
-                    (words[4], (_PLY_TYPES[words[2]], _PLY_TYPES[words[3]])))
-            else:
-                raise Unsupported(f"header line {raw!r}")
-        elif words[0] not in ("comment", "obj_info", "format"):
-            raise Unsupported(f"header line {raw!r}")
-    else:
+    if "end_header" not in lines[-1].split():
         raise Unsupported("end_header inside another word")
+    header = ply_header(data)
+    # the lines trimesh reads are those `ply_header` read: no other line break, nothing
+    # before end_header on its line, "ply" and the format line first, and outside
+    # comments no byte whose Latin-1 reading differs from the UTF-8 one
+    if (len(header.lines) != len(lines) - 1 or header.lines[0] != ["ply"]
+            or header.lines[1][:1] != ["format"]
+            or not all(line.isascii() for line in lines
+                       if line.split()[:1] not in (["comment"], ["obj_info"]))):
+        raise Unsupported("header lines other than trimesh reads them")
+    if header.odd:
+        raise Unsupported(f"header line {header.odd[0]!r}")
+    elements = [_Element(e.name, e.count, [_ply_property(words) for words in e.props])
+                for e in header.elements]
     names = [e.name for e in elements]
     if len(set(names)) != len(names) or any(
             len({p[0] for p in e.props}) != len(e.props) for e in elements):
         raise Unsupported("repeated element or property names")
     return elements, ascii_, endian, start + 1
+
+
+def _ply_property(words: list[str]) -> tuple:
+    """(name, scalar code) or (name, (count code, item code)) of a property line's
+    words after ``property``."""
+    if len(words) == 2 and words[0] in _PLY_TYPES:
+        return words[1], _PLY_TYPES[words[0]]
+    if (len(words) == 4 and "list" in words[0] and words[1] in _PLY_TYPES
+            and words[2] in _PLY_TYPES):
+        return words[3], (_PLY_TYPES[words[1]], _PLY_TYPES[words[2]])
+    raise Unsupported(f"header line {'property ' + ' '.join(words)!r}")
 
 
 def _ply_binary(elements: list[_Element], data: bytes, pos: int, endian: str) -> None:
