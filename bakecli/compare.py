@@ -1,4 +1,4 @@
-"""compare.py: read baked maps back as values, describe them, and compare two of them.
+"""compare.py: read baked maps back as values and compare two of them.
 
 A map file is decoded into what it means by `mapfile.read_map` (the encodings are
 described there):
@@ -14,6 +14,7 @@ normal maps by the angle between the vectors (degrees), height maps by the absol
 difference (object units). The mask is the low-poly's UV coverage when a mesh is given,
 else every texel that is not background in either map (`MapFile.foreground`: the
 background is what the bake leaves where no UV triangle lies, `mapfile.BACKGROUNDS`).
+What `bakecli info` shows of one map is `bakecli.info.describe_map`.
 """
 
 from __future__ import annotations
@@ -186,59 +187,3 @@ def write_heatmap(path: str | os.PathLike, comparison: Comparison) -> Path:
     meta = {"bakecli:map": "heatmap", "bakecli:heat_scale": json.dumps(
         [0.0, scale]), "bakecli:heat_units": comparison.stats["units"]}
     return write_image(path, pixels, meta)
-
-
-def describe_map(path: str | os.PathLike) -> dict[str, Any]:
-    """What `bakecli info` shows: size, file format, channels, stored type, per-channel
-    value ranges (stored and decoded), and the bake metadata (settings parsed)."""
-    import OpenImageIO as oiio
-
-    from .imagefile import read_image
-
-    pixels, meta, is_float = read_image(path)
-    inp = oiio.ImageInput.open(str(path))
-    try:
-        spec = inp.spec()
-        file_format = inp.format_name()
-        names = list(spec.channelnames)
-        stored = str(spec.format)
-    finally:
-        inp.close()
-    h, w, c = pixels.shape
-    flat = pixels.reshape(-1, c)
-    info: dict[str, Any] = {
-        "path": str(path),
-        "size": [w, h],
-        "format": file_format,
-        "channels": names or [str(i) for i in range(c)],
-        "dtype": stored,
-        "ranges": {n: [float(flat[:, i].min()), float(flat[:, i].max())]
-                   for i, n in enumerate(names or range(c))} if flat.size else {},
-    }
-    bake_meta: dict[str, Any] = {}
-    for key in sorted(meta):
-        if not key.startswith("bakecli:"):
-            continue
-        raw = meta[key]
-        try:
-            value = json.loads(raw)
-        except ValueError:
-            value = raw
-        bake_meta[key.split(":", 1)[1]] = value
-    info["bakecli"] = bake_meta
-    others = {k: meta[k] for k in sorted(meta) if not k.startswith(("bakecli:", "oiio:"))}
-    info["attributes"] = others
-    try:
-        decoded = load_map(path)
-    except InputError:
-        decoded = None
-    if decoded is not None:
-        v = decoded.values.reshape(-1, 3 if decoded.kind == "normal" else 1)
-        info["kind"] = decoded.kind
-        if decoded.kind == "normal":
-            info["normal_encoding"] = decoded.encoding
-            info["decoded_ranges"] = {a: [float(v[:, i].min()), float(v[:, i].max())]
-                                      for i, a in enumerate("xyz")}
-        else:
-            info["decoded_ranges"] = {"height": [float(v.min()), float(v.max())]}
-    return info

@@ -17,7 +17,8 @@ import bakecli
 PACKAGE = Path(bakecli.__file__).parent
 #: Modules that use the bake and must never be used by it.
 TOOLS = ("bakecli.cli", "bakecli.preview", "bakecli.convert", "bakecli.batch",
-         "bakecli.compare", "bakecli.displace", "bakecli.heightmap", "bakecli.warmup")
+         "bakecli.compare", "bakecli.displace", "bakecli.heightmap", "bakecli.warmup",
+         "bakecli.info")
 
 
 def module_files() -> dict[str, Path]:

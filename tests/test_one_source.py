@@ -228,12 +228,12 @@ def test_written_files_go_to_stderr_for_bake_and_batch(small_bake, tmp_path, cap
 def test_traceback_level_is_clicks_count(flags, traceback, monkeypatch, capsys) -> None:
     """Before: the boundary looked for "-vv" in argv, so -vvv and --verbose --verbose gave
     no traceback. Now it reads the count click parsed (less -q)."""
-    import bakecli.compare
+    import bakecli.info
 
     def broken(path):
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr(bakecli.compare, "describe_map", broken)
+    monkeypatch.setattr(bakecli.info, "describe_map", broken)
     if traceback:
         with pytest.raises(RuntimeError, match="a bug"):
             run_main([*flags, "info", "x.exr"], capsys)

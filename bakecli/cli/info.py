@@ -15,7 +15,7 @@ from .options import echo_json, json_option
 def command(map_path, as_json) -> None:
     """Show MAP's size, file format, channels, stored type, value ranges and the bake
     settings stored in its metadata."""
-    from ..compare import describe_map
+    from ..info import describe_map
 
     info = describe_map(map_path)
     if as_json:
