@@ -88,7 +88,7 @@ def angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def mesh_mask(mesh_path: str | os.PathLike, size: tuple[int, int]) -> np.ndarray:
     """(H, W) bool: texels covered by the UV triangles of the mesh at `mesh_path`."""
-    from .meshio import load_mesh
+    from .mesh.meshio import load_mesh
     from .rasterize import coverage_mask
 
     mesh = load_mesh(mesh_path, role="mask mesh")

@@ -33,7 +33,7 @@ from ._numba import njit
 from .errors import InputError
 from .frames import LowFrames, low_frames
 from .mapfile import BACKGROUNDS, NORMAL_MAP_OF_SPACE
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .settings import BITANGENT_MODES, SPACES, default_padding
 from .shading import encode_tangent, sample_frame
 

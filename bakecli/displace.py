@@ -27,7 +27,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .errors import InputError
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .normals import (
     normalize,
     smooth_normals,

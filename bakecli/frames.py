@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .errors import InputError
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .normals import normalize, vertex_normals
 from .normals import ray_normals as ray_normals_of
 from .shading import bitangents, interpolate

@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 
 from .errors import BakeFailed, InputError
-from .meshio import MeshArrays, combine, load_mesh, validate_mesh
+from .mesh.meshio import MeshArrays, combine, load_mesh, validate_mesh
 from .settings import BakeSettings
 from .system import address_space_left, available_cores, available_memory
 

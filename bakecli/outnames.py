@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .settings import BakeSettings
 
 MAP_FILE_NAMES = {"normal-object": "normal_object", "normal-tangent": "normal_tangent",

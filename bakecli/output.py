@@ -24,7 +24,7 @@ from .mapfile import (
     encode_map,
     write_map,
 )
-from .meshio import MeshArrays, write_mesh
+from .mesh.meshio import MeshArrays, write_mesh
 from .outnames import debug_paths, map_path, tangents_path, unwrapped_paths
 from .raydebug import DEBUG_RAY_COLOURS, DEBUG_RAY_LEGEND
 from .result import BakeResult
@@ -47,7 +47,7 @@ def write_tangent_mesh(low: MeshArrays, frames: LowFrames, path: Path,
     with `normal_png` (the tangent map's PNG bytes, OpenGL +Y) also a material that
     applies it. `basis` is the bake's tangent basis (`tangents.corner_tangents`)."""
     from .frames import vertex_tangents
-    from .glb import write_glb
+    from .mesh.glb import write_glb
 
     mesh, tangents = vertex_tangents(low, frames)
     return write_glb(path, mesh, tangents, normal_png=normal_png,
@@ -66,7 +66,7 @@ def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
     """
     import json
 
-    from .glb import png_bytes
+    from .mesh.glb import png_bytes
 
     st = result.settings
     if "normal-tangent" not in st.maps:

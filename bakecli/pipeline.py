@@ -33,7 +33,7 @@ from .atomic import atomic_batch, check_output_folder
 from .errors import BakeFailed
 from .frames import low_frames, with_normals
 from .inputs import check_memory, load_inputs
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .outnames import refuse_overwriting_inputs
 from .output import open_stream, streamed_maps, write_debug_maps, write_outputs
 from .padding import pad_maps

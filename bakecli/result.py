@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .settings import BakeSettings
 
 if TYPE_CHECKING:

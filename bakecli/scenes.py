@@ -15,7 +15,7 @@ import numpy as np
 from . import tiles
 from .frames import LowFrames
 from .groups import faces_of_parts, match_groups
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .normals import face_corner_normals, faces_with_area, vertex_normals
 from .rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
 from .raycast import RULES, HighScene, scene_center

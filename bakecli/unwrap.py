@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import BakeFailed
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 
 #: Seconds an unwrap may take before it is given up (xatlas takes ~7 s at 20k triangles).
 UNWRAP_TIMEOUT = 600

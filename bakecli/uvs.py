@@ -12,7 +12,7 @@ import logging
 import numpy as np
 
 from .errors import InputError
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .settings import BakeSettings
 
 log = logging.getLogger("bakecli")

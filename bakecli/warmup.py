@@ -74,7 +74,7 @@ def warm_up(threads: int | None = None) -> WarmupReport:
 
     from . import _numba
     from .convert import convert_normal_map
-    from .meshio import MeshArrays, write_mesh
+    from .mesh.meshio import MeshArrays, write_mesh
     from .pipeline import bake
     from .settings import BakeSettings
 

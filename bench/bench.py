@@ -65,7 +65,7 @@ def make_workload() -> tuple[Path, Path]:
     """The bench meshes (cached in bench/out/): low OBJ with UVs, high PLY 1.3M tris."""
     import trimesh
 
-    from bakecli.meshio import MeshArrays, write_mesh
+    from bakecli.mesh.meshio import MeshArrays, write_mesh
     from bakecli.unwrap import unwrap
 
     WORK.mkdir(parents=True, exist_ok=True)
@@ -94,7 +94,7 @@ def run_one(size: int, samples: int, hit: str | None = "front") -> dict:
     from concurrent.futures import ThreadPoolExecutor
 
     import bakecli
-    from bakecli.meshio import load_mesh
+    from bakecli.mesh.meshio import load_mesh
     try:  # the stage modules of issue 16
         from bakecli.frames import low_frames
         from bakecli.tiles import TILE_SAMPLES

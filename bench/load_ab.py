@@ -41,7 +41,7 @@ WORK = ROOT / "bench" / "out"
 
 _LOAD = """
 import json, time
-from bakecli.meshio import load_mesh
+from bakecli.mesh.meshio import load_mesh
 t = time.perf_counter(); m = load_mesh({path!r}); t1 = time.perf_counter()
 load_mesh({path!r}); t2 = time.perf_counter()
 print(json.dumps({{"load_high": t1 - t, "load_high_again": t2 - t1, "faces": len(m.faces)}}))

@@ -55,7 +55,7 @@ def crate_net_low(path: Path) -> Path:
     split across the other 7."""
     from analytic import box_net_uvs
 
-    from bakecli.meshio import MeshArrays, load_mesh, write_mesh
+    from bakecli.mesh.meshio import MeshArrays, load_mesh, write_mesh
 
     low = load_mesh(ASSETS / "crate_low.obj")
     write_mesh(MeshArrays(low.positions, low.faces, low.normals,
@@ -69,7 +69,7 @@ def rounded_box(folder: Path) -> tuple[Path, Path]:
     normals pass beside the high-poly near every edge)."""
     from analytic import rounded_box_pair
 
-    from bakecli.meshio import write_mesh
+    from bakecli.mesh.meshio import write_mesh
 
     low, high, _, _ = rounded_box_pair()
     return (write_mesh(low, folder / "rounded_box_low.obj"),

@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from hitpairs import closed_mouth, inward_fraction  # noqa: E402
 
 from bakecli import bake  # noqa: E402
-from bakecli.meshio import MeshArrays  # noqa: E402
+from bakecli.mesh.meshio import MeshArrays  # noqa: E402
 from bakecli.preview import PreviewMaps, compose_sheet, preview, write_preview  # noqa: E402
 
 VIEW = (20.0, 60.0)  # azimuth, elevation in degrees: the lower lip's top

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 import trimesh
 
-from bakecli.meshio import MeshArrays
+from bakecli.mesh.meshio import MeshArrays
 
 
 def grid_mesh(n: int, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

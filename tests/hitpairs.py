@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bakecli.meshio import MeshArrays
+from bakecli.mesh.meshio import MeshArrays
 
 
 def grid_faces(nu: int, nv: int) -> np.ndarray:

@@ -242,7 +242,7 @@ def test_unreadable_file(meshes, tmp_path):
 def test_unreadable_file_library(meshes, monkeypatch):
     """The loader's own refusal where the OS says EACCES on open (the CLI's click.Path
     check comes first; library callers get this)."""
-    import bakecli.meshio as meshio
+    import bakecli.mesh.meshio as meshio
     from bakecli.errors import InputError
 
     _, high = meshes

@@ -17,7 +17,7 @@ from clitools import run_main
 from bakecli import BakeSettings, batch
 from bakecli.batch import load_manifest, parse_manifest, run_local
 from bakecli.errors import InputError
-from bakecli.meshio import MeshArrays, write_mesh
+from bakecli.mesh.meshio import MeshArrays, write_mesh
 
 SCHEMA = Path(__file__).resolve().parents[1] / "bakecli" / "schemas" / "batch.json"
 MANIFEST = """

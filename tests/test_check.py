@@ -18,7 +18,7 @@ from bakecli.compare import angle_error, compare_maps, heat_colors, load_map
 from bakecli.errors import InputError
 from bakecli.imagefile import quantize, read_image, write_image
 from bakecli.mapfile import bake_metadata, write_map
-from bakecli.meshio import MeshArrays, write_mesh
+from bakecli.mesh.meshio import MeshArrays, write_mesh
 
 SCHEMA = Path(__file__).resolve().parents[1] / "bakecli" / "schemas" / "check.json"
 N = 64

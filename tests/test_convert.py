@@ -26,7 +26,7 @@ from bakecli.convert import convert_normal_map
 from bakecli.frames import low_frames
 from bakecli.imagefile import read_image
 from bakecli.mapfile import BACKGROUNDS, read_map
-from bakecli.meshio import load_mesh
+from bakecli.mesh.meshio import load_mesh
 from bakecli.normals import normalize
 from bakecli.rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
 from bakecli.settings import default_padding

@@ -13,7 +13,7 @@ from analytic import bumpy_sphere_pair, heightfield_pair
 
 from bakecli import BakeSettings, bake, tiles
 from bakecli.imagefile import read_image
-from bakecli.meshio import write_mesh
+from bakecli.mesh.meshio import write_mesh
 
 SIZE = 64
 

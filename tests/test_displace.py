@@ -27,7 +27,7 @@ from bakecli.displace import (
 )
 from bakecli.heightmap import read_height_map
 from bakecli.imagefile import write_image
-from bakecli.meshio import MeshArrays, combine, load_mesh, write_mesh
+from bakecli.mesh.meshio import MeshArrays, combine, load_mesh, write_mesh
 from bakecli.normals import weld_positions
 from bakecli.settings import BakeSettings
 

@@ -460,9 +460,9 @@ def test_glb_with_uvs_and_no_material_bakes_with_its_uvs(work):
     writes). Before: trimesh dropped the UVs, the bake unwrapped (exit 0,
     low_unwrapped.obj) and the maps did not match the asset. Now its UVs are used: the
     maps equal those of the same low-poly as OBJ, texel for texel."""
-    from bakecli.glb import write_glb
     from bakecli.imagefile import read_image
-    from bakecli.meshio import load_mesh
+    from bakecli.mesh.glb import write_glb
+    from bakecli.mesh.meshio import load_mesh
 
     write_glb(work / "low.glb", load_mesh(work / "low.obj"))
     for low in ("low.obj", "low.glb"):
@@ -629,7 +629,7 @@ def test_ply_triangle_strips_bake_like_their_triangles(work, binary):
 
 
 def test_strips_to_triangles_winding_and_restarts():
-    from bakecli.meshio import strips_to_triangles
+    from bakecli.mesh.meshio import strips_to_triangles
 
     tri = strips_to_triangles([np.array([0, 1, 2, 3, -1, 4, 5, 6, 6, 7])])
     assert tri.tolist() == [[0, 1, 2], [2, 1, 3], [4, 5, 6]]  # degenerate joins dropped
@@ -682,8 +682,9 @@ def test_a_mesh_too_large_to_load_is_refused_before_reading(work, monkeypatch, l
     """A mesh file whose load needs more memory than the process may use (measured: 8
     bytes a byte of OBJ) is refused up front with the estimate, not killed halfway: here
     with the limits set to 1 MiB, as MemAvailable or ulimit -v would."""
-    from bakecli import meshio, system
+    from bakecli import system
     from bakecli.errors import InputError
+    from bakecli.mesh import meshio
 
     if limit == "memory":
         monkeypatch.setattr(system, "available_memory", lambda: 2**20)
@@ -959,8 +960,8 @@ def _glb_with_node(work: Path, node: dict) -> Path:
     import json
     import struct
 
-    from bakecli.glb import write_glb
-    from bakecli.meshio import load_mesh
+    from bakecli.mesh.glb import write_glb
+    from bakecli.mesh.meshio import load_mesh
 
     path = write_glb(work / "m_low.glb", load_mesh(work / "low.obj"))
     data = path.read_bytes()

@@ -13,8 +13,8 @@ import pytest
 from clitools import run_main
 from gltfvalidator import validate
 
-from bakecli.glb import read_glb
 from bakecli.mapfile import read_map
+from bakecli.mesh.glb import read_glb
 
 ASSETS = Path(__file__).resolve().parent.parent / "sample_assets"
 LOW = ASSETS / "drum_low.obj"

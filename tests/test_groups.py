@@ -15,7 +15,7 @@ from analytic import grid_mesh
 
 from bakecli import BakeSettings, bake
 from bakecli.groups import faces_of_parts, group_key, match_groups
-from bakecli.meshio import MeshArrays, combine
+from bakecli.mesh.meshio import MeshArrays, combine
 
 
 @pytest.mark.parametrize("name, key", [

@@ -43,7 +43,7 @@ from hitpairs import (
 
 import bakecli
 from bakecli import tiles
-from bakecli.meshio import MeshArrays, load_mesh, write_mesh
+from bakecli.mesh.meshio import MeshArrays, load_mesh, write_mesh
 from bakecli.raycast import HighScene
 
 ROOT = Path(__file__).resolve().parent.parent

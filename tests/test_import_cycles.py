@@ -101,7 +101,7 @@ def test_the_graph_is_read():
     # known edges, so that a resolver that finds nothing cannot pass the tests below
     assert "bakecli.tiles" in graph["bakecli.pipeline"]
     assert "bakecli.embree" in graph["bakecli.tilepass"]  # from . import embree
-    assert "bakecli._version" in graph["bakecli.glb"]
+    assert "bakecli._version" in graph["bakecli.mesh.glb"]
     assert "bakecli.pipeline" in graph["bakecli"]  # inside bake()
 
 

@@ -14,7 +14,7 @@ import pytest
 from analytic import heightfield_pair
 from clitools import run_main
 
-from bakecli.meshio import MeshArrays, write_mesh
+from bakecli.mesh.meshio import MeshArrays, write_mesh
 
 
 def schema(name: str) -> dict:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from analytic import heightfield_pair
 
-from bakecli.meshio import write_mesh
+from bakecli.mesh.meshio import write_mesh
 
 MAKEFILE = Path(__file__).resolve().parents[1] / "sample_assets" / "Makefile"
 MAPS = ("normal_tangent", "height")

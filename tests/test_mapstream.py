@@ -15,7 +15,7 @@ from bakecli import BakeSettings, bake, mapstream, tiles
 from bakecli.atomic import TEMP_GLOB
 from bakecli.errors import BakeFailed
 from bakecli.imagefile import stream_image, write_image
-from bakecli.meshio import MeshArrays, write_mesh
+from bakecli.mesh.meshio import MeshArrays, write_mesh
 
 
 def file_bytes(folder: Path) -> dict[str, bytes]:

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bakecli import meshio, meshread
 from bakecli.errors import InputError
+from bakecli.mesh import meshio, meshread
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -31,7 +31,7 @@ from bakecli.mapfile import (
     read_map,
     recorded_conventions,
 )
-from bakecli.meshio import write_mesh
+from bakecli.mesh.meshio import write_mesh
 
 
 def _params(name: str) -> dict[str, click.Parameter]:

@@ -14,7 +14,7 @@ from analytic import grid_mesh, heightfield_pair, unit_quad
 from bakecli import bake
 from bakecli.cli.main import main
 from bakecli.imagefile import read_image, write_image
-from bakecli.meshio import MeshArrays, write_mesh
+from bakecli.mesh.meshio import MeshArrays, write_mesh
 from bakecli.preview import (
     LABEL_HEIGHT,
     Previewer,

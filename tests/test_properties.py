@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 
 from bakecli import BakeFailed, BakeSettings, InputError, bake
 from bakecli.mapfile import read_map
-from bakecli.meshio import MeshArrays
+from bakecli.mesh.meshio import MeshArrays
 
 EDGE_TOLERANCE = 1e-6  # texels
 

@@ -34,7 +34,7 @@ from analytic import (
 from bakecli import BakeSettings, bake
 from bakecli.errors import BakeFailed
 from bakecli.imagefile import read_image
-from bakecli.meshio import MeshArrays, combine, load_mesh, write_mesh
+from bakecli.mesh.meshio import MeshArrays, combine, load_mesh, write_mesh
 from bakecli.normals import averaged_normals, normalize, uv_welded_normals
 from bakecli.rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
 from bakecli.raydebug import DEBUG_RAY_COLOURS

@@ -27,9 +27,9 @@ from click.testing import CliRunner
 from bakecli import BakeSettings, bake
 from bakecli.cli.main import cli
 from bakecli.frames import low_frames, vertex_tangents
-from bakecli.glb import read_glb
 from bakecli.imagefile import read_image
-from bakecli.meshio import MeshArrays, write_mesh
+from bakecli.mesh.glb import read_glb
+from bakecli.mesh.meshio import MeshArrays, write_mesh
 from bakecli.normals import averaged_normals, normalize
 from bakecli.settings import TARGETS
 from bakecli.tangents import corner_tangents

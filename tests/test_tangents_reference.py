@@ -225,7 +225,7 @@ def test_target_blender_bakes_and_converts_in_blenders_basis(tmp_path, capsys):
 
     from bakecli.compare import angle_error
     from bakecli.mapfile import read_map
-    from bakecli.meshio import MeshArrays, write_mesh
+    from bakecli.mesh.meshio import MeshArrays, write_mesh
 
     p, n, uv = five_triangles()
     low = MeshArrays(p.reshape(-1, 3).astype(np.float64), np.arange(15).reshape(5, 3),

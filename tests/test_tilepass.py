@@ -105,7 +105,7 @@ def test_embreex_fallback_bakes_the_same_maps(pairs, monkeypatch):
 def _bake_two_triangles(positions):
     """Bake two triangles (6 corner positions) onto themselves at 8x8, 4 samples; only the
     second triangle has UV area (half the map), as in the property tests' examples."""
-    from bakecli.meshio import MeshArrays
+    from bakecli.mesh.meshio import MeshArrays
 
     positions = np.array(positions, float)
     faces = np.arange(6).reshape(2, 3)

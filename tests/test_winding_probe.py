@@ -11,7 +11,7 @@ from hitpairs import belt_and_shells, closed_mouth, inside_out, touching_feet
 
 import bakecli
 from bakecli import scenes
-from bakecli.meshio import MeshArrays, load_mesh
+from bakecli.mesh.meshio import MeshArrays, load_mesh
 
 ROOT = Path(__file__).resolve().parent.parent
 

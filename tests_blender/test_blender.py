@@ -188,7 +188,7 @@ def _blender_and_our_tangents(low_path: Path, out: Path,
     `--target blender` bakes with), for the OBJ at `low_path`, in the same corner order
     (checked: Blender keeps the file's faces and corners)."""
     from bakecli.frames import low_frames
-    from bakecli.meshio import load_mesh
+    from bakecli.mesh.meshio import load_mesh
     from bakecli.tangents import corner_tangents
 
     _blender("tangents", {"low": str(low_path)}, out)
@@ -259,7 +259,7 @@ def _unpaired_edge_mesh():
     """Issue 13's 5-triangle mesh on which mikktspace.c leaves edge E-G unpaired (its last
     edge bucket is not sub-sorted), which changes the tangents at E and G by up to 8.7
     degrees; area-weighted smooth normals, UVs 0.3 * (x + 0.2 y^2, y + 0.2 x^2) + 0.5."""
-    from bakecli.meshio import MeshArrays
+    from bakecli.mesh.meshio import MeshArrays
 
     a, b, c, d, e, g, h = range(7)
     positions = np.array([[-0.6, 0.7, 0.15], [0, 0, 0], [-0.9, -0.3, 0], [1.2, 1, 0.3],
@@ -281,7 +281,7 @@ def test_blender_pairs_the_edge_mikktspace_c_leaves_unpaired(tmp_path):
     (data/unpaired_edge_mikktspace_c.npz, which differ from those by up to 8.7 degrees on 6
     corners), while bakecli's default basis is mikktspace.c's, bit for bit."""
     from bakecli.frames import low_frames
-    from bakecli.meshio import load_mesh, write_mesh
+    from bakecli.mesh.meshio import load_mesh, write_mesh
 
     path = write_mesh(_unpaired_edge_mesh(), tmp_path / "unpaired_edge.obj")
     theirs, ours = _blender_and_our_tangents(path, tmp_path)

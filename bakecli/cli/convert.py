@@ -73,7 +73,7 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
     from ..convert import convert_normal_map
     from ..frames import low_frames
     from ..mapfile import NORMAL_MAP_OF_SPACE, conventions_metadata, read_map, write_map
-    from ..meshio import load_mesh
+    from ..mesh.meshio import load_mesh
 
     out = Path(out_path)
     fmt, depth, compression, encoding = output_encoding(out, fmt, bit_depth, exr_compression,

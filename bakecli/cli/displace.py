@@ -49,7 +49,7 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     """
     from ..displace import compare_to, displace_mesh
     from ..heightmap import read_height_map
-    from ..meshio import MESH_EXTENSIONS, load_mesh, write_mesh
+    from ..mesh.meshio import MESH_EXTENSIONS, load_mesh, write_mesh
 
     high = high_path(high, high_alias)
     if level is not None and max_edge is not None:

@@ -72,7 +72,7 @@ def command(low, normal_map, height_map, high, mode, out, light, view, size, zoo
     over the pixels where either image shows the object, as lines
     `similarity mode=M psnr_db=P mean_error=E pixels=N` (mean error in 8-bit levels).
     """
-    from ..meshio import load_mesh
+    from ..mesh.meshio import load_mesh
     from ..preview import Shading, preview, read_maps
     from ..samefile import refuse_overwrite
     from ..settings import parse_height_range, parse_size

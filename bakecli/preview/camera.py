@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..meshio import MeshArrays
+from ..mesh.meshio import MeshArrays
 
 #: Vertical field of view of the orbit camera, degrees.
 FOV_DEG = 30.0

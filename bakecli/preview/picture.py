@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..meshio import MeshArrays
+from ..mesh.meshio import MeshArrays
 from ..settings import PREVIEW_MODES as MODES
 from .camera import Camera, frame_mesh, orbit_camera
 from .light import Shading

@@ -59,7 +59,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
-from ..meshio import MeshArrays
+from ..mesh.meshio import MeshArrays
 from ..settings import PREVIEW_MODES as MODES
 from .camera import Camera
 from .color import to_srgb8

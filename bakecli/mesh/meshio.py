@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .errors import one_line as _one_line
+from ..errors import InputError
+from ..errors import one_line as _one_line
 from .meshread import ply_header, strips_to_triangles
 
 log = logging.getLogger("bakecli")
@@ -399,7 +399,7 @@ def _check_load_memory(p: Path, role: str) -> None:
     this process may use (MemAvailable, a container's limit, ``ulimit -v``): a 2 GB OBJ
     is read whole and parsed into several times its size, and would otherwise be killed
     (or swap the machine) halfway instead of failing with a line that says why."""
-    from .system import address_space_left, available_memory
+    from ..system import address_space_left, available_memory
 
     size = p.stat().st_size
     text = p.suffix.lower() in (".obj", ".off") or _ascii_ply(p)
@@ -635,7 +635,7 @@ def _single_part_name(stored: str, path: Path) -> str:
     """The part name of a file holding one mesh: the file stem (``door_high.obj`` ->
     ``door_high``, so bake groups can be given as one file per part), unless only the
     name stored in the file (object or node) has a ``_low`` / ``_high`` suffix."""
-    from .groups import group_key
+    from ..groups import group_key
 
     if group_key(path.stem) is None and group_key(stored) is not None:
         return stored
@@ -678,7 +678,7 @@ def write_mesh(mesh: MeshArrays, path: str | os.PathLike) -> Path:
     import trimesh
     import trimesh.visual
 
-    from .atomic import atomic_path, write_bytes_verified
+    from ..atomic import atomic_path, write_bytes_verified
 
     p = Path(path)
     visual = trimesh.visual.TextureVisuals(uv=mesh.uvs) if mesh.uvs is not None else None

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._version import __version__
+from .._version import __version__
 from .meshio import MeshArrays
 
 _ARRAY_BUFFER = 34962
@@ -174,7 +174,7 @@ def write_glb(path: str | os.PathLike, mesh: MeshArrays, tangents: np.ndarray | 
               *, normal_png: bytes | None = None, extras: dict | None = None) -> Path:
     """Write `glb_bytes(mesh, tangents, ...)` to `path` atomically (temp file, then
     rename)."""
-    from .atomic import atomic_path, write_bytes_verified
+    from ..atomic import atomic_path, write_bytes_verified
 
     p = Path(path)
     data = glb_bytes(mesh, tangents, name=mesh.name, normal_png=normal_png, extras=extras)
