@@ -12,7 +12,7 @@ import os
 
 from .errors import BakeFailed, InputError
 from .maps import KINDS
-from .meshio import MeshArrays, combine, load_mesh, validate_mesh
+from .mesh.meshio import MeshArrays, combine, load_mesh, validate_mesh
 from .settings import BakeSettings
 from .system import address_space_left, available_cores, available_memory
 

@@ -74,7 +74,7 @@ class MapStream:
     sources : map name -> (H, W) bool, the texels padding fills that map from (set with
         the averages); maps that share a mask are padded together.
     radius : padding in texels. paths : map name -> output file. encode : see `Encoder`.
-    Use as a context manager inside an `imagefile.atomic_batch`: every file is renamed
+    Use as a context manager inside an `atomic.atomic_batch`: every file is renamed
     into place when the batch ends, and on an exception none is.
     """
 

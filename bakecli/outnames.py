@@ -22,7 +22,7 @@ import numpy as np
 
 from .errors import InputError
 from .maps import kind_of
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .settings import BakeSettings
 
 #: Input formats trimesh can write back with UVs.
@@ -76,7 +76,7 @@ def refuse_overwriting_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArray
                               out_dir: str | os.PathLike, settings: BakeSettings) -> None:
     """An output path equal to an input would destroy the input: refuse up front
     (`InputError` naming the path), as too long a file name is."""
-    from .imagefile import check_name_lengths
+    from .atomic import check_name_lengths
     from .samefile import same_file
 
     inputs = [m.path for m in (low, high, cage) if m is not None and m.path]

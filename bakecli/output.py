@@ -27,7 +27,7 @@ from .mapfile import (
     write_map,
 )
 from .maps.codecs import HEIGHTS
-from .meshio import MeshArrays, write_mesh
+from .mesh.meshio import MeshArrays, write_mesh
 from .outnames import debug_paths, map_path, tangents_path, unwrapped_paths
 from .plan import BakePlan
 from .raydebug import DEBUG_RAY_COLOURS, DEBUG_RAY_LEGEND
@@ -50,7 +50,7 @@ def write_tangent_mesh(low: MeshArrays, frames: LowFrames, path: Path,
     with `normal_png` (the tangent map's PNG bytes, OpenGL +Y) also a material that
     applies it. `basis` is the bake's tangent basis (`tangents.corner_tangents`)."""
     from .frames import vertex_tangents
-    from .glb import write_glb
+    from .mesh.glb import write_glb
 
     mesh, tangents = vertex_tangents(low, frames)
     return write_glb(path, mesh, tangents, normal_png=normal_png,
@@ -69,7 +69,7 @@ def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
     """
     import json
 
-    from .glb import png_bytes
+    from .mesh.glb import png_bytes
 
     st = result.settings
     if "normal-tangent" not in st.maps:
@@ -192,7 +192,7 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]]) -> list[
     encoded in its writing thread, so at most `threads` encoded copies exist at once."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from .imagefile import in_this_batch
+    from .atomic import in_this_batch
 
     enc = result.plan.encoding
     png_range = height_range(result) if enc.format == "png" else None
@@ -238,7 +238,7 @@ def open_stream(files: contextlib.ExitStack, acc: Accumulator, low: MeshArrays,
     stores = acc.stores
     if not stores or out_dir is None:
         return None
-    from .imagefile import atomic_batch
+    from .atomic import atomic_batch
     from .mapstream import MapStream
 
     files.enter_context(_created_folders_removed_on_error(Path(out_dir)))
@@ -255,7 +255,7 @@ def _created_folders_removed_on_error(folder: Path) -> Iterator[None]:
     """On an exception, remove the folders up to `folder` that did not exist on entry
     (a streaming bake creates its output folder when it opens its files, before it can
     fail on its misses; a failed bake leaves no folder behind). Only empty ones go."""
-    from .imagefile import remove_temp_files
+    from .atomic import remove_temp_files
     from .interrupts import on_interrupt
 
     missing = []

@@ -1,6 +1,6 @@
 """pipeline.py: `bake()`, the list of the bake's stages, each a call into its module.
 
- 1. check memory and the output folder, load the meshes            inputs, imagefile
+ 1. check memory and the output folder, load the meshes            inputs, atomic
  2. refuse outputs that would overwrite an input                   outnames
  3. unwrap the low-poly if it has no UVs (or when asked), check    uvs
     its UVs
@@ -31,11 +31,11 @@ from pathlib import Path
 from typing import Any
 
 from .accumulate import Accumulator
+from .atomic import atomic_batch, check_output_folder
 from .errors import BakeFailed
 from .frames import low_frames, with_normals
-from .imagefile import atomic_batch, check_output_folder
 from .inputs import check_memory, load_inputs
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .outnames import refuse_overwriting_inputs
 from .output import open_stream, png_height_range, write_debug_maps, write_outputs
 from .padding import pad_maps, padding_groups

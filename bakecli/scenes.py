@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .groups import faces_of_parts, match_groups
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .normals import face_corner_normals, faces_with_area, vertex_normals
 from .raycast import HighScene, scene_center
 

@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from .frames import LowFrames
-from .meshio import MeshArrays
+from .mesh.meshio import MeshArrays
 from .plan import BakePlan
 from .rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
 from .scenes import HighPoly, build_quality, build_scenes, high_corner_normals

@@ -22,7 +22,7 @@ from analytic import unit_quad
 from bakecli import inputs
 from bakecli.errors import BakeFailed, InputError
 from bakecli.inputs import STREAM_RESERVE, check_memory, load_inputs, memory_needed
-from bakecli.meshio import MeshArrays
+from bakecli.mesh.meshio import MeshArrays
 from bakecli.settings import BakeSettings
 
 MiB = 2**20

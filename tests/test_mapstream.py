@@ -12,9 +12,10 @@ from analytic import bumpy_sphere_pair
 from clitools import run_main
 
 from bakecli import BakeSettings, bake, mapstream, plan
+from bakecli.atomic import TEMP_GLOB
 from bakecli.errors import BakeFailed
-from bakecli.imagefile import TEMP_GLOB, stream_image, write_image
-from bakecli.meshio import MeshArrays, write_mesh
+from bakecli.imagefile import stream_image, write_image
+from bakecli.mesh.meshio import MeshArrays, write_mesh
 
 
 def file_bytes(folder: Path) -> dict[str, bytes]:

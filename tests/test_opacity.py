@@ -18,7 +18,7 @@ from clitools import run_main
 
 from bakecli import BakeSettings, bake
 from bakecli.mapfile import read_map
-from bakecli.meshio import MeshArrays, write_mesh
+from bakecli.mesh.meshio import MeshArrays, write_mesh
 from bakecli.rasterize import sample_offsets
 
 SIZE = 64
@@ -100,7 +100,9 @@ def test_the_files_decode_to_the_baked_fractions(pair, tmp_path, capsys) -> None
         assert json.loads(m.meta["bakecli:front"]) > 0 and "bakecli:convention" not in m.meta
         code, out_json, err = run_main(["info", path, "--json"], capsys)
         assert code == 0, err
-        assert json.loads(out_json)["kind"] == "unit"
+        doc = json.loads(out_json)
+        assert doc["kind"] == "unit"
+        assert doc["decoded_ranges"] == {"value": [float(lib.min()), float(lib.max())]}
         code, out_json, err = run_main(["check", path, path, "--json"], capsys)
         assert code == 0, err
         assert json.loads(out_json)["units"] == "unit interval"

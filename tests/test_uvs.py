@@ -20,7 +20,7 @@ import pytest
 
 from bakecli import unwrap as unwrap_module
 from bakecli.errors import InputError
-from bakecli.meshio import MeshArrays
+from bakecli.mesh.meshio import MeshArrays
 from bakecli.settings import BakeSettings
 from bakecli.uvs import check_uvs, unwrap_if_needed
 

@@ -13,7 +13,7 @@ from hitpairs import belt_and_shells, closed_mouth, inside_out, touching_feet
 
 import bakecli
 from bakecli import winding
-from bakecli.meshio import MeshArrays, load_mesh
+from bakecli.mesh.meshio import MeshArrays, load_mesh
 
 ROOT = Path(__file__).resolve().parent.parent
 
