@@ -94,7 +94,10 @@ def run_one(size: int, samples: int, hit: str | None = "front") -> dict:
     from concurrent.futures import ThreadPoolExecutor
 
     import bakecli
-    from bakecli.mesh.meshio import load_mesh
+    try:  # the mesh/ package of issue 22
+        from bakecli.mesh.meshio import load_mesh
+    except ImportError:  # an earlier tree (--against)
+        from bakecli.meshio import load_mesh
     try:  # the stage modules of issue 16
         from bakecli.frames import low_frames
         try:  # the plan of issue 22
