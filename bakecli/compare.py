@@ -7,13 +7,15 @@ described there):
   file's ``bakecli:normal_encoding`` says so (maps without it: PNG encoded, EXR raw).
 - height maps: (H, W) float32 object units; a PNG's codes in [0, 1] are mapped back
   through the range stored in its ``bakecli:height_range`` metadata.
+- unit maps (opacity): (H, W) float32 values in [0, 1].
 
-The kind comes from the ``bakecli:map`` metadata, else from the channel count (3 or 4:
-normal, 1: height). Two maps are compared texel by texel over a mask of covered texels:
-normal maps by the angle between the vectors (degrees), height maps by the absolute
-difference (object units). The mask is the low-poly's UV coverage when a mesh is given,
-else every texel that is not background in either map (`MapFile.foreground`: the
-background is what the bake leaves where no UV triangle lies, `mapfile.BACKGROUNDS`).
+The kind comes from the ``bakecli:map`` metadata (its map kind's codec family), else from
+the channel count (3 or 4: normal, 1: height). Two maps are compared texel by texel over
+a mask of covered texels: normal maps by the angle between the vectors (degrees), height
+and unit maps by the absolute difference (object units, "unit interval"). The mask is the
+low-poly's UV coverage when a mesh is given, else every texel that is not background in
+either map (`MapFile.foreground`: the background is what the bake leaves where no UV
+triangle lies, `mapfile.BACKGROUNDS`).
 What `bakecli info` shows of one map is `bakecli.info.describe_map`.
 """
 
@@ -109,8 +111,9 @@ def compare_maps(
     """Compare `baked` with `reference` over `mask` (default: foreground of either).
 
     Normal maps pass when the mean angle <= `max_mean_deg` and the 99th percentile <=
-    `max_p99_deg`. Height maps pass when the 99th percentile of |difference| <=
-    `max_height_err` object units (default: 1% of the reference's span over the mask).
+    `max_p99_deg`. Height and unit maps pass when the 99th percentile of |difference| <=
+    `max_height_err` (object units, or the unit interval's; default: 1% of the
+    reference's span over the mask).
     Raises `InputError` for maps of different sizes, kinds or conventions.
     """
     if baked.size != reference.size:

@@ -234,8 +234,8 @@ class MapFile:
         return fg
 
     def stored(self, value: np.ndarray | float) -> np.ndarray:
-        """`value` (a vector or a height) as this file would store and decode it: the
-        bake's background after the file's quantisation, for instance."""
+        """`value` (a vector, a height or a unit value) as this file would store and
+        decode it: the bake's background after the file's quantisation, for instance."""
         if self.kind == "normal":
             px = encode_normals(np.asarray(value, np.float32)[None, None],
                                 "exr" if self.is_float else "png", self.bits or 32,
@@ -377,9 +377,11 @@ def write_map(
 ) -> Path:
     """Encode and write one map with its metadata, atomically (`imagefile.write_image`).
 
-    map_name : "normal-tangent", "normal-object" or "height"; any other name (the
-        --debug-rays maps "rays" and "ray-length") stores `data` as given, in its dtype.
-    data : (H, W, 3) unit vectors, or (H, W) heights in object units.
+    map_name : a map kind's name (`maps.KINDS`: "normal-tangent", "height", ...); any
+        other name (the --debug-rays maps "rays" and "ray-length") stores `data` as
+        given, in its dtype.
+    data : (H, W, 3) unit vectors, (H, W) heights in object units, or (H, W) values in
+        [0, 1] (a unit map such as opacity): what the kind's codec encodes.
     fmt, bit_depth, compression : "exr" (16/32, `compression` its codec) or "png" (8/16).
     settings_json : the bake settings, stored as ``bakecli:settings``.
     extra : more ``bakecli:`` attributes (see `bake_metadata`).

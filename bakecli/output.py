@@ -22,6 +22,7 @@ import numpy as np
 from .mapfile import (
     CONVENTION_TAGS,
     NORMAL_ENCODING_TAGS,
+    NORMAL_MAP_OF_SPACE,
     conventions_metadata,
     encode_map,
     write_map,
@@ -71,28 +72,28 @@ def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
 
     from .mesh.glb import png_bytes
 
-    st = result.settings
-    if "normal-tangent" not in st.maps:
-        log.warning("--export-tangents without the normal-tangent map: the glb has no "
-                    "material")
+    st, fr = result.settings, result.plan.frame
+    name = NORMAL_MAP_OF_SPACE["tangent"]
+    if name not in result.maps:
+        log.warning("--export-tangents without the %s map: the glb has no material", name)
         return None, {}
-    data = result.maps["normal-tangent"]
-    if st.y_down:
+    data = result.maps[name]
+    if fr.y_down:
         data = data * np.float32([1.0, -1.0, 1.0])
     depth = st.bit_depth if st.format == "png" else 16
     settings = json.loads(st.to_json())
     settings.update({"y_down": False, "format": "png", "bit_depth": depth,
                      "exr_compression": "zip", "normal_encoding": "encoded"})
-    extra = conventions_metadata(False, st.bitangent, st.tangent_basis)
+    extra = conventions_metadata(False, fr.bitangent, fr.tangent_basis)
     pixels, meta = encode_map(
-        "normal-tangent", data, fmt="png", bit_depth=depth, extra=extra,
+        name, data, fmt="png", bit_depth=depth, extra=extra,
         settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")))
     content = png_bytes(pixels, meta)
-    return content, {"normal_texture": {"map": "normal-tangent",
+    return content, {"normal_texture": {"map": name,
                                         "convention": CONVENTION_TAGS[False],
                                         "encoding": NORMAL_ENCODING_TAGS["encoded"],
                                         "bit_depth": depth,
-                                        "bitangent": st.bitangent}}
+                                        "bitangent": fr.bitangent}}
 
 
 def height_range(result: BakeResult) -> tuple[float, float]:

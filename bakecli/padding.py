@@ -142,8 +142,8 @@ def pad_maps(maps: list[np.ndarray], filled: np.ndarray, radius: int,
     """Fill, in place, the texels of each (H, W[, C]) map within `radius` of `filled`.
 
     Bands of rows run on `threads` threads; each band's feature transform and copies are
-    compiled and run without the GIL. No maps, no work: a streaming bake pads its maps
-    band by band (mapstream.py) and calls this with none kept whole."""
+    compiled and run without the GIL. No maps, no work (a streaming bake pads its maps
+    band by band instead: `pad_rows`, mapstream.py)."""
     if radius <= 0 or not maps or not filled.any():
         return
     h = filled.shape[0]

@@ -250,6 +250,12 @@ class TileBaker:
         self.index, self.offsets, self.tracer = index, offsets, tracer
         self.width = plan.size[0]
         self.counted = [k.name for k in plan.kinds if k.sample == COUNTS]
+        first = {}
+        for k in plan.kinds:
+            if k.sample != COUNTS:
+                first.setdefault(k.sample, k.name)
+        self.sharing = [k.name for k in plan.kinds
+                        if k.sample != COUNTS and first[k.sample] != k.name]
         self.acc = acc
         self.repaired = acc.cancel_repaired()
         self.timings: dict[str, float] = {}
@@ -283,6 +289,7 @@ class TileBaker:
         for stage, secs in res["seconds"].items():
             seconds[stage] = seconds.get(stage, 0.0) + secs
         t0 = time.perf_counter()
+        self._share_sums(rows, sums)
         self._fill_counted(rows, count, face_img)
         acc.count[rows] = count.reshape(row1 - row0, w)
         acc.covered[rows] = covered.reshape(row1 - row0, w)
@@ -305,28 +312,40 @@ class TileBaker:
     def _tile_sums(self, rows: slice, n_tex: int) -> dict[str, np.ndarray]:
         """The tile's rows of the sums the shading kernels add samples into, by what each
         sample contributes (`MapKind.sample`), flat: (n_tex, 3) vectors or (n_tex,)
-        values; every map's rows are written with zeros first (`_touch`)."""
+        values; every map's rows are written with zeros first (`_touch`). A kind whose
+        sample another kind of the bake takes already is filled from that one's sums
+        after tracing (`_share_sums`)."""
         sums = {}
         for name, s in self.acc.sums.items():
             block = s[rows]
             _touch(block)
             kind = self.acc.kinds[name]
-            if kind.sample != COUNTS:
+            if kind.sample != COUNTS and kind.sample not in sums:
                 sums[kind.sample] = (block.reshape(n_tex) if kind.channels == 1
                                      else block.reshape(n_tex, -1))
         return sums
 
+    def _share_sums(self, rows: slice, sums: dict[str, np.ndarray]) -> None:
+        """Copy the traced sums of a sample into the rows of every further kind that
+        takes the same sample (the kernels sum each sample once)."""
+        for name in self.sharing:
+            block = self.acc.sums[name][rows]
+            block.reshape(sums[self.acc.kinds[name].sample].shape)[:] = sums[
+                self.acc.kinds[name].sample]
+
     def _fill_counted(self, rows: slice, count: np.ndarray, face_img: np.ndarray) -> None:
         """Write the tile's rows of the maps made from counts (`MapKind.from_counts`):
         each texel's hit samples `count` (n_tex,) and the samples it cast, those of
-        `face_img` (S, rows, W) that lie in a UV triangle."""
+        `face_img` (S, rows, W) that lie in a UV triangle; a texel that cast none holds
+        the kind's background."""
         if not self.counted:
             return
         cast = np.count_nonzero(face_img >= 0, axis=0).reshape(-1)
         for name in self.counted:
-            block = self.acc.sums[name][rows]
-            block.reshape(len(cast), -1)[:] = self.acc.kinds[name].from_counts(
-                count, cast).reshape(len(cast), -1)
+            kind = self.acc.kinds[name]
+            values = kind.from_counts(count, cast).reshape(len(cast), -1)
+            values[cast == 0] = kind.background
+            self.acc.sums[name][rows].reshape(len(cast), -1)[:] = values
 
 
 def _touch(rows: np.ndarray) -> None:

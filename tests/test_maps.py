@@ -32,7 +32,10 @@ def test_a_declaration_that_contradicts_itself_is_refused() -> None:
                             ({"sample": "height"}, "from_counts"),
                             ({"background": (0.0, 0.0)}, "background"),
                             ({"combine": "median"}, "combine"),
-                            ({"sample": "curvature"}, "sample")):
+                            ({"sample": "curvature"}, "sample"),
+                            ({"sample": "height", "from_counts": None}, "combine"),
+                            ({"padding_from": "hits"}, "padding_from"),
+                            ({"records": ("colour",)}, "records")):
         with pytest.raises(ValueError, match=message):
             MapKind(**{**base, **change})
     assert MapKind(**{**base, "sample": "height", "combine": MEAN,

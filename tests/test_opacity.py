@@ -106,3 +106,36 @@ def test_the_files_decode_to_the_baked_fractions(pair, tmp_path, capsys) -> None
         code, out_json, err = run_main(["check", path, path, "--json"], capsys)
         assert code == 0, err
         assert json.loads(out_json)["units"] == "unit interval"
+
+
+def test_streamed_in_bands_and_staged_it_is_the_same_map(pair, tmp_path, capsys,
+                                                         monkeypatch) -> None:
+    """Written band by band (bands of 24 rows, tiles of 5: padding's covered-texel
+    sources cross both) it is the map baked whole, and the staged path (--hit nearest,
+    or no fused pass) bakes it bit for bit as the fused pass does."""
+    from bakecli import mapstream, plan, tiles
+
+    low, high = pair
+    write_mesh(low, tmp_path / "plane_low.obj")
+    write_mesh(high, tmp_path / "plane_high.obj")
+    settings = BakeSettings(size=SIZE, samples=9, maps=("opacity",), padding=6)
+    whole = bake(low, high, settings).maps["opacity"]
+    monkeypatch.setattr(tiles, "FUSED_PASS", False)
+    assert np.array_equal(bake(low, high, settings).maps["opacity"], whole)
+    assert np.array_equal(bake(low, high, settings.replace(hit="nearest")).maps["opacity"],
+                          whole)
+    monkeypatch.setattr(tiles, "FUSED_PASS", True)
+    monkeypatch.setattr(mapstream, "BAND_ROWS", 24)
+    monkeypatch.setattr(plan, "TILE_SAMPLES", 5 * SIZE * 9)
+    for fmt, depth, tol in (("exr", "32", 0.0), ("png", "8", 0.5 / 255 + 1e-7)):
+        code, _, err = run_main(["-q", "bake", tmp_path / "plane_low.obj",
+                                 tmp_path / "plane_high.obj", "-o", tmp_path / fmt,
+                                 "--size", SIZE, "--samples", "9", "--maps", "opacity",
+                                 "--padding", "6", "--format", fmt, "--bit-depth", depth],
+                                capsys)
+        assert code == 0, err
+        m = read_map(tmp_path / fmt / f"plane_low_opacity.{fmt}")
+        np.testing.assert_allclose(m.values, whole, rtol=0, atol=tol)
+        code, out, err = run_main(["check", tmp_path / fmt / f"plane_low_opacity.{fmt}",
+                                   tmp_path / fmt / f"plane_low_opacity.{fmt}"], capsys)
+        assert code == 0 and "unit interval" in out, out + err

@@ -75,3 +75,21 @@ def test_the_fused_and_staged_paths_trace_alike() -> None:
     assert np.array_equal(c1, c0) and np.array_equal(v1, v0)
     for key in s1:
         assert np.array_equal(s1[key], s0[key]), key
+
+
+def test_two_kinds_of_one_sample_both_get_it(monkeypatch) -> None:
+    """A second kind that takes a sample another kind of the bake takes (here a copy of
+    the height kind, averaged alike) gets the same values, not zeros: the kernels sum
+    each sample once and the tile copies it."""
+    from bakecli import maps, settings
+    from bakecli.maps.kinds.height import KIND
+
+    copy = dataclasses.replace(KIND, name="height-copy", file_name="height_copy",
+                               order=KIND.order + 1, default=False)
+    monkeypatch.setitem(maps.KINDS, copy.name, copy)
+    monkeypatch.setattr(settings, "MAP_NAMES", (*settings.MAP_NAMES, copy.name))
+    low, high = _quad_at(0.0), _quad_at(0.01, margin=0.1)
+    result = bakecli.bake(low, high, bakecli.BakeSettings(size=16, samples=4, front=0.03,
+                                                          maps="height,height-copy"))
+    assert np.count_nonzero(result.maps["height"]) == 16 * 16
+    assert np.array_equal(result.maps["height"], result.maps["height-copy"])

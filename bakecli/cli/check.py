@@ -19,8 +19,9 @@ from .options import echo_json, json_option
 @click.option("--max-p99-deg", type=float, default=3.0, show_default=True, metavar="DEG",
               help="Normal maps: largest 99th-percentile angle, degrees.")
 @click.option("--max-height-err", type=float, default=None, metavar="E",
-              help="Height maps: largest 99th-percentile |difference|, object units. "
-              "Default: 1% of the reference's height span.")
+              help="Height maps (object units) and unit maps such as opacity (values in "
+              "[0, 1]): largest 99th-percentile |difference|. Default: 1% of the "
+              "reference's span.")
 @click.option("--mask-from", type=click.Path(), default=None, metavar="MESH",
               help="Compare only texels covered by this mesh's UVs (the low-poly). "
               "Default: texels that are not background in either map.")
@@ -59,7 +60,7 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
     if as_json:
         echo_json({**st, "baked": str(baked), "reference": str(reference)})
     else:
-        unit = "deg" if st["kind"] == "normal" else "object units"
+        unit = "deg" if st["kind"] == "normal" else st["units"]
         limits = ", ".join(f"{k} <= {v:.4g}" for k, v in st["limits"].items())
         click.echo(f"{baked} vs {reference}: {st['map']} map, {st['texels']:,} texels")
         click.echo(f"  mean {st['mean']:.4g}  p99 {st['p99']:.4g}  max {st['max']:.4g} {unit}")

@@ -23,8 +23,14 @@ def _find_kinds() -> dict[str, MapKind]:
         found.append(module.KIND)
     found.sort(key=lambda k: (k.order, k.name))
     kinds = {k.name: k for k in found}
+    if not kinds:
+        raise RuntimeError("no map kind in bakecli/maps/kinds/")
     if len(kinds) != len(found):
         raise RuntimeError("two map kinds share a name")
+    if len({k.file_name for k in found}) != len(found):
+        raise RuntimeError("two map kinds share a file name")
+    if sum(k.repairs_cancelled for k in found) > 1:
+        raise RuntimeError("more than one map kind repairs cancelled normals")
     return kinds
 
 

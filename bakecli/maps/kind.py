@@ -62,7 +62,8 @@ class MapKind:
     codec : how the values are stored per format and read back (codecs.py); its family
         ("normal", "height", "unit") is what `mapfile.read_map` decodes it as.
     background : what a texel no ray reached holds until padding fills it (and keeps
-        where padding does not reach), one value per channel.
+        where padding does not reach), one value per channel (for a `COUNTS` kind: what
+        a texel that cast no ray holds).
     sample : what each sample contributes (`SAMPLES`).
     combine : how a texel's samples combine (`COMBINES`).
     from_counts : for `COUNTS` kinds, (hits, samples) per texel -> the texel's values;
@@ -73,7 +74,8 @@ class MapKind:
     space : "object" or "tangent" for normal maps (None otherwise).
     needs_tangents : the kind needs the low-poly's MikkTSpace frames.
     repairs_cancelled : a texel whose unit samples cancel gets a direction
-        (`accumulate.settle_cancelled`): object-space normals, which padding reads.
+        (`accumulate.settle_cancelled`): object-space normals, which padding reads (one
+        kind at most).
     default : baked when ``--maps`` is not given.
     """
 
@@ -102,6 +104,14 @@ class MapKind:
             raise ValueError(f"{self.name}: combine {self.combine!r} is not one of {COMBINES}")
         if (self.sample == COUNTS) != (self.from_counts is not None):
             raise ValueError(f"{self.name}: from_counts goes with sample {COUNTS!r}")
+        if (self.sample == COUNTS) != (self.combine == FINAL):
+            raise ValueError(f"{self.name}: combine {FINAL!r} goes with sample {COUNTS!r} "
+                             "(the tile writes the value; other kinds combine samples)")
+        if self.padding_from not in (FROM_HIT, FROM_COVERED):
+            raise ValueError(f"{self.name}: padding_from {self.padding_from!r} is not "
+                             f"{FROM_HIT!r} or {FROM_COVERED!r}")
+        if not set(self.records) <= set(RECORDS):
+            raise ValueError(f"{self.name}: records {self.records!r} are not among {RECORDS}")
         if len(self.background) != self.channels:
             raise ValueError(f"{self.name}: {len(self.background)} background values for "
                              f"{self.channels} channels")
