@@ -93,6 +93,11 @@ def _load() -> dict | None:
             "rtcIntersect1", types.void(types.uintp, types.uintp, types.uintp))
         _rtc_intersect8 = types.ExternalFunction("rtcIntersect8", signature)
         _rtc_intersect16 = types.ExternalFunction("rtcIntersect16", signature)
+        global _rtc_occluded1, _rtc_occluded8, _rtc_occluded16
+        _rtc_occluded1 = types.ExternalFunction(
+            "rtcOccluded1", types.void(types.uintp, types.uintp, types.uintp))
+        _rtc_occluded8 = types.ExternalFunction("rtcOccluded8", signature)
+        _rtc_occluded16 = types.ExternalFunction("rtcOccluded16", signature)
         if llvmlite.binding.address_of_symbol("clock_gettime"):  # C library: Linux, macOS
             global _clock_gettime
             _clock_gettime = types.ExternalFunction(
@@ -200,6 +205,9 @@ class Scene:
 _rtc_intersect1 = None
 _rtc_intersect8 = None  # numba ExternalFunctions, bound by symbol name in _load()
 _rtc_intersect16 = None
+_rtc_occluded1 = None  # rtcOccluded*: the same packets, answering only "blocked?"
+_rtc_occluded8 = None
+_rtc_occluded16 = None
 _clock_gettime = None  # the C library's, for timing the ray stage inside compiled loops
 #: The C library's CLOCK_MONOTONIC (1 on Linux, 6 on macOS).
 _CLOCK_MONOTONIC = getattr(time, "CLOCK_MONOTONIC", 1)
@@ -293,6 +301,27 @@ def trace_valid(handle, W, rf, valid, args):  # pragma: no cover
         _rtc_intersect8(vptr, handle, ptr, aptr)
     elif valid[0] != 0:
         _rtc_intersect1(handle, ptr, aptr)
+
+
+@device
+def occluded_valid(handle, W, rf, valid, args):  # pragma: no cover
+    """Occlusion queries for the lanes of a packet that `valid` switches on (-1), in the
+    ray layout of `set_ray` (RTCRayW: the first 12 fields; RTCOccludedArguments have the
+    layout of the intersect arguments, `packet_buffers`' args). Afterwards a lane's tfar
+    (word 8 W + j) is -inf where something lies in [tnear, tfar] (`lane_occluded`)."""
+    vptr, ptr, aptr = valid.ctypes.data, rf.ctypes.data, args.ctypes.data
+    if W == 16:
+        _rtc_occluded16(vptr, handle, ptr, aptr)
+    elif W == 8:
+        _rtc_occluded8(vptr, handle, ptr, aptr)
+    elif valid[0] != 0:
+        _rtc_occluded1(handle, ptr, aptr)
+
+
+@device
+def lane_occluded(rf, W, j):  # pragma: no cover
+    """True when lane j's occlusion query found geometry (Embree sets tfar to -inf)."""
+    return rf[8 * W + j] < 0.0
 
 
 @device
@@ -425,6 +454,7 @@ def trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax, kept_wor
 
 
 __all__ = ["MAX_BACK_LAYERS", "RULE_FIRST", "RULE_FRONT", "Scene", "available",
-           "clock_available", "lane_backface", "lane_hit", "monotonic_seconds",
+           "clock_available", "lane_backface", "lane_hit", "lane_occluded",
+           "monotonic_seconds", "occluded_valid",
            "packet_buffers", "packet_width", "set_ray", "trace_packet", "trace_rule",
            "trace_valid"]

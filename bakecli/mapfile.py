@@ -76,7 +76,8 @@ log = logging.getLogger("bakecli")
 BACKGROUNDS: dict[str, tuple[float, ...] | float] = {
     name: kind.background_value for name, kind in KINDS.items()}
 #: The normal map of each space ("tangent", "object").
-NORMAL_MAP_OF_SPACE = {k.space: name for name, k in KINDS.items() if k.space}
+NORMAL_MAP_OF_SPACE = {k.space: name for name, k in KINDS.items()
+                       if k.space and not k.secondary}
 _TAG_ENCODINGS = {tag: name for name, tag in NORMAL_ENCODING_TAGS.items()}
 #: ``bakecli:convention`` of a tangent-space map, by its green direction (y_down).
 CONVENTION_TAGS = {False: "opengl-y-up", True: "directx-y-down"}
@@ -293,7 +294,7 @@ def read_map(path: str | os.PathLike, kind: str | None = None, *,
         return MapFile(
             decode_normals(pixels, is_float, encoding), "normal", map_name, meta, str(path),
             is_float, bits, encoding=encoding,
-            space="object" if map_name == NORMAL_MAP_OF_SPACE["object"] else "tangent",
+            space=map_kind.space if map_kind and map_kind.space else "tangent",
             y_down=bool(recorded.y_down), bitangent=recorded.bitangent or "per-pixel",
             tangent_basis=recorded.tangent_basis or "mikktspace", settings=settings,
             recorded=recorded)

@@ -119,18 +119,26 @@ def png_height_range(result: BakeResult) -> tuple[float, float] | None:
 
 def map_extras(plan: BakePlan) -> dict[str, dict]:
     """Map name -> the ``bakecli:`` attributes its file carries besides the settings and
-    its codec's own (`MapKind.records`: the tangent-space conventions, the reach from the
-    plan; `MapKind.units`)."""
-    fr, reach = plan.frame, plan.reach
+    its codec's own (`MapKind.records`: the tangent-space conventions, the reach, the
+    secondary rays' count per sample, distance and occluders, all from the plan;
+    `MapKind.units`, `MapKind.definition`)."""
+    fr, reach, sec = plan.frame, plan.reach, plan.secondary
     recorded = {
         "conventions": conventions_metadata(fr.y_down, fr.bitangent, fr.tangent_basis),
         "reach": {"front": reach.front, "rear": reach.rear},
+        "occlusion": {"ao_rays": sec.rays, "ao_distance": sec.ao_distance,
+                      "ao_occluders": sec.occluders, "samples": plan.samples},
+        "thickness": {"thickness_rays": sec.rays,
+                      "thickness_distance": sec.thickness_distance,
+                      "samples": plan.samples},
     }
     extras = {}
     for kind in plan.kinds:
         extras[kind.name] = {k: v for part in kind.records for k, v in recorded[part].items()}
         if kind.units is not None:
             extras[kind.name]["units"] = kind.units
+        if kind.definition is not None:
+            extras[kind.name]["definition"] = kind.definition
     return extras
 
 

@@ -118,7 +118,8 @@ def bake(
     index = TriangleIndex(uv_to_texel(low_mesh.uvs[low_mesh.faces], plan.size), plan.size)
     acc = Accumulator(plan.size, plan.kinds, plan.streamed, plan.tracing.debug_rays)
     tracer = make_tracer(frames, high_side.scenes, high_side.face_scene, high_side.normals,
-                         plan.reach, plan.tracing, plan.frame)
+                         plan.reach, plan.tracing, plan.frame, plan.secondary,
+                         high_side.occluders, high_side.face_normals)
     tile_fn = TileBaker(index, offsets, tracer, plan, acc)
     threads = plan.threads
     with contextlib.ExitStack() as files:

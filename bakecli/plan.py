@@ -14,9 +14,16 @@ from dataclasses import dataclass
 
 from .maps import KINDS, MapKind
 from .raygen import ray_reach
-from .settings import BakeSettings
+from .settings import BakeSettings, resolve_distance
 from .system import available_cores
 
+#: Default --ao-distance and --thickness-distance, fractions of the low-poly's
+#: bounding-box diagonal: occluders within a tenth of the asset's size (contact and
+#: crevice shading, not the asset shadowing itself across its whole size), and a
+#: thickness cap of 60% of it: on a sphere (diagonal 2 sqrt(3) r) 2.08 r, above its
+#: longest chord 2 r, so a sphere's thickness is measured, never capped.
+DEFAULT_AO_FRACTION = 0.10
+DEFAULT_THICKNESS_FRACTION = 0.60
 #: Samples per tile: ~0.5 M keeps a tile's arrays (about 100 bytes a sample) in tens of MB.
 TILE_SAMPLES = 1 << 19
 
@@ -55,6 +62,20 @@ class Tracing:
 
 
 @dataclass(frozen=True)
+class Secondary:
+    """The secondary rays cast from each primary hit (secondary.py), object units:
+    `rays` per sample, occlusion reaching `ao_distance`, thickness capped at
+    `thickness_distance`, occluded by the sample's own bake group or `all` the
+    high-poly (`occluders`). `wanted`: some map kind of the bake needs them."""
+
+    wanted: bool
+    rays: int
+    ao_distance: float
+    thickness_distance: float
+    occluders: str
+
+
+@dataclass(frozen=True)
 class Encoding:
     """How the maps are written: `format` ("exr"/"png"), `bit_depth`, the EXR
     `compression`, the normal maps' `normal_encoding`, a PNG height map's given
@@ -88,6 +109,7 @@ class BakePlan:
     reach: Reach
     frame: Frame
     tracing: Tracing
+    secondary: Secondary
     encoding: Encoding
 
     @property
@@ -123,15 +145,21 @@ def make_plan(settings: BakeSettings, low_positions, streamed: tuple[str, ...]) 
     """The plan of a bake of `settings` for a low-poly with (V, 3) `low_positions` (its
     bounding box resolves percentage distances), streaming the maps in `streamed`."""
     front, rear, diag = ray_reach(low_positions, settings.front, settings.rear)
+    kinds = tuple(KINDS[name] for name in settings.maps)
     return BakePlan(
         size=settings.size, samples=settings.samples,
-        kinds=tuple(KINDS[name] for name in settings.maps), streamed=tuple(streamed),
+        kinds=kinds, streamed=tuple(streamed),
         padding=settings.padding_texels, threads=settings.threads or available_cores(),
         tile_rows=tile_rows(settings.size, settings.samples),
         reach=Reach(front, rear, diag),
         frame=Frame(settings.y_down, settings.bitangent, settings.tangent_basis),
         tracing=Tracing(settings.hit, settings.ignore_backfaces, settings.groups,
                         settings.debug_rays),
+        secondary=Secondary(
+            any(k.secondary for k in kinds), settings.ao_rays,
+            resolve_distance(settings.ao_distance, diag, DEFAULT_AO_FRACTION),
+            resolve_distance(settings.thickness_distance, diag, DEFAULT_THICKNESS_FRACTION),
+            settings.ao_occluders),
         encoding=Encoding(settings.format, settings.bit_depth, settings.exr_compression,
                           settings.normal_encoding, settings.height_range,
                           settings.to_json()))

@@ -32,6 +32,10 @@ class HighPoly:
     normals : (F, 3, 3) float32 per-corner normals (`high_corner_normals`).
     winding_reversed : the high-poly was inside-out and is baked reversed
         (`winding.inside_out`).
+    occluders : the scene that occludes the secondary rays of each bake group's samples
+        (`occluder_scenes`), or None when no map kind casts them.
+    face_normals : with them, (F, 3) float32 geometric normals of the high-poly's faces
+        (counter-clockwise, not normalised), or None.
     """
 
     mesh: MeshArrays
@@ -39,6 +43,8 @@ class HighPoly:
     face_scene: np.ndarray
     normals: np.ndarray
     winding_reversed: bool
+    occluders: list | None = None
+    face_normals: np.ndarray | None = None
 
 
 def build_scenes(low: MeshArrays, high: MeshArrays, groups: bool,
@@ -65,6 +71,24 @@ def build_scenes(low: MeshArrays, high: MeshArrays, groups: bool,
     if len(parts) > 1:
         log.info("bake groups: %d", len(parts))
     return scenes, face_scene
+
+
+def occluder_scenes(low: MeshArrays, high: MeshArrays, scenes: list, which: str,
+                    quality: Callable[[int], str]) -> list:
+    """The scene that occludes each bake group's secondary rays: the group's own
+    (`which` "group": its samples see the parts their normals are baked from), or one
+    scene of the whole high-poly for every group ("all"; the groups' scenes themselves
+    when there is one group). Raises `BakeFailed` where Embree cannot be called directly
+    (secondary rays are traced by compiled loops only)."""
+    from .errors import BakeFailed
+
+    if which == "all" and len(scenes) > 1:
+        whole, _ = build_scenes(low, high, False, quality)
+        scenes = whole * len(scenes)
+    if any(s.direct is None for s in scenes if s.n_faces):
+        raise BakeFailed("ao, bent normal and thickness maps need the Embree library "
+                         "bundled with embreex, which was not found")
+    return scenes
 
 
 #: Rays per high-poly triangle above which Embree's high-quality BVH build pays off.

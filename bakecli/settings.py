@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
-from .maps import DEFAULT_MAPS, MAP_NAMES
+from .maps import DEFAULT_MAPS, KINDS, MAP_NAMES
 from .maps.codecs import NORMAL_ENCODINGS
 
 SAMPLE_COUNTS = (1, 4, 9, 16)
@@ -40,6 +40,13 @@ UNWRAP_MODES = ("auto", "always", "never")
 RAY_NORMALS = ("averaged", "hybrid", "mesh")  # see normals.ray_normals
 HIT_MODES = ("front", "first", "nearest")
 BITANGENT_MODES = ("per-pixel", "per-vertex")
+#: Which high-poly geometry occludes the secondary rays (ao, bent normals, thickness) of a
+#: sample: its own bake group's (the parts its normals are baked from), or all of it.
+AO_OCCLUDERS = ("group", "all")
+#: --ao-rays: secondary rays per sample, at most this many.
+MAX_AO_RAYS = 4096
+#: The settings only secondary rays read (see `BakeSettings.to_json`).
+SECONDARY_SETTINGS = ("ao_rays", "ao_distance", "thickness_distance", "ao_occluders")
 #: The spaces a normal map is in: the low-poly's tangent space or object space.
 SPACES = ("tangent", "object")
 #: height2normal's finite differences (see heightmap.height_to_normal).
@@ -293,6 +300,10 @@ class BakeSettings:
     cage: str | None = None  # path of a cage mesh with the low-poly's topology
     max_miss: float | None = None  # fail (exit 1) when more than this fraction of rays miss
     height_range: tuple[float, float] | None = None  # PNG height range; None = data range
+    ao_rays: int = 16  # secondary rays per sample (ao, bent normals, thickness)
+    ao_distance: Distance = None  # occlusion reach; None = 10% of the bbox diagonal
+    thickness_distance: Distance = None  # thickness cap; None = 60% of the bbox diagonal
+    ao_occluders: str = "group"  # AO_OCCLUDERS: the sample's bake group, or all
     threads: int | None = None  # worker threads; None = all cores
     groups: bool = True  # match *_low / *_high parts by name (bake groups)
     debug_rays: bool = False  # also write a map of hit / miss / backface per texel
@@ -310,6 +321,17 @@ class BakeSettings:
         _check_choice(self.tangent_basis, TANGENT_BASES, "--tangent-basis")
         _check_choice(self.ray_normals, RAY_NORMALS, "--ray-normals")
         _check_choice(self.hit, HIT_MODES, "--hit")
+        _check_choice(self.ao_occluders, AO_OCCLUDERS, "--ao-occluders")
+        if isinstance(self.ao_rays, bool) or not isinstance(self.ao_rays, int) or not (
+                1 <= self.ao_rays <= MAX_AO_RAYS):
+            raise InputError(f"--ao-rays {self.ao_rays!r} must be a whole number of rays "
+                             f"from 1 to {MAX_AO_RAYS}")
+        for name in ("ao_distance", "thickness_distance"):
+            flag = "--" + name.replace("_", "-")
+            value = parse_distance(getattr(self, name), flag)
+            if value is not None and (value == 0 or value == "0%"):
+                raise InputError(f"{flag} must be more than 0")
+            object.__setattr__(self, name, value)
         object.__setattr__(self, "bit_depth", resolve_bit_depth(self.format, self.bit_depth))
         check_exr_compression(self.format, self.exr_compression)
         check_normal_encoding(self.format, self.normal_encoding)
@@ -352,10 +374,15 @@ class BakeSettings:
         `threads` is left out: it does not change the result, and a map must not differ
         byte for byte between two machines (or two -j settings) that baked it alike.
         `export_tangents` likewise: it adds a file beside the maps and changes no map.
+        So are the secondary rays' settings (`SECONDARY_SETTINGS`) in a bake of no map
+        kind that casts them: they change nothing there.
         """
         d = self.to_dict()
         d.pop("threads")
         d.pop("export_tangents")
+        if not any(KINDS[name].secondary for name in self.maps):
+            for key in SECONDARY_SETTINGS:
+                d.pop(key)
         return canonical_json(d)
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from .accumulate import Accumulator, settle_cancelled
 from .frames import LowFrames
 from .maps.kind import COUNTS
-from .plan import BakePlan, Frame, Reach, Tracing
+from .plan import BakePlan, Frame, Reach, Secondary, Tracing
 from .rasterize import TriangleIndex, rasterize_tile, ray_order
 from .raycast import RULES
 from .raydebug import debug_codes
@@ -99,6 +99,9 @@ class Tracer:
     frames : the low-poly's `frames.LowFrames`. scenes, face_scene : the high-poly's
     scenes and each low face's scene (`scenes.HighPoly`). high_normals : (F, 3, 3)
     per-corner high-poly normals (any (F, 3, 3) float32 array when nothing is shaded).
+    secondary : the secondary rays (`plan.Secondary`, or None: none cast); occluders,
+    face_normals : with them, the scene that occludes each bake group's samples and the
+    high-poly's (F, 3) geometric normals (`scenes.HighPoly`).
     """
 
     frames: LowFrames
@@ -109,23 +112,28 @@ class Tracer:
     tracing: Tracing
     frame: Frame
     fused: bool
+    secondary: Secondary | None = None
+    occluders: list | None = None
+    face_normals: np.ndarray | None = None
 
     def trace(self, face_img: np.ndarray, bary_img: np.ndarray,
-              sums: dict[str, np.ndarray], count: np.ndarray, covered: np.ndarray
-              ) -> dict:
+              sums: dict[str, np.ndarray], count: np.ndarray, covered: np.ndarray,
+              texel_base: int = 0) -> dict:
         """Trace and shade every covered sample of one rasterised tile, in place.
 
         face_img (S, rows, W) int32 and bary_img (S, rows, W, 2) float32 as
         `rasterize.rasterize_tile` returns them; `sums` maps what a sample contributes
         (`maps.kind.SAMPLES`) to its flat (rows * W[, 3]) float32 sums; count (rows * W,)
-        int32 hit samples and covered (rows * W,) bool are filled. Returns {"rays",
+        int32 hit samples and covered (rows * W,) bool are filled; texel_base is the
+        tile's first texel in the whole map (row0 * W: it seeds the secondary rays'
+        directions). Returns {"rays",
         "misses", "backfaces", "started_inside", "height_min", "height_max", "seconds"
         (stage -> seconds in this thread), "debug" ((rows * W,) uint8 --debug-rays codes
         or None), "reach" ((rows * W,) float32 mean ray reach of the covered texels, or
         None): the last two with --debug-rays only}."""
         if self.fused:
             return self._trace_fused(face_img, bary_img, sums, count, covered)
-        return self._trace_staged(face_img, bary_img, sums, count, covered)
+        return self._trace_staged(face_img, bary_img, sums, count, covered, texel_base)
 
     def _trace_fused(self, face_img, bary_img, sums, count, covered) -> dict:
         """Ray, trace and shade in one compiled pass (tilepass.py)."""
@@ -142,8 +150,10 @@ class Tracer:
         return {**res, "seconds": {"rays": ray_s, "shading": elapsed - ray_s},
                 "debug": None, "reach": None}
 
-    def _trace_staged(self, face_img, bary_img, sums, count, covered) -> dict:
-        """Each stage over the whole tile's arrays (every hit rule and bake group)."""
+    def _trace_staged(self, face_img, bary_img, sums, count, covered,
+                      texel_base: int = 0) -> dict:
+        """Each stage over the whole tile's arrays (every hit rule and bake group), then
+        the secondary rays from the hits where a map kind needs them."""
         from .raygen import make_rays
         from .shading import accumulate_samples
 
@@ -201,6 +211,11 @@ class Tracer:
             y_down=self.frame.y_down)
         covered[texel] = True
         ok = hit_face >= 0
+        if self.secondary is not None and self.secondary.wanted:
+            t0 = _lap(seconds, "shading", t0)
+            self._cast_secondary(ok, sidx // n_tex, texel, face, bary, hit_face, hit_t,
+                                 hit_u, hit_v, origins, dirs, sums, texel_base)
+            t0 = _lap(seconds, "secondary", t0)
         n_hit = int(np.count_nonzero(ok))
         hit_heights = height[ok]
         res = {"rays": n, "misses": n - n_hit,
@@ -216,12 +231,43 @@ class Tracer:
         return res
 
 
+    def _cast_secondary(self, ok, sample, texel, face, bary, hit_face, hit_t, hit_u,
+                        hit_v, origins, dirs, sums, texel_base) -> None:
+        """The secondary rays of the tile's hit samples (secondary.py), added into the
+        `sums` of the secondary samples (`maps.kind.SECONDARY`) the bake's kinds take."""
+        from .maps.kind import SECONDARY
+        from .secondary import shade_secondary
+
+        wanted = {k: v for k, v in sums.items() if k in SECONDARY}
+        if not wanted or not ok.any():
+            return
+        sel = np.flatnonzero(ok)
+        hits = origins[sel] + hit_t[sel, None] * dirs[sel]
+        group = (np.zeros(len(sel), np.int32) if len(self.occluders) == 1
+                 else self.face_scene[face[sel]].astype(np.int32))
+        handles = np.array([s.direct.handle for s in self.occluders], np.int64)
+        sec = self.secondary
+        shade_secondary(
+            np.ascontiguousarray(hits, np.float32), texel[sel], sample[sel], face[sel],
+            np.ascontiguousarray(bary[sel]), hit_face[sel], hit_u[sel], hit_v[sel], group,
+            handles, texel_base, self.high_normals, self.face_normals, self.frames,
+            wanted, rays=sec.rays, ao_distance=sec.ao_distance,
+            thickness_distance=sec.thickness_distance, eps=self.occluders[0].eps,
+            per_vertex_bitangent=self.frame.bitangent == "per-vertex",
+            y_down=self.frame.y_down)
+
+
 def make_tracer(frames: LowFrames, scenes: list, face_scene: np.ndarray,
                 high_normals: np.ndarray, reach: Reach, tracing: Tracing,
-                frame: Frame) -> Tracer:
-    """The `Tracer` of a bake: the fused pass where it applies (and `FUSED_PASS`)."""
+                frame: Frame, secondary: Secondary | None = None,
+                occluders: list | None = None,
+                face_normals: np.ndarray | None = None) -> Tracer:
+    """The `Tracer` of a bake: the fused pass where it applies (and `FUSED_PASS`); with
+    `secondary` rays wanted, the staged path, which casts them from its hit arrays."""
+    wanted = secondary is not None and secondary.wanted
     return Tracer(frames, scenes, face_scene, high_normals, reach, tracing, frame,
-                  FUSED_PASS and fused_pass_applies(scenes, tracing))
+                  FUSED_PASS and not wanted and fused_pass_applies(scenes, tracing),
+                  secondary, occluders, face_normals)
 
 
 def mean_reach(texel: np.ndarray, tmax: np.ndarray, n_tex: int) -> np.ndarray:
@@ -285,7 +331,7 @@ class TileBaker:
         sums = self._tile_sums(rows, n_tex)
         count = np.zeros(n_tex, np.int32)
         covered = np.zeros(n_tex, bool)
-        res = self.tracer.trace(face_img, bary_img, sums, count, covered)
+        res = self.tracer.trace(face_img, bary_img, sums, count, covered, row0 * w)
         for stage, secs in res["seconds"].items():
             seconds[stage] = seconds.get(stage, 0.0) + secs
         t0 = time.perf_counter()

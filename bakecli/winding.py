@@ -1,4 +1,5 @@
-"""winding.py: the high-poly's scenes for a bake, with its winding checked.
+"""winding.py: the high-poly's scenes for a bake, with its winding checked (and, where a
+map kind casts secondary rays, the scenes that occlude them).
 
 Some exporters write a high-poly whose faces all wind inward. Baked as it is, the front
 rule would keep those back faces everywhere; with its winding reversed it bakes like an
@@ -18,9 +19,16 @@ import numpy as np
 
 from .frames import LowFrames
 from .mesh.meshio import MeshArrays
+from .normals import face_normals
 from .plan import BakePlan
 from .rasterize import TriangleIndex, rasterize_tile, sample_offsets, uv_to_texel
-from .scenes import HighPoly, build_quality, build_scenes, high_corner_normals
+from .scenes import (
+    HighPoly,
+    build_quality,
+    build_scenes,
+    high_corner_normals,
+    occluder_scenes,
+)
 from .tiles import Tracer, make_tracer
 
 log = logging.getLogger("bakecli")
@@ -52,7 +60,12 @@ def prepare_high(low: MeshArrays, high: MeshArrays, frames: LowFrames, plan: Bak
             high = replace(high, faces=np.ascontiguousarray(high.faces[:, ::-1]))
             scenes, face_scene = build_scenes(low, high, groups, quality)
             reversed_winding = True
-    return HighPoly(high, scenes, face_scene, high_corner_normals(high), reversed_winding)
+    side = HighPoly(high, scenes, face_scene, high_corner_normals(high), reversed_winding)
+    if plan.secondary.wanted:
+        side.occluders = occluder_scenes(low, high, scenes, plan.secondary.occluders,
+                                         quality)
+        side.face_normals = face_normals(high.positions, high.faces).astype(np.float32)
+    return side
 
 
 def inside_out(low: MeshArrays, tracer: Tracer, high_path: str = "") -> bool:

@@ -9,6 +9,7 @@ import click
 
 from ..maps import KINDS
 from ..settings import (
+    AO_OCCLUDERS,
     HIT_MODES,
     RAY_NORMALS,
     SAMPLE_COUNTS,
@@ -91,6 +92,22 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
               "first surface it meets, either side; nearest: the hit nearest the low-poly.")
 @click.option("--ignore-backfaces", is_flag=True, help="Rays pass through high-poly faces "
               "seen from behind.")
+@click.option("--ao-rays", type=int, default=BakeSettings.ao_rays, show_default=True,
+              metavar="N", help="Secondary rays per sample for ao, bent-normal-* and "
+              "thickness (with --samples 4 and 16 rays: 64 per texel), cosine-weighted, "
+              "stratified, the same for any --threads.")
+@click.option("--ao-distance", default=None, metavar="D",
+              help="How far an occluder counts for ao and bent normals: object units or a "
+              "percentage of the low-poly's bounding-box diagonal; rays that reach it are "
+              "open. Default 10%.")
+@click.option("--thickness-distance", default=None, metavar="D",
+              help="The thickness map's cap: object units or N%; a surface farther inside "
+              "than this reads as thick (1). Default 60%.")
+@click.option("--ao-occluders", type=click.Choice(AO_OCCLUDERS),
+              default=BakeSettings.ao_occluders, show_default=True,
+              help="Geometry that occludes a sample's secondary rays: its own bake group's "
+              "high-poly parts (as its normals are baked: an exploded asset need not be "
+              "exploded by hand) or all of the high-poly.")
 @click.option("--max-miss", type=float, default=None, metavar="FRACTION",
               help="Exit 1 when more than this fraction of rays miss (e.g. 0.01).")
 @height_range_option("PNG height range in object units (default: the baked data's range).")
@@ -112,7 +129,8 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
 @click.pass_context
 def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, rear, cage,
             padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down, target,
-            bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, max_miss,
+            bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, ao_rays,
+            ao_distance, thickness_distance, ao_occluders, max_miss,
             height_range, no_groups, debug_rays, export_tangents, threads, depfile,
             as_json) -> None:
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
@@ -134,7 +152,9 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         y_down=bool(y_down), bitangent=bitangent or BakeSettings.bitangent,
         tangent_basis=tangent_basis or BakeSettings.tangent_basis,
         ray_normals=ray_normals, hit=hit,
-        ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss,
+        ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss, ao_rays=ao_rays,
+        ao_distance=ao_distance, thickness_distance=thickness_distance,
+        ao_occluders=ao_occluders,
         height_range=height_range, threads=threads,
         groups=not no_groups, debug_rays=debug_rays,
         export_tangents=export_tangents,

@@ -8,9 +8,11 @@ sources), the writers (file name, codec, metadata) and the readers (the codec's 
 
 What a sample contributes (`MapKind.sample`) is one of the values the tile pass
 computes at each primary hit (`SAMPLES`): the high-poly's object-space normal, the same
-in the low-poly's MikkTSpace frame, the height along the ray, or, for kinds made from
-the texel's counts alone, nothing per sample (`COUNTS`: the tile hands the kind the
-number of its samples that hit and the number it cast, `MapKind.from_counts`).
+in the low-poly's MikkTSpace frame, the height along the ray; a value of the secondary
+rays cast from that hit (`SECONDARY`: occlusion, bent normals, thickness; secondary.py);
+or, for kinds made from the texel's counts alone, nothing per sample (`COUNTS`: the tile
+hands the kind the number of its samples that hit and the number it cast,
+`MapKind.from_counts`).
 """
 
 from __future__ import annotations
@@ -30,7 +32,15 @@ TANGENT_NORMAL = "tangent-normal"
 HEIGHT = "height"
 #: A kind computed from a texel's sample counts (hits, samples cast), not from samples.
 COUNTS = "counts"
-SAMPLES = (OBJECT_NORMAL, TANGENT_NORMAL, HEIGHT, COUNTS)
+#: Per-sample values of secondary rays cast from the primary hit (secondary.py): the
+#: cosine-weighted unoccluded fraction, the bent normal in object space and in the
+#: low-poly's tangent frame, the thickness over the thickness distance.
+AO = "ao"
+BENT_OBJECT = "bent-object"
+BENT_TANGENT = "bent-tangent"
+THICKNESS = "thickness"
+SECONDARY = (AO, BENT_OBJECT, BENT_TANGENT, THICKNESS)
+SAMPLES = (OBJECT_NORMAL, TANGENT_NORMAL, HEIGHT, COUNTS, *SECONDARY)
 
 #: How a texel's samples combine: the renormalised sum (a mean direction), the mean, or
 #: nothing (the value is final when the tile writes it: `COUNTS` kinds).
@@ -45,8 +55,10 @@ FROM_HIT = "hit"
 FROM_COVERED = "covered"
 
 #: What a kind's file records besides its settings (see `output.map_extras`): the
-#: tangent-space conventions and the ray reach (front, rear).
-RECORDS = ("conventions", "reach")
+#: tangent-space conventions, the ray reach (front, rear), the occlusion rays (their
+#: count per sample, distance, which geometry occludes) and the thickness rays (count,
+#: distance).
+RECORDS = ("conventions", "reach", "occlusion", "thickness")
 
 
 @dataclass(frozen=True)
@@ -69,8 +81,11 @@ class MapKind:
     from_counts : for `COUNTS` kinds, (hits, samples) per texel -> the texel's values;
         called with int arrays of the tile's texels, samples > 0 where covered.
     padding_from : `FROM_HIT` or `FROM_COVERED`.
-    records : what the file records besides the settings (`RECORDS`).
+    records : what the file records besides the settings (of `RECORDS`; by default the
+        conventions and the reach).
     units : what one stored unit is, recorded as ``bakecli:units`` (None: none recorded).
+    definition : what a texel holds, in a sentence, recorded as ``bakecli:definition``
+        (None: none recorded).
     space : "object" or "tangent" for normal maps (None otherwise).
     needs_tangents : the kind needs the low-poly's MikkTSpace frames.
     repairs_cancelled : a texel whose unit samples cancel gets a direction
@@ -90,8 +105,9 @@ class MapKind:
     combine: str
     from_counts: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     padding_from: str = FROM_HIT
-    records: tuple[str, ...] = RECORDS
+    records: tuple[str, ...] = ("conventions", "reach")
     units: str | None = None
+    definition: str | None = None
     space: str | None = None
     needs_tangents: bool = False
     repairs_cancelled: bool = False
@@ -120,6 +136,11 @@ class MapKind:
         """The (H, W) or (H, W, C) shape of this kind's map of `size` (width, height)."""
         w, h = size
         return (h, w) if self.channels == 1 else (h, w, self.channels)
+
+    @property
+    def secondary(self) -> bool:
+        """The kind's samples need secondary rays from the primary hit (secondary.py)."""
+        return self.sample in SECONDARY
 
     @property
     def background_value(self) -> tuple[float, ...] | float:

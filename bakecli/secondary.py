@@ -1,0 +1,239 @@
+"""secondary.py: rays cast from the primary hits: ambient occlusion, bent normals, thickness.
+
+For each sample whose primary ray hit the high-poly, at the hit point p with the
+high-poly's interpolated shading normal n and its triangle's geometric normal g (turned
+to n's side):
+
+- Occlusion (`ao`, `bent-normal-*`): `rays` directions over the hemisphere around n,
+  cosine-weighted, each an occlusion query from p + eps g over [0, ao_distance]. The
+  sample's AO is the fraction of them that reach ao_distance unblocked: with
+  cosine-weighted directions that fraction estimates the cosine-weighted unoccluded
+  fraction of the hemisphere (1 = open). Its bent normal is the normalised sum of the
+  unblocked directions (n itself where every one is blocked), in object space or in the
+  low-poly's MikkTSpace frame at the sample (as the tangent-space normal map encodes).
+- Thickness: `rays` directions around -n, cosine-weighted, each traced from p - eps g
+  into the object over [0, thickness_distance]: the distance to the next surface, or
+  thickness_distance where none lies within it. The sample's thickness is their mean
+  over thickness_distance (1 = thick). On a sphere of radius r from inside, the
+  cosine-weighted mean chord is 4r/3.
+
+Directions come from a Hammersley set of `rays` points (stratified: a (0, m, 2)-net for a
+power of two), mapped to the disk by Shirley and Chiu's concentric map and lifted to the
+hemisphere (Malley's method: cosine-weighted), rotated per sample (Cranley-Patterson) by
+a hash of the texel's index in the whole map and the sample's index in the texel. So a
+map is the same bytes for any --threads and any tiling, and the error falls faster than
+with independent random rays. A direction below the hit triangle's plane (where the
+shading normal tilts from the geometric one, so its hemisphere dips under the surface;
+for thickness, one that points out of it) is left out of the sample's estimate, neither
+open nor blocked: it would start inside the surface it leaves, and on a faceted convex
+mesh with smooth normals counting it as blocked would darken what nothing occludes. The
+estimate is then over the directions left (AO 1, the shading normal, thickness 0 where
+none is). eps is the scene's `raycast.HighScene.eps`: 1e-5 of the largest coordinate
+(at least 1e-5 object units), well above float32 rounding of the hit point.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._numba import device, njit
+from .barycentric import lerp3, unit3
+from .embree import lane_hit, lane_occluded, occluded_valid, set_ray, trace_valid
+from .shading import encode_tangent, sample_frame
+
+
+@device
+def _splitmix(x):  # pragma: no cover
+    """A 64-bit hash of the integer x (splitmix64's finaliser)."""
+    z = np.uint64(x) + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@device
+def _radical_inverse2(k):  # pragma: no cover
+    """k's bits mirrored after the binary point: the van der Corput sequence in base 2."""
+    inv = 0.0
+    f = 0.5
+    while k > 0:
+        if k & 1:
+            inv += f
+        k >>= 1
+        f *= 0.5
+    return inv
+
+
+@device
+def cosine_direction(k, n_rays, r1, r2, nx, ny, nz):  # pragma: no cover
+    """Direction k of n_rays over the hemisphere around the unit vector n, cosine-weighted:
+    Hammersley point k rotated by (r1, r2) in [0, 1)^2, concentric map to the disk,
+    lifted to the hemisphere, in an orthonormal basis of n (Duff et al. 2017)."""
+    u1 = (k + 0.5) / n_rays + r1
+    u2 = _radical_inverse2(k) + r2
+    u1 -= math.floor(u1)
+    u2 -= math.floor(u2)
+    a = 2.0 * u1 - 1.0
+    b = 2.0 * u2 - 1.0
+    if a == 0.0 and b == 0.0:
+        x = 0.0
+        y = 0.0
+    elif abs(a) > abs(b):
+        phi = 0.25 * math.pi * (b / a)
+        x = a * math.cos(phi)
+        y = a * math.sin(phi)
+    else:
+        phi = 0.5 * math.pi - 0.25 * math.pi * (a / b)
+        x = b * math.cos(phi)
+        y = b * math.sin(phi)
+    z = math.sqrt(max(0.0, 1.0 - x * x - y * y))
+    sign = 1.0 if nz >= 0.0 else -1.0
+    c = -1.0 / (sign + nz)
+    d = nx * ny * c
+    t0, t1, t2 = 1.0 + sign * nx * nx * c, sign * d, -sign * nx
+    b0, b1, b2 = d, sign + ny * ny * c, -ny
+    return (x * t0 + y * b0 + z * nx, x * t1 + y * b1 + z * ny, x * t2 + y * b2 + z * nz)
+
+
+@device
+def sample_rotation(texel, sample):  # pragma: no cover
+    """The (r1, r2) rotation in [0, 1)^2 of a sample's directions: a hash of the texel's
+    index in the whole map and the sample's index in the texel."""
+    h = _splitmix(np.uint64(texel) * np.uint64(16) + np.uint64(sample))
+    r1 = float(h >> np.uint64(40)) / 16777216.0
+    r2 = float((h >> np.uint64(16)) & np.uint64(0xFFFFFF)) / 16777216.0
+    return r1, r2
+
+
+@njit(cache=True, nogil=True)
+def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, group,
+                      handles, texel_base, high_normals, face_normals, frame_n, frame_t,
+                      frame_s, frame_b, per_vertex_b, y_down, n_rays, ao_dist, thick_dist,
+                      eps, want_ao, want_bo, want_bt, want_th, sum_ao, sum_bo, sum_bt, sum_th,
+                      W, rf, ru, valid, args, lane_d, lane_below):  # pragma: no cover
+    """`shade_secondary`'s loop over the hit samples (hit_face >= 0 for each). A sum
+    not wanted is a 1-element stand-in and never written."""
+    want_occ = want_ao or want_bo or want_bt
+    for i in range(hits.shape[0]):
+        hf = hit_face[i]
+        handle = handles[group[i]]
+        px, py, pz = hits[i, 0], hits[i, 1], hits[i, 2]
+        nx, ny, nz = unit3(lerp3(high_normals, hf, 1.0 - hit_u[i] - hit_v[i], hit_u[i],
+                                 hit_v[i]))
+        gx, gy, gz = unit3((face_normals[hf, 0], face_normals[hf, 1], face_normals[hf, 2]))
+        if gx * nx + gy * ny + gz * nz < 0.0:
+            gx, gy, gz = -gx, -gy, -gz
+        r1, r2 = sample_rotation(texel_base + texel[i], sample[i])
+        k = texel[i]
+        if want_occ:
+            visible = 0
+            used = 0
+            bx = 0.0
+            by = 0.0
+            bz = 0.0
+            for start in range(0, n_rays, W):
+                m = min(W, n_rays - start)
+                for j in range(W):
+                    valid[j] = 0
+                for j in range(m):
+                    dx, dy, dz = cosine_direction(start + j, n_rays, r1, r2, nx, ny, nz)
+                    lane_d[j, 0], lane_d[j, 1], lane_d[j, 2] = dx, dy, dz
+                    lane_below[j] = dx * gx + dy * gy + dz * gz <= 0.0
+                    set_ray(rf, ru, valid, W, j, px + eps * gx, py + eps * gy,
+                            pz + eps * gz, dx, dy, dz, 0.0, ao_dist)
+                    if lane_below[j]:
+                        valid[j] = 0
+                occluded_valid(handle, W, rf, valid, args)
+                for j in range(m):
+                    if lane_below[j]:
+                        continue
+                    used += 1
+                    if not lane_occluded(rf, W, j):
+                        visible += 1
+                        bx += lane_d[j, 0]
+                        by += lane_d[j, 1]
+                        bz += lane_d[j, 2]
+            if want_ao:
+                sum_ao[k] += visible / used if used else 1.0
+            if visible == 0:
+                bx, by, bz = nx, ny, nz
+            else:
+                bx, by, bz = unit3((bx, by, bz))
+            if want_bo:
+                sum_bo[k, 0] += bx
+                sum_bo[k, 1] += by
+                sum_bo[k, 2] += bz
+            if want_bt:
+                b1 = bary[i, 0]
+                b2 = bary[i, 1]
+                N0, N1, N2, T0, T1, T2, B0, B1, B2 = sample_frame(
+                    frame_n, frame_t, frame_s, frame_b, face[i], 1.0 - b1 - b2, b1, b2,
+                    per_vertex_b)
+                t0, t1, t2 = encode_tangent(bx, by, bz, N0, N1, N2, T0, T1, T2, B0, B1,
+                                            B2)
+                sum_bt[k, 0] += t0
+                sum_bt[k, 1] += -t1 if y_down else t1
+                sum_bt[k, 2] += t2
+        if want_th:
+            total = 0.0
+            used = 0
+            for start in range(0, n_rays, W):
+                m = min(W, n_rays - start)
+                for j in range(W):
+                    valid[j] = 0
+                for j in range(m):
+                    dx, dy, dz = cosine_direction(start + j, n_rays, r1, r2, -nx, -ny, -nz)
+                    lane_below[j] = dx * gx + dy * gy + dz * gz >= 0.0
+                    set_ray(rf, ru, valid, W, j, px - eps * gx, py - eps * gy,
+                            pz - eps * gz, dx, dy, dz, 0.0, thick_dist)
+                    if lane_below[j]:
+                        valid[j] = 0
+                trace_valid(handle, W, rf, valid, args)
+                for j in range(m):
+                    if lane_below[j]:
+                        continue
+                    used += 1
+                    prim, t, _, _ = lane_hit(rf, ru, W, j)
+                    total += thick_dist if prim < 0 else min(float(t), thick_dist)
+            sum_th[k] += total / (used * thick_dist) if used else 0.0
+
+
+def shade_secondary(hits: np.ndarray, texel: np.ndarray, sample: np.ndarray,
+                    face: np.ndarray, bary: np.ndarray, hit_face: np.ndarray,
+                    hit_u: np.ndarray, hit_v: np.ndarray, group: np.ndarray,
+                    handles: np.ndarray, texel_base: int, high_normals: np.ndarray,
+                    face_normals: np.ndarray, frames, sums: dict[str, np.ndarray], *,
+                    rays: int, ao_distance: float, thickness_distance: float, eps: float,
+                    per_vertex_bitangent: bool, y_down: bool) -> None:
+    """Cast the secondary rays of the hit samples and add their values into `sums`.
+
+    hits (n, 3) float32 hit points minus the scenes' centre; texel (n,) the sample's
+    texel in the tile, texel_base the tile's first texel in the whole map (row0 * W);
+    sample (n,) its index in the texel; face, bary its low-poly triangle and (b1, b2);
+    hit_face, hit_u, hit_v its primary hit (every one a hit); group (n,) the index into
+    `handles` (int64 Embree scene handles) of the scene that occludes it. high_normals
+    (F, 3, 3) per-corner, face_normals (F, 3) geometric normals of the high-poly.
+    `frames` the low-poly's `frames.LowFrames`. `sums` maps `maps.kind.AO`,
+    `BENT_OBJECT`, `BENT_TANGENT`, `THICKNESS` to the (n_tex[, 3]) float32 sums wanted.
+    """
+    from .embree import packet_buffers, packet_width
+    from .maps.kind import AO, BENT_OBJECT, BENT_TANGENT, THICKNESS
+
+    W = packet_width()
+    rf, ru, valid, args = packet_buffers(W)[:4]
+    d1 = np.zeros(1, np.float32)
+    d3 = np.zeros((1, 3), np.float32)
+    has_t = frames.tangent is not None
+    _secondary_kernel(
+        hits, texel, sample, face, bary, hit_face, hit_u, hit_v, group, handles,
+        int(texel_base), high_normals, face_normals, frames.normal,
+        frames.tangent if has_t else frames.normal,
+        frames.sign if has_t else np.ascontiguousarray(frames.normal[:, :, :1]),
+        frames.bitangent if has_t else frames.normal, per_vertex_bitangent, y_down,
+        int(rays), float(ao_distance), float(thickness_distance), float(eps), AO in sums,
+        BENT_OBJECT in sums, BENT_TANGENT in sums, THICKNESS in sums, sums.get(AO, d1),
+        sums.get(BENT_OBJECT, d3), sums.get(BENT_TANGENT, d3),
+        sums.get(THICKNESS, d1), W, rf, ru, valid, args, np.zeros((W, 3)),
+        np.zeros(W, np.bool_))

@@ -1,0 +1,194 @@
+"""Ambient occlusion, bent normals and thickness (secondary.py and the kinds ao,
+bent-normal-*, thickness) against closed forms:
+
+- a floor beside a tall wall, AO distance D: a point at distance d from the wall sees
+  the wall in the cosine-weighted directions whose disk coordinate toward the wall
+  exceeds k = d / D (cosine-weighted directions are uniform on the unit disk), so
+  AO = 1 - (acos k - k sqrt(1 - k^2)) / pi for k < 1, else 1; its bent normal is the
+  direction of the mean unoccluded direction, (-(2/3)(1 - k^2)^(3/2), 0,
+  (pi/2)(k - k^3/3 + 2/3)) with x toward the wall and z up (it leans away);
+- a convex shape: nothing occludes, AO = 1;
+- a sphere of radius r from inside: the cosine-weighted mean chord is 4r/3.
+
+Each texel is the mean of its samples, and the closed forms are evaluated at the
+samples' own points (`rasterize.sample_offsets`), so what is left is the estimator's
+error. It is stated at the default ray count and at 4x it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import bakecli
+from bakecli.mesh.meshio import MeshArrays
+from bakecli.rasterize import sample_offsets
+
+D = 0.5  # the AO distance of the floor-and-wall case
+X0, X1 = 0.02, 1.0  # the low-poly floor's extent from the wall (x), and y in [-0.5, 0.5]
+SIZE = 64
+
+
+def quad(corners) -> tuple[np.ndarray, np.ndarray]:
+    p = np.array(corners, float)
+    return p, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def floor_and_wall() -> tuple[MeshArrays, MeshArrays]:
+    """Low: the floor strip x in [X0, X1], y in [-0.5, 0.5], z = 0, uv = its x, y
+    normalised. High: a wide floor (x in [0, 4], y in [-3, 3]) and a wall at x = 0 facing
+    +x, 20 D tall, each with its own flat normals (smooth normals welded across the
+    corner would tilt the floor's hemisphere toward the wall)."""
+    lp, lf = quad([[X0, -0.5, 0], [X1, -0.5, 0], [X1, 0.5, 0], [X0, 0.5, 0]])
+    uv = np.stack([(lp[:, 0] - X0) / (X1 - X0), lp[:, 1] + 0.5], 1)
+    low = MeshArrays(lp, lf, np.tile([0.0, 0.0, 1.0], (4, 1)), uv)
+    fp, ff = quad([[0, -3, 0], [4, -3, 0], [4, 3, 0], [0, 3, 0]])
+    wp, wf = quad([[0, -3, 0], [0, 3, 0], [0, 3, 10], [0, -3, 10]])  # normal +x
+    normals = np.vstack([np.tile([0.0, 0.0, 1.0], (4, 1)), np.tile([1.0, 0.0, 0.0], (4, 1))])
+    high = MeshArrays(np.vstack([fp, wp]), np.vstack([ff, wf + 4]), normals)
+    return low, high
+
+
+def sample_points(samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """(SIZE, SIZE, S) x and y of each texel's sample points on the low floor."""
+    off = sample_offsets(samples)
+    col, row = np.meshgrid(np.arange(SIZE), np.arange(SIZE))
+    u = (col[..., None] + off[:, 0]) / SIZE
+    v = 1.0 - (row[..., None] + off[:, 1]) / SIZE
+    return X0 + u * (X1 - X0), v - 0.5
+
+
+def ao_truth(d: np.ndarray) -> np.ndarray:
+    k = np.clip(d / D, 0.0, 1.0)
+    return 1.0 - (np.arccos(k) - k * np.sqrt(1.0 - k * k)) / math.pi
+
+
+def bent_truth(d: np.ndarray) -> np.ndarray:
+    """(..., 3) unit bent normals of floor points at distance d from the wall, in the
+    scene's axes (the wall lies toward -x, so the bent normal leans to +x)."""
+    k = np.clip(d / D, 0.0, 1.0)
+    b = np.stack([(2 / 3) * (1 - k * k) ** 1.5, np.zeros_like(k),
+                  (math.pi / 2) * (k - k ** 3 / 3 + 2 / 3)], -1)
+    return b / np.linalg.norm(b, axis=-1, keepdims=True)
+
+
+def test_the_closed_forms_are_right() -> None:
+    """The closed forms against a Monte Carlo of the same integrals (numpy, 2M points)."""
+    rng = np.random.default_rng(0)
+    r, phi = np.sqrt(rng.random(2_000_000)), 2 * math.pi * rng.random(2_000_000)
+    x, y = r * np.cos(phi), r * np.sin(phi)
+    z = np.sqrt(1 - r * r)
+    for k in (0.1, 0.5, 0.9):
+        open_ = x < k
+        assert ao_truth(np.array(k * D)) == pytest.approx(open_.mean(), abs=2e-3)
+        mean = np.array([-x[open_].sum(), y[open_].sum(), z[open_].sum()])  # x: to -x
+        np.testing.assert_allclose(bent_truth(np.array(k * D)), mean / np.linalg.norm(mean),
+                                   atol=2e-3)
+
+
+@pytest.fixture(scope="module")
+def wall_bakes() -> dict[int, bakecli.BakeResult]:
+    low, high = floor_and_wall()
+    out = {}
+    for rays in (16, 64):  # the default, and 4x it
+        out[rays] = bakecli.bake(low, high, bakecli.BakeSettings(
+            size=SIZE, maps=("ao", "bent-normal-object"), ao_distance=D, ao_rays=rays))
+    return out
+
+
+def test_ao_beside_a_wall_is_the_closed_form(wall_bakes) -> None:
+    x, _ = sample_points(4)
+    truth = ao_truth(x).mean(axis=-1)
+    errors = {}
+    for rays, result in wall_bakes.items():
+        assert result.covered.all()
+        err = np.abs(result.maps["ao"] - truth)
+        errors[rays] = (float(err.mean()), float(np.percentile(err, 99)))
+    print("AO error beside the wall (mean, p99):", errors)  # noqa: T201 (shown with -s)
+    # the default (16 rays x 4 samples = 64 a texel) and 4x it
+    assert errors[16][0] < 0.01 and errors[16][1] < 0.04
+    assert errors[64][0] < 0.6 * errors[16][0] and errors[64][1] < 0.6 * errors[16][1]
+    # independent random rays: the mean |error| of a mean of 64 Bernoulli draws
+    n = 4 * 16
+    random_err = np.sqrt(2 / math.pi) * np.sqrt(truth * (1 - truth) / n)
+    open_wall = truth < 0.999
+    assert errors[16][0] < 0.5 * float(random_err[open_wall].mean())
+    # far from the wall nothing occludes
+    far = (x > D + 1e-6).all(axis=-1)
+    assert far.any() and (wall_bakes[16].maps["ao"][far] == 1.0).all()
+
+
+def test_bent_normals_beside_a_wall_lean_away_as_the_closed_form(wall_bakes) -> None:
+    x, _ = sample_points(4)
+    truth = bent_truth(x).sum(axis=2)
+    truth /= np.linalg.norm(truth, axis=-1, keepdims=True)
+    errors = {}
+    for rays, result in wall_bakes.items():
+        b = result.maps["bent-normal-object"]
+        cos = np.clip(np.einsum("ijk,ijk->ij", b, truth), -1, 1)
+        ang = np.degrees(np.arccos(cos))
+        errors[rays] = (float(ang.mean()), float(np.percentile(ang, 99)))
+    print("bent normal angle error, degrees (mean, p99):", errors)  # noqa: T201
+    assert errors[16][0] < 3.0 and errors[16][1] < 8.0
+    assert errors[64][0] < 0.5 * errors[16][0] and errors[64][1] < 0.5 * errors[16][1]
+    near = x.mean(axis=-1) < 0.1
+    assert (wall_bakes[16].maps["bent-normal-object"][near][:, 0] > 0.1).all()  # away
+
+
+def uv_sphere(r: float, n_lon: int = 128, n_lat: int = 64) -> MeshArrays:
+    """A lat-long sphere of radius r with outward faces and uv = (lon, lat) / (2 pi, pi);
+    the seam column is duplicated so the UVs run 0..1."""
+    lon = np.linspace(0, 2 * math.pi, n_lon + 1)
+    lat = np.linspace(-math.pi / 2, math.pi / 2, n_lat + 1)
+    LON, LAT = np.meshgrid(lon, lat)
+    p = r * np.stack([np.cos(LAT) * np.cos(LON), np.cos(LAT) * np.sin(LON), np.sin(LAT)], -1)
+    uv = np.stack([LON / (2 * math.pi), (LAT + math.pi / 2) / math.pi], -1)
+    idx = np.arange((n_lat + 1) * (n_lon + 1)).reshape(n_lat + 1, n_lon + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    p = p.reshape(-1, 3)
+    return MeshArrays(p, faces, p / r, uv.reshape(-1, 2))
+
+
+def test_a_convex_shape_is_open_everywhere() -> None:
+    sphere = uv_sphere(1.0, 48, 24)
+    result = bakecli.bake(sphere, sphere, bakecli.BakeSettings(size=64, maps=("ao",),
+                                                               ao_distance="50%"))
+    ao = result.maps["ao"][result.hit]
+    assert result.hit.sum() > 1000
+    assert (ao == 1.0).all()
+
+
+@pytest.mark.parametrize("rays", [16, 64])
+def test_a_spheres_thickness_is_its_mean_chord(rays) -> None:
+    r, cap = 1.0, 2.5  # the cap above the longest chord, 2r
+    sphere = uv_sphere(r)
+    result = bakecli.bake(sphere, sphere, bakecli.BakeSettings(
+        size=64, maps=("thickness",), thickness_distance=cap, ao_rays=rays))
+    thick = result.maps["thickness"][result.hit] * cap
+    err = np.abs(thick - 4 * r / 3) / (4 * r / 3)
+    print(f"sphere thickness at {rays} rays: mean {thick.mean():.5f} (4r/3 = "  # noqa: T201
+          f"{4 * r / 3:.5f}), relative error mean {err.mean():.4f} p99 "
+          f"{np.percentile(err, 99):.4f}")
+    assert abs(thick.mean() - 4 * r / 3) < 0.005 * (4 * r / 3)
+    assert np.percentile(err, 99) < (0.06 if rays == 16 else 0.03)
+
+
+def test_the_maps_do_not_depend_on_threads_or_tiles(tmp_path, monkeypatch) -> None:
+    """Each sample's directions are seeded by its texel in the whole map: the same bytes
+    for 1 and 2 threads and for tiles of other sizes."""
+    from bakecli import plan
+
+    low, high = floor_and_wall()
+    settings = bakecli.BakeSettings(size=32, maps=("ao", "bent-normal-tangent",
+                                                   "thickness"), ao_distance=D)
+    one = bakecli.bake(low, high, settings.replace(threads=1))
+    two = bakecli.bake(low, high, settings.replace(threads=2))
+    monkeypatch.setattr(plan, "TILE_SAMPLES", 3 * 32 * 4)
+    small = bakecli.bake(low, high, settings.replace(threads=2))
+    for name in settings.maps:
+        assert np.array_equal(one.maps[name], two.maps[name]), name
+        assert np.array_equal(one.maps[name], small.maps[name]), name
