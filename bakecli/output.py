@@ -44,18 +44,44 @@ log = logging.getLogger("bakecli")
 
 def write_tangent_mesh(low: MeshArrays, frames: LowFrames, path: Path,
                        normal_png: bytes | None = None, extras: dict | None = None,
-                       basis: str = "mikktspace") -> Path:
+                       basis: str = "mikktspace", occlusion_png: bytes | None = None
+                       ) -> Path:
     """Write `low` as GLB with the glTF TANGENT attribute (xyz + w = bitangent sign):
     `frames`, the exact frames the tangent-space maps were baked in, vertices split where
     corners of one vertex got different tangents (see frames.vertex_tangents and glb.py);
-    with `normal_png` (the tangent map's PNG bytes, OpenGL +Y) also a material that
-    applies it. `basis` is the bake's tangent basis (`tangents.corner_tangents`)."""
+    with `normal_png` (the tangent map's PNG bytes, OpenGL +Y) and `occlusion_png` (the
+    ao map's) also a material that applies them. `basis` is the bake's tangent basis
+    (`tangents.corner_tangents`)."""
     from .frames import vertex_tangents
     from .mesh.glb import write_glb
 
     mesh, tangents = vertex_tangents(low, frames)
     return write_glb(path, mesh, tangents, normal_png=normal_png,
+                     occlusion_png=occlusion_png,
                      extras={"tangent_basis": basis, **(extras or {})})
+
+
+def gltf_occlusion_texture(result: BakeResult) -> tuple[bytes | None, dict]:
+    """The baked ao map as the greyscale PNG a glTF material's ``occlusionTexture``
+    references (glTF reads occlusion linearly from the R channel, 1 = open, as the map
+    stores it), and what the glb's extras say about it; (None, {}) without an ao map.
+    The PNG is the bake's own depth when it wrote PNG, else 16-bit, encoded by
+    `mapfile.encode_map` with the map's metadata."""
+    import json
+
+    from .mesh.glb import png_bytes
+
+    if "ao" not in result.maps:
+        return None, {}
+    st = result.settings
+    depth = st.bit_depth if st.format == "png" else 16
+    settings = json.loads(st.to_json())
+    settings.update({"format": "png", "bit_depth": depth, "exr_compression": "zip"})
+    pixels, meta = encode_map(
+        "ao", result.maps["ao"], fmt="png", bit_depth=depth,
+        extra=map_extras(result.plan)["ao"],
+        settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")))
+    return png_bytes(pixels, meta), {"occlusion_texture": {"map": "ao", "bit_depth": depth}}
 
 
 def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
@@ -75,7 +101,9 @@ def gltf_normal_texture(result: BakeResult) -> tuple[bytes | None, dict]:
     st, fr = result.settings, result.plan.frame
     name = NORMAL_MAP_OF_SPACE["tangent"]
     if name not in result.maps:
-        log.warning("--export-tangents without the %s map: the glb has no material", name)
+        if "ao" not in result.maps:
+            log.warning("--export-tangents without the %s map: the glb has no material",
+                        name)
         return None, {}
     data = result.maps[name]
     if fr.y_down:
@@ -189,9 +217,11 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
                 log.warning("%s: not written (%s)", path, exc)
     if st.export_tangents:
         png, extras = gltf_normal_texture(result)
+        ao_png, ao_extras = gltf_occlusion_texture(result)
         files.append(str(write_tangent_mesh(result.low, result.frames,
-                                            tangents_path(result.low, out_dir), png, extras,
-                                            st.tangent_basis)))
+                                            tangents_path(result.low, out_dir), png,
+                                            {**extras, **ao_extras}, st.tangent_basis,
+                                            ao_png)))
     return files
 
 

@@ -119,6 +119,16 @@ class BakePlan:
         return [(r, min(h, r + self.tile_rows)) for r in range(0, h, self.tile_rows)]
 
     @property
+    def rays_per_sample(self) -> int:
+        """Rays a covered sample casts: its primary ray, and the secondary rays of the
+        occlusion kinds (ao, bent normals) and of thickness where they are baked."""
+        from .maps.kind import THICKNESS
+
+        occlusion = any(k.secondary and k.sample != THICKNESS for k in self.kinds)
+        thickness = any(k.sample == THICKNESS for k in self.kinds)
+        return 1 + self.secondary.rays * (occlusion + thickness)
+
+    @property
     def needs_tangents(self) -> bool:
         """Some map kind is baked in the low-poly's MikkTSpace frames."""
         return any(k.needs_tangents for k in self.kinds)

@@ -95,13 +95,15 @@ def occluder_scenes(low: MeshArrays, high: MeshArrays, scenes: list, which: str,
 HIGH_QUALITY_RAYS_PER_TRIANGLE = 16
 
 
-def build_quality(size: tuple[int, int], samples: int) -> Callable[[int], str]:
+def build_quality(size: tuple[int, int], samples: int, rays_per_sample: int = 1
+                  ) -> Callable[[int], str]:
     """quality(n_triangles) -> the Embree build quality of a scene of a bake of `size`
-    (width, height) texels and `samples` per texel: "high" (a better tree, slower to
-    build) when the bake casts many rays per triangle, else "medium". Rays are estimated
-    as half the map's samples (a typical UV coverage)."""
+    (width, height) texels, `samples` per texel and `rays_per_sample` rays each (1, plus
+    the secondary rays): "high" (a better tree, slower to build) when the bake casts
+    many rays per triangle, else "medium". Rays are estimated as half the map's samples
+    (a typical UV coverage) times the rays per sample."""
     w, h = size
-    rays = 0.5 * w * h * samples
+    rays = 0.5 * w * h * samples * rays_per_sample
 
     def quality(n_triangles: int) -> str:
         return ("high" if rays >= HIGH_QUALITY_RAYS_PER_TRIANGLE * max(1, n_triangles)

@@ -45,7 +45,7 @@ def prepare_high(low: MeshArrays, high: MeshArrays, frames: LowFrames, plan: Bak
                  ) -> HighPoly:
     """The scenes of `high` for rays from `low` (`scenes.build_scenes`); under --hit
     front, with the winding reversed when the probe finds it inside-out (`inside_out`)."""
-    quality = build_quality(plan.size, plan.samples)
+    quality = build_quality(plan.size, plan.samples, plan.rays_per_sample)
     groups = plan.tracing.groups
     scenes, face_scene = build_scenes(low, high, groups, quality)
     reversed_winding = False

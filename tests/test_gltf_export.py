@@ -77,3 +77,25 @@ def test_without_a_tangent_map_the_glb_has_no_material(tmp_path, capsys):
     assert "materials" not in doc and "material" not in doc["meshes"][0]["primitives"][0]
     report = validate(out / "drum_low_tangents.glb")
     assert report["issues"]["numErrors"] == 0
+
+
+def test_ao_becomes_the_occlusion_texture(tmp_path, capsys):
+    """With ao baked, the material also gets glTF's occlusionTexture: a greyscale PNG
+    whose R channel (glTF's occlusion, 1 = open) decodes to the baked ao map within
+    half a 16-bit code; the validator reports nothing."""
+    out = _bake(tmp_path, capsys, "--maps", "normal-tangent,ao", "--ao-rays", "4")
+    report = validate(out / "drum_low_tangents.glb")
+    issues = report["issues"]
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+    assert issues["numInfos"] == 0, issues["messages"]
+    doc, arrays = read_glb(out / "drum_low_tangents.glb")
+    material = doc["materials"][doc["meshes"][0]["primitives"][0]["material"]]
+    texture = doc["textures"][material["occlusionTexture"]["index"]]
+    png = tmp_path / "occlusion.png"
+    png.write_bytes(arrays["images"][texture["source"]].tobytes())
+    embedded = read_map(png)
+    assert (embedded.kind, embedded.map_name) == ("unit", "ao")
+    baked = read_map(out / "drum_low_ao.exr")
+    assert np.abs(embedded.values - baked.values).max() <= 0.5 / 65535 + 1e-7
+    assert baked.values.min() < 1.0  # the drum's grooves occlude
+    assert doc["extras"]["bakecli"]["occlusion_texture"]["map"] == "ao"

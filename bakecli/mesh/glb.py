@@ -49,8 +49,9 @@ _LINEAR_MIPMAP_LINEAR = 9987
 
 
 def png_bytes(pixels: np.ndarray, text: dict[str, str] | None = None) -> bytes:
-    """A PNG file's bytes for (H, W, 3) uint8 or uint16 RGB pixels (row 0 on top), with
-    `text` as tEXt chunks (Latin-1 keys and values), written in memory for embedding.
+    """A PNG file's bytes for (H, W, 3) RGB or (H, W) greyscale uint8 or uint16 pixels
+    (row 0 on top), with `text` as tEXt chunks (Latin-1 keys and values), written in
+    memory for embedding.
 
     Filter 0 (none) on every row, zlib level 6; 16-bit samples big-endian (PNG spec,
     "Chunk layouts" and "Filtering"). Deterministic: the same pixels give the same bytes.
@@ -58,10 +59,12 @@ def png_bytes(pixels: np.ndarray, text: dict[str, str] | None = None) -> bytes:
     import zlib
 
     pix = np.ascontiguousarray(pixels)
-    if pix.ndim != 3 or pix.shape[2] != 3 or pix.dtype not in (np.uint8, np.uint16):
-        raise ValueError(f"pixels must be (H, W, 3) uint8 or uint16, got {pix.shape} "
-                         f"{pix.dtype}")
-    h, w, _ = pix.shape
+    grey = pix.ndim == 2
+    if (not grey and (pix.ndim != 3 or pix.shape[2] != 3)) or pix.dtype not in (
+            np.uint8, np.uint16):
+        raise ValueError(f"pixels must be (H, W, 3) or (H, W) uint8 or uint16, got "
+                         f"{pix.shape} {pix.dtype}")
+    h, w = pix.shape[:2]
     depth = 8 * pix.dtype.itemsize
     rows = pix.astype(pix.dtype.newbyteorder(">"), copy=False).reshape(h, -1).view(np.uint8)
     raw = np.concatenate([np.zeros((h, 1), np.uint8), rows], axis=1).tobytes()
@@ -70,18 +73,23 @@ def png_bytes(pixels: np.ndarray, text: dict[str, str] | None = None) -> bytes:
         body = kind + data
         return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
 
-    out = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, 2, 0, 0, 0))
+    colour = 0 if grey else 2  # PNG colour types: greyscale, truecolour
+    out = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, colour,
+                                                           0, 0, 0))
     for key, value in (text or {}).items():
         out += chunk(b"tEXt", key.encode("latin-1") + b"\0" + value.encode("latin-1"))
     return out + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
 
 
 def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = "mesh",
-              *, normal_png: bytes | None = None, extras: dict | None = None) -> bytes:
+              *, normal_png: bytes | None = None, occlusion_png: bytes | None = None,
+              extras: dict | None = None) -> bytes:
     """The GLB file content for `mesh` (positions, faces, normals, uvs), optional
     per-vertex `tangents` (V, 4) float32 (see `frames.vertex_tangents`), and optionally
-    the tangent-space normal map as the PNG file's bytes (`normal_png`, OpenGL +Y), which
-    becomes the primitive's material. `extras` go to the document's
+    the tangent-space normal map as the PNG file's bytes (`normal_png`, OpenGL +Y) and
+    the ambient occlusion map as a greyscale PNG's (`occlusion_png`: glTF reads
+    occlusion from the R channel, 1 = open), which become the primitive's material
+    (`normalTexture`, `occlusionTexture`). `extras` go to the document's
     ``extras.bakecli``."""
     n_vert = len(mesh.positions)
     arrays: list[tuple[str, np.ndarray, str]] = [
@@ -127,17 +135,24 @@ def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = 
     accessors.append({"bufferView": view, "componentType": _UNSIGNED_INT,
                       "count": int(indices.size), "type": "SCALAR"})
     material = None
-    if normal_png is not None:
+    pngs = [(key, png, suffix) for key, png, suffix in (
+        ("normalTexture", normal_png, "normal_tangent"),
+        ("occlusionTexture", occlusion_png, "ao")) if png is not None]
+    if pngs:
+        baked = {"name": f"{name}_baked", "pbrMetallicRoughness": {
+            "baseColorFactor": [0.8, 0.8, 0.8, 1.0], "metallicFactor": 0.0,
+            "roughnessFactor": 0.5}}
+        images = []
+        for i, (key, png, suffix) in enumerate(pngs):
+            images.append({"bufferView": add(png, None), "mimeType": "image/png",
+                           "name": f"{name}_{suffix}"})
+            baked[key] = {"index": i}
         material = {
-            "images": [{"bufferView": add(normal_png, None), "mimeType": "image/png",
-                        "name": f"{name}_normal_tangent"}],
+            "images": images,
             "samplers": [{"magFilter": _LINEAR, "minFilter": _LINEAR_MIPMAP_LINEAR,
                           "wrapS": _REPEAT, "wrapT": _REPEAT}],
-            "textures": [{"sampler": 0, "source": 0}],
-            "materials": [{"name": f"{name}_baked", "normalTexture": {"index": 0},
-                           "pbrMetallicRoughness": {
-                               "baseColorFactor": [0.8, 0.8, 0.8, 1.0],
-                               "metallicFactor": 0.0, "roughnessFactor": 0.5}}],
+            "textures": [{"sampler": 0, "source": i} for i in range(len(pngs))],
+            "materials": [baked],
         }
     while len(blob) % 4:
         blob.append(0)
@@ -171,13 +186,15 @@ def glb_bytes(mesh: MeshArrays, tangents: np.ndarray | None = None, name: str = 
 
 
 def write_glb(path: str | os.PathLike, mesh: MeshArrays, tangents: np.ndarray | None = None,
-              *, normal_png: bytes | None = None, extras: dict | None = None) -> Path:
+              *, normal_png: bytes | None = None, occlusion_png: bytes | None = None,
+              extras: dict | None = None) -> Path:
     """Write `glb_bytes(mesh, tangents, ...)` to `path` atomically (temp file, then
     rename)."""
     from ..atomic import atomic_path, write_bytes_verified
 
     p = Path(path)
-    data = glb_bytes(mesh, tangents, name=mesh.name, normal_png=normal_png, extras=extras)
+    data = glb_bytes(mesh, tangents, name=mesh.name, normal_png=normal_png,
+                     occlusion_png=occlusion_png, extras=extras)
     with atomic_path(p) as tmp:
         write_bytes_verified(tmp, data)
     return p
