@@ -192,3 +192,32 @@ def test_the_maps_do_not_depend_on_threads_or_tiles(tmp_path, monkeypatch) -> No
     for name in settings.maps:
         assert np.array_equal(one.maps[name], two.maps[name]), name
         assert np.array_equal(one.maps[name], small.maps[name]), name
+
+
+def test_batch_and_single_bakes_write_the_same_bytes(tmp_path, capsys) -> None:
+    """A batch (2 worker processes, each bake on all cores) writes the secondary maps
+    byte for byte as a single CLI bake on one thread."""
+    from clitools import run_main
+
+    from bakecli.mesh.meshio import write_mesh
+
+    low, high = floor_and_wall()
+    write_mesh(low, tmp_path / "wall_low.obj")
+    write_mesh(high, tmp_path / "wall_high.obj")
+    maps = "ao,bent-normal-object,thickness"
+    (tmp_path / "bake.toml").write_text(
+        f'[defaults]\nsize = 32\nmaps = {maps.split(",")!r}\nao_distance = {D}\n'
+        '[[job]]\nlow = "wall_low.obj"\nhigh = "wall_high.obj"\nout = "batch"\n'
+        '[[job]]\nname = "copy"\nlow = "wall_low.obj"\nhigh = "wall_high.obj"\n'
+        'out = "batch2"\n'.replace("'", '"'))
+    code, _, err = run_main(["-q", "batch", tmp_path / "bake.toml", "-j", 2], capsys)
+    assert code == 0, err
+    code, _, err = run_main(["-q", "bake", tmp_path / "wall_low.obj",
+                             tmp_path / "wall_high.obj", "-o", tmp_path / "single",
+                             "--size", 32, "--maps", maps, "--ao-distance", D,
+                             "--threads", 1], capsys)
+    assert code == 0, err
+    for name in ("ao", "bent_normal_object", "thickness"):
+        single = (tmp_path / "single" / f"wall_low_{name}.exr").read_bytes()
+        assert (tmp_path / "batch" / f"wall_low_{name}.exr").read_bytes() == single, name
+        assert (tmp_path / "batch2" / f"wall_low_{name}.exr").read_bytes() == single, name
