@@ -55,6 +55,8 @@ def bake_stats(plan: BakePlan, acc: Accumulator, uv_report: dict[str, float],
     if stats["uv_overlap_fraction"] > 0.001:
         log.warning("UV islands overlap: %.1f%% of covered samples lie in more than one "
                     "triangle", 100 * stats["uv_overlap_fraction"])
+    if plan.secondary.wanted:  # ao, bent normals, thickness: from every hit sample
+        stats["secondary_rays"] = (acc.rays - acc.misses) * (plan.rays_per_sample - 1)
     stats["high_winding_reversed"] = winding_reversed
     if acc.debug is not None:
         stats["debug_rays"] = debug_counts(acc.debug)

@@ -104,6 +104,7 @@ def test_ao_beside_a_wall_is_the_closed_form(wall_bakes) -> None:
     errors = {}
     for rays, result in wall_bakes.items():
         assert result.covered.all()
+        assert result.stats["secondary_rays"] == rays * result.stats["rays"]
         err = np.abs(result.maps["ao"] - truth)
         errors[rays] = (float(err.mean()), float(np.percentile(err, 99)))
     print("AO error beside the wall (mean, p99):", errors)  # noqa: T201 (shown with -s)
