@@ -107,6 +107,19 @@ def sample_rotation(texel, sample):  # pragma: no cover
     return r1, r2
 
 
+@device
+def hit_basis(hits, i, hf, u, v, high_normals, face_normals):  # pragma: no cover
+    """Sample i's hit point p (hits[i]), the high-poly's unit shading normal n there
+    (corner normals of face hf at Embree's (u, v)) and the face's unit geometric normal g
+    turned to n's side: 9 floats."""
+    px, py, pz = hits[i, 0], hits[i, 1], hits[i, 2]
+    nx, ny, nz = unit3(lerp3(high_normals, hf, 1.0 - u - v, u, v))
+    gx, gy, gz = unit3((face_normals[hf, 0], face_normals[hf, 1], face_normals[hf, 2]))
+    if gx * nx + gy * ny + gz * nz < 0.0:
+        gx, gy, gz = -gx, -gy, -gz
+    return px, py, pz, nx, ny, nz, gx, gy, gz
+
+
 @njit(cache=True, nogil=True)
 def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, group,
                       handles, texel_base, high_normals, face_normals, frame_n, frame_t,
@@ -117,14 +130,9 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
     not wanted is a 1-element stand-in and never written."""
     want_occ = want_ao or want_bo or want_bt
     for i in range(hits.shape[0]):
-        hf = hit_face[i]
         handle = handles[group[i]]
-        px, py, pz = hits[i, 0], hits[i, 1], hits[i, 2]
-        nx, ny, nz = unit3(lerp3(high_normals, hf, 1.0 - hit_u[i] - hit_v[i], hit_u[i],
-                                 hit_v[i]))
-        gx, gy, gz = unit3((face_normals[hf, 0], face_normals[hf, 1], face_normals[hf, 2]))
-        if gx * nx + gy * ny + gz * nz < 0.0:
-            gx, gy, gz = -gx, -gy, -gz
+        px, py, pz, nx, ny, nz, gx, gy, gz = hit_basis(
+            hits, i, hit_face[i], hit_u[i], hit_v[i], high_normals, face_normals)
         r1, r2 = sample_rotation(texel_base + texel[i], sample[i])
         k = texel[i]
         if want_occ:

@@ -9,10 +9,12 @@ prints:
 wall time (loading included), rays, the bake's ray-stage throughput, the raw throughput
 of the same Embree scene on the same rays in the same process, their ratio (also in a
 second bake that writes no files: the streaming writer shares the cores), the time by
-stage, and peak RSS. Finally it times `bakecli --help`, and the cold and warm start of
+stage, and peak RSS. Then it times `bakecli --help`, and the cold and warm start of
 a small bake (`start_times`: the sample crate at 256 x 256, 1 sample, whole process wall
 time; cold = a fresh, empty kernel cache folder, warm = the same bake again with that
 cache), alternating cold and warm runs, with the machine's load average beside them.
+Last, bench/secondary_bench.py: an ao bake's secondary ray stage against raw Embree on
+the same rays.
 
 With --against REF (a git commit, branch or tag of this repository) it compares this tree
 with that earlier bakecli instead of the two hit rules: REF's files are exported (git
@@ -459,6 +461,9 @@ def main() -> int:
                   f"run: this {this['wall_s_all']}, {ref['label']} {ref['wall_s_all']}")
     print(f"\nbakecli --help: {help_time() * 1000:.0f} ms (best of 5)\n")
     print_start_times(trees, 1 if args.quick else args.runs)
+    if not args.against:  # the ao stage against raw Embree (a child: its own memory)
+        print()
+        subprocess.run([sys.executable, str(HERE / "secondary_bench.py")], check=True)
     return 0
 
 
