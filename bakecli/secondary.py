@@ -67,10 +67,22 @@ def _radical_inverse2(k):  # pragma: no cover
 
 
 @device
+def _cos_sin_octant(t):  # pragma: no cover
+    """(cos t, sin t) for |t| <= pi/4, by their Taylor polynomials (to t^8 and t^7:
+    errors at most 3.2e-7 there), cheaper than the C library's sincos in the ray loop."""
+    t2 = t * t
+    c = 1.0 + t2 * (-0.5 + t2 * (1.0 / 24.0 + t2 * (-1.0 / 720.0 + t2 / 40320.0)))
+    s = t * (1.0 + t2 * (-1.0 / 6.0 + t2 * (1.0 / 120.0 - t2 / 5040.0)))
+    return c, s
+
+
+@device
 def cosine_direction(k, n_rays, r1, r2, nx, ny, nz):  # pragma: no cover
     """Direction k of n_rays over the hemisphere around the unit vector n, cosine-weighted:
-    Hammersley point k rotated by (r1, r2) in [0, 1)^2, concentric map to the disk,
-    lifted to the hemisphere, in an orthonormal basis of n (Duff et al. 2017)."""
+    Hammersley point k rotated by (r1, r2) in [0, 1)^2, concentric map to the disk
+    (Shirley and Chiu: the angle within a square's octant, t = pi/4 * (b / a) or its
+    complement), lifted to the hemisphere, in an orthonormal basis of n (Duff et al.
+    2017)."""
     u1 = (k + 0.5) / n_rays + r1
     u2 = _radical_inverse2(k) + r2
     u1 -= math.floor(u1)
@@ -81,13 +93,13 @@ def cosine_direction(k, n_rays, r1, r2, nx, ny, nz):  # pragma: no cover
         x = 0.0
         y = 0.0
     elif abs(a) > abs(b):
-        phi = 0.25 * math.pi * (b / a)
-        x = a * math.cos(phi)
-        y = a * math.sin(phi)
-    else:
-        phi = 0.5 * math.pi - 0.25 * math.pi * (a / b)
-        x = b * math.cos(phi)
-        y = b * math.sin(phi)
+        c, s = _cos_sin_octant(0.25 * math.pi * (b / a))
+        x = a * c
+        y = a * s
+    else:  # phi = pi/2 - t: cos phi = sin t, sin phi = cos t
+        c, s = _cos_sin_octant(0.25 * math.pi * (a / b))
+        x = b * s
+        y = b * c
     z = math.sqrt(max(0.0, 1.0 - x * x - y * y))
     sign = 1.0 if nz >= 0.0 else -1.0
     c = -1.0 / (sign + nz)
