@@ -77,12 +77,13 @@ def occluder_scenes(low: MeshArrays, high: MeshArrays, scenes: list, which: str,
                     quality: Callable[[int], str]) -> list:
     """The scene that occludes each bake group's secondary rays: the group's own
     (`which` "group": its samples see the parts their normals are baked from), or one
-    scene of the whole high-poly for every group ("all"; the groups' scenes themselves
-    when there is one group). Raises `BakeFailed` where Embree cannot be called directly
-    (secondary rays are traced by compiled loops only)."""
+    scene of the whole high-poly for every group ("all"; the groups' scene itself when
+    there is one holding every face). Raises `BakeFailed` where Embree cannot be called
+    directly (secondary rays are traced by compiled loops only)."""
     from .errors import BakeFailed
 
-    if which == "all" and len(scenes) > 1:
+    every = int(faces_with_area(high.positions, high.faces).sum())
+    if which == "all" and (len(scenes) > 1 or scenes[0].n_faces != every):
         whole, _ = build_scenes(low, high, False, quality)
         scenes = whole * len(scenes)
     if any(s.direct is None for s in scenes if s.n_faces):

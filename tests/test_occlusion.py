@@ -222,3 +222,20 @@ def test_batch_and_single_bakes_write_the_same_bytes(tmp_path, capsys) -> None:
         single = (tmp_path / "single" / f"wall_low_{name}.exr").read_bytes()
         assert (tmp_path / "batch" / f"wall_low_{name}.exr").read_bytes() == single, name
         assert (tmp_path / "batch2" / f"wall_low_{name}.exr").read_bytes() == single, name
+
+
+def test_occluders_are_the_samples_group_or_all() -> None:
+    """Bake groups: the floor (floor_low / floor_high) and the wall (wall_high, a group
+    with no low part). With --ao-occluders group (the default) the floor's rays see only
+    its own group: nothing occludes it; with all, the wall does, as the closed form."""
+    low, high = floor_and_wall()
+    low = MeshArrays(low.positions, low.faces, low.normals, low.uvs,
+                     np.zeros(2, np.int32), ["floor_low"])
+    high = MeshArrays(high.positions, high.faces, high.normals, None,
+                      np.array([0, 0, 1, 1], np.int32), ["floor_high", "wall_high"])
+    settings = bakecli.BakeSettings(size=SIZE, maps=("ao",), ao_distance=D)
+    own = bakecli.bake(low, high, settings).maps["ao"]
+    every = bakecli.bake(low, high, settings.replace(ao_occluders="all")).maps["ao"]
+    assert (own == 1.0).all()
+    x, _ = sample_points(4)
+    assert np.abs(every - ao_truth(x).mean(axis=-1)).mean() < 0.01
