@@ -67,11 +67,13 @@ class Comparison:
         return bool(self.stats.get("ok"))
 
 
-def load_map(path: str | os.PathLike) -> MapFile:
+def load_map(path: str | os.PathLike, work_per_texel: int = 0) -> MapFile:
     """Read a map file with `mapfile.read_map` (its metadata decides the encoding), with a
     warning for an 8/16-bit height map that carries no range (its heights are codes in
-    [0, 1], so a difference is in codes, not object units). Raises `InputError`."""
-    m = read_map(path)
+    [0, 1], so a difference is in codes, not object units). `work_per_texel`: bytes a
+    texel the caller needs beyond the map (`read_map`: a map that would not fit in
+    memory is refused before it is decoded). Raises `InputError`."""
+    m = read_map(path, work_per_texel=work_per_texel)
     if m.kind == "height" and m.units != "object":
         log.warning("%s: no bakecli:height_range metadata; heights read as codes in "
                     "[0, 1]", path)
@@ -80,12 +82,36 @@ def load_map(path: str | os.PathLike) -> MapFile:
 
 def angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle between vectors (..., 3), degrees, float32: atan2(|a x b|, a . b), which is
-    accurate near 0 (arccos of a dot product is not) and needs no normalisation."""
-    a = a.astype(np.float64)
-    b = b.astype(np.float64)
-    cross = np.linalg.norm(np.cross(a, b), axis=-1)
-    dot = np.einsum("...i,...i->...", a, b)
-    return np.degrees(np.arctan2(cross, dot)).astype(np.float32)
+    accurate near 0 (arccos of a dot product is not) and needs no normalisation. Works
+    in bands of about a million vectors, so an 8K map's float64 temporaries stay small.
+    NaN where either vector holds a NaN or an infinity."""
+    a = np.asarray(a)
+    b = np.asarray(b)
+    shape = np.broadcast_shapes(a.shape, b.shape)[:-1]
+    a = np.broadcast_to(a, shape + (3,)).reshape(-1, 3)
+    b = np.broadcast_to(b, shape + (3,)).reshape(-1, 3)
+    out = np.empty(len(a), np.float32)
+    step = 1 << 20
+    with np.errstate(invalid="ignore"):
+        for i in range(0, len(a), step):
+            x = a[i: i + step].astype(np.float64)
+            y = b[i: i + step].astype(np.float64)
+            cross = np.linalg.norm(np.cross(x, y), axis=-1)
+            dot = np.einsum("...i,...i->...", x, y)
+            out[i: i + step] = np.degrees(np.arctan2(cross, dot))
+    return out.reshape(shape)
+
+
+#: Bytes a texel `check` needs beyond the two decoded maps: the per-texel error, masks,
+#: the compared texels' float64 figures and their sorted copy, the heat map's colours
+#: (refused before decoding when they would not fit: `mapfile.read_map`).
+COMPARE_BYTES_PER_TEXEL = 24
+
+
+def nonfinite_texels(m: MapFile) -> np.ndarray:
+    """(H, W) bool: texels of `m` holding a NaN or an infinity (in any component)."""
+    bad = ~np.isfinite(m.values)
+    return bad.any(axis=-1) if m.kind == "normal" else bad
 
 
 def mesh_mask(mesh_path: str | os.PathLike, size: tuple[int, int]) -> np.ndarray:
@@ -136,57 +162,104 @@ def compare_maps(
         raise InputError("no covered texel to compare (both maps are background, or the "
                          "mesh's UVs cover nothing)", baked.path)
 
+    bad_a, bad_b = nonfinite_texels(baked), nonfinite_texels(reference)
+    bad = mask & (bad_a | bad_b)  # compared texels where either map is NaN or inf
+    good = mask & ~bad
     if baked.kind == "normal":
         err = angle_error(baked.values, reference.values)
         units = "degrees"
     else:  # heights (object units) and unit maps (values in [0, 1])
-        err = np.abs(baked.values - reference.values).astype(np.float32)
+        with np.errstate(invalid="ignore", over="ignore"):
+            err = np.abs(baked.values - reference.values).astype(np.float32)
         units = "object units" if baked.kind == "height" else "unit interval"
-    err = np.where(mask, err, np.float32(0))
-    sel = err[mask].astype(np.float64)
+    err[bad] = np.inf  # not a difference: the heat map marks them (`heat_colors`)
+    err[~mask] = 0
+    sel = err[good].astype(np.float64)
     stats: dict[str, Any] = {
         "kind": baked.kind,
         "map": baked.map_name or reference.map_name or baked.kind,
         "units": units,
         "size": list(baked.size),
         "texels": int(mask.sum()),
-        "mean": float(sel.mean()),
-        "p99": float(np.percentile(sel, 99)),
-        "max": float(sel.max()),
+        # the figures are over the compared texels both maps hold finite values at
+        "mean": float(sel.mean()) if sel.size else None,
+        "p99": float(np.percentile(sel, 99)) if sel.size else None,
+        "max": float(sel.max()) if sel.size else None,
+        "nonfinite": {"baked": int(bad_a.sum()), "reference": int(bad_b.sum()),
+                      "compared": int(bad.sum())},
     }
+    del sel
     failed = []
+    if bad.any():
+        failed.append(f"{int(bad.sum()):,} compared texels are NaN or infinite (baked "
+                      f"{int((mask & bad_a).sum()):,}, reference "
+                      f"{int((mask & bad_b).sum()):,})")
     if baked.kind == "normal":
         stats["limits"] = {"mean": float(max_mean_deg), "p99": float(max_p99_deg)}
     else:
         if max_height_err is None:
-            ref = reference.values[mask]
-            max_height_err = DEFAULT_HEIGHT_FRACTION * float(ref.max() - ref.min())
+            ref = reference.values[mask & ~bad_b]
+            max_height_err = (DEFAULT_HEIGHT_FRACTION * float(ref.max() - ref.min())
+                              if ref.size else 0.0)
         stats["limits"] = {"p99": float(max_height_err)}
     for figure, limit in stats["limits"].items():
-        if stats[figure] > limit:
+        if stats[figure] is not None and stats[figure] > limit:
             failed.append(f"{figure} {stats[figure]:.4g} > {limit:.4g} {units}")
     stats["failed"] = failed
     stats["ok"] = not failed
     return Comparison(err, mask, stats)
 
 
-def heat_colors(error: np.ndarray, mask: np.ndarray, scale: float) -> np.ndarray:
-    """(H, W, 3) uint8 heat map: error 0 -> dark blue ... `scale` and above -> yellow
-    (viridis); texels outside `mask` are black."""
-    t = np.clip(error / max(float(scale), 1e-30), 0.0, 1.0) * (len(_HEAT_ANCHORS) - 1)
+#: The heat map's colour of a compared texel where either map is NaN or infinite.
+NONFINITE_COLOR = (1.0, 0.0, 1.0)
+
+
+def heat_colors(error: np.ndarray, mask: np.ndarray, scale: float, *,
+                dtype: type = np.uint8) -> np.ndarray:
+    """(H, W, 3) heat map, uint8 codes (or `dtype` float32 values in [0, 1]): error 0 ->
+    dark blue ... `scale` and above -> yellow (viridis); texels outside `mask` are
+    black, an error that is not finite (either map NaN or inf there) magenta."""
+    with np.errstate(invalid="ignore"):
+        t = np.clip(error / max(float(scale), 1e-30), 0.0, 1.0) * (len(_HEAT_ANCHORS) - 1)
     stops = np.arange(len(_HEAT_ANCHORS), dtype=np.float32)
-    rgb = np.stack([np.interp(t, stops, _HEAT_ANCHORS[:, c]) for c in range(3)], axis=-1)
-    rgb[~mask] = 0.0
-    return np.rint(rgb * 255).astype(np.uint8)
+    as_float = np.dtype(dtype).kind == "f"
+    out = np.empty(error.shape + (3,), np.float32 if as_float else np.uint8)
+    top = 1.0 if as_float else 255
+    for c in range(3):  # one float64 channel at a time
+        value = np.interp(t, stops, _HEAT_ANCHORS[:, c])
+        out[..., c] = value if as_float else np.rint(value * 255)
+    out[~np.isfinite(error)] = np.asarray(NONFINITE_COLOR) * top
+    out[~mask] = 0
+    return out
+
+
+#: The file types a heat map can be written as (8-bit codes; an EXR holds float32
+#: colours in [0, 1], the same colours).
+HEATMAP_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
+
+
+def check_heatmap_path(path: str | os.PathLike) -> None:
+    """Refuse a --heatmap name whose type is not one of `HEATMAP_EXTENSIONS` (a usage
+    error, exit 2, before anything is read)."""
+    if Path(path).suffix.lower() not in HEATMAP_EXTENSIONS:
+        raise InputError(f"--heatmap {path}: a heat map is written as "
+                         f"{', '.join(e.lstrip('.') for e in HEATMAP_EXTENSIONS)} (by "
+                         "its name's extension)")
 
 
 def write_heatmap(path: str | os.PathLike, comparison: Comparison) -> Path:
-    """Write the comparison's heat map (8-bit, atomically). The colour scale tops out at
-    the p99 limit, so yellow means "at or over the limit"; the scale is in the metadata."""
+    """Write the comparison's heat map (atomically): 8-bit codes, or float32 colours in
+    an EXR. The colour scale tops out at the p99 limit, so yellow means "at or over the
+    limit"; the scale is in the metadata."""
     from .imagefile import write_image
 
+    check_heatmap_path(path)
     scale = comparison.stats["limits"]["p99"] or comparison.stats["max"] or 1.0
-    pixels = heat_colors(comparison.error, comparison.mask, scale)
+    if not np.isfinite(scale):
+        scale = comparison.stats["max"] or 1.0
+    exr = Path(path).suffix.lower() == ".exr"
+    pixels = heat_colors(comparison.error, comparison.mask, scale,
+                         dtype=np.float32 if exr else np.uint8)
     meta = {"bakecli:map": "heatmap", "bakecli:heat_scale": json.dumps(
         [0.0, scale]), "bakecli:heat_units": comparison.stats["units"]}
     return write_image(path, pixels, meta)

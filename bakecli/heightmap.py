@@ -115,9 +115,15 @@ def height_to_normal(
     return n.astype(np.float32)
 
 
+#: Bytes a texel `height_to_normal` needs (float64 heights, padded copy, slopes,
+#: normals and their lengths; a 4096 map peaked at 95 bytes a texel with its decoding):
+#: height2normal refuses a height map this would not fit for, before decoding it.
+NORMALS_BYTES_PER_TEXEL = 96
+
+
 def read_height_map(path: str | os.PathLike, *,
-                    height_range: tuple[float, float] | None = None
-                    ) -> tuple[np.ndarray, MapFile]:
+                    height_range: tuple[float, float] | None = None,
+                    work_per_texel: int = 0) -> tuple[np.ndarray, MapFile]:
     """Read a height map with `mapfile.read_map`: ((H, W) float32 heights, the `MapFile`).
 
     - EXR (float): the raw values, object units.
@@ -127,10 +133,12 @@ def read_height_map(path: str | os.PathLike, *,
       mapped back to lo + v * (hi - lo) object units, undoing the bake's normalisation.
 
     Only the first channel is read (R, or Y of a one-channel file). Row 0 is the top of
-    the texture (v = 1). Raises `InputError` naming the file when it is missing,
-    unreadable, not a height map or holds non-finite values.
+    the texture (v = 1). `work_per_texel`: bytes a texel the caller needs beyond the map
+    (`mapfile.read_map`). Raises `InputError` naming the file when it is missing,
+    unreadable, too large for the memory, not a height map or holds non-finite values.
     """
-    m = read_map(path, kind="height", height_range=height_range)
+    m = read_map(path, kind="height", height_range=height_range,
+                 work_per_texel=work_per_texel)
     height = m.values
     if not np.isfinite(height).all():
         bad = int((~np.isfinite(height)).sum())

@@ -23,6 +23,7 @@ import os
 import struct
 import zlib
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -274,12 +275,16 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
 
 
-def png_problem(path: str | os.PathLike) -> str | None:
+def png_problem(path: str | os.PathLike, *, header_only: bool = False) -> str | None:
     """Why the PNG file at `path` is incomplete or corrupt, or None: the signature, every
     chunk's length within the file and its CRC, IHDR first, IEND present, and the
     inflated image data exactly the length the header implies (non-interlaced:
     height x (1 + row bytes)). Reads the file once, inflating in 1 MiB pieces, without
-    libpng (whose error messages go to stderr)."""
+    libpng (whose error messages go to stderr).
+
+    header_only : check only what libpng reads when it opens the file for its header
+        (the chunks before the first IDAT, which must be there): cheap, for
+        `read_header`, where inflating a bomb's image data would take seconds."""
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         if f.read(8) != _PNG_SIGNATURE:
@@ -301,8 +306,12 @@ def png_problem(path: str | os.PathLike) -> str | None:
             if header is None and kind != b"IHDR":
                 return "is corrupt (it does not start with IHDR)"
             if kind == b"IHDR":
-                header = struct.unpack(">IIBBBBB", data[:13])
+                if length != 13:
+                    return "is corrupt (its IHDR chunk is not 13 bytes)"
+                header = struct.unpack(">IIBBBBB", data)
             elif kind == b"IDAT":
+                if header_only:
+                    return None
                 try:
                     while data and not inflate.eof:
                         raw += len(inflate.decompress(data, 1 << 20))
@@ -310,6 +319,8 @@ def png_problem(path: str | os.PathLike) -> str | None:
                 except zlib.error:
                     return "is corrupt (its image data does not inflate)"
             ended = kind == b"IEND"
+    if header_only:
+        return "is corrupt (it holds no image data, IDAT)"
     w, h, depth, colour, _, _, interlace = header
     if not inflate.eof:
         return "is truncated (its image data ends early)"
@@ -320,10 +331,47 @@ def png_problem(path: str | os.PathLike) -> str | None:
     return None
 
 
-def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, str], bool]:
-    """Read an image: (pixels (H, W, C) in the file's own dtype, metadata, is_float).
+@dataclass(frozen=True)
+class ImageHeader:
+    """What an image file's header says, read without decoding its pixels
+    (`read_header`).
 
-    Raises `InputError` naming the file when it is missing or unreadable.
+    width, height, channels : its size; channel_names as stored ("" names none).
+    dtype : the numpy dtype `read_image` decodes it to (float32 for float files, else
+        the stored integer type); `stored` OpenImageIO's name of the stored type
+        ("half", "float", "uint8", "uint16"); is_float: float pixels.
+    format_name : OpenImageIO's format name ("openexr", "png"); meta its attributes
+        as strings; is_png: the file is a PNG (by its name or its signature).
+    """
+
+    path: str
+    width: int
+    height: int
+    channels: int
+    channel_names: tuple[str, ...]
+    dtype: np.dtype
+    stored: str
+    is_float: bool
+    format_name: str
+    meta: dict[str, str]
+    is_png: bool
+
+    @property
+    def texels(self) -> int:
+        return self.width * self.height
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the decoded pixels (`read_image`'s array)."""
+        return self.texels * self.channels * self.dtype.itemsize
+
+
+def read_header(path: str | os.PathLike) -> ImageHeader:
+    """The header of the image at `path` (size, channels, type, attributes) without
+    decoding a pixel: what a reader checks before it decodes (`check_decode_memory`).
+
+    Raises `InputError` naming the file when it is missing, not a regular file, not an
+    image, or (a PNG) corrupt before its image data.
     """
     import OpenImageIO as oiio
 
@@ -335,28 +383,140 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, str], boo
     from .inputfile import MAX_IMAGE_BYTES, check_regular_file
 
     check_regular_file(p, "image", MAX_IMAGE_BYTES)
-    if p.suffix.lower() == ".png" or _has_png_signature(p):
-        problem = png_problem(p)  # before libpng, whose errors go to stderr
+    is_png = p.suffix.lower() == ".png" or _has_png_signature(p)
+    if is_png:
+        problem = png_problem(p, header_only=True)  # before libpng, whose errors go to stderr
         if problem:
             raise InputError(f"cannot read image (the file {problem})", p)
-    inp = oiio.ImageInput.open(str(p))
-    if inp is None:
-        msg = oiio.geterror().strip().splitlines()
-        raise InputError(f"cannot read image ({msg[0][:160] if msg else 'unknown format'})", p)
+    inp = _open_input(p)
     try:
         spec = inp.spec()
         fmt = spec.format.basetype
         is_float = fmt in (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
-        pixels = inp.read_image(format="float" if is_float else spec.format)
+        if is_float:
+            dtype = np.dtype(np.float32)
+        else:
+            dtype = {oiio.UINT8: np.uint8, oiio.INT8: np.int8, oiio.UINT16: np.uint16,
+                     oiio.INT16: np.int16, oiio.UINT32: np.uint32,
+                     oiio.INT32: np.int32}.get(fmt)
+            if dtype is None:
+                raise InputError(f"cannot read image (pixels of type {spec.format} are "
+                                 "not supported)", p)
+            dtype = np.dtype(dtype)
+        if spec.width < 1 or spec.height < 1 or spec.nchannels < 1:
+            raise InputError(f"cannot read image (its header declares "
+                             f"{spec.width}x{spec.height} pixels of {spec.nchannels} "
+                             "channels)", p)
+        return ImageHeader(
+            str(p), int(spec.width), int(spec.height), int(spec.nchannels),
+            tuple(str(n) for n in spec.channelnames), dtype, str(spec.format), is_float,
+            str(inp.format_name()), {a.name: str(a.value) for a in spec.extra_attribs},
+            is_png)
+    finally:
+        inp.close()
+
+
+def _open_input(p: Path):
+    """OpenImageIO's ImageInput of `p`, opened; `InputError` naming it when it cannot."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(p))
+    if inp is None:
+        msg = oiio.geterror().strip().splitlines()
+        raise InputError(f"cannot read image ({msg[0][:160] if msg else 'unknown format'})", p)
+    return inp
+
+
+#: Bytes a decoded image's reader needs per texel beyond its pixels, by default: the
+#: decoded values of a map (`mapfile.read_map`: float32 vectors and their temporaries).
+DECODE_BYTES_PER_TEXEL = 24
+#: Bytes the readers' process needs beyond the pixels, whatever their size (the
+#: decoder's buffers, numpy's temporaries of a row band).
+DECODE_RESERVE = 64 * 2**20
+
+
+def decode_memory_needed(header: ImageHeader, work_per_texel: int) -> int:
+    """Bytes decoding the image of `header` and using it takes: its pixels, then
+    `work_per_texel` bytes a texel for what the reader does with them."""
+    return header.nbytes + header.texels * work_per_texel + DECODE_RESERVE
+
+
+def memory_problem(need: int) -> str | None:
+    """Why `need` bytes would not fit in this process (the memory available, a cgroup's
+    limit included, and the address space left under ``ulimit -v``: `system.py`), or
+    None when they fit."""
+    from .system import address_space_left, available_cores, available_memory
+
+    avail = available_memory()
+    if avail and need > avail:
+        return f"this machine has {avail / 2**30:.2f} GiB available"
+    space = address_space_left(available_cores())
+    if space is not None and need > space:
+        return f"the address-space limit (ulimit -v) leaves {space / 2**30:.2f} GiB"
+    return None
+
+
+def check_decode_memory(header: ImageHeader, work_per_texel: int = DECODE_BYTES_PER_TEXEL
+                        ) -> None:
+    """Refuse, before a pixel is decoded, an image whose decoded pixels and the reader's
+    `work_per_texel` would not fit in the memory this process may use
+    (`memory_problem`). Raises `InputError` naming the file (exit 2): the size comes
+    from its header, so a small file that declares a huge image (a decompression bomb)
+    is refused in milliseconds instead of taking the machine's memory."""
+    need = decode_memory_needed(header, work_per_texel)
+    why = memory_problem(need)
+    if why:
+        raise InputError(
+            f"a {header.width}x{header.height} image of {header.channels} {header.stored} "
+            f"channels needs about {need / 2**30:.2f} GiB of memory to read; {why}",
+            header.path)
+
+
+def read_image(path: str | os.PathLike, *, work_per_texel: int = DECODE_BYTES_PER_TEXEL
+               ) -> tuple[np.ndarray, dict[str, str], bool]:
+    """Read an image: (pixels (H, W, C) in the file's own dtype, metadata, is_float).
+
+    The header is read first (`read_header`), and an image whose pixels and
+    `work_per_texel` bytes a texel (what the caller will do with them) would not fit in
+    memory is refused before it is decoded (`check_decode_memory`).
+    Raises `InputError` naming the file when it is missing, unreadable or too large.
+    """
+    header = read_header(path)
+    check_decode_memory(header, work_per_texel)
+    return decode_image(header)
+
+
+def decode_image(header: ImageHeader) -> tuple[np.ndarray, dict[str, str], bool]:
+    """The pixels of the image `read_header` gave `header` of: `read_image` without its
+    checks of the header (the caller made them)."""
+    p = Path(header.path)
+    if header.is_png:
+        problem = png_problem(p)  # before libpng, whose errors go to stderr
+        if problem:
+            raise InputError(f"cannot read image (the file {problem})", p)
+    inp = _open_input(p)
+    try:
+        spec = inp.spec()
+        if (spec.width, spec.height, spec.nchannels) != (
+                header.width, header.height, header.channels):
+            raise InputError("cannot read image (it changed while it was read)", p)
+        try:
+            pixels = inp.read_image(format="float" if header.is_float else spec.format)
+        except MemoryError:
+            raise InputError(f"out of memory reading a {header.width}x{header.height} "
+                             "image", p) from None
         if pixels is None:
-            raise InputError(f"cannot read image ({inp.geterror()[:160]})", p)
+            raise InputError(f"cannot read image ({_one_line(inp.geterror())[:160]})", p)
         meta = {a.name: str(a.value) for a in spec.extra_attribs}
     finally:
         inp.close()
     pixels = np.asarray(pixels)
     if pixels.ndim == 2:
         pixels = pixels[..., None]
-    return pixels, meta, is_float
+    if pixels.shape != (header.height, header.width, header.channels):
+        raise InputError(f"cannot read image (it decodes to {pixels.shape}, its header "
+                         f"says {header.height}x{header.width}x{header.channels})", p)
+    return pixels, meta, header.is_float
 
 
 def _has_png_signature(path: Path) -> bool:

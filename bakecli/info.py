@@ -1,51 +1,76 @@
 """info.py: what `bakecli info` shows of one map file (`describe_map`).
 
-The file's own terms (size, file format, channels, stored type, the stored values'
-ranges per channel, its attributes) come from the image itself (`imagefile.read_image`
-and OpenImageIO's header); what the values mean comes from `mapfile.read_map`, through
-`compare.load_map` (which warns of an 8/16-bit height map without a stored range): the
-kind, the normal encoding and the decoded ranges. An image that is not a map (a heat
-map, a foreign picture) is described without them. The ``bakecli:*`` metadata is shown
-with every value that is JSON parsed.
+The file's own terms (size, file format, channels, stored type, its attributes) come from
+its header (`imagefile.read_header`), read before a pixel is decoded; the stored values'
+ranges per channel from its pixels (`imagefile.decode_image`); what the values mean from
+`mapfile.decode_map` of those pixels (the file is decoded once): the kind, the normal
+encoding and the decoded ranges. An image that is not a map (a heat map, a foreign
+picture) is described without them. The ``bakecli:*`` metadata is shown with every value
+that is JSON parsed.
+
+An image whose pixels would not fit in the memory this process may use (a small file
+that declares a huge image) is described from its header alone: no ranges, and
+``values_not_read`` says why (a warning on stderr too). Ranges are over the finite
+values (None for a channel that holds none); NaN and infinite values are counted in
+``nonfinite``, a key present only when the file holds some.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 from typing import Any
 
+import numpy as np
+
 from .errors import InputError
+
+log = logging.getLogger("bakecli")
+
+
+def finite_range(values: np.ndarray) -> list[float | None]:
+    """[min, max] of the finite values of `values`, [None, None] when none is finite."""
+    finite = values[np.isfinite(values)] if values.dtype.kind == "f" else values
+    if not finite.size:
+        return [None, None]
+    return [float(finite.min()), float(finite.max())]
+
+
+def nonfinite_counts(values: np.ndarray) -> dict[str, int] | None:
+    """{"texels", "nan", "inf"}: texels (rows of the last axis) with any NaN or infinite
+    value, and the NaN and infinite values, or None when `values` holds none (or is
+    integer)."""
+    if values.dtype.kind != "f":
+        return None
+    nan = np.isnan(values)
+    inf = np.isinf(values)
+    n_nan, n_inf = int(nan.sum()), int(inf.sum())
+    if not n_nan and not n_inf:
+        return None
+    bad = (nan | inf).reshape(-1, values.shape[-1]).any(axis=1)
+    return {"texels": int(bad.sum()), "nan": n_nan, "inf": n_inf}
 
 
 def describe_map(path: str | os.PathLike) -> dict[str, Any]:
     """What `bakecli info` shows: size, file format, channels, stored type, per-channel
-    value ranges (stored and decoded), and the bake metadata (settings parsed)."""
-    import OpenImageIO as oiio
+    value ranges (stored and decoded), non-finite counts, and the bake metadata
+    (settings parsed)."""
+    from .imagefile import DECODE_BYTES_PER_TEXEL, check_decode_memory, decode_image, read_header
+    from .mapfile import decode_map
 
-    from .compare import load_map
-    from .imagefile import read_image
-
-    pixels, meta, is_float = read_image(path)
-    inp = oiio.ImageInput.open(str(path))
-    try:
-        spec = inp.spec()
-        file_format = inp.format_name()
-        names = list(spec.channelnames)
-        stored = str(spec.format)
-    finally:
-        inp.close()
-    h, w, c = pixels.shape
-    flat = pixels.reshape(-1, c)
+    header = read_header(path)
+    names = list(header.channel_names) if any(header.channel_names) else []
+    c = header.channels
     info: dict[str, Any] = {
         "path": str(path),
-        "size": [w, h],
-        "format": file_format,
+        "size": [header.width, header.height],
+        "format": header.format_name,
         "channels": names or [str(i) for i in range(c)],
-        "dtype": stored,
-        "ranges": {n: [float(flat[:, i].min()), float(flat[:, i].max())]
-                   for i, n in enumerate(names or range(c))} if flat.size else {},
+        "dtype": header.stored,
+        "ranges": {},
     }
+    meta = header.meta
     bake_meta: dict[str, Any] = {}
     for key in sorted(meta):
         if not key.startswith("bakecli:"):
@@ -60,18 +85,35 @@ def describe_map(path: str | os.PathLike) -> dict[str, Any]:
     others = {k: meta[k] for k in sorted(meta) if not k.startswith(("bakecli:", "oiio:"))}
     info["attributes"] = others
     try:
-        decoded = load_map(path)
+        # the stored pixels and the decoded map are held at once
+        check_decode_memory(header, 2 * DECODE_BYTES_PER_TEXEL)
+    except InputError as exc:
+        info["values_not_read"] = str(exc).removeprefix(f"{header.path}: ")
+        log.warning("%s; its values were not read", exc)
+        return info
+    pixels, meta, is_float = decode_image(header)
+    flat = pixels.reshape(-1, c)
+    info["ranges"] = {n: finite_range(flat[:, i])
+                      for i, n in enumerate(names or range(c))} if flat.size else {}
+    bad = nonfinite_counts(flat)
+    if bad:
+        info["nonfinite"] = bad
+    try:
+        decoded = decode_map(path, pixels, meta, is_float)
     except InputError:
         decoded = None
+    del pixels, flat
     if decoded is not None:
+        if decoded.kind == "height" and decoded.units != "object":
+            log.warning("%s: no bakecli:height_range metadata; heights read as codes in "
+                        "[0, 1]", path)
         v = decoded.values.reshape(-1, 3 if decoded.kind == "normal" else 1)
         info["kind"] = decoded.kind
         if decoded.kind == "normal":
             info["normal_encoding"] = decoded.encoding
-            info["decoded_ranges"] = {a: [float(v[:, i].min()), float(v[:, i].max())]
-                                      for i, a in enumerate("xyz")}
+            info["decoded_ranges"] = {a: finite_range(v[:, i]) for i, a in enumerate("xyz")}
         else:
             # one channel: a height (object units) or a unit map's value in [0, 1]
             label = "height" if decoded.kind == "height" else "value"
-            info["decoded_ranges"] = {label: [float(v.min()), float(v.max())]}
+            info["decoded_ranges"] = {label: finite_range(v)}
     return info

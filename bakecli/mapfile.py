@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .imagefile import quantize, read_image, write_image
+from .imagefile import DECODE_BYTES_PER_TEXEL, quantize, read_image, write_image
 from .maps import KINDS, kind_of
 from .maps.codecs import (
     NORMAL_ENCODING_KEY,
@@ -249,7 +249,8 @@ class MapFile:
 
 
 def read_map(path: str | os.PathLike, kind: str | None = None, *,
-             height_range: tuple[float, float] | None = None) -> MapFile:
+             height_range: tuple[float, float] | None = None,
+             work_per_texel: int = 0) -> MapFile:
     """Read a map and decode it by its metadata (see the module docstring).
 
     kind : "normal", "height" or "unit" to insist on one (an `InputError` for another),
@@ -259,11 +260,26 @@ def read_map(path: str | os.PathLike, kind: str | None = None, *,
         without ``bakecli:height_range`` stand for (checked as --height-range); without
         it such a map reads as codes in [0, 1] (`units` "normalised"). The file's own
         range wins.
+    work_per_texel : bytes a texel the caller needs beyond the decoded map (a comparison's
+        differences, a derived map), counted with the decoding's own
+        (`imagefile.DECODE_BYTES_PER_TEXEL`) when the header's size is checked against
+        the memory this process may use, before a pixel is decoded: a map that would not
+        fit is refused (`imagefile.check_decode_memory`).
 
-    Raises `InputError` naming the file when it is missing, unreadable, of the wrong kind,
-    or carries metadata that contradicts its pixels.
+    Raises `InputError` naming the file when it is missing, unreadable, too large for the
+    memory, of the wrong kind, or carries metadata that contradicts its pixels.
     """
-    pixels, meta, is_float = read_image(path)
+    pixels, meta, is_float = read_image(
+        path, work_per_texel=DECODE_BYTES_PER_TEXEL + work_per_texel)
+    return decode_map(path, pixels, meta, is_float, kind, height_range=height_range)
+
+
+def decode_map(path: str | os.PathLike, pixels: np.ndarray, meta: dict[str, str],
+               is_float: bool, kind: str | None = None, *,
+               height_range: tuple[float, float] | None = None) -> MapFile:
+    """`read_map` of pixels already read (`imagefile.read_image`'s (pixels, meta,
+    is_float) of the file at `path`), so a caller that needs the stored pixels too (info)
+    decodes the file once."""
     map_name = meta.get("bakecli:map", "")
     channels = pixels.shape[-1]
     map_kind = kind_of(map_name)

@@ -1,7 +1,10 @@
 """check.py: `bakecli check BAKED REFERENCE`, compare two maps for CI (bakecli.compare).
 
 Exit 0 when the difference is within the limits, 1 when it is not (after printing the
-figures), 2 when the maps cannot be compared (unreadable, different sizes or kinds).
+figures) or when a compared texel is NaN or infinite in either map, 2 when the maps
+cannot be compared (unreadable, too large for the memory, different sizes or kinds).
+The --json document is valid JSON whatever the data: a figure that is not finite (none
+when no compared texel is finite) is null.
 """
 
 from __future__ import annotations
@@ -26,8 +29,9 @@ from .options import echo_json, json_option
               help="Compare only texels covered by this mesh's UVs (the low-poly). "
               "Default: texels that are not background in either map.")
 @click.option("--heatmap", type=click.Path(dir_okay=False), default=None, metavar="OUT.png",
-              help="Write a heat map of the per-texel difference (yellow = at or over the "
-              "p99 limit, black = not compared).")
+              help="Write a heat map of the per-texel difference, .png, .exr or .tif "
+              "(yellow = at or over the p99 limit, black = not compared, magenta = NaN or "
+              "inf in either map).")
 @json_option
 def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_from,
             heatmap, as_json) -> None:
@@ -38,7 +42,14 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
       bakecli check out/crate_low_normal_tangent.exr ref/crate_low_normal_tangent.exr \\
           --max-mean-deg 0.5 --max-p99-deg 3 --mask-from crate_low.obj
     """
-    from ..compare import compare_maps, load_map, mesh_mask, write_heatmap
+    from ..compare import (
+        COMPARE_BYTES_PER_TEXEL,
+        check_heatmap_path,
+        compare_maps,
+        load_map,
+        mesh_mask,
+        write_heatmap,
+    )
     from ..errors import BakeFailed, InputError
 
     for name, value in (("--max-mean-deg", max_mean_deg), ("--max-p99-deg", max_p99_deg),
@@ -48,24 +59,53 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
     if heatmap:
         from ..samefile import refuse_overwrite
 
+        check_heatmap_path(heatmap)
         refuse_overwrite([heatmap], [baked, reference, mask_from], "compared file")
-    a = load_map(baked)
-    b = load_map(reference)
+    # the first map is checked for room for both maps and the comparison; the second,
+    # read once the first is in memory, for itself and the comparison
+    a = load_map(baked, work_per_texel=COMPARE_BYTES_PER_TEXEL + 16)
+    b = load_map(reference, work_per_texel=COMPARE_BYTES_PER_TEXEL)
     mask = mesh_mask(mask_from, a.size) if mask_from else None
-    result = compare_maps(a, b, mask=mask, max_mean_deg=max_mean_deg,
-                          max_p99_deg=max_p99_deg, max_height_err=max_height_err)
+    try:
+        result = compare_maps(a, b, mask=mask, max_mean_deg=max_mean_deg,
+                              max_p99_deg=max_p99_deg, max_height_err=max_height_err)
+    except MemoryError:
+        raise BakeFailed(f"{baked}: out of memory comparing two {a.size[0]}x{a.size[1]} "
+                         "maps") from None
     st = result.stats
     if heatmap:
         st["heatmap"] = str(write_heatmap(heatmap, result))
     if as_json:
-        echo_json({**st, "baked": str(baked), "reference": str(reference)})
+        echo_json(finite_or_null({**st, "baked": str(baked), "reference": str(reference)}))
     else:
         unit = "deg" if st["kind"] == "normal" else st["units"]
         limits = ", ".join(f"{k} <= {v:.4g}" for k, v in st["limits"].items())
         click.echo(f"{baked} vs {reference}: {st['map']} map, {st['texels']:,} texels")
-        click.echo(f"  mean {st['mean']:.4g}  p99 {st['p99']:.4g}  max {st['max']:.4g} {unit}")
+        if st["mean"] is None:
+            click.echo("  no compared texel is finite in both maps")
+        else:
+            click.echo(f"  mean {st['mean']:.4g}  p99 {st['p99']:.4g}  max {st['max']:.4g} "
+                       f"{unit}")
+        bad = st["nonfinite"]
+        if bad["baked"] or bad["reference"]:
+            click.echo(f"  NaN or inf texels: baked {bad['baked']:,}, reference "
+                       f"{bad['reference']:,} ({bad['compared']:,} compared)")
         click.echo(f"  {'ok' if result.ok else 'FAILED'}: limits {limits}")
         if heatmap:
             click.echo(f"  heat map: {st['heatmap']}")
     if not result.ok:
         raise BakeFailed(f"{baked}: differs from {reference}: " + "; ".join(st["failed"]))
+
+
+def finite_or_null(doc):
+    """`doc` with every float that is not finite (NaN, inf) replaced by None, so its JSON
+    holds no bare NaN or Infinity token (which is not JSON)."""
+    import math
+
+    if isinstance(doc, float):
+        return doc if math.isfinite(doc) else None
+    if isinstance(doc, dict):
+        return {k: finite_or_null(v) for k, v in doc.items()}
+    if isinstance(doc, (list, tuple)):
+        return [finite_or_null(v) for v in doc]
+    return doc

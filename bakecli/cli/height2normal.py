@@ -45,7 +45,7 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     Example:
       bakecli height2normal rock_height.exr -o rock_normal.png --strength 2 --wrap
     """
-    from ..heightmap import height_to_normal, read_height_map
+    from ..heightmap import NORMALS_BYTES_PER_TEXEL, height_to_normal, read_height_map
     from ..mapfile import conventions_metadata, write_map
 
     out = Path(out_path)
@@ -58,7 +58,7 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
 
     refuse_overwrite([out], [height], "input height map")
 
-    h, info = read_height_map(height)
+    h, info = read_height_map(height, work_per_texel=NORMALS_BYTES_PER_TEXEL)
     normals = height_to_normal(h, strength=strength, extent=ext, wrap=wrap, method=method,
                                y_down=bool(y_down))
     settings = {

@@ -25,8 +25,14 @@ def command(map_path, as_json) -> None:
     say = click.echo
     say(f"{info['path']}: {w}x{h} {info['format']}, {len(info['channels'])} channels "
         f"({','.join(info['channels'])}), {info['dtype']}")
+    if "values_not_read" in info:
+        say(f"  values not read: {info['values_not_read']}")
     for name, (lo, hi) in info["ranges"].items():
-        say(f"  {name}: stored values {lo:.6g} .. {hi:.6g}")
+        say(f"  {name}: stored values {_span(lo, hi)}")
+    if "nonfinite" in info:
+        bad = info["nonfinite"]
+        say(f"  non-finite: {bad['texels']:,} texels ({bad['nan']:,} NaN, {bad['inf']:,} inf "
+            "values)")
     if "normal_encoding" in info:
         how = {"encoded": "rgb = n*0.5+0.5", "raw": "raw vector"}[info["normal_encoding"]]
         recorded = "" if "normal_encoding" in info["bakecli"] else (
@@ -35,7 +41,7 @@ def command(map_path, as_json) -> None:
     if "kind" in info:
         for name, (lo, hi) in info["decoded_ranges"].items():
             unit = " object units" if info["kind"] == "height" else ""
-            say(f"  decoded {name}: {lo:.6g} .. {hi:.6g}{unit}")
+            say(f"  decoded {name}: {_span(lo, hi)}{unit}")
     meta = dict(info["bakecli"])
     settings = meta.pop("settings", None)
     if not meta and settings is None:
@@ -48,3 +54,8 @@ def command(map_path, as_json) -> None:
             say(f"    {key} = {json.dumps(value)}")
     for key, value in info["attributes"].items():
         say(f"  ({key}: {value})")
+
+
+def _span(lo: float | None, hi: float | None) -> str:
+    """"lo .. hi" of a finite range, or what stands for one whose values are all NaN/inf."""
+    return "no finite value" if lo is None else f"{lo:.6g} .. {hi:.6g}"
