@@ -106,7 +106,7 @@ def _fail_unless_written(dest: Path, tmp: str, ok: bool, out: Any, nbytes: int,
     import OpenImageIO as oiio
 
     if not ok:
-        err = out.geterror() or oiio.geterror()
+        err = _error_of(out) or _error_of(oiio)
         raise BakeFailed(f"{dest}: writing failed ({_one_line(err) or 'unknown error'})"
                          f"{_disk_space_hint(tmp, nbytes)}")
     why = problem()
@@ -115,12 +115,22 @@ def _fail_unless_written(dest: Path, tmp: str, ok: bool, out: Any, nbytes: int,
                          f"{_disk_space_hint(tmp, nbytes)}")
 
 
+def _error_of(source: Any) -> str:
+    """OpenImageIO's pending error message of `source` (the module, an ImageInput or an
+    ImageOutput), or a stand-in when it is not UTF-8 text (a corrupt file's bytes quoted
+    in it: pybind11 cannot hand it over)."""
+    try:
+        return source.geterror()
+    except UnicodeDecodeError:
+        return "an error whose message is not UTF-8 text (a corrupt file?)"
+
+
 def _oiio_reason() -> str:
     """OpenImageIO's own words on why it made no writer (e.g. a plugin that could not be
     loaded under ``ulimit -v``), as " (...)", or "" when it gave none."""
     import OpenImageIO as oiio
 
-    why = _one_line(oiio.geterror())[:160]
+    why = _one_line(_error_of(oiio))[:160]
     return f" ({why})" if why else ""
 
 
@@ -171,7 +181,7 @@ class ImageStream:
         if end > self.height:
             raise ValueError(f"{self.dest}: {end} rows written to an image of {self.height}")
         if len(pix) and not self._out.write_scanlines(self.rows, end, 0, pix):
-            err = self._out.geterror() or oiio.geterror()
+            err = _error_of(self._out) or _error_of(oiio)
             why = _one_line(err) or "unknown error"
             raise BakeFailed(f"{self.dest}: writing failed ({why})"
                              f"{_disk_space_hint(self.tmp, pix.nbytes)}")
@@ -200,7 +210,7 @@ def stream_image(path: str | os.PathLike, shape: tuple[int, ...], dtype: np.dtyp
                              f"{_oiio_reason()}", dest)
         if not out.open(tmp, spec):
             raise BakeFailed(f"{dest}: writing failed "
-                             f"({_one_line(out.geterror() or oiio.geterror())})")
+                             f"({_one_line(_error_of(out) or _error_of(oiio))})")
         stream = ImageStream(dest, tmp, out, full[0])
         try:
             yield stream
@@ -247,7 +257,7 @@ def _read_back_problem(path: str, shape: tuple[int, ...], pix: np.ndarray | None
     h, w, c = shape
     inp = oiio.ImageInput.open(path)
     if inp is None:
-        return f"cannot be read back ({_one_line(oiio.geterror())[:160]})"
+        return f"cannot be read back ({_one_line(_error_of(oiio))[:160]})"
     try:
         spec = inp.spec()
         if (spec.width, spec.height, spec.nchannels) != (w, h, c):
@@ -258,7 +268,7 @@ def _read_back_problem(path: str, shape: tuple[int, ...], pix: np.ndarray | None
             y1 = min(h, y0 + _VERIFY_ROWS)
             band = inp.read_scanlines(0, 0, y0, y1, 0, 0, c, format=spec.format)
             if band is None:
-                return f"cannot be read back ({_one_line(inp.geterror())[:160]})"
+                return f"cannot be read back ({_one_line(_error_of(inp))[:160]})"
             if bits is None:
                 continue
             band = np.asarray(band).reshape(y1 - y0, w, c)
@@ -410,10 +420,24 @@ def read_header(path: str | os.PathLike) -> ImageHeader:
         return ImageHeader(
             str(p), int(spec.width), int(spec.height), int(spec.nchannels),
             tuple(str(n) for n in spec.channelnames), dtype, str(spec.format), is_float,
-            str(inp.format_name()), {a.name: str(a.value) for a in spec.extra_attribs},
-            is_png)
+            str(inp.format_name()), _attributes(spec, p), is_png)
     finally:
         inp.close()
+
+
+def _attributes(spec, p: Path) -> dict[str, str]:
+    """The attributes of an image's `spec` as strings; `InputError` naming the file for
+    one that is not UTF-8 text (a corrupt header: OpenImageIO cannot hand it over)."""
+    meta = {}
+    for i, attr in enumerate(spec.extra_attribs):
+        try:
+            name = attr.name
+            meta[name] = str(attr.value)
+        except UnicodeDecodeError:
+            which = f"attribute {name!r}" if "name" in locals() else f"attribute {i + 1}"
+            raise InputError(f"cannot read image (its {which} is not UTF-8 text; a "
+                             "corrupt header?)", p) from None
+    return meta
 
 
 def _open_input(p: Path):
@@ -422,7 +446,7 @@ def _open_input(p: Path):
 
     inp = oiio.ImageInput.open(str(p))
     if inp is None:
-        msg = oiio.geterror().strip().splitlines()
+        msg = _error_of(oiio).strip().splitlines()
         raise InputError(f"cannot read image ({msg[0][:160] if msg else 'unknown format'})", p)
     return inp
 
@@ -506,8 +530,8 @@ def decode_image(header: ImageHeader) -> tuple[np.ndarray, dict[str, str], bool]
             raise InputError(f"out of memory reading a {header.width}x{header.height} "
                              "image", p) from None
         if pixels is None:
-            raise InputError(f"cannot read image ({_one_line(inp.geterror())[:160]})", p)
-        meta = {a.name: str(a.value) for a in spec.extra_attribs}
+            raise InputError(f"cannot read image ({_one_line(_error_of(inp))[:160]})", p)
+        meta = _attributes(spec, p)
     finally:
         inp.close()
     pixels = np.asarray(pixels)

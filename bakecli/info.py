@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 from typing import Any
 
@@ -27,6 +28,19 @@ import numpy as np
 from .errors import InputError
 
 log = logging.getLogger("bakecli")
+
+
+def finite_or_null(doc: Any) -> Any:
+    """`doc` with every float that is not finite (NaN, inf) replaced by None, so its JSON
+    holds no bare NaN or Infinity token, which is not JSON (Python's json writes them):
+    for the --json documents of check and info, whatever the data."""
+    if isinstance(doc, float):
+        return doc if math.isfinite(doc) else None
+    if isinstance(doc, dict):
+        return {k: finite_or_null(v) for k, v in doc.items()}
+    if isinstance(doc, (list, tuple)):
+        return [finite_or_null(v) for v in doc]
+    return doc
 
 
 def finite_range(values: np.ndarray) -> list[float | None]:

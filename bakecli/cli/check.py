@@ -76,6 +76,8 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
     if heatmap:
         st["heatmap"] = str(write_heatmap(heatmap, result))
     if as_json:
+        from ..info import finite_or_null
+
         echo_json(finite_or_null({**st, "baked": str(baked), "reference": str(reference)}))
     else:
         unit = "deg" if st["kind"] == "normal" else st["units"]
@@ -96,16 +98,3 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
     if not result.ok:
         raise BakeFailed(f"{baked}: differs from {reference}: " + "; ".join(st["failed"]))
 
-
-def finite_or_null(doc):
-    """`doc` with every float that is not finite (NaN, inf) replaced by None, so its JSON
-    holds no bare NaN or Infinity token (which is not JSON)."""
-    import math
-
-    if isinstance(doc, float):
-        return doc if math.isfinite(doc) else None
-    if isinstance(doc, dict):
-        return {k: finite_or_null(v) for k, v in doc.items()}
-    if isinstance(doc, (list, tuple)):
-        return [finite_or_null(v) for v in doc]
-    return doc

@@ -15,11 +15,11 @@ from .options import echo_json, json_option
 def command(map_path, as_json) -> None:
     """Show MAP's size, file format, channels, stored type, value ranges and the bake
     settings stored in its metadata."""
-    from ..info import describe_map
+    from ..info import describe_map, finite_or_null
 
     info = describe_map(map_path)
     if as_json:
-        echo_json(info)
+        echo_json(finite_or_null(info))
         return
     w, h = info["size"]
     say = click.echo

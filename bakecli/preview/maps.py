@@ -46,6 +46,9 @@ def read_maps(normal_path: str | os.PathLike | None,
         (OpenGL when neither is there).
     height_range : (lo, hi) object units for an 8/16-bit height map without
         ``bakecli:height_range``; otherwise such a map is refused (its units are unknown).
+
+    Raises `InputError` naming the file for a map that cannot be read, or a height map
+    of another size than the normal map.
     """
     from ..heightmap import read_height_map
     from ..mapfile import read_map
@@ -65,6 +68,11 @@ def read_maps(normal_path: str | os.PathLike | None,
             raise InputError("8/16-bit height map without bakecli:height_range: its units "
                              "are unknown; give --height-range LO,HI (object units)",
                              height_path)
+        if maps.normal is not None and height.shape != maps.normal.shape[:2]:
+            nh, nw = maps.normal.shape[:2]
+            raise InputError(f"height map is {height.shape[1]}x{height.shape[0]}, the normal "
+                             f"map {normal_path} is {nw}x{nh}: a preview applies maps of one "
+                             "size", height_path)
         maps.height = height
         if info.settings:
             maps.ray_normals = str(info.settings.get("ray_normals", maps.ray_normals))
