@@ -39,6 +39,11 @@ from .shading import encode_tangent, sample_frame
 
 #: Rows converted per band (plus the padding halo above and below).
 BAND_ROWS = 256
+#: Bytes a texel `bakecli convert` needs beyond the decoded source map: the converted
+#: vectors, the coverage and the encoded copy written (a 4096 EXR conversion peaked at
+#: 48 bytes a texel with the source's): a source this would not fit for is refused
+#: before it is decoded (`mapfile.read_map`).
+CONVERT_BYTES_PER_TEXEL = 32
 #: Input vectors shorter than this are "no normal" (a unit normal quantised to 8 bits
 #: stays within 1% of length 1; PNG-encoded zero decodes to about 0.007).
 MIN_LENGTH = 0.5

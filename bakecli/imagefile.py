@@ -8,7 +8,12 @@ sRGB-encoded). Row 0 of every array and file is the top of the texture (v = 1).
 Here: quantizing to 8/16-bit codes (`quantize`), the image header of a map file
 (`image_spec`), writing an image whole (`write_image`) or in row bands (`stream_image`),
 the read-back checks of a written image (`written_image_problem`, `png_problem`) and
-reading an image (`read_image`). Where and when the file lands is `bakecli.atomic`'s:
+reading an image (`read_image`): its header first (`read_header`, size, channels, type
+and attributes without a pixel decoded), whose decoded size is checked against the memory
+this process may use (`check_decode_memory`, `system.py`'s figures, as the bake's own
+memory check) before the pixels are decoded (`decode_image`), so that a small file which
+declares a huge image is refused in milliseconds, naming the file (exit 2).
+Where and when the file lands is `bakecli.atomic`'s:
 every write goes to a temp file of an `atomic.atomic_path`, is read back and checked
 (every PNG chunk's CRC, the zlib stream's exact length, the pixels equal to what was
 meant to be written), and is renamed over the destination only then, so a reader never

@@ -105,18 +105,21 @@ def describe_map(path: str | os.PathLike) -> dict[str, Any]:
         info["values_not_read"] = str(exc).removeprefix(f"{header.path}: ")
         log.warning("%s; its values were not read", exc)
         return info
-    pixels, meta, is_float = decode_image(header)
-    flat = pixels.reshape(-1, c)
-    info["ranges"] = {n: finite_range(flat[:, i])
-                      for i, n in enumerate(names or range(c))} if flat.size else {}
-    bad = nonfinite_counts(flat)
-    if bad:
-        info["nonfinite"] = bad
     try:
-        decoded = decode_map(path, pixels, meta, is_float)
-    except InputError:
-        decoded = None
-    del pixels, flat
+        pixels, meta, is_float = decode_image(header)
+        flat = pixels.reshape(-1, c)
+        info["ranges"] = {n: finite_range(flat[:, i])
+                          for i, n in enumerate(names or range(c))} if flat.size else {}
+        bad = nonfinite_counts(flat)
+        if bad:
+            info["nonfinite"] = bad
+        try:
+            decoded = decode_map(path, pixels, meta, is_float)
+        except InputError:
+            decoded = None
+        del pixels, flat
+    except MemoryError:  # the estimate fell short: still one line naming the file
+        raise InputError("out of memory reading the image's values", path) from None
     if decoded is not None:
         if decoded.kind == "height" and decoded.units != "object":
             log.warning("%s: no bakecli:height_range metadata; heights read as codes in "

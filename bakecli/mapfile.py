@@ -269,9 +269,13 @@ def read_map(path: str | os.PathLike, kind: str | None = None, *,
     Raises `InputError` naming the file when it is missing, unreadable, too large for the
     memory, of the wrong kind, or carries metadata that contradicts its pixels.
     """
-    pixels, meta, is_float = read_image(
-        path, work_per_texel=DECODE_BYTES_PER_TEXEL + work_per_texel)
-    return decode_map(path, pixels, meta, is_float, kind, height_range=height_range)
+    try:
+        pixels, meta, is_float = read_image(
+            path, work_per_texel=DECODE_BYTES_PER_TEXEL + work_per_texel)
+        return decode_map(path, pixels, meta, is_float, kind, height_range=height_range)
+    except MemoryError:  # the estimate fell short: still one line naming the file
+        raise InputError("out of memory decoding the map (more than this machine or "
+                         "its ulimit -v allows)", path) from None
 
 
 def decode_map(path: str | os.PathLike, pixels: np.ndarray, meta: dict[str, str],

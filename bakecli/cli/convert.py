@@ -85,7 +85,9 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
     if padding is not None and padding < 0:
         raise InputError(f"--padding {padding} must be >= 0 texels")
 
-    source = read_map(map_path, kind="normal")
+    from ..convert import CONVERT_BYTES_PER_TEXEL
+
+    source = read_map(map_path, kind="normal", work_per_texel=CONVERT_BYTES_PER_TEXEL)
     kind = source.map_name
     if kind == NORMAL_MAP_OF_SPACE[to]:
         raise InputError(f"map is already {to}-space ({kind}, from its metadata)", map_path)

@@ -59,8 +59,12 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     refuse_overwrite([out], [height], "input height map")
 
     h, info = read_height_map(height, work_per_texel=NORMALS_BYTES_PER_TEXEL)
-    normals = height_to_normal(h, strength=strength, extent=ext, wrap=wrap, method=method,
-                               y_down=bool(y_down))
+    try:
+        normals = height_to_normal(h, strength=strength, extent=ext, wrap=wrap,
+                                   method=method, y_down=bool(y_down))
+    except MemoryError:  # the estimate (heightmap.NORMALS_BYTES_PER_TEXEL) fell short
+        raise InputError(f"out of memory making the normals of a {h.shape[1]}x{h.shape[0]} "
+                         "height map", height) from None
     settings = {
         "command": "height2normal", "source": str(height), "strength": strength,
         "extent": list(ext), "wrap": bool(wrap), "method": method, "y_down": bool(y_down),
