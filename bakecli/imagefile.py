@@ -290,6 +290,27 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
 
 
+#: Bit depths each PNG colour type allows, and libpng's largest width and height (its
+#: default user limits: beyond them it prints "libpng error" on stderr and fails).
+_PNG_DEPTHS = {0: (1, 2, 4, 8, 16), 2: (8, 16), 3: (1, 2, 4, 8), 4: (8, 16), 6: (8, 16)}
+_PNG_MAX_SIDE = 1_000_000
+
+
+def _ihdr_problem(w: int, h: int, depth: int, colour: int, compression: int,
+                  filtering: int, interlace: int) -> str | None:
+    """What is wrong with a PNG's IHDR fields, as libpng would refuse them, or None."""
+    if not (1 <= w <= _PNG_MAX_SIDE and 1 <= h <= _PNG_MAX_SIDE):
+        return (f"declares a {w}x{h} image (PNG readers take 1 to {_PNG_MAX_SIDE:,} "
+                "pixels a side)")
+    if colour not in _PNG_DEPTHS:
+        return f"declares colour type {colour}, which PNG does not define"
+    if depth not in _PNG_DEPTHS[colour]:
+        return f"declares {depth}-bit samples, which colour type {colour} does not allow"
+    if compression or filtering or interlace not in (0, 1):
+        return "declares a compression, filter or interlace method PNG does not define"
+    return None
+
+
 def png_problem(path: str | os.PathLike, *, header_only: bool = False) -> str | None:
     """Why the PNG file at `path` is incomplete or corrupt, or None: the signature, every
     chunk's length within the file and its CRC, IHDR first, IEND present, and the
@@ -324,6 +345,9 @@ def png_problem(path: str | os.PathLike, *, header_only: bool = False) -> str | 
                 if length != 13:
                     return "is corrupt (its IHDR chunk is not 13 bytes)"
                 header = struct.unpack(">IIBBBBB", data)
+                problem = _ihdr_problem(*header)
+                if problem:
+                    return f"is corrupt (its IHDR {problem})"
             elif kind == b"IDAT":
                 if header_only:
                     return None

@@ -398,8 +398,8 @@ def _png_chunks(data: bytes) -> list[tuple[int, bytes]]:
 
 def inflate_png(data: bytes, width: int, height: int) -> bytes:
     """`data` with its IHDR declaring `width` x `height` (CRC made right)."""
-    pos = _png_chunks(data)[0][0]
-    body = struct.pack(">II", width, height) + data[pos + 16:pos + 25]
+    pos = _png_chunks(data)[0][0]  # length, "IHDR", width, height, 5 bytes, CRC
+    body = struct.pack(">II", width, height) + data[pos + 16:pos + 21]
     return data[:pos] + _chunk(b"IHDR", body) + data[pos + 25:]
 
 
@@ -428,8 +428,15 @@ def mutants(name: str, data: bytes, rng: random.Random) -> list[tuple[str, bytes
                 rng.randrange(len(data))
             flipped[at] ^= 1 << rng.randrange(8)
         found.append((f"{name}-flip{i}", bytes(flipped)))
+    if name.endswith("png"):  # IHDR fields changed with the CRC made right: libpng's turn
+        pos = _png_chunks(data)[0][0]
+        for i in range(10):
+            body = bytearray(data[pos + 8:pos + 21])
+            body[rng.randrange(13)] = rng.randrange(256)
+            found.append((f"{name}-ihdr{i}", data[:pos] + _chunk(b"IHDR", bytes(body))
+                          + data[pos + 25:]))
     sizes = [(16384, 16384), (1 << 20, 1 << 20), (65536, 1), (2**31 - 1, 2**31 - 1),
-             (100000, 100000)]
+             (100000, 100000), (8192, 8192)]
     for i, (w, h) in enumerate(sizes):
         if name.endswith("png"):
             found.append((f"{name}-big{i}", inflate_png(data, w, h)))
@@ -439,7 +446,7 @@ def mutants(name: str, data: bytes, rng: random.Random) -> list[tuple[str, bytes
 
 
 def test_fuzz_image_readers(tmp_path):
-    # small real maps, each mutated 45 ways, each mutant through info and check (and
+    # small real maps, each mutated 45 ways (55 for a PNG), each mutant through info and check (and
     # height2normal for the height maps), in one child process under the address-space
     # limit: no exit but 0/1/2, no traceback, no stderr line without the prefix, bounded
     # time and memory
@@ -494,6 +501,19 @@ def test_fuzz_image_readers(tmp_path):
         if r["args"][0] == "check" and r["stdout"]:
             strict_json(r["stdout"])
     assert not problems, problems[:10]
+    # a header that declares a huge image is refused from the header: check exits 2, info
+    # describes the header (or refuses it), neither decodes it
+    big = [r for r in results if "-big" in r["args"][1] and r["args"][0] != "height2normal"]
+    assert len(big) == 2 * 6 * len(originals)
+    for r in big:
+        if r["args"][0] == "check" or r["code"] != 0:
+            assert r["code"] == 2, r
+        else:
+            assert "values were not read" in r["stderr"], r
+    refused_by_size = sum("GiB of memory to read" in r["stderr"] for r in big)
+    report(f"fuzz: {len(big)} runs of header-inflated files, {refused_by_size} refused by "
+           "the memory estimate, the others by the readers' own header checks")
+    assert refused_by_size >= 4 * 5  # the PNGs' 16384 to 2^31 - 1 at least
     assert slowest["seconds"] < 5 and rss < MAX_RSS
     assert exits[2] > 0 and exits[0] > 0  # the mutants were read and refused, both
     # nothing half-written: every height2normal output is a whole map or absent
