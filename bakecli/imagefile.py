@@ -503,7 +503,9 @@ def memory_problem(need: int) -> str | None:
     avail = available_memory()
     if avail and need > avail:
         return f"this machine has {avail / 2**30:.2f} GiB available"
-    space = address_space_left(available_cores())
+    # the decoders' threads (OpenImageIO's pool) reserve address space too; a few count,
+    # not one a core (at 64 cores, 4.5 GiB: no image would be read under ulimit -v 4G)
+    space = address_space_left(min(4, available_cores()))
     if space is not None and need > space:
         return f"the address-space limit (ulimit -v) leaves {space / 2**30:.2f} GiB"
     return None
