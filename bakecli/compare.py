@@ -15,7 +15,8 @@ a mask of covered texels: normal maps by the angle between the vectors (degrees)
 and unit maps by the absolute difference (object units, "unit interval"). The mask is the
 low-poly's UV coverage when a mesh is given, else every texel that is not background in
 either map (`MapFile.foreground`: the background is what the bake leaves where no UV
-triangle lies, `mapfile.BACKGROUNDS`).
+triangle lies, `mapfile.BACKGROUNDS`). A compared texel that is NaN or infinite in either
+map fails the comparison; the figures are over the others.
 What `bakecli info` shows of one map is `bakecli.info.describe_map`.
 """
 
@@ -55,7 +56,10 @@ class Comparison:
     error : (H, W) float32, degrees (normal maps) or object units (height maps); 0
         outside `mask`.
     mask : (H, W) bool, the texels compared.
-    stats : kind, units, texels, mean, p99, max, limits, failed (list of reasons) and ok.
+    stats : kind, units, texels, mean, p99, max (over the compared texels both maps hold
+        finite values at; None when none does), nonfinite (texels holding a NaN or an
+        infinity: "baked", "reference", and "compared" of either), limits, failed (list
+        of reasons: a compared non-finite texel is one) and ok.
     """
 
     error: np.ndarray
