@@ -69,9 +69,9 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
     try:
         result = compare_maps(a, b, mask=mask, max_mean_deg=max_mean_deg,
                               max_p99_deg=max_p99_deg, max_height_err=max_height_err)
-    except MemoryError:
-        raise BakeFailed(f"{baked}: out of memory comparing two {a.size[0]}x{a.size[1]} "
-                         "maps") from None
+    except MemoryError:  # the estimate (COMPARE_BYTES_PER_TEXEL) fell short
+        raise InputError(f"out of memory comparing two {a.size[0]}x{a.size[1]} maps",
+                         baked) from None
     st = result.stats
     if heatmap:
         st["heatmap"] = str(write_heatmap(heatmap, result))
@@ -97,4 +97,3 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
             click.echo(f"  heat map: {st['heatmap']}")
     if not result.ok:
         raise BakeFailed(f"{baked}: differs from {reference}: " + "; ".join(st["failed"]))
-
