@@ -45,7 +45,7 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     Example:
       bakecli height2normal rock_height.exr -o rock_normal.png --strength 2 --wrap
     """
-    from ..heightmap import height_to_normal, read_height_map
+    from ..heightmap import NORMALS_BYTES_PER_TEXEL, height_to_normal, read_height_map
     from ..mapfile import conventions_metadata, write_map
 
     out = Path(out_path)
@@ -58,9 +58,13 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
 
     refuse_overwrite([out], [height], "input height map")
 
-    h, info = read_height_map(height)
-    normals = height_to_normal(h, strength=strength, extent=ext, wrap=wrap, method=method,
-                               y_down=bool(y_down))
+    h, info = read_height_map(height, work_per_texel=NORMALS_BYTES_PER_TEXEL)
+    try:
+        normals = height_to_normal(h, strength=strength, extent=ext, wrap=wrap,
+                                   method=method, y_down=bool(y_down))
+    except MemoryError:  # the estimate (heightmap.NORMALS_BYTES_PER_TEXEL) fell short
+        raise InputError(f"out of memory making the normals of a {h.shape[1]}x{h.shape[0]} "
+                         "height map", height) from None
     settings = {
         "command": "height2normal", "source": str(height), "strength": strength,
         "extent": list(ext), "wrap": bool(wrap), "method": method, "y_down": bool(y_down),
