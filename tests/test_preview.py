@@ -355,3 +355,28 @@ def test_normal_mode_decodes_in_the_frames_the_bake_used(heightfield, bitangent)
     for name in ("position", "normal", "ray_normal", "tangent", "sign", "bitangent"):
         assert np.array_equal(getattr(p._frames, name), getattr(baked, name)), name
         assert np.array_equal(getattr(p._frames, name), getattr(low_frames(low), name)), name
+
+
+def test_an_ao_map_darkens_the_ambient_term_only():
+    """Light from behind the quad: only the ambient term lights it, albedo * ambient *
+    ao, with ao the map's value at the pixel's uv (a left-right ramp here); lit from the
+    front the key light is not darkened."""
+    low = unit_quad()
+    center, radius = frame_mesh(low)
+    cam = orbit_camera(center, radius, azimuth=0, elevation=90, size=SIZE)
+    ramp = np.tile(np.linspace(0.0, 1.0, 64, dtype=np.float32), (64, 1))
+    maps = PreviewMaps(ao=ramp)
+    albedo = (0.5, 0.5, 0.5)
+    back = Shading(light=(0, 0, -1), albedo=albedo, ambient=0.4, specular=0.0)
+    dark = Previewer(low, maps, cam, back).render("flat")
+    plain = Previewer(low, PreviewMaps(), cam, back).render("flat")
+    w, h = SIZE
+    row = dark.color[h // 2, :, 0][dark.mask[h // 2]]
+    assert np.allclose(plain.color[h // 2, :, 0][plain.mask[h // 2]], 0.5 * 0.4, atol=1e-6)
+    quarter = len(row) // 4  # the ramp rises left to right (the map wraps at its edges)
+    inner = row[quarter:-quarter]
+    assert (np.diff(inner) > 0).all() and inner[0] < 0.3 * 0.2 < 0.7 * 0.2 < inner[-1]
+    assert abs(row[len(row) // 2] - 0.2 * 0.5) < 0.2 / 64  # ao 0.5 in the middle
+    front = Shading(light=(0, 0, 1), albedo=albedo, ambient=0.0, specular=0.0)
+    lit = Previewer(low, maps, cam, front).render("flat")
+    np.testing.assert_allclose(lit.color[h // 2, w // 2], 0.5, atol=1e-6)

@@ -23,6 +23,7 @@ class PreviewMaps:
     height : (H, W) float32, object units, positive outward, or None.
     ray_normals : a `--ray-normals` choice: the direction the heights were measured along.
     tangent_basis : "mikktspace" or "mikktspace-blender", as baked (`tangents`).
+    ao : (H, W) float32 ambient occlusion, 1 = open, or None.
     """
 
     normal: np.ndarray | None = None
@@ -32,13 +33,16 @@ class PreviewMaps:
     height: np.ndarray | None = None
     ray_normals: str = BakeSettings.ray_normals
     tangent_basis: str = "mikktspace"
+    ao: np.ndarray | None = None
 
 
 def read_maps(normal_path: str | os.PathLike | None,
               height_path: str | os.PathLike | None = None, *,
               space: str | None = None, y_down: bool | None = None,
-              height_range: tuple[float, float] | None = None) -> PreviewMaps:
-    """Read a normal map and/or a height map with what their metadata says about them.
+              height_range: tuple[float, float] | None = None,
+              ao_path: str | os.PathLike | None = None) -> PreviewMaps:
+    """Read a normal map, a height map and/or an ao map with what their metadata says
+    about them.
 
     space : "tangent" or "object"; None reads ``bakecli:map`` (normal-tangent or
         normal-object) and assumes tangent space for maps without it.
@@ -47,8 +51,10 @@ def read_maps(normal_path: str | os.PathLike | None,
     height_range : (lo, hi) object units for an 8/16-bit height map without
         ``bakecli:height_range``; otherwise such a map is refused (its units are unknown).
 
-    Raises `InputError` naming the file for a map that cannot be read, or a height map
-    of another size than the normal map.
+    ao_path : an ao map (`maps.kinds.ao`: read as a unit map, values in [0, 1]).
+
+    Raises `InputError` naming the file for a map that cannot be read, or a height or ao
+    map of another size than the normal map.
     """
     from ..heightmap import read_height_map
     from ..mapfile import read_map
@@ -76,6 +82,16 @@ def read_maps(normal_path: str | os.PathLike | None,
         maps.height = height
         if info.settings:
             maps.ray_normals = str(info.settings.get("ray_normals", maps.ray_normals))
+    if ao_path is not None:
+        ao = read_map(ao_path, kind="unit").values
+        shapes = [(n, m.shape[:2]) for n, m in ((normal_path, maps.normal),
+                                                (height_path, maps.height)) if m is not None]
+        for other, shape in shapes:
+            if ao.shape != shape:
+                raise InputError(f"ao map is {ao.shape[1]}x{ao.shape[0]}, the map {other} is "
+                                 f"{shape[1]}x{shape[0]}: a preview applies maps of one size",
+                                 ao_path)
+        maps.ao = ao
     return maps
 
 
