@@ -132,6 +132,26 @@ def hit_basis(hits, i, hf, u, v, high_normals, face_normals):  # pragma: no cove
     return px, py, pz, nx, ny, nz, gx, gy, gz
 
 
+@device
+def _fill_packet(start, m, W, n_rays, r1, r2, side, px, py, pz, nx, ny, nz, gx, gy, gz,
+                 eps, tfar, rf, ru, valid, lane_d, lane_below):  # pragma: no cover
+    """Lanes 0..m-1 of a packet: directions start..start+m-1 around side * n (side 1:
+    out of the surface, -1: into it), from p moved eps along side * g, reaching tfar;
+    a direction on the wrong side of the triangle's plane is marked in lane_below and
+    switched off. lane_d holds the directions."""
+    for j in range(W):
+        valid[j] = 0
+    for j in range(m):
+        dx, dy, dz = cosine_direction(start + j, n_rays, r1, r2, side * nx, side * ny,
+                                      side * nz)
+        lane_d[j, 0], lane_d[j, 1], lane_d[j, 2] = dx, dy, dz
+        lane_below[j] = side * (dx * gx + dy * gy + dz * gz) <= 0.0
+        set_ray(rf, ru, valid, W, j, px + side * eps * gx, py + side * eps * gy,
+                pz + side * eps * gz, dx, dy, dz, 0.0, tfar)
+        if lane_below[j]:
+            valid[j] = 0
+
+
 @njit(cache=True, nogil=True)
 def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, group,
                       handles, texel_base, high_normals, face_normals, frame_n, frame_t,
@@ -155,16 +175,8 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             bz = 0.0
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                for j in range(W):
-                    valid[j] = 0
-                for j in range(m):
-                    dx, dy, dz = cosine_direction(start + j, n_rays, r1, r2, nx, ny, nz)
-                    lane_d[j, 0], lane_d[j, 1], lane_d[j, 2] = dx, dy, dz
-                    lane_below[j] = dx * gx + dy * gy + dz * gz <= 0.0
-                    set_ray(rf, ru, valid, W, j, px + eps * gx, py + eps * gy,
-                            pz + eps * gz, dx, dy, dz, 0.0, ao_dist)
-                    if lane_below[j]:
-                        valid[j] = 0
+                _fill_packet(start, m, W, n_rays, r1, r2, 1.0, px, py, pz, nx, ny, nz, gx,
+                             gy, gz, eps, ao_dist, rf, ru, valid, lane_d, lane_below)
                 occluded_valid(handle, W, rf, valid, args)
                 for j in range(m):
                     if lane_below[j]:
@@ -201,15 +213,8 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             used = 0
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                for j in range(W):
-                    valid[j] = 0
-                for j in range(m):
-                    dx, dy, dz = cosine_direction(start + j, n_rays, r1, r2, -nx, -ny, -nz)
-                    lane_below[j] = dx * gx + dy * gy + dz * gz >= 0.0
-                    set_ray(rf, ru, valid, W, j, px - eps * gx, py - eps * gy,
-                            pz - eps * gz, dx, dy, dz, 0.0, thick_dist)
-                    if lane_below[j]:
-                        valid[j] = 0
+                _fill_packet(start, m, W, n_rays, r1, r2, -1.0, px, py, pz, nx, ny, nz, gx,
+                             gy, gz, eps, thick_dist, rf, ru, valid, lane_d, lane_below)
                 trace_valid(handle, W, rf, valid, args)
                 for j in range(m):
                     if lane_below[j]:

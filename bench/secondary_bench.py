@@ -23,7 +23,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from bakecli.embree import occluded_valid, set_ray
+from bakecli.embree import occluded_valid
 from bakecli.secondary import cosine_direction, hit_basis, sample_rotation
 
 HERE = Path(__file__).resolve().parent
@@ -48,17 +48,6 @@ def _emit(hits, texel, sample, hit_face, hit_u, hit_v, high_normals, face_normal
             dirs[m, 0], dirs[m, 1], dirs[m, 2] = dx, dy, dz
             m += 1
     return m
-
-
-@numba.njit(nogil=True)
-def _pack(origins, dirs, dist, W, buf):
-    ru = buf.view(np.uint32)
-    valid = np.zeros(W, np.int32)
-    for i in range(origins.shape[0]):
-        base = (i // W) * 22 * W
-        set_ray(buf[base: base + 22 * W], ru[base: base + 22 * W], valid, W, i % W,
-                origins[i, 0], origins[i, 1], origins[i, 2], dirs[i, 0], dirs[i, 1],
-                dirs[i, 2], 0.0, dist)
 
 
 @numba.njit(nogil=True)
@@ -98,6 +87,9 @@ def measure(low_path: Path, high_path: Path, size: int = SIZE, runs: int = 3) ->
             secondary.shade_secondary = real
         stage.append(result.stats["timings"]["secondary"])
     tiles = list(recorded)
+    from bench import _raw_kernels
+
+    pack = _raw_kernels()["pack"]  # the primary rays' packer (bench.py)
     W = packet_width()
     rays = []
     for hits, texel, sample, hf, hu, hv, _, base, hn, fn, kw in tiles:
@@ -135,7 +127,7 @@ def measure(low_path: Path, high_path: Path, size: int = SIZE, runs: int = 3) ->
             blob = np.zeros(words + 16 * W, np.float32)
             off = ((4 * W - blob.ctypes.data % (4 * W)) % (4 * W)) // 4
             buf = blob[off: off + words]
-            _pack(origins, dirs, np.float32(dist), W, buf)
+            pack(origins, dirs, np.full(len(origins), dist, np.float32), W, buf)
             jobs.append((buf, len(origins)))
         with ThreadPoolExecutor(threads) as pool:
             raw = min(raw, sum(pool.map(trace, jobs)) / threads)
