@@ -68,3 +68,18 @@ def test_normals_and_heights_round_trip() -> None:
     np.testing.assert_allclose(-2 + pixels / 65535 * 5, h, atol=2.5 / 65535)
     assert HEIGHTS.needs_whole_map("png", None) and not HEIGHTS.needs_whole_map("exr", None)
     assert not UNIT.needs_whole_map("png", None)
+
+
+def test_the_kinds_load_without_numpy() -> None:
+    """settings.py reads the kinds, and `bakecli --help` imports settings: the kinds and
+    their codecs must not import numpy (it would put 0.2-0.3 s of imports before the CLI
+    installs its signal handlers, where a SIGINT ends in a traceback)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom bakecli.cli.main import main\ntry:\n    main(["--help"])\n"
+            "except SystemExit:\n    pass\nimport bakecli.maps, bakecli.settings\n"
+            "print('numpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.stdout.strip().splitlines()[-1] == "False", out.stdout + out.stderr

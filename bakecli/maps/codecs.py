@@ -18,12 +18,12 @@ Row 0 is the top of the texture (v = 1) in every array and file.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
-from ..imagefile import quantize
+
+if TYPE_CHECKING:  # imported by settings.py (so by `bakecli --help`): numpy on first use
+    import numpy as np
 
 #: How normal maps store their vectors: encoded rgb = n * 0.5 + 0.5 (the default, in every
 #: format, as engines and Blender decode any image) or the raw vector (EXR only).
@@ -50,6 +50,10 @@ class Codec:
                ) -> tuple[np.ndarray, dict[str, Any]]:
         """(stored pixels, the ``bakecli:`` attributes the encoding adds) for `data`,
         (H, W, 3) vectors or (H, W) values, in `fmt` ("exr"/"png") at `bit_depth`."""
+        import numpy as np
+
+        from ..imagefile import quantize
+
         if self.family == "normal":
             if fmt == "png" and normal_encoding != "encoded":
                 raise InputError(f"--normal-encoding {normal_encoding} applies to EXR "
@@ -85,6 +89,10 @@ def encode_normals(normals: np.ndarray, fmt: str, bit_depth: int,
     (32) or float16 (16) of n * 0.5 + 0.5 ("encoded"), or of n itself ("raw"). The encoded
     float is computed in float32 and rounded once to the stored type, in row chunks.
     """
+    import numpy as np
+
+    from ..imagefile import quantize
+
     if encoding not in NORMAL_ENCODINGS:
         raise ValueError(f"encoding must be one of {NORMAL_ENCODINGS}, got {encoding!r}")
     if fmt != "exr":
@@ -107,6 +115,8 @@ def decode_normals(pixels: np.ndarray, is_float: bool, encoding: str) -> np.ndar
     """Stored pixel values (file dtype: float, or uint8/uint16 codes) -> (H, W, 3) float32
     vectors, not renormalised: ``2 * c - 1`` for encoded values c in [0, 1], the values
     themselves for raw ones."""
+    import numpy as np
+
     rgb = pixels[..., :3]
     if not is_float:
         top = np.float32(np.iinfo(rgb.dtype).max)
@@ -120,6 +130,8 @@ def decode_normals(pixels: np.ndarray, is_float: bool, encoding: str) -> np.ndar
 def decode_unit(plane: np.ndarray, is_float: bool) -> np.ndarray:
     """Stored values of a `UNIT` map (float, or uint8/uint16 codes) -> (H, W) float32 in
     [0, 1]: codes divided by 2^bits - 1, floats as they are."""
+    import numpy as np
+
     if is_float:
         return plane.astype(np.float32)
     return (plane.astype(np.float64) / float(np.iinfo(plane.dtype).max)).astype(np.float32)

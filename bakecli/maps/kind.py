@@ -19,10 +19,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from .codecs import Codec
+
+if TYPE_CHECKING:  # the kinds load with settings.py, before any command: no numpy here
+    import numpy as np
 
 #: Per-sample values the tile pass computes at a primary hit, by name: the high-poly's
 #: unit normal in object space, the same in the low-poly's tangent frame, the signed

@@ -9,14 +9,14 @@ UV islands from every covered texel, misses included: a texel whose rays all mis
 EXR stores the fraction, PNG the codes fraction * (2^bits - 1).
 """
 
-import numpy as np
-
 from ..codecs import UNIT
 from ..kind import COUNTS, FINAL, FROM_COVERED, MapKind
 
 
-def hit_fraction(hits: np.ndarray, cast: np.ndarray) -> np.ndarray:
-    """(n,) float32 hits / cast per texel, 0 where no sample was cast."""
+def hit_fraction(hits, cast):
+    """(n,) float32 hits / cast per texel (int arrays), 0 where no sample was cast."""
+    import numpy as np  # on first use: the kinds load with settings.py
+
     out = np.zeros(len(hits), np.float32)
     np.divide(hits, cast, out=out, where=cast > 0, casting="unsafe")
     return out
