@@ -77,7 +77,7 @@ def test_the_kinds_load_without_numpy() -> None:
     import subprocess
     import sys
 
-    code = ("import sys\nfrom bakecli.cli.main import main\ntry:\n    main(["--help"])\n"
+    code = ("import sys\nfrom bakecli.cli.main import main\ntry:\n    main(['--help'])\n"
             "except SystemExit:\n    pass\nimport bakecli.maps, bakecli.settings\n"
             "print('numpy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
