@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from .errors import BakeFailed, InputError
+from .fsnames import library_path
 from .interrupts import commit_guard, committed, on_interrupt_cleanup
 
 T = TypeVar("T")
@@ -80,6 +81,10 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
     knows its writer is alive. The file gets the usual mode for new files (0666 less the
     umask), not mkstemp's 0600, so a build farm's other users can read the maps.
 
+    A destination folder whose name is not UTF-8 (`-o o_\\xff`) is reached through
+    ``/proc/self/fd`` in the path yielded (`fsnames.library_path`): OpenImageIO takes
+    UTF-8 names only; the temp file's own name always is (`_temp_affixes`).
+
     Raises `InputError` naming the folder when it cannot be created or written.
     """
     dest = Path(dest)
@@ -100,7 +105,8 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
         with contextlib.suppress(OSError):
             os.fchmod(fd, 0o666 & ~_umask())
         try:
-            yield tmp
+            with library_path(tmp, create=True) as name:  # a folder name not UTF-8
+                yield name
             _fsync(tmp)
             batch = _batch.get()
             if batch is None:
@@ -116,8 +122,13 @@ def atomic_path(dest: str | os.PathLike) -> Iterator[str]:
 
 def _temp_affixes(dest: Path) -> tuple[str, str]:
     """mkstemp's prefix and suffix for the temp file of `dest`: ``.<stem>.`` and
-    ``.tmp<ext>`` around 8 random characters."""
-    return f".{dest.stem}.", f".tmp{dest.suffix}"
+    ``.tmp<ext>`` around 8 random characters; a byte of the name that is not UTF-8 is
+    ``_`` there (the writers, OpenImageIO, open the temp file by a UTF-8 name:
+    `fsnames.library_path`)."""
+    def utf8(text: str) -> str:
+        return "".join("_" if "\udc80" <= ch <= "\udcff" else ch for ch in text)
+
+    return f".{utf8(dest.stem)}.", f".tmp{utf8(dest.suffix)}"
 
 
 def check_name_lengths(paths: list[Path]) -> None:
@@ -145,8 +156,9 @@ def write_bytes_verified(tmp: str | os.PathLike, data: bytes | str) -> None:
     """Write `data` (str as UTF-8) to the temp file `tmp` of an `atomic_path` and check
     that the file holds exactly that many bytes, so that a short write cannot be
     renamed over anything (raises OSError, which `atomic_path` reports naming the
-    destination)."""
-    raw = data.encode() if isinstance(data, str) else data
+    destination). A file name in `data` that is not UTF-8 (surrogate escapes) is
+    written as the bytes it stands for (a --depfile names the files as they are)."""
+    raw = data.encode("utf-8", "surrogateescape") if isinstance(data, str) else data
     Path(tmp).write_bytes(raw)
     size = os.path.getsize(tmp)
     if size != len(raw):

@@ -115,8 +115,10 @@ def _fail(args: list[str], message: str, code: int, kind: str = "error: ") -> in
     """A failed run: ``bakecli: <kind><message>`` on stderr, and `code` to exit with; with --json
     also one document on stdout, {"ok": false, "error", "exit_code"}, unless the command
     printed its own (docs/pipelines.md promises a document on every exit)."""
+    from ..errors import shown
     from . import options
 
+    message = shown(message)  # one line: a file name's newline or bytes escaped
     click.echo(f"bakecli: {kind}{message}", err=True)
     if "--json" in args and not options.json_printed:
         options.echo_json({"ok": False, "error": message, "exit_code": code})

@@ -175,9 +175,12 @@ def say(text: str) -> None:
     and displace's figures), so it can be piped; everything about the run goes to stderr
     through here, and each file a command writes is one such line, ``bakecli: wrote
     PATH`` (bake and batch list every file they wrote; --json documents list them too,
-    under "files" or "file")."""
+    under "files" or "file"). The line stays one line: control characters and bytes of
+    a file name that are not UTF-8 are escaped (`errors.shown`)."""
+    from ..errors import shown
+
     if verbosity() >= 0:
-        click.echo(f"bakecli: {text}", err=True)
+        click.echo(f"bakecli: {shown(text)}", err=True)
 
 
 def _to_json(obj: Any) -> Any:
