@@ -89,8 +89,12 @@ def parse_manifest(data: dict[str, Any], base: Path, where: str = "manifest") ->
     """Jobs from a parsed manifest; relative paths resolve against `base`."""
     unknown = set(data) - {"defaults", "job"}
     if unknown:
-        raise InputError(f"unknown table(s) {', '.join(sorted(unknown))}; a manifest has "
-                         "[defaults] and [[job]] entries", where)
+        tables = sorted(k for k in unknown if isinstance(data[k], (dict, list)))
+        values = sorted(k for k in unknown if k not in tables)
+        words = ([f"unknown setting(s) {', '.join(values)} above the tables"] if values
+                 else []) + ([f"unknown table(s) {', '.join(tables)}"] if tables else [])
+        raise InputError(f"{'; '.join(words)}; a manifest has [defaults] and [[job]] "
+                         "entries, and settings go in them", where)
     defaults = data.get("defaults", {})
     entries = data.get("job", [])
     if not isinstance(defaults, dict):
@@ -144,9 +148,24 @@ def _norm(key: str) -> str:
     return key.strip().replace("-", "_")
 
 
+def _normed(table: dict, where: str, label: str) -> dict:
+    """`table`'s keys normalised (`_norm`); one setting spelt twice (``bit-depth`` and
+    ``bit_depth``) is an `InputError`, not one of them silently ignored."""
+    out: dict[str, Any] = {}
+    spelt: dict[str, str] = {}
+    for key, value in table.items():
+        norm = _norm(key)
+        if norm in spelt:
+            raise InputError(f"{label}: setting {key!r} is also given as {spelt[norm]!r}; "
+                             "give it once", where)
+        spelt[norm] = key
+        out[norm] = value
+    return out
+
+
 def _job(defaults: dict, entry: dict, base: Path, where: str, label: str) -> Job:
-    merged = {_norm(k): v for k, v in defaults.items()}
-    merged.update({_norm(k): v for k, v in entry.items()})
+    merged = _normed(defaults, where, "[defaults]")
+    merged.update(_normed(entry, where, label))
     for key in ("low", "high", "out"):
         if key not in merged:
             raise InputError(f"{label}: missing {key!r}", where)

@@ -193,7 +193,13 @@ def _to_json(obj: Any) -> Any:
 
 def load_config(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
     """--config FILE: TOML keys (option names, with - or _) become the command's defaults;
-    options given on the command line win."""
+    options given on the command line win.
+
+    The keys sit at the top of the file, or all in one ``[bake]`` table. Every key is
+    used or refused (`InputError`, exit 2, naming the key and the file): with a
+    ``[bake]`` table, a key above it or another table is an unknown setting (it would
+    be ignored); so is ``config`` (one file per bake), and one option given twice
+    (``bit-depth`` and ``bit_depth``)."""
     if not value:
         return value
     from ..settings import read_toml
@@ -201,6 +207,12 @@ def load_config(ctx: click.Context, param: click.Parameter, value: str | None) -
     path = Path(value)
     data = read_toml(path, "config file")
     if "bake" in data and isinstance(data["bake"], dict):
+        others = [k for k in data if k != "bake"]
+        if others:
+            key = others[0]
+            table = " (a table)" if isinstance(data[key], dict) else ""
+            raise InputError(f"unknown setting {key!r}{table} outside the [bake] table "
+                             "(with a [bake] table every setting goes in it)", path)
         data = data["bake"]
     # a key is an option's long name (out, bit-depth) or its parameter name (out_dir)
     known = {}
@@ -211,11 +223,18 @@ def load_config(ctx: click.Context, param: click.Parameter, value: str | None) -
                 known[opt.lstrip("-").replace("-", "_")] = p.name
     flags = {p.name for p in ctx.command.params
              if isinstance(p, click.Option) and (p.is_flag or p.type is click.BOOL)}
-    defaults = {}
+    defaults: dict[str, Any] = {}
+    keys: dict[str, str] = {}
     for key, val in data.items():
         name = known.get(key.replace("-", "_"))
-        if name is None:
-            raise InputError(f"unknown setting {key!r}", path)
+        if name is None or name == param.name:
+            raise InputError(f"unknown setting {key!r}"
+                             + (" (a config file cannot name another; give one --config)"
+                                if name == param.name else ""), path)
+        if name in keys:
+            raise InputError(f"setting {key!r} is also given as {keys[name]!r}; give it "
+                             "once", path)
+        keys[name] = key
         if name in flags and not isinstance(val, bool):
             raise InputError(f"setting {key!r} = {val!r} must be true or false", path)
         if isinstance(val, dict):
