@@ -154,7 +154,7 @@ def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
     try:
         import trimesh
 
-        gltf = _gltf_with_uv_materials(p) if p.suffix.lower() in (".glb", ".gltf") else None
+        gltf = _gltf_source(p, role) if p.suffix.lower() in (".glb", ".gltf") else None
         if gltf is None:
             loaded = trimesh.load(str(p), process=False, force=None)
         else:
@@ -219,14 +219,31 @@ def _strip_lists(data) -> list[np.ndarray]:
     return [np.asarray(row, dtype=np.int64).ravel() for row in column]
 
 
-def _gltf_with_uv_materials(p: Path):
-    """A file object of glTF/GLB `p` in which every primitive with TEXCOORD_0 has a
-    material, or None when all do already (load the file as it is).
+#: glTF extensions a file may require that change nothing bakecli reads (materials,
+#: textures, lights: the bake reads positions, normals, UVs and indices). Any other
+#: required extension is refused by name (the glTF rule for a loader that lacks one):
+#: trimesh reads no Draco or meshopt compression and no quantized attributes, and baked
+#: on with what it could not decode.
+GLTF_HARMLESS_EXTENSIONS = ("KHR_materials_", "KHR_texture_", "EXT_texture_",
+                            "KHR_lights_punctual", "KHR_xmp_json_ld")
+#: Mesh compressions, named as such in the message.
+_GLTF_COMPRESSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression",
+                      "KHR_meshopt_compression")
 
-    trimesh keeps a primitive's UVs only when the primitive has a material; a glTF
-    without materials is valid, and its UVs must not be dropped (the bake would unwrap
-    and its maps would not match the asset). The missing materials are added as one
-    default material ({}); the geometry is untouched.
+
+def _gltf_source(p: Path, role: str):
+    """The file object trimesh loads glTF/GLB `p` from, after the checks trimesh does
+    not make; `InputError` naming the file for what it would read wrong or word badly.
+
+    - the JSON (a .gltf file, a GLB's JSON chunk) must parse and be an object (random
+      bytes named .gltf were "FileNotFoundError: model.gltf");
+    - an extension in ``extensionsRequired`` outside `GLTF_HARMLESS_EXTENSIONS`
+      (Draco, meshopt) is refused by name (trimesh baked the undecoded data);
+    - a sparse accessor a primitive reads (its attributes or indices) is refused:
+      trimesh ignores the substitution and baked the base values;
+    - every primitive with TEXCOORD_0 gets a material: trimesh keeps a primitive's UVs
+      only when it has one, and a glTF without materials is valid; the missing ones are
+      added as one default material ({}), the geometry untouched.
     """
     import io
     import json
@@ -234,21 +251,35 @@ def _gltf_with_uv_materials(p: Path):
 
     data = p.read_bytes()
     glb = data[:4] == b"glTF"
+    fmt = "GLB" if glb else "glTF"
+    if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark, which trimesh refused
+        data = data[3:]
     try:
         if glb:
             length, kind = struct.unpack_from("<I4s", data, 12)
             if kind != b"JSON":
-                return None
+                raise ValueError("its first chunk is not JSON")
             doc = json.loads(data[20: 20 + length])
         else:
             doc = json.loads(data)
+    except (ValueError, struct.error, RecursionError) as exc:  # UnicodeDecodeError too
+        raise InputError(f"cannot read {role}: not a valid {fmt} file (not JSON: "
+                         f"{_one_line(exc)[:120]})", p) from None
+    if not isinstance(doc, dict):
+        raise InputError(f"cannot read {role}: not a valid {fmt} file (its JSON is a "
+                         f"{type(doc).__name__}, not an object)", p)
+    problem = _gltf_problem(doc)
+    if problem:
+        raise InputError(f"cannot read {role}: {problem}", p)
+    try:
         prims = [prim for mesh in doc.get("meshes", []) for prim in mesh.get("primitives", [])
                  if "TEXCOORD_0" in prim.get("attributes", {}) and "material" not in prim]
-    except (ValueError, struct.error, AttributeError, TypeError):
-        return None  # trimesh reports what is wrong with the file
+        if prims:
+            doc.setdefault("materials", []).append({"name": "bakecli-default"})
+    except (AttributeError, TypeError):
+        prims = []  # trimesh reports what is wrong with the file
     if not prims:
-        return None
-    doc.setdefault("materials", []).append({"name": "bakecli-default"})
+        return io.BytesIO(data)
     for prim in prims:
         prim["material"] = len(doc["materials"]) - 1
     text = json.dumps(doc).encode()
@@ -258,6 +289,37 @@ def _gltf_with_uv_materials(p: Path):
     rest = data[20 + length:]
     head = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + len(rest))
     return io.BytesIO(head + struct.pack("<I4s", len(text), b"JSON") + text + rest)
+
+
+def _gltf_problem(doc: dict) -> str | None:
+    """What in glTF document `doc` bakecli would read wrong (`_gltf_source`), or None.
+    Malformed parts (a list where an object belongs) are left to trimesh to word."""
+    required = doc.get("extensionsRequired", [])
+    for name in required if isinstance(required, list) else []:
+        if not isinstance(name, str) or name.startswith(GLTF_HARMLESS_EXTENSIONS):
+            continue
+        what = "a mesh compression, " if name in _GLTF_COMPRESSIONS else ""
+        return (f"it requires the glTF extension {name!r} ({what}which bakecli cannot "
+                "decode); export it without")
+    accessors = doc.get("accessors", [])
+    meshes = doc.get("meshes", [])
+    if not isinstance(accessors, list) or not isinstance(meshes, list):
+        return None
+    for m, mesh in enumerate(meshes):
+        prims = mesh.get("primitives", []) if isinstance(mesh, dict) else []
+        for prim in prims if isinstance(prims, list) else []:
+            if not isinstance(prim, dict):
+                continue
+            attributes = prim.get("attributes", {})
+            used = list(attributes.items()) if isinstance(attributes, dict) else []
+            used.append(("indices", prim.get("indices")))
+            for semantic, index in used:
+                if (isinstance(index, int) and 0 <= index < len(accessors)
+                        and isinstance(accessors[index], dict)
+                        and "sparse" in accessors[index]):
+                    return (f"accessor {index} ({semantic} of mesh {m}) is sparse, which "
+                            "bakecli does not read; export it without sparse accessors")
+    return None
 
 
 def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
@@ -588,6 +650,9 @@ def _corrupt_reason(p: Path, exc: Exception) -> str:
         detail = "not text or binary data of this format"
     elif isinstance(exc, IndexError):
         detail = "a face refers to a vertex the file does not have; truncated file?"
+    elif isinstance(exc, FileNotFoundError) and fmt in ("GLTF", "GLB"):  # a uri
+        name = exc.filename or _one_line(exc)
+        detail = f"a file it refers to does not exist: {Path(str(name)).name}"
     else:
         text = _one_line(str(exc))
         detail = f"{type(exc).__name__}: {text}" if len(text) < 24 else text
