@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
 from .errors import BakeFailed, InputError
 from .maps import KINDS
 from .mesh.meshio import MeshArrays, combine, load_mesh, validate_mesh
@@ -76,12 +78,44 @@ def load_inputs(low: MeshInput, high: MeshInput | list, settings: BakeSettings
     """(low-poly, high-poly, cage or None), loaded (`meshio.load_mesh`) or taken as given;
     a mesh built in memory gets the checks a file gets on load."""
     low_mesh = low if isinstance(low, MeshArrays) else load_mesh(low, role="low-poly")
+    if low_mesh.path:
+        refuse_flat_low_poly(low_mesh)  # before the high-poly's long load
     high_mesh = _load_high(high)
     cage_mesh = load_mesh(settings.cage, role="cage") if settings.cage else None
     for mesh, role in ((low_mesh, "low-poly"), (high_mesh, "high-poly")):
         if mesh.path == "":  # built in memory: give it the checks a file gets on load
             validate_mesh(mesh, role)
+    if not low_mesh.path:
+        refuse_flat_low_poly(low_mesh)
     return low_mesh, high_mesh, cage_mesh
+
+
+#: A triangle has no area when twice its area is at most this fraction of its longest
+#: edge squared: its corners are collinear (or two are one) to within float precision,
+#: whatever the mesh's scale.
+FLAT_TRIANGLE = 1e-12
+#: Faces judged at a time (bounded temporaries; a real low-poly stops at the first block).
+_FLAT_BLOCK = 1 << 16
+
+
+def refuse_flat_low_poly(low: MeshArrays) -> None:
+    """`InputError` naming the low-poly when none of its triangles has an area
+    (`FLAT_TRIANGLE`): collinear or repeated corners everywhere. Rays start from the
+    low-poly's surface, and such a mesh has none: the bake cast every ray along a line
+    and failed with "100% of rays missed ... try larger --front/--rear", a remedy that
+    cannot help. Some flat triangles among others are tolerated (they own no texels)."""
+    for start in range(0, len(low.faces), _FLAT_BLOCK):
+        tri = low.positions[low.faces[start: start + _FLAT_BLOCK]]
+        edges = tri[:, [1, 2, 0]] - tri
+        with np.errstate(all="ignore"):  # finite positions; their products may overflow
+            twice_area = np.linalg.norm(np.cross(edges[:, 0], -edges[:, 2]), axis=1)
+            longest = (edges ** 2).sum(axis=2).max(axis=1)
+            if (twice_area > FLAT_TRIANGLE * longest).any():
+                return
+    n = len(low.faces)
+    raise InputError(f"the low-poly's {'triangle has' if n == 1 else f'{n:,} triangles have'} "
+                     "no area (collinear or repeated corners): there is no surface to bake "
+                     "onto", low.path or None)
 
 
 def _load_high(high: MeshInput | list) -> MeshArrays:

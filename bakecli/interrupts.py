@@ -21,6 +21,7 @@ how many files were written when there were any.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -91,7 +92,9 @@ def call_interruptibly(fn: Callable[..., Any], *args: Any,
     printed on stderr (default: `interrupted_message`; None prints nothing).
     `until_exit`: keep handling signals this way after `fn` returned, while the process
     shuts down (the CLI: a SIGTERM just after the final renames still gets its line and
-    128 + signum, not the default action); otherwise the earlier handlers are put back.
+    128 + signum, not the default action; the CLI then ends with `exit_now`, before
+    the interpreter's finalization puts the default actions back); otherwise the
+    earlier handlers are put back.
     """
     if threading.current_thread() is not threading.main_thread():
         return fn(*args)
@@ -105,6 +108,7 @@ def call_interruptibly(fn: Callable[..., Any], *args: Any,
 
     saved = {sig: signal.getsignal(sig) for sig in HANDLED}
     worker = threading.Thread(target=work, name="bakecli-work", daemon=True)
+    late = False
     try:
         for sig, old in saved.items():
             if old is not signal.SIG_IGN:
@@ -112,18 +116,52 @@ def call_interruptibly(fn: Callable[..., Any], *args: Any,
         worker.start()
         while worker.is_alive():
             worker.join(POLL_S)
+        if until_exit:  # here, so that a signal while they are swapped is caught below
+            for sig, old in saved.items():
+                if old is not signal.SIG_IGN:
+                    signal.signal(sig, _late_handler)
+            late = True
     except (_Signalled, KeyboardInterrupt) as exc:
         signum = exc.signum if isinstance(exc, _Signalled) else signal.SIGINT
         _stop(signum, message or interrupted_message)
     finally:
         for sig, old in saved.items():
             if until_exit and old is not signal.SIG_IGN:
-                signal.signal(sig, _late_handler)
+                if not late:
+                    signal.signal(sig, _late_handler)
             elif old is not None:
                 signal.signal(sig, old)
     if "error" in outcome:
         raise outcome["error"]
     return outcome.get("value")
+
+
+def exit_now(code: int) -> None:
+    """End the process with `code` at once, as the console command does after its run:
+    the atexit functions run and stdout and stderr are flushed while the signal
+    handlers of `call_interruptibly(until_exit=True)` still hold, then `os._exit`.
+
+    The interpreter's own finalization would first put back the default signal actions
+    (CPython's signal module does so before it tears the modules down, which takes a
+    while with numba, llvmlite and Embree loaded): a SIGINT landing then, after the maps
+    were in place, killed the process by the signal, with no line and no exit 130.
+    Nothing is left for that finalization to do: every file bakecli writes is complete
+    and renamed (atomic.py) before the command returns. A stdout that cannot take the
+    rest of the output (a closed pipe) makes a successful run exit 1, with a line."""
+    import atexit
+
+    atexit._run_exitfuncs()
+    try:
+        sys.stdout.flush()
+    except (OSError, ValueError) as exc:
+        if code == 0:
+            code = 1
+            with contextlib.suppress(OSError, ValueError):
+                sys.stderr.write(f"bakecli: error: cannot write to stdout "
+                                 f"({getattr(exc, 'strerror', None) or exc})\n")
+    with contextlib.suppress(OSError, ValueError):
+        sys.stderr.flush()
+    os._exit(code)
 
 
 def _late_handler(signum: int, frame: object) -> None:

@@ -82,7 +82,10 @@ def wrap_triangles(tri_xy: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarra
     hi = base.max(axis=1)
     # a triangle reaching past the right or bottom edge also covers texels of the next
     # tile over: add shifted copies (up to the number of tiles it spans).
-    span = np.maximum(np.ceil(hi / tile).astype(np.int64), 1)
+    # (a triangle whose UVs are not finite gets a span of 1 and covers nothing; its
+    # NaN cast to int64 must not print numpy's RuntimeWarning on stderr)
+    with np.errstate(invalid="ignore", over="ignore"):
+        span = np.maximum(np.ceil(hi / tile).astype(np.int64), 1)
     inside = (span[:, 0] == 1) & (span[:, 1] == 1)
     tris = [base[inside]]
     faces = [np.nonzero(inside)[0]]

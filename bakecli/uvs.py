@@ -28,8 +28,15 @@ def unwrap_if_needed(low: MeshArrays, cage: MeshArrays | None, settings: BakeSet
                              "topology", low.path or None)
         from .unwrap import unwrap
 
-        return unwrap(low, resolution=max(settings.size),
-                      padding=max(2, settings.padding_texels // 2)), True
+        unwrapped = unwrap(low, resolution=max(settings.size),
+                           padding=max(2, settings.padding_texels // 2))
+        if not np.isfinite(unwrapped.uvs).all():  # xatlas's float32 on a speck of a mesh
+            size = float(np.ptp(low.positions, axis=0).max())
+            raise InputError(f"xatlas could not unwrap the low-poly (its UVs came out NaN: "
+                             f"the mesh is {size:.3g} units across, too small for xatlas's "
+                             "float32 arithmetic); scale it up or give it UVs",
+                             low.path or None)
+        return unwrapped, True
     if low.uvs is None:
         raise InputError("low-poly has no UVs and --unwrap is never", low.path or None)
     return low, False

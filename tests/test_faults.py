@@ -517,3 +517,60 @@ def test_a_signal_leaves_no_output_folder_it_created(meshes, tmp_path):
     assert code == 143 and seconds < SIGNAL_DEADLINE_S, (code, err, seconds)
     assert err.splitlines() == ["bakecli: interrupted (SIGTERM); no partial files left"]
     assert not (tmp_path / "new").exists()
+
+
+#: bakecli's console entry point, in a child whose teardown (`window`: "atexit" or
+#: "finalization") holds still for 30 s after writing `marker`, after the command ran.
+#: "finalization" is a module global's __del__: it runs as the interpreter tears down
+#: __main__, after CPython has put back the default signal actions.
+_SLOW_EXIT = """
+import atexit, sys, time
+marker, window = sys.argv[1], sys.argv[2]
+del sys.argv[1:3]
+def hold():
+    open(marker, "w").close()
+    time.sleep(30)
+class Held:
+    def __del__(self):
+        hold()
+if window == "atexit":
+    atexit.register(hold)
+else:
+    held = Held()
+from bakecli.cli.main import main
+sys.argv[0] = "bakecli"
+main()
+"""
+
+
+@pytest.mark.parametrize("window", ["atexit", "finalization"])
+def test_sigint_after_the_command_returned(meshes, earlier, tmp_path, window):
+    """The maps are in place and the command has returned: a SIGINT while the process
+    ends still gets exit 130 and its line, or finds the process already gone (exit 0),
+    never a death by the signal with no line (before: the interpreter's finalization
+    had put SIGINT's default action back, and the process died of it, -2)."""
+    low, high = meshes
+    out, before = earlier
+    marker = tmp_path / f"{window}.marker"
+    proc = subprocess.Popen([sys.executable, "-c", _SLOW_EXIT, str(marker), window, "bake",
+                             str(low), str(high), "-o", str(out), "--size", "32",
+                             "--samples", "1"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not marker.exists() and proc.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    if marker.exists():
+        proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    lines = err.splitlines()
+    assert all(line.startswith("bakecli: ") for line in lines), err
+    assert proc.returncode in (0, 130), (proc.returncode, err)
+    if marker.exists():
+        assert proc.returncode == 130, err
+        assert lines[-1] == ("bakecli: interrupted (SIGINT) after writing 3 files; no "
+                             "partial files left")
+    assert window == "atexit" or not marker.exists(), "the interpreter's teardown ran"
+    after = snapshot(out)
+    assert sorted(after) == MAPS and temp_files(out) == []
+    assert all(after[name] != before[name] for name in MAPS)

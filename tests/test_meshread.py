@@ -569,8 +569,18 @@ def test_bad_input_fails_the_same_way(tmp_path, name):
     path = tmp_path / name
     path.write_bytes(data.encode() if isinstance(data, str) else data)
     outcome = _outcome(meshio.load_mesh, path)
+    if name in NAMED_BETTER:  # refused as trimesh's reading is, in words of its own
+        assert outcome[0] == _outcome(_load_mesh_by_trimesh, path)[0] == "refused"
+        assert NAMED_BETTER[name] in outcome[1], outcome
+        return
     assert outcome == _outcome(_load_mesh_by_trimesh, path)
     assert outcome[0] == "refused" or name == "vt1.obj", outcome
+
+
+#: Bad files whose message says more than the reading through trimesh did (issue 27:
+#: the face and its index).
+NAMED_BETTER = {"out_of_range.ply": "face 2 of 2 refers to vertex 99, outside the file's 8 "
+                                    "vertices"}
 
 
 def test_parts_with_and_without_uvs_are_refused(tmp_path):

@@ -136,17 +136,22 @@ def main(argv: list[str] | None = None) -> None:
 
     The command runs in a worker thread while the main thread waits for signals, so
     SIGINT / SIGTERM end the run within a fraction of a second even during imports or
-    kernel compilation (interrupts.py).
+    kernel compilation (interrupts.py), and, as the console command (`argv` None), up to
+    the moment the process ends (`interrupts.exit_now`); called with `argv` (tests, a
+    program) it raises SystemExit as before.
     """
     from .._numba import skip_blas_probe
-    from ..interrupts import call_interruptibly, on_interrupt_document
+    from ..interrupts import call_interruptibly, exit_now, on_interrupt_document
 
     skip_blas_probe()
 
     args = sys.argv[1:] if argv is None else list(argv)
     if "--json" in args:
         on_interrupt_document(_interrupted_document)
-    sys.exit(call_interruptibly(_run, args, until_exit=True))
+    code = call_interruptibly(_run, args, until_exit=True)
+    if argv is None:  # the console command: a signal up to the very end gets 128 + N
+        exit_now(code)
+    sys.exit(code)
 
 
 def _interrupted_document(message: str, code: int) -> str | None:

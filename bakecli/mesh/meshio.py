@@ -110,7 +110,7 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     _check_readable(p, role)
     if p.suffix.lower() == ".obj":
         _check_obj_text(p, role)
-    parts = _read_direct(p)
+    parts = _read_direct(p, role)
     if parts is None:
         parts = _load_with_trimesh(p, role)
     if not parts:
@@ -127,7 +127,8 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     return mesh
 
 
-def _read_direct(p: Path, strict: bool = False) -> list[tuple[str, MeshArrays]] | None:
+def _read_direct(p: Path, role: str = "mesh", strict: bool = False
+                 ) -> list[tuple[str, MeshArrays]] | None:
     """The parts of a PLY or OBJ read by `meshread`, or None when it declines the file
     (or the format is another): then trimesh loads it, and words what is wrong.
     `strict` (for tests): raise what meshread raised instead."""
@@ -138,6 +139,8 @@ def _read_direct(p: Path, strict: bool = False) -> list[tuple[str, MeshArrays]] 
         return None
     try:
         parts = reader(p)
+    except meshread.Invalid as exc:  # wrong in a way trimesh would not say
+        raise InputError(f"cannot read {role}: {exc}", p) from None
     except Exception as exc:  # Unsupported, or any surprise: trimesh loads it
         if strict:
             raise

@@ -22,7 +22,8 @@ was. Declined on purpose (rare in bakes, or where trimesh's answer is an error m
   row's (trimesh refuses those files), a header line it does not parse or that trimesh
   could split otherwise (a line break other than ``\\n``, non-ASCII text outside
   comments, anything before ``end_header`` on its line), no vertices or no faces (and
-  no tristrips), index lists shorter than 3, indices outside the vertices;
+  no tristrips). Refused (`Invalid`, with what is wrong): a face list shorter than 3,
+  an index outside the vertices (trimesh read -1 as the last vertex);
 - OBJ: text that is not UTF-8 or whose face lines are not plain ASCII, an ``mtllib``
   whose file exists (its materials would name parts), vertex lines of uneven length or
   with text in a number, ``vt`` with one value, ``vn`` without exactly three, face
@@ -43,6 +44,12 @@ import numpy as np
 
 class Unsupported(Exception):
     """The file uses something this reader does not reproduce; load it with trimesh."""
+
+
+class Invalid(ValueError):
+    """The file is wrong in a way that its message says (a PLY face with fewer than 3
+    corners or an index outside the vertices), which trimesh would read silently or
+    word as something else; `meshio` refuses the file with the message."""
 
 
 @dataclass
@@ -482,6 +489,9 @@ def read_ply(path: str | Path) -> list[ReadPart]:
     if face is None or face.length == 0:
         return _ply_strips(by_name, positions, normals, Path(path).stem)
     faces, ragged = _ply_faces(face, ascii_)
+    problem = _ply_face_problem(faces, ragged, len(positions))
+    if problem:
+        raise Invalid(problem)
     if ragged:  # trimesh triangulates mixed polygons before it looks for UVs
         faces = _triangulate_ragged(*faces)
     if faces.size == 0:
@@ -511,6 +521,36 @@ def read_ply(path: str | Path) -> list[ReadPart]:
     faces = _triangulate(faces)
     return [ReadPart("mesh", positions, faces,
                      None if normals is None else np.asarray(normals, np.float64), uvs)]
+
+
+def _ply_face_problem(faces, ragged: bool, n_vertices: int) -> str | None:
+    """What is wrong with a PLY's face lists (`_ply_faces`' result), or None: a face
+    with an empty list or fewer than 3 corners (trimesh dropped it, and the file then
+    read as "truncated"), an index below 0 (trimesh read -1 as the last vertex) or past
+    the vertices. Faces are counted from 1."""
+    if ragged:
+        flat, counts = faces
+        counts = np.asarray(counts, dtype=np.int64)
+        starts = np.cumsum(counts) - counts
+    else:
+        flat = np.asarray(faces).reshape(-1)
+        k = np.asarray(faces).shape[1] if np.ndim(faces) == 2 else 0
+        counts = np.full(len(faces), k, dtype=np.int64)
+        starts = np.arange(len(faces), dtype=np.int64) * k
+    short = np.flatnonzero(counts < 3)
+    if short.size:
+        row, c = int(short[0]), int(counts[short[0]])
+        what = "an empty vertex list" if c == 0 else f"{c} corner{'s' * (c != 1)}"
+        return (f"face {row + 1} of {len(counts)} has {what} (a face needs at least 3"
+                f"{'' if short.size == 1 else f'; {short.size} faces in all'})")
+    flat = np.asarray(flat)
+    bad = np.flatnonzero((flat < 0) | (flat >= n_vertices))
+    if bad.size:
+        row = int(np.searchsorted(starts, bad[0], side="right") - 1)
+        value = int(flat[bad[0]])
+        return (f"face {row + 1} of {len(counts)} refers to vertex {value}, outside the "
+                f"file's {n_vertices} vertices (0 to {n_vertices - 1})")
+    return None
 
 
 def _ply_faces(face: _Element, ascii_: bool):
