@@ -136,7 +136,7 @@ def call_interruptibly(fn: Callable[..., Any], *args: Any,
     return outcome.get("value")
 
 
-def exit_now(code: int) -> None:
+def exit_now(code: int | None) -> None:
     """End the process with `code` at once, as the console command does after its run:
     the atexit functions run and stdout and stderr are flushed while the signal
     handlers of `call_interruptibly(until_exit=True)` still hold, then `os._exit`.
@@ -150,6 +150,7 @@ def exit_now(code: int) -> None:
     rest of the output (a closed pipe) makes a successful run exit 1, with a line."""
     import atexit
 
+    code = 0 if code is None else int(code)
     atexit._run_exitfuncs()
     try:
         sys.stdout.flush()
