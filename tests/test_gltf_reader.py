@@ -190,6 +190,47 @@ def test_a_missing_external_buffer_is_named(tmp_path, high, capsys):
     assert "FileNotFoundError" not in line
 
 
+def _set(path: tuple, value):
+    def change(doc: dict) -> None:
+        node = doc
+        for key in path[:-1]:
+            node = node[key]
+        if value is KeyError:
+            del node[path[-1]]
+        else:
+            node[path[-1]] = value
+    return change
+
+
+STRUCTURE = {
+    "a buffer view without byteLength": (_set(("bufferViews", 1, "byteLength"), KeyError),
+                                         "buffer view 1: 'byteLength' and 'byteOffset' must "
+                                         "be whole numbers"),
+    "an accessor of no component type": (_set(("accessors", 0, "componentType"), 7),
+                                         "accessor 0: 'componentType' 7 is not one of"),
+    "an accessor type as a list": (_set(("accessors", 2, "type"), ["VEC3"]),
+                                   "accessor 2: 'type' ['VEC3'] is not one of glTF's"),
+    "an index past the accessors": (_set(("meshes", 0, "primitives", 0, "indices"), 9),
+                                    "mesh 0: a primitive's 'indices' must name an accessor"),
+    "no POSITION": (_set(("meshes", 0, "primitives", 0, "attributes", "POSITION"), KeyError),
+                    "mesh 0: a primitive has no POSITION attribute"),
+    "meshes not a list": (_set(("meshes",), {"a": 1}), "'meshes' must be a list of objects"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(STRUCTURE))
+def test_a_malformed_document_is_named(tmp_path, high, capsys, case):
+    """Fields the glTF schema requires, which trimesh indexes unchecked ("KeyError:
+    'byteLength'"): named by what is wrong."""
+    change, needle = STRUCTURE[case]
+    doc, data = quad_doc()
+    change(doc)
+    low = write(tmp_path / "s_low.glb", glb_bytes(doc, data))
+    proc = run_main(capsys, low, high, "-o", tmp_path / "out", *SMALL)
+    assert_clean_failure(proc, 2, "s_low.glb: cannot read low-poly: not a valid glTF file ("
+                         + needle, out=tmp_path / "out")
+
+
 # ------------------------------------------------------------------------------- fuzz
 
 #: Cases of the fuzz, its seed, and the bounds each case is held to.

@@ -304,10 +304,11 @@ def _gltf_problem(doc: dict) -> str | None:
         what = "a mesh compression, " if name in _GLTF_COMPRESSIONS else ""
         return (f"it requires the glTF extension {name!r} ({what}which bakecli cannot "
                 "decode); export it without")
+    problem = _gltf_structure_problem(doc)
+    if problem:
+        return f"not a valid glTF file ({problem})"
     accessors = doc.get("accessors", [])
     meshes = doc.get("meshes", [])
-    if not isinstance(accessors, list) or not isinstance(meshes, list):
-        return None
     for m, mesh in enumerate(meshes):
         prims = mesh.get("primitives", []) if isinstance(mesh, dict) else []
         for prim in prims if isinstance(prims, list) else []:
@@ -322,6 +323,70 @@ def _gltf_problem(doc: dict) -> str | None:
                         and "sparse" in accessors[index]):
                     return (f"accessor {index} ({semantic} of mesh {m}) is sparse, which "
                             "bakecli does not read; export it without sparse accessors")
+    return None
+
+
+#: componentType -> name, and type -> components, of a glTF accessor.
+_GLTF_COMPONENT_TYPES = {5120: "BYTE", 5121: "UNSIGNED_BYTE", 5122: "SHORT",
+                         5123: "UNSIGNED_SHORT", 5125: "UNSIGNED_INT", 5126: "FLOAT"}
+_GLTF_TYPES = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+
+
+def _gltf_structure_problem(doc: dict) -> str | None:
+    """The first field of `doc` that the glTF 2.0 schema requires and trimesh indexes
+    without a check (it raised "KeyError: 'byteLength'", "'int' object is not
+    subscriptable"), missing or of the wrong type: the top-level arrays, the meshes'
+    primitives and attributes, the nodes' mesh, the accessors', buffer views' and
+    buffers' indices, counts and lengths. None when they are in order."""
+    def whole(value, lo: int = 0) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool) and value >= lo
+
+    def ref(value, table: str) -> bool:
+        return whole(value) and value < len(doc.get(table, []))
+
+    for table in ("accessors", "bufferViews", "buffers", "meshes", "nodes", "scenes"):
+        items = doc.get(table, [])
+        if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
+            return f"{table!r} must be a list of objects"
+    for i, buffer in enumerate(doc.get("buffers", [])):
+        if not whole(buffer.get("byteLength"), 1):
+            return f"buffer {i}: 'byteLength' must be a whole number of at least 1"
+        if "uri" in buffer and not isinstance(buffer["uri"], str):
+            return f"buffer {i}: 'uri' must be a string"
+    for i, view in enumerate(doc.get("bufferViews", [])):
+        if not ref(view.get("buffer"), "buffers"):
+            return f"buffer view {i}: 'buffer' must name one of the file's buffers"
+        if not whole(view.get("byteLength"), 1) or not whole(view.get("byteOffset", 0)):
+            return f"buffer view {i}: 'byteLength' and 'byteOffset' must be whole numbers"
+        if "byteStride" in view and not whole(view["byteStride"], 4):
+            return f"buffer view {i}: 'byteStride' must be a whole number of at least 4"
+    for i, acc in enumerate(doc.get("accessors", [])):
+        if "bufferView" in acc and not ref(acc["bufferView"], "bufferViews"):
+            return f"accessor {i}: 'bufferView' must name one of the file's buffer views"
+        kind, shape = acc.get("componentType"), acc.get("type")
+        if not (whole(kind) and kind in _GLTF_COMPONENT_TYPES):
+            return f"accessor {i}: 'componentType' {kind!r} is not one of glTF's"
+        if not (isinstance(shape, str) and shape in _GLTF_TYPES):
+            return f"accessor {i}: 'type' {shape!r} is not one of glTF's"
+        if not whole(acc.get("count"), 1) or not whole(acc.get("byteOffset", 0)):
+            return f"accessor {i}: 'count' and 'byteOffset' must be whole numbers"
+    for m, mesh in enumerate(doc.get("meshes", [])):
+        prims = mesh.get("primitives")
+        if not isinstance(prims, list) or not prims or not all(isinstance(x, dict)
+                                                                for x in prims):
+            return f"mesh {m}: 'primitives' must be a list of objects"
+        for prim in prims:
+            attributes = prim.get("attributes")
+            if not isinstance(attributes, dict) or not all(
+                    ref(a, "accessors") for a in attributes.values()):
+                return f"mesh {m}: a primitive's 'attributes' must name accessors"
+            if "POSITION" not in attributes:
+                return f"mesh {m}: a primitive has no POSITION attribute"
+            if "indices" in prim and not ref(prim["indices"], "accessors"):
+                return f"mesh {m}: a primitive's 'indices' must name an accessor"
+    for n, node in enumerate(doc.get("nodes", [])):
+        if "mesh" in node and not ref(node["mesh"], "meshes"):
+            return f"node {n}: 'mesh' must name one of the file's meshes"
     return None
 
 
