@@ -110,7 +110,7 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     _check_readable(p, role)
     if p.suffix.lower() == ".obj":
         _check_obj_text(p, role)
-    parts = _read_direct(p)
+    parts = _read_direct(p, role)
     if parts is None:
         parts = _load_with_trimesh(p, role)
     if not parts:
@@ -127,7 +127,8 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     return mesh
 
 
-def _read_direct(p: Path, strict: bool = False) -> list[tuple[str, MeshArrays]] | None:
+def _read_direct(p: Path, role: str = "mesh", strict: bool = False
+                 ) -> list[tuple[str, MeshArrays]] | None:
     """The parts of a PLY or OBJ read by `meshread`, or None when it declines the file
     (or the format is another): then trimesh loads it, and words what is wrong.
     `strict` (for tests): raise what meshread raised instead."""
@@ -138,6 +139,8 @@ def _read_direct(p: Path, strict: bool = False) -> list[tuple[str, MeshArrays]] 
         return None
     try:
         parts = reader(p)
+    except meshread.Invalid as exc:  # wrong in a way trimesh would not say
+        raise InputError(f"cannot read {role}: {exc}", p) from None
     except Exception as exc:  # Unsupported, or any surprise: trimesh loads it
         if strict:
             raise
@@ -154,7 +157,7 @@ def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
     try:
         import trimesh
 
-        gltf = _gltf_with_uv_materials(p) if p.suffix.lower() in (".glb", ".gltf") else None
+        gltf = _gltf_source(p, role) if p.suffix.lower() in (".glb", ".gltf") else None
         if gltf is None:
             loaded = trimesh.load(str(p), process=False, force=None)
         else:
@@ -219,14 +222,31 @@ def _strip_lists(data) -> list[np.ndarray]:
     return [np.asarray(row, dtype=np.int64).ravel() for row in column]
 
 
-def _gltf_with_uv_materials(p: Path):
-    """A file object of glTF/GLB `p` in which every primitive with TEXCOORD_0 has a
-    material, or None when all do already (load the file as it is).
+#: glTF extensions a file may require that change nothing bakecli reads (materials,
+#: textures, lights: the bake reads positions, normals, UVs and indices). Any other
+#: required extension is refused by name (the glTF rule for a loader that lacks one):
+#: trimesh reads no Draco or meshopt compression and no quantized attributes, and baked
+#: on with what it could not decode.
+GLTF_HARMLESS_EXTENSIONS = ("KHR_materials_", "KHR_texture_", "EXT_texture_",
+                            "KHR_lights_punctual", "KHR_xmp_json_ld")
+#: Mesh compressions, named as such in the message.
+_GLTF_COMPRESSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression",
+                      "KHR_meshopt_compression")
 
-    trimesh keeps a primitive's UVs only when the primitive has a material; a glTF
-    without materials is valid, and its UVs must not be dropped (the bake would unwrap
-    and its maps would not match the asset). The missing materials are added as one
-    default material ({}); the geometry is untouched.
+
+def _gltf_source(p: Path, role: str):
+    """The file object trimesh loads glTF/GLB `p` from, after the checks trimesh does
+    not make; `InputError` naming the file for what it would read wrong or word badly.
+
+    - the JSON (a .gltf file, a GLB's JSON chunk) must parse and be an object (random
+      bytes named .gltf were "FileNotFoundError: model.gltf");
+    - an extension in ``extensionsRequired`` outside `GLTF_HARMLESS_EXTENSIONS`
+      (Draco, meshopt) is refused by name (trimesh baked the undecoded data);
+    - a sparse accessor a primitive reads (its attributes or indices) is refused:
+      trimesh ignores the substitution and baked the base values;
+    - every primitive with TEXCOORD_0 gets a material: trimesh keeps a primitive's UVs
+      only when it has one, and a glTF without materials is valid; the missing ones are
+      added as one default material ({}), the geometry untouched.
     """
     import io
     import json
@@ -234,21 +254,35 @@ def _gltf_with_uv_materials(p: Path):
 
     data = p.read_bytes()
     glb = data[:4] == b"glTF"
+    fmt = "GLB" if glb else "glTF"
+    if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark, which trimesh refused
+        data = data[3:]
     try:
         if glb:
             length, kind = struct.unpack_from("<I4s", data, 12)
             if kind != b"JSON":
-                return None
+                raise ValueError("its first chunk is not JSON")
             doc = json.loads(data[20: 20 + length])
         else:
             doc = json.loads(data)
+    except (ValueError, struct.error, RecursionError) as exc:  # UnicodeDecodeError too
+        raise InputError(f"cannot read {role}: not a valid {fmt} file (not JSON: "
+                         f"{_one_line(exc)[:120]})", p) from None
+    if not isinstance(doc, dict):
+        raise InputError(f"cannot read {role}: not a valid {fmt} file (its JSON is a "
+                         f"{type(doc).__name__}, not an object)", p)
+    problem = _gltf_problem(doc)
+    if problem:
+        raise InputError(f"cannot read {role}: {problem}", p)
+    try:
         prims = [prim for mesh in doc.get("meshes", []) for prim in mesh.get("primitives", [])
                  if "TEXCOORD_0" in prim.get("attributes", {}) and "material" not in prim]
-    except (ValueError, struct.error, AttributeError, TypeError):
-        return None  # trimesh reports what is wrong with the file
+        if prims:
+            doc.setdefault("materials", []).append({"name": "bakecli-default"})
+    except (AttributeError, TypeError):
+        prims = []  # trimesh reports what is wrong with the file
     if not prims:
-        return None
-    doc.setdefault("materials", []).append({"name": "bakecli-default"})
+        return io.BytesIO(data)
     for prim in prims:
         prim["material"] = len(doc["materials"]) - 1
     text = json.dumps(doc).encode()
@@ -258,6 +292,102 @@ def _gltf_with_uv_materials(p: Path):
     rest = data[20 + length:]
     head = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + len(rest))
     return io.BytesIO(head + struct.pack("<I4s", len(text), b"JSON") + text + rest)
+
+
+def _gltf_problem(doc: dict) -> str | None:
+    """What in glTF document `doc` bakecli would read wrong (`_gltf_source`), or None.
+    Malformed parts (a list where an object belongs) are left to trimesh to word."""
+    required = doc.get("extensionsRequired", [])
+    for name in required if isinstance(required, list) else []:
+        if not isinstance(name, str) or name.startswith(GLTF_HARMLESS_EXTENSIONS):
+            continue
+        what = "a mesh compression, " if name in _GLTF_COMPRESSIONS else ""
+        return (f"it requires the glTF extension {name!r} ({what}which bakecli cannot "
+                "decode); export it without")
+    problem = _gltf_structure_problem(doc)
+    if problem:
+        return f"not a valid glTF file ({problem})"
+    accessors = doc.get("accessors", [])
+    meshes = doc.get("meshes", [])
+    for m, mesh in enumerate(meshes):
+        prims = mesh.get("primitives", []) if isinstance(mesh, dict) else []
+        for prim in prims if isinstance(prims, list) else []:
+            if not isinstance(prim, dict):
+                continue
+            attributes = prim.get("attributes", {})
+            used = list(attributes.items()) if isinstance(attributes, dict) else []
+            used.append(("indices", prim.get("indices")))
+            for semantic, index in used:
+                if (isinstance(index, int) and 0 <= index < len(accessors)
+                        and isinstance(accessors[index], dict)
+                        and "sparse" in accessors[index]):
+                    return (f"accessor {index} ({semantic} of mesh {m}) is sparse, which "
+                            "bakecli does not read; export it without sparse accessors")
+    return None
+
+
+#: componentType -> name, and type -> components, of a glTF accessor.
+_GLTF_COMPONENT_TYPES = {5120: "BYTE", 5121: "UNSIGNED_BYTE", 5122: "SHORT",
+                         5123: "UNSIGNED_SHORT", 5125: "UNSIGNED_INT", 5126: "FLOAT"}
+_GLTF_TYPES = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+
+
+def _gltf_structure_problem(doc: dict) -> str | None:
+    """The first field of `doc` that the glTF 2.0 schema requires and trimesh indexes
+    without a check (it raised "KeyError: 'byteLength'", "'int' object is not
+    subscriptable"), missing or of the wrong type: the top-level arrays, the meshes'
+    primitives and attributes, the nodes' mesh, the accessors', buffer views' and
+    buffers' indices, counts and lengths. None when they are in order."""
+    def whole(value, lo: int = 0) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool) and value >= lo
+
+    def ref(value, table: str) -> bool:
+        return whole(value) and value < len(doc.get(table, []))
+
+    for table in ("accessors", "bufferViews", "buffers", "meshes", "nodes", "scenes"):
+        items = doc.get(table, [])
+        if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
+            return f"{table!r} must be a list of objects"
+    for i, buffer in enumerate(doc.get("buffers", [])):
+        if not whole(buffer.get("byteLength"), 1):
+            return f"buffer {i}: 'byteLength' must be a whole number of at least 1"
+        if "uri" in buffer and not isinstance(buffer["uri"], str):
+            return f"buffer {i}: 'uri' must be a string"
+    for i, view in enumerate(doc.get("bufferViews", [])):
+        if not ref(view.get("buffer"), "buffers"):
+            return f"buffer view {i}: 'buffer' must name one of the file's buffers"
+        if not whole(view.get("byteLength"), 1) or not whole(view.get("byteOffset", 0)):
+            return f"buffer view {i}: 'byteLength' and 'byteOffset' must be whole numbers"
+        if "byteStride" in view and not whole(view["byteStride"], 4):
+            return f"buffer view {i}: 'byteStride' must be a whole number of at least 4"
+    for i, acc in enumerate(doc.get("accessors", [])):
+        if "bufferView" in acc and not ref(acc["bufferView"], "bufferViews"):
+            return f"accessor {i}: 'bufferView' must name one of the file's buffer views"
+        kind, shape = acc.get("componentType"), acc.get("type")
+        if not (whole(kind) and kind in _GLTF_COMPONENT_TYPES):
+            return f"accessor {i}: 'componentType' {kind!r} is not one of glTF's"
+        if not (isinstance(shape, str) and shape in _GLTF_TYPES):
+            return f"accessor {i}: 'type' {shape!r} is not one of glTF's"
+        if not whole(acc.get("count"), 1) or not whole(acc.get("byteOffset", 0)):
+            return f"accessor {i}: 'count' and 'byteOffset' must be whole numbers"
+    for m, mesh in enumerate(doc.get("meshes", [])):
+        prims = mesh.get("primitives")
+        if not isinstance(prims, list) or not prims or not all(isinstance(x, dict)
+                                                                for x in prims):
+            return f"mesh {m}: 'primitives' must be a list of objects"
+        for prim in prims:
+            attributes = prim.get("attributes")
+            if not isinstance(attributes, dict) or not all(
+                    ref(a, "accessors") for a in attributes.values()):
+                return f"mesh {m}: a primitive's 'attributes' must name accessors"
+            if "POSITION" not in attributes:
+                return f"mesh {m}: a primitive has no POSITION attribute"
+            if "indices" in prim and not ref(prim["indices"], "accessors"):
+                return f"mesh {m}: a primitive's 'indices' must name an accessor"
+    for n, node in enumerate(doc.get("nodes", [])):
+        if "mesh" in node and not ref(node["mesh"], "meshes"):
+            return f"node {n}: 'mesh' must name one of the file's meshes"
+    return None
 
 
 def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
@@ -588,6 +718,9 @@ def _corrupt_reason(p: Path, exc: Exception) -> str:
         detail = "not text or binary data of this format"
     elif isinstance(exc, IndexError):
         detail = "a face refers to a vertex the file does not have; truncated file?"
+    elif isinstance(exc, FileNotFoundError) and fmt in ("GLTF", "GLB"):  # a uri
+        name = exc.filename or _one_line(exc)
+        detail = f"a file it refers to does not exist: {Path(str(name)).name}"
     else:
         text = _one_line(str(exc))
         detail = f"{type(exc).__name__}: {text}" if len(text) < 24 else text
