@@ -470,10 +470,15 @@ def _attributes(spec, p: Path) -> dict[str, str]:
 
 
 def _open_input(p: Path):
-    """OpenImageIO's ImageInput of `p`, opened; `InputError` naming it when it cannot."""
+    """OpenImageIO's ImageInput of `p`, opened; `InputError` naming it when it cannot.
+    A name that is not UTF-8 (OpenImageIO takes UTF-8 only) is opened by another name of
+    the same file (`fsnames.library_path`)."""
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(str(p))
+    from .fsnames import library_path
+
+    with library_path(p) as name:
+        inp = oiio.ImageInput.open(name)
     if inp is None:
         msg = _error_of(oiio).strip().splitlines()
         raise InputError(f"cannot read image ({msg[0][:160] if msg else 'unknown format'})", p)

@@ -132,3 +132,32 @@ def test_no_proc_fd_is_a_one_line_input_error(tmp_path, monkeypatch, capsys):
     out = tmp_path / f"o_{FF}"
     proc = run_main(capsys, low, high, "-o", out, *SMALL)
     assert_clean_failure(proc, 2, "not UTF-8", "o_\\xff/", out=out)
+
+
+def test_maps_named_not_utf8_are_read(tmp_path):
+    """The image readers take any name too (OpenImageIO opens it by another name of the
+    same file): info, check and height2normal on a map called ``h_\\xff\\xfe.exr``."""
+    import subprocess
+    import sys
+
+    low = write(tmp_path / "low.obj", LOW_OBJ)
+    high = write(tmp_path / "high.obj", HIGH_OBJ)
+    out = tmp_path / "out"
+    assert run_bake(low, high, "-o", out, *SMALL).returncode == 0
+    source = out / "low_height.exr"
+    odd = tmp_path / f"h_{FF_FE}.exr"
+    odd.write_bytes(source.read_bytes())
+    cli = [sys.executable, "-m", "bakecli.cli.main"]
+
+    def run(*args):
+        return subprocess.run([*cli, *map(str, args)], capture_output=True, text=True,
+                              errors="surrogateescape", timeout=120)
+
+    info = run("info", odd)
+    assert info.returncode == 0, info.stderr
+    assert info.stdout.startswith(f"{tmp_path}/h_\\xff\\xfe.exr: ")
+    check = run("check", odd, source, "--json")
+    assert check.returncode == 0 and json.loads(check.stdout)["ok"], check.stderr
+    h2n = run("height2normal", odd, "-o", tmp_path / "n.png")
+    assert h2n.returncode == 0, h2n.stderr
+    stderr_lines(h2n)

@@ -15,6 +15,7 @@ from .options import echo_json, json_option
 def command(map_path, as_json) -> None:
     """Show MAP's size, file format, channels, stored type, value ranges and the bake
     settings stored in its metadata."""
+    from ..errors import shown
     from ..info import describe_map, finite_or_null
 
     info = describe_map(map_path)
@@ -23,7 +24,7 @@ def command(map_path, as_json) -> None:
         return
     w, h = info["size"]
     say = click.echo
-    say(f"{info['path']}: {w}x{h} {info['format']}, {len(info['channels'])} channels "
+    say(f"{shown(info['path'])}: {w}x{h} {info['format']}, {len(info['channels'])} channels "
         f"({','.join(info['channels'])}), {info['dtype']}")
     if "values_not_read" in info:
         say(f"  values not read: {info['values_not_read']}")
