@@ -161,3 +161,15 @@ def test_maps_named_not_utf8_are_read(tmp_path):
     h2n = run("height2normal", odd, "-o", tmp_path / "n.png")
     assert h2n.returncode == 0, h2n.stderr
     stderr_lines(h2n)
+
+
+def test_a_depfile_cannot_name_a_file_with_a_line_break(tmp_path):
+    """make cannot express a line break in a rule's file name: --depfile refuses before
+    the bake (exit 2, one line), and writes no map."""
+    low = write(tmp_path / "lo\nw.obj", LOW_OBJ)
+    high = write(tmp_path / "high.obj", HIGH_OBJ)
+    out = tmp_path / "out"
+    proc = run_bake(low, high, "-o", out, *SMALL, "--depfile", tmp_path / "bake.d")
+    assert proc.returncode == 2, proc.stderr
+    assert len(stderr_lines(proc)) == 1 and "line break" in proc.stderr
+    assert not out.exists() and not (tmp_path / "bake.d").exists()

@@ -204,8 +204,8 @@ def _print_summary(result) -> None:
 def _check_depfile(path: Path, low: str, inputs: list[str | None], out_dir: Path,
                    settings) -> None:
     """Before the bake: --depfile must be none of the inputs (meshes, --config) and none
-    of the files the bake writes, and its folder must be writable. Raises `InputError`
-    naming it."""
+    of the files the bake writes, no file it names may have a line break in its name,
+    and its folder must be writable. Raises `InputError` naming it."""
     from ..atomic import check_name_lengths, check_output_folder
     from ..errors import InputError
     from ..outnames import planned_outputs
@@ -217,6 +217,10 @@ def _check_depfile(path: Path, low: str, inputs: list[str | None], out_dir: Path
     for out in planned_outputs(low, out_dir, settings):
         if same_file(path, out):
             raise InputError(f"--depfile is also a file the bake writes ({out})", path)
+    for name in (low, *inputs, *planned_outputs(low, out_dir, settings)):
+        if name and any(c in str(name) for c in "\n\r"):
+            raise InputError("--depfile cannot name a file whose name holds a line break "
+                             f"(a Makefile rule has no way to write it): {name!r}", path)
     check_output_folder(path.parent if str(path.parent) else Path("."))
     check_name_lengths([path])
 
