@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 BLENDER_VENV := .venv-blender
 BLENDER_STAMP := $(BLENDER_VENV)/.installed
 
-.PHONY: demo test test-blender bench bench-blender skew lint venv clean
+.PHONY: demo test test-blender bench bench-blender bench-ao skew lint venv clean
 
 venv: $(STAMP)
 
@@ -51,6 +51,14 @@ bench: $(STAMP)
 # it needs the bpy venv and minutes more.
 bench-blender: $(STAMP) $(BLENDER_STAMP)
 	$(BIN)/python bench/bench.py --blender
+
+# Ambient occlusion against Blender (issue 23): Cycles' AO bake (64 samples, AO distance 0.5)
+# beside bakecli's `--maps ao --ao-distance 0.5` on the bench pair at 1024, whole processes,
+# alternating, and both maps' error on a floor beside a wall against the closed form
+# (bench/ao_bench.py). AO_ARGS: e.g. --bakecli-root TREE (another checkout's bakecli), --runs N.
+AO_ARGS ?=
+bench-ao: $(STAMP) $(BLENDER_STAMP)
+	$(BIN)/python bench/ao_bench.py $(AO_ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check bakecli tests tests_blender bench sample_assets
