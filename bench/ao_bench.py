@@ -155,8 +155,12 @@ class Tree:
                                f"size={size}).padding_texels)").strip())
 
     def version(self) -> str:
-        return self.output("-c", "import bakecli; print(bakecli.__version__, "
-                           "bakecli.__file__)").strip()
+        """bakecli's version and file, and the tree's commit (+ "dirty" with changes)."""
+        where = self.output("-c", "import bakecli; print(bakecli.__version__, "
+                            "bakecli.__file__)").strip()
+        git = subprocess.run(["git", "-C", str(self.root), "describe", "--always",
+                              "--dirty"], capture_output=True, text=True)
+        return f"{where}, commit {git.stdout.strip() or '?'}"
 
 
 def timed(cmd: list[str], log: Path, env: dict | None = None) -> dict:
@@ -235,13 +239,20 @@ def read_ao(path: Path, size: int) -> tuple[np.ndarray, str]:
 
 
 def check_map(ao: np.ndarray, name: str) -> str:
-    """A real AO bake: finite, in [0, 1] (to 1e-4), not constant. A line describing it."""
+    """A real AO bake: finite, in [0, 1] (to 1e-4), a third or more of it baked (above
+    0: texels outside the UV islands and their margin stay 0), not constant. A line
+    describing it, over the texels above 0."""
     assert np.isfinite(ao).all(), f"{name}: non-finite texels"
     lo, hi = float(ao.min()), float(ao.max())
     assert lo >= -1e-4 and hi <= 1 + 1e-4, f"{name}: values in [{lo}, {hi}]"
     assert ao.std() > 1e-3, f"{name}: near constant (std {ao.std():.2g})"
-    return (f"min {lo:.4f}, max {hi:.4f}, mean {ao.mean():.4f}, std {ao.std():.4f}, "
-            f"below 0.99 on {(ao < 0.99).mean():.1%} of texels")
+    baked = ao[ao > 0]
+    assert baked.size > ao.size / 3, f"{name}: {baked.size:,} texels above 0"
+    p1, p50 = np.percentile(baked, [1, 50])
+    return (f"{baked.size / ao.size:.1%} of texels above 0; over those: min "
+            f"{baked.min():.4f}, 1st percentile {p1:.4f}, median {p50:.4f}, max "
+            f"{baked.max():.4f}, mean {baked.mean():.5f}, below 0.99 on "
+            f"{(baked < 0.99).mean():.2%}")
 
 
 def floor_distance(size: int) -> np.ndarray:
