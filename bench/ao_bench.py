@@ -414,17 +414,21 @@ def main(argv: list[str] | None = None) -> int:
               f"{front:.4f}, max_ray_distance {front + rear:.4f}); load average {l0[0]:.2f}"
               f" before, {l1[0]:.2f} after (1-min; 5-min {l0[1]:.2f} / {l1[1]:.2f})")
     errs = tr["errors"] if tr else {}
-    head = (f"  {'':8} {'wall best':>9} {'CPU best':>8} {'peak RSS':>9} {'bake call':>9}  "
+    head = (f"  {'':8} {'wall best':>9} {'CPU best':>8} {'peak RSS':>9} {'bake s':>9}  "
             f"{'MAE d<D':>8} {'p99 d<D':>8} {'MAE all':>8} {'p99 all':>8}   runs (wall/CPU s)")
     print(head)
+    print("  (bake s: the in-process bake, best run: Blender's bpy.ops.object.bake call, "
+          "bakecli's bake() seconds from its --json; errors: part 2)")
     for name in ("Blender", "bakecli"):
         rs = sp["times"][name] if sp else []
         e = errs.get(name)
         cells = (f"{min(r['wall'] for r in rs):9.2f} {min(r['cpu'] for r in rs):8.2f} "
                  f"{max(r['rss_mb'] for r in rs):5.0f} MiB" if rs else
                  f"{'-':>9} {'-':>8} {'-':>9}")
-        call = (f"{min(r['stages']['bake'] for r in rs):9.2f}" if rs and name == "Blender"
-                else f"{'-':>9}")
+        # Blender's bpy.ops.object.bake call; bakecli's bake() (its --json seconds)
+        call = (f"{'-':>9}" if not rs else
+                f"{min(r['stages']['bake'] for r in rs):9.2f}" if name == "Blender" else
+                f"{min(r['doc']['seconds'] for r in rs):9.2f}")
         err = (f"{e['near']['mae']:8.4f} {e['near']['p99']:8.4f} {e['all']['mae']:8.4f} "
                f"{e['all']['p99']:8.4f}" if e else f"{'-':>8} {'-':>8} {'-':>8} {'-':>8}")
         note = fmt_runs(rs) if rs else ("not run (no --maps ao in the tree)" if not ao
