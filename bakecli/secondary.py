@@ -17,13 +17,17 @@ to n's side):
   over thickness_distance (1 = thick). On a sphere of radius r from inside, the
   cosine-weighted mean chord is 4r/3.
 
-Directions come from a Hammersley set of `rays` points (stratified: a (0, m, 2)-net for a
-power of two), mapped to the disk by Shirley and Chiu's concentric map and lifted to the
-hemisphere (Malley's method: cosine-weighted), rotated per sample (Cranley-Patterson) by
-a hash of the texel's index in the whole map and the sample's index in the texel. So a
-map is the same bytes for any --threads and any tiling, and the error falls faster than
-with independent random rays. A direction below the hit triangle's plane (where the
-shading normal tilts from the geometric one, so its hemisphere dips under the surface;
+Directions come from the two-dimensional Sobol' sequence, a (0, 2)-sequence: sample s of
+a texel takes its points s * rays .. (s + 1) * rays - 1, one aligned block, so with a
+power of two each sample's directions are a stratified (0, m, 2)-net and so are the
+texel's all together (with the default 4 samples of 16 rays, its 64 directions). They
+are shifted (Cranley-Patterson) by a hash of the texel's index in the whole map, mapped
+to the disk by Shirley and Chiu's concentric map and lifted to the hemisphere (Malley's
+method: cosine-weighted). So a map is the same bytes for any --threads and any tiling,
+and the error falls faster than with independent random rays.
+
+A direction below the hit triangle's plane (where the shading normal tilts from the
+geometric one, so its hemisphere dips under the surface;
 for thickness, one that points out of it) is left out of the sample's estimate, neither
 open nor blocked: it would start inside the surface it leaves, and on a faceted convex
 mesh with smooth normals counting it as blocked would darken what nothing occludes. The
@@ -54,16 +58,25 @@ def _splitmix(x):  # pragma: no cover
 
 
 @device
-def _radical_inverse2(k):  # pragma: no cover
-    """k's bits mirrored after the binary point: the van der Corput sequence in base 2."""
-    inv = 0.0
-    f = 0.5
+def sobol2(i):  # pragma: no cover
+    """Point i of the two-dimensional Sobol' sequence, in [0, 1)^2: the van der Corput
+    sequence in base 2 (i's bits mirrored after the binary point) and Sobol's second
+    dimension (generator: the Pascal matrix mod 2). A (0, 2)-sequence: every aligned
+    block of 2^m points is a (0, m, 2)-net, so a sample's points (one block) and a
+    texel's (the blocks of its samples together) are each stratified."""
+    u = 0
+    w = 0
+    v = 1 << 31
+    bit = 1 << 31
+    k = i
     while k > 0:
         if k & 1:
-            inv += f
+            u |= bit
+            w ^= v
         k >>= 1
-        f *= 0.5
-    return inv
+        bit >>= 1
+        v ^= v >> 1
+    return u / 4294967296.0, w / 4294967296.0
 
 
 @device
@@ -77,14 +90,15 @@ def _cos_sin_octant(t):  # pragma: no cover
 
 
 @device
-def cosine_direction(k, n_rays, r1, r2, nx, ny, nz):  # pragma: no cover
-    """Direction k of n_rays over the hemisphere around the unit vector n, cosine-weighted:
-    Hammersley point k rotated by (r1, r2) in [0, 1)^2, concentric map to the disk
-    (Shirley and Chiu: the angle within a square's octant, t = pi/4 * (b / a) or its
-    complement), lifted to the hemisphere, in an orthonormal basis of n (Duff et al.
-    2017)."""
-    u1 = (k + 0.5) / n_rays + r1
-    u2 = _radical_inverse2(k) + r2
+def cosine_direction(i, r1, r2, nx, ny, nz):  # pragma: no cover
+    """Direction i over the hemisphere around the unit vector n, cosine-weighted: point
+    i of the Sobol' (0, 2)-sequence (`sobol2`) shifted by (r1, r2) mod 1, concentric map
+    to the disk (Shirley and Chiu: the angle within a square's octant, t = pi/4 * (b / a)
+    or its complement), lifted to the hemisphere, in an orthonormal basis of n (Duff et
+    al. 2017)."""
+    u1, u2 = sobol2(i)
+    u1 += r1
+    u2 += r2
     u1 -= math.floor(u1)
     u2 -= math.floor(u2)
     a = 2.0 * u1 - 1.0
@@ -110,10 +124,11 @@ def cosine_direction(k, n_rays, r1, r2, nx, ny, nz):  # pragma: no cover
 
 
 @device
-def sample_rotation(texel, sample):  # pragma: no cover
-    """The (r1, r2) rotation in [0, 1)^2 of a sample's directions: a hash of the texel's
-    index in the whole map and the sample's index in the texel."""
-    h = _splitmix(np.uint64(texel) * np.uint64(16) + np.uint64(sample))
+def texel_rotation(texel):  # pragma: no cover
+    """The (r1, r2) shift in [0, 1)^2 of a texel's directions (a Cranley-Patterson
+    rotation, the same for all its samples, so their points stay one stratified set): a
+    hash of the texel's index in the whole map."""
+    h = _splitmix(np.uint64(texel))
     r1 = float(h >> np.uint64(40)) / 16777216.0
     r2 = float((h >> np.uint64(16)) & np.uint64(0xFFFFFF)) / 16777216.0
     return r1, r2
@@ -133,7 +148,7 @@ def hit_basis(hits, i, hf, u, v, high_normals, face_normals):  # pragma: no cove
 
 
 @device
-def _fill_packet(start, m, W, n_rays, r1, r2, side, px, py, pz, nx, ny, nz, gx, gy, gz,
+def _fill_packet(start, m, W, r1, r2, side, px, py, pz, nx, ny, nz, gx, gy, gz,
                  eps, tfar, rf, ru, valid, lane_d, lane_below):  # pragma: no cover
     """Lanes 0..m-1 of a packet: directions start..start+m-1 around side * n (side 1:
     out of the surface, -1: into it), from p moved eps along side * g, reaching tfar;
@@ -142,8 +157,7 @@ def _fill_packet(start, m, W, n_rays, r1, r2, side, px, py, pz, nx, ny, nz, gx, 
     for j in range(W):
         valid[j] = 0
     for j in range(m):
-        dx, dy, dz = cosine_direction(start + j, n_rays, r1, r2, side * nx, side * ny,
-                                      side * nz)
+        dx, dy, dz = cosine_direction(start + j, r1, r2, side * nx, side * ny, side * nz)
         lane_d[j, 0], lane_d[j, 1], lane_d[j, 2] = dx, dy, dz
         lane_below[j] = side * (dx * gx + dy * gy + dz * gz) <= 0.0
         set_ray(rf, ru, valid, W, j, px + side * eps * gx, py + side * eps * gy,
@@ -165,7 +179,8 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
         handle = handles[group[i]]
         px, py, pz, nx, ny, nz, gx, gy, gz = hit_basis(
             hits, i, hit_face[i], hit_u[i], hit_v[i], high_normals, face_normals)
-        r1, r2 = sample_rotation(texel_base + texel[i], sample[i])
+        r1, r2 = texel_rotation(texel_base + texel[i])
+        first = sample[i] * n_rays  # the sample's block of the texel's sequence
         k = texel[i]
         if want_occ:
             visible = 0
@@ -175,7 +190,7 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             bz = 0.0
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                _fill_packet(start, m, W, n_rays, r1, r2, 1.0, px, py, pz, nx, ny, nz, gx,
+                _fill_packet(first + start, m, W, r1, r2, 1.0, px, py, pz, nx, ny, nz, gx,
                              gy, gz, eps, ao_dist, rf, ru, valid, lane_d, lane_below)
                 occluded_valid(handle, W, rf, valid, args)
                 for j in range(m):
@@ -213,7 +228,7 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             used = 0
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                _fill_packet(start, m, W, n_rays, r1, r2, -1.0, px, py, pz, nx, ny, nz, gx,
+                _fill_packet(first + start, m, W, r1, r2, -1.0, px, py, pz, nx, ny, nz, gx,
                              gy, gz, eps, thick_dist, rf, ru, valid, lane_d, lane_below)
                 trace_valid(handle, W, rf, valid, args)
                 for j in range(m):

@@ -6,7 +6,7 @@ The bake: the bench pair (bench.py's workload) at SIZE x SIZE, 4 samples, `--map
 best of 3; its figure is the secondary stage's seconds (CPU seconds / threads, as the
 bake reports it). While it bakes, the hit samples each tile hands to
 `secondary.shade_secondary` are recorded; from them the same occlusion rays are made
-(`secondary.hit_basis`, `cosine_direction`, `sample_rotation`: the bake's own
+(`secondary.hit_basis`, `cosine_direction`, `texel_rotation`: the bake's own
 functions; directions below the hit triangle's plane are left out, as the bake leaves
 them out), packed into Embree packets before the clock starts, and traced with
 rtcOccluded on the bake's threads, best of 3. ratio = raw seconds / the stage's seconds
@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from bakecli.embree import occluded_valid
-from bakecli.secondary import cosine_direction, hit_basis, sample_rotation
+from bakecli.secondary import cosine_direction, hit_basis, texel_rotation
 
 HERE = Path(__file__).resolve().parent
 SIZE, SAMPLES, DISTANCE = 1024, 4, 0.5
@@ -38,9 +38,9 @@ def _emit(hits, texel, sample, hit_face, hit_u, hit_v, high_normals, face_normal
     for i in range(hits.shape[0]):
         px, py, pz, nx, ny, nz, gx, gy, gz = hit_basis(
             hits, i, hit_face[i], hit_u[i], hit_v[i], high_normals, face_normals)
-        r1, r2 = sample_rotation(texel_base + texel[i], sample[i])
+        r1, r2 = texel_rotation(texel_base + texel[i])
         for k in range(n_rays):
-            dx, dy, dz = cosine_direction(k, n_rays, r1, r2, nx, ny, nz)
+            dx, dy, dz = cosine_direction(sample[i] * n_rays + k, r1, r2, nx, ny, nz)
             if dx * gx + dy * gy + dz * gz <= 0.0:
                 continue
             origins[m, 0], origins[m, 1], origins[m, 2] = (px + eps * gx, py + eps * gy,
