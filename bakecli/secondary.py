@@ -38,6 +38,7 @@ none is). eps is the scene's `raycast.HighScene.eps`: 1e-5 of the largest coordi
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -57,26 +58,31 @@ def _splitmix(x):  # pragma: no cover
     return z ^ (z >> np.uint64(31))
 
 
-@device
-def sobol2(i):  # pragma: no cover
-    """Point i of the two-dimensional Sobol' sequence, in [0, 1)^2: the van der Corput
-    sequence in base 2 (i's bits mirrored after the binary point) and Sobol's second
-    dimension (generator: the Pascal matrix mod 2). A (0, 2)-sequence: every aligned
-    block of 2^m points is a (0, m, 2)-net, so a sample's points (one block) and a
-    texel's (the blocks of its samples together) are each stratified."""
-    u = 0
-    w = 0
-    v = 1 << 31
-    bit = 1 << 31
-    k = i
-    while k > 0:
-        if k & 1:
-            u |= bit
-            w ^= v
-        k >>= 1
-        bit >>= 1
-        v ^= v >> 1
-    return u / 4294967296.0, w / 4294967296.0
+#: Samples per texel at most (`settings.SAMPLE_COUNTS`): a texel's directions are the
+#: first MAX_SAMPLES * rays points of the sequence.
+MAX_SAMPLES = 16
+
+
+@functools.lru_cache(maxsize=8)
+def sobol_points(n: int) -> np.ndarray:
+    """(n, 2) float64: the first n points of the two-dimensional Sobol' sequence, in
+    [0, 1)^2: the van der Corput sequence in base 2 (i's bits mirrored after the binary
+    point) and Sobol's second dimension (generator: the Pascal matrix mod 2). A
+    (0, 2)-sequence: every aligned block of 2^m points is a (0, m, 2)-net, so a sample's
+    points (one block) and a texel's (the blocks of its samples together) are each
+    stratified."""
+    i = np.arange(n, dtype=np.uint64)
+    u = np.zeros(n, np.uint64)
+    w = np.zeros(n, np.uint64)
+    v = np.uint64(1 << 31)
+    for bit in range(32):
+        on = (i >> np.uint64(bit)) & np.uint64(1) == 1
+        u[on] |= np.uint64(1 << (31 - bit))
+        w[on] ^= v
+        v ^= v >> np.uint64(1)
+    points = np.stack([u, w], axis=1).astype(np.float64) / 4294967296.0
+    points.flags.writeable = False  # shared by every call (cached)
+    return points
 
 
 @device
@@ -90,13 +96,23 @@ def _cos_sin_octant(t):  # pragma: no cover
 
 
 @device
-def cosine_direction(i, r1, r2, nx, ny, nz):  # pragma: no cover
-    """Direction i over the hemisphere around the unit vector n, cosine-weighted: point
-    i of the Sobol' (0, 2)-sequence (`sobol2`) shifted by (r1, r2) mod 1, concentric map
-    to the disk (Shirley and Chiu: the angle within a square's octant, t = pi/4 * (b / a)
-    or its complement), lifted to the hemisphere, in an orthonormal basis of n (Duff et
-    al. 2017)."""
-    u1, u2 = sobol2(i)
+def onb(nx, ny, nz):  # pragma: no cover
+    """Two unit vectors t, b completing the unit vector n to an orthonormal basis
+    (Duff et al. 2017, branchless apart from the sign): 6 floats."""
+    sign = 1.0 if nz >= 0.0 else -1.0
+    c = -1.0 / (sign + nz)
+    d = nx * ny * c
+    return 1.0 + sign * nx * nx * c, sign * d, -sign * nx, d, sign + ny * ny * c, -ny
+
+
+@device
+def cosine_direction(u1, u2, r1, r2, t0, t1, t2, b0, b1, b2, nx, ny,
+                     nz):  # pragma: no cover
+    """The direction over the hemisphere around the unit vector n (basis t, b, n:
+    `onb`) of the point (u1, u2) in [0, 1)^2 (a `sobol_points` point) shifted by
+    (r1, r2) mod 1, cosine-weighted: Shirley and Chiu's concentric map to the disk (the
+    angle within a square's octant, pi/4 * (b / a) or its complement), lifted to the
+    hemisphere (Malley's method)."""
     u1 += r1
     u2 += r2
     u1 -= math.floor(u1)
@@ -115,11 +131,6 @@ def cosine_direction(i, r1, r2, nx, ny, nz):  # pragma: no cover
         x = b * s
         y = b * c
     z = math.sqrt(max(0.0, 1.0 - x * x - y * y))
-    sign = 1.0 if nz >= 0.0 else -1.0
-    c = -1.0 / (sign + nz)
-    d = nx * ny * c
-    t0, t1, t2 = 1.0 + sign * nx * nx * c, sign * d, -sign * nx
-    b0, b1, b2 = d, sign + ny * ny * c, -ny
     return (x * t0 + y * b0 + z * nx, x * t1 + y * b1 + z * ny, x * t2 + y * b2 + z * nz)
 
 
@@ -148,16 +159,19 @@ def hit_basis(hits, i, hf, u, v, high_normals, face_normals):  # pragma: no cove
 
 
 @device
-def _fill_packet(start, m, W, r1, r2, side, px, py, pz, nx, ny, nz, gx, gy, gz,
+def _fill_packet(start, m, W, points, r1, r2, side, px, py, pz, nx, ny, nz, gx, gy, gz,
                  eps, tfar, rf, ru, valid, lane_d, lane_below):  # pragma: no cover
-    """Lanes 0..m-1 of a packet: directions start..start+m-1 around side * n (side 1:
-    out of the surface, -1: into it), from p moved eps along side * g, reaching tfar;
-    a direction on the wrong side of the triangle's plane is marked in lane_below and
-    switched off. lane_d holds the directions."""
+    """Lanes 0..m-1 of a packet: the directions of points start..start+m-1 around
+    side * n (side 1: out of the surface, -1: into it), from p moved eps along side * g,
+    reaching tfar; a direction on the wrong side of the triangle's plane is marked in
+    lane_below and switched off. lane_d holds the directions."""
+    sx, sy, sz = side * nx, side * ny, side * nz
+    t0, t1, t2, b0, b1, b2 = onb(sx, sy, sz)
     for j in range(W):
         valid[j] = 0
     for j in range(m):
-        dx, dy, dz = cosine_direction(start + j, r1, r2, side * nx, side * ny, side * nz)
+        dx, dy, dz = cosine_direction(points[start + j, 0], points[start + j, 1], r1, r2,
+                                      t0, t1, t2, b0, b1, b2, sx, sy, sz)
         lane_d[j, 0], lane_d[j, 1], lane_d[j, 2] = dx, dy, dz
         lane_below[j] = side * (dx * gx + dy * gy + dz * gz) <= 0.0
         set_ray(rf, ru, valid, W, j, px + side * eps * gx, py + side * eps * gy,
@@ -171,7 +185,7 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
                       handles, texel_base, high_normals, face_normals, frame_n, frame_t,
                       frame_s, frame_b, per_vertex_b, y_down, n_rays, ao_dist, thick_dist,
                       eps, want_ao, want_bo, want_bt, want_th, sum_ao, sum_bo, sum_bt, sum_th,
-                      W, rf, ru, valid, args, lane_d, lane_below):  # pragma: no cover
+                      points, W, rf, ru, valid, args, lane_d, lane_below):  # pragma: no cover
     """`shade_secondary`'s loop over the hit samples (hit_face >= 0 for each). A sum
     not wanted is a 1-element stand-in and never written."""
     want_occ = want_ao or want_bo or want_bt
@@ -190,8 +204,9 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             bz = 0.0
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                _fill_packet(first + start, m, W, r1, r2, 1.0, px, py, pz, nx, ny, nz, gx,
-                             gy, gz, eps, ao_dist, rf, ru, valid, lane_d, lane_below)
+                _fill_packet(first + start, m, W, points, r1, r2, 1.0, px, py, pz, nx, ny,
+                             nz, gx, gy, gz, eps, ao_dist, rf, ru, valid, lane_d,
+                             lane_below)
                 occluded_valid(handle, W, rf, valid, args)
                 for j in range(m):
                     if lane_below[j]:
@@ -228,8 +243,9 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             used = 0
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                _fill_packet(first + start, m, W, r1, r2, -1.0, px, py, pz, nx, ny, nz, gx,
-                             gy, gz, eps, thick_dist, rf, ru, valid, lane_d, lane_below)
+                _fill_packet(first + start, m, W, points, r1, r2, -1.0, px, py, pz, nx, ny,
+                             nz, gx, gy, gz, eps, thick_dist, rf, ru, valid, lane_d,
+                             lane_below)
                 trace_valid(handle, W, rf, valid, args)
                 for j in range(m):
                     if lane_below[j]:
@@ -275,5 +291,6 @@ def shade_secondary(hits: np.ndarray, texel: np.ndarray, sample: np.ndarray,
         int(rays), float(ao_distance), float(thickness_distance), float(eps), AO in sums,
         BENT_OBJECT in sums, BENT_TANGENT in sums, THICKNESS in sums, sums.get(AO, d1),
         sums.get(BENT_OBJECT, d3), sums.get(BENT_TANGENT, d3),
-        sums.get(THICKNESS, d1), W, rf, ru, valid, args, np.zeros((W, 3)),
+        sums.get(THICKNESS, d1), sobol_points(int(rays) * MAX_SAMPLES), W, rf, ru, valid,
+        args, np.zeros((W, 3)),
         np.zeros(W, np.bool_))
