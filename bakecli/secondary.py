@@ -207,7 +207,8 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
                 _fill_packet(first + start, m, W, points, r1, r2, 1.0, px, py, pz, nx, ny,
                              nz, gx, gy, gz, eps, ao_dist, rf, ru, valid, lane_d,
                              lane_below)
-                occluded_valid(handle, W, rf, valid, args)
+                if handle != 0:  # an empty scene occludes nothing
+                    occluded_valid(handle, W, rf, valid, args)
                 for j in range(m):
                     if lane_below[j]:
                         continue
@@ -246,7 +247,8 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
                 _fill_packet(first + start, m, W, points, r1, r2, -1.0, px, py, pz, nx, ny,
                              nz, gx, gy, gz, eps, thick_dist, rf, ru, valid, lane_d,
                              lane_below)
-                trace_valid(handle, W, rf, valid, args)
+                if handle != 0:  # an empty scene: every ray reaches the cap
+                    trace_valid(handle, W, rf, valid, args)
                 for j in range(m):
                     if lane_below[j]:
                         continue

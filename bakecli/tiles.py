@@ -245,7 +245,10 @@ class Tracer:
         hits = origins[sel] + hit_t[sel, None] * dirs[sel]
         group = (np.zeros(len(sel), np.int32) if len(self.occluders) == 1
                  else self.face_scene[face[sel]].astype(np.int32))
-        handles = np.array([s.direct.handle for s in self.occluders], np.int64)
+        # a group's scene can be empty (its parts' faces have no area): handle 0, nothing
+        # occludes there (secondary.py skips its queries)
+        handles = np.array([s.direct.handle if s.direct is not None else 0
+                            for s in self.occluders], np.int64)
         sec = self.secondary
         shade_secondary(
             np.ascontiguousarray(hits, np.float32), texel[sel], sample[sel], face[sel],

@@ -239,3 +239,22 @@ def test_occluders_are_the_samples_group_or_all() -> None:
     assert (own == 1.0).all()
     x, _ = sample_points(4)
     assert np.abs(every - ao_truth(x).mean(axis=-1)).mean() < 0.01
+
+
+def test_a_group_whose_high_parts_have_no_area_does_not_stop_the_bake() -> None:
+    """A bake group whose high part has no area has an empty scene: its samples miss,
+    the other group's ao is baked, and the empty scene occludes nothing."""
+    low, high = floor_and_wall()
+    lp = np.vstack([low.positions, low.positions + [0, 0, 5]])
+    luv = np.vstack([low.uvs * [1, 0.5], low.uvs * [1, 0.5] + [0, 0.5]])
+    low2 = MeshArrays(lp, np.vstack([low.faces, low.faces + 4]), None, luv,
+                      np.array([0, 0, 1, 1], np.int32), ["a_low", "b_low"])
+    flat = np.array([[0, 0, 5], [1, 0, 5], [2, 0, 5]], float)  # collinear: no area
+    hp = np.vstack([high.positions, flat])
+    high2 = MeshArrays(hp, np.vstack([high.faces, [[8, 9, 10]]]), None, None,
+                       np.array([0, 0, 0, 0, 1], np.int32), ["a_high", "b_high"])
+    result = bakecli.bake(low2, high2, bakecli.BakeSettings(
+        size=32, maps=("ao",), ao_distance=D, max_miss=1.0))
+    ao = result.maps["ao"]
+    assert result.stats["rays_missed"] > 0 and result.hit[16:].any()
+    assert ao[result.hit].min() < 0.9  # the wall occludes group a's floor
