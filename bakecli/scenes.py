@@ -82,8 +82,8 @@ def occluder_scenes(low: MeshArrays, high: MeshArrays, scenes: list, which: str,
     directly (secondary rays are traced by compiled loops only)."""
     from .errors import BakeFailed
 
-    every = int(faces_with_area(high.positions, high.faces).sum())
-    if which == "all" and (len(scenes) > 1 or scenes[0].n_faces != every):
+    if which == "all" and (len(scenes) > 1 or scenes[0].n_faces != int(
+            faces_with_area(high.positions, high.faces).sum())):
         whole, _ = build_scenes(low, high, False, quality)
         scenes = whole * len(scenes)
     if any(s.direct is None for s in scenes if s.n_faces):

@@ -27,8 +27,8 @@ method: cosine-weighted). So a map is the same bytes for any --threads and any t
 and the error falls faster than with independent random rays.
 
 A direction below the hit triangle's plane (where the shading normal tilts from the
-geometric one, so its hemisphere dips under the surface;
-for thickness, one that points out of it) is left out of the sample's estimate, neither
+geometric one, so its hemisphere dips under the surface; for thickness, one that points
+out of it) is left out of the sample's estimate, neither
 open nor blocked: it would start inside the surface it leaves, and on a faceted convex
 mesh with smooth normals counting it as blocked would darken what nothing occludes. The
 estimate is then over the directions left (AO 1, the shading normal, thickness 0 where

@@ -300,20 +300,28 @@ def fmt_runs(rs: list[dict]) -> str:
     return ", ".join(f"{r['wall']:.2f}/{r['cpu']:.2f}" for r in rs)
 
 
+def first_bake(tree: Tree, ao: bool, low: Path, high: Path, ours: Path, theirs: Path,
+               size: int, stem: str, max_bounces: int | None
+               ) -> tuple[dict, tuple[float, float], Path]:
+    """bakecli's first bake of the pair (it warms the caches and gives the ray reach
+    bakecli uses: an AO bake where the tree has it, else its normal bake, the same
+    default reach), and Blender's job with that reach: (the run, (front, rear), job
+    file)."""
+    first = bakecli_run(tree, low, high, ours, size, "ao" if ao else "normal-tangent")
+    reach = (first["doc"]["front"], first["doc"]["rear"])
+    return first, reach, write_job(theirs, low, high, size, reach, tree.padding(size),
+                                   stem, max_bounces)
+
+
 def speed(tree: Tree, ao: bool, runs: int, size: int, max_bounces: int | None) -> dict:
     """Part 1: the bench pair, whole processes, alternating."""
     sys.path.insert(0, str(HERE))
     from bench import make_workload  # bench/bench.py
 
     low, high = make_workload()
-    work = WORK / "bench"
-    ours, theirs = work / "bakecli", work / "blender"
-    # untimed: warms the caches, and gives the ray reach bakecli uses (an AO bake where
-    # the tree has it, else its normal bake: the same default reach)
-    first = bakecli_run(tree, low, high, ours, size, "ao" if ao else "normal-tangent")
-    reach = (first["doc"]["front"], first["doc"]["rear"])
-    job = write_job(theirs, low, high, size, reach, tree.padding(size), "blender_ao",
-                    max_bounces)
+    ours, theirs = WORK / "bench" / "bakecli", WORK / "bench" / "blender"
+    _, reach, job = first_bake(tree, ao, low, high, ours, theirs, size, "blender_ao",
+                               max_bounces)
     blender_run(job)  # untimed, as bakecli's first
     load0 = os.getloadavg()
     times: dict[str, list[dict]] = {"Blender": [], "bakecli": []}
@@ -344,12 +352,9 @@ def speed(tree: Tree, ao: bool, runs: int, size: int, max_bounces: int | None) -
 def truth(tree: Tree, ao: bool, size: int, max_bounces: int | None) -> dict:
     """Part 2: the floor beside the wall, one bake of each side, errors on the closed form."""
     low, high = make_wall_pair()
-    work = WORK / "wall"
-    ours, theirs = work / "bakecli", work / "blender"
-    first = bakecli_run(tree, low, high, ours, size, "ao" if ao else "normal-tangent")
-    reach = (first["doc"]["front"], first["doc"]["rear"])
-    job = write_job(theirs, low, high, size, reach, tree.padding(size), "blender_ao_wall",
-                    max_bounces)
+    ours, theirs = WORK / "wall" / "bakecli", WORK / "wall" / "blender"
+    first, reach, job = first_bake(tree, ao, low, high, ours, theirs, size,
+                                   "blender_ao_wall", max_bounces)
     result = {"reach": reach, "checks": [], "errors": {}, "runs": {}}
     run = blender_run(job)
     result["runs"]["Blender"] = run

@@ -47,42 +47,12 @@ T_BPY = time.perf_counter()
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests_blender"))
 sys.path.insert(0, str(HERE))
-from blender_bake import smooth_like_bakecli  # noqa: E402
-from blender_scene import cycles_cpu, import_mesh, reset_scene  # noqa: E402
-
-
-def bake_ao(scene: bpy.types.Scene, low: bpy.types.Object, high: bpy.types.Object, *,
-            front: float, rear: float, margin: int, margin_type: str) -> None:
-    """Cycles' AO bake of `high` onto `low` (selected to active) into the active image
-    node of `low`'s material, with bakecli's ray reach, as blender_scene.bake_normal sets
-    it for a normal bake."""
-    bake = scene.render.bake
-    bake.use_selected_to_active = True
-    bake.use_cage = False
-    bake.cage_extrusion = float(front)
-    bake.max_ray_distance = float(front) + float(rear)
-    bake.margin = int(margin)
-    bake.margin_type = margin_type
-    bake.use_clear = True
-    bake.target = "IMAGE_TEXTURES"
-    bpy.ops.object.select_all(action="DESELECT")
-    high.hide_render = False
-    high.select_set(True)
-    low.select_set(True)
-    bpy.context.view_layer.objects.active = low
-    bpy.ops.object.bake(type="AO")
+from blender_bake import image_node, load_pair, stage_clock  # noqa: E402
+from blender_scene import bake_selected_to_active, cycles_cpu, reset_scene  # noqa: E402
 
 
 def main(job: dict) -> None:
-    stages = {"import_bpy": T_BPY - T_START}
-    t0 = time.perf_counter()
-
-    def lap(stage: str) -> None:
-        nonlocal t0
-        now = time.perf_counter()
-        stages[stage] = now - t0
-        t0 = now
-
+    stages, lap = stage_clock(T_START, T_BPY)
     reset_scene()
     scene = bpy.context.scene
     cycles_cpu(scene, int(job["samples"]))
@@ -92,29 +62,17 @@ def main(job: dict) -> None:
     scene.world = world
     world.light_settings.distance = float(job["ao_distance"])
     lap("setup")
-    low = import_mesh(job["low"])
-    lap("import_low")
-    high = import_mesh(job["high"])
-    lap("import_high")
-    if job.get("smooth", True):
-        smooth_like_bakecli(low, weld=True)
-        smooth_like_bakecli(high, weld=False)
-    lap("smooth")
+    low, high = load_pair(job, lap, smooth=job.get("smooth", True))
     size = int(job["size"])
-    mat = bpy.data.materials.new("bake_target")
-    mat.use_nodes = True
-    nodes = mat.node_tree.nodes
-    nodes.clear()
-    node = nodes.new("ShaderNodeTexImage")  # the bake writes into the active image node
-    nodes.active = node
-    low.data.materials.clear()
-    low.data.materials.append(mat)
+    node = image_node(low)
     image = bpy.data.images.new(job["stem"], size, size, float_buffer=True, alpha=False)
     image.colorspace_settings.name = "Non-Color"
     node.image = image
     lap("image")
-    bake_ao(scene, low, high, front=float(job["front"]), rear=float(job["rear"]),
-            margin=int(job["padding"]), margin_type=job.get("margin_type", "EXTEND"))
+    # Cycles' AO bake with bakecli's ray reach, as blender_scene.bake_normal bakes normals
+    bake_selected_to_active(scene, low, high, "AO", front=float(job["front"]),
+                            rear=float(job["rear"]), margin=int(job["padding"]),
+                            margin_type=job.get("margin_type", "EXTEND"))
     lap("bake")
     image.filepath_raw = str(Path(job["out"]) / f"{job['stem']}.exr")
     image.file_format = "OPEN_EXR"

@@ -33,6 +33,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 T_START = time.perf_counter()
@@ -68,8 +69,10 @@ def smooth_like_bakecli(obj: bpy.types.Object, *, weld: bool) -> None:
     mesh.shade_smooth()
 
 
-def main(job: dict) -> None:
-    stages = {"import_bpy": T_BPY - T_START}
+def stage_clock(t_start: float, t_bpy: float) -> tuple[dict, Callable[[str], None]]:
+    """The stages' seconds, starting with bpy's import (`t_start` to `t_bpy`), and
+    lap(stage), which records the seconds since the last lap under `stage`."""
+    stages = {"import_bpy": t_bpy - t_start}
     t0 = time.perf_counter()
 
     def lap(stage: str) -> None:
@@ -78,18 +81,26 @@ def main(job: dict) -> None:
         stages[stage] = now - t0
         t0 = now
 
-    reset_scene()
-    scene = bpy.context.scene
-    cycles_cpu(scene, int(job["samples"]))
-    lap("setup")
+    return stages, lap
+
+
+def load_pair(job: dict, lap: Callable[[str], None], smooth: bool = True
+              ) -> tuple[bpy.types.Object, bpy.types.Object]:
+    """The job's low- and high-poly imported (and shaded as bakecli shades them unless
+    not `smooth`), each stage lapped."""
     low = import_mesh(job["low"])
     lap("import_low")
     high = import_mesh(job["high"])
     lap("import_high")
-    smooth_like_bakecli(low, weld=True)
-    smooth_like_bakecli(high, weld=False)
+    if smooth:
+        smooth_like_bakecli(low, weld=True)
+        smooth_like_bakecli(high, weld=False)
     lap("smooth")
-    size = int(job["size"])
+    return low, high
+
+
+def image_node(low: bpy.types.Object) -> bpy.types.Node:
+    """The active image node of a fresh material on `low`: where a bake writes."""
     mat = bpy.data.materials.new("bake_target")
     mat.use_nodes = True
     nodes = mat.node_tree.nodes
@@ -98,6 +109,18 @@ def main(job: dict) -> None:
     nodes.active = node
     low.data.materials.clear()
     low.data.materials.append(mat)
+    return node
+
+
+def main(job: dict) -> None:
+    stages, lap = stage_clock(T_START, T_BPY)
+    reset_scene()
+    scene = bpy.context.scene
+    cycles_cpu(scene, int(job["samples"]))
+    lap("setup")
+    low, high = load_pair(job, lap)
+    size = int(job["size"])
+    node = image_node(low)
     for space, stem in MAPS:
         image = bpy.data.images.new(stem, size, size, float_buffer=True, alpha=False)
         image.colorspace_settings.name = "Non-Color"

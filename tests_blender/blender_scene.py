@@ -158,6 +158,21 @@ def bake_normal(scene: bpy.types.Scene, low: bpy.types.Object, high: bpy.types.O
     (None: Blender's default, ADJACENT_FACES). Samples per texel: scene.cycles.samples.
     Shared with bench/blender_bake.py."""
     bake = scene.render.bake
+    bake.normal_space = space
+    bake.normal_r, bake.normal_g, bake.normal_b = "POS_X", "POS_Y", "POS_Z"
+    bake_selected_to_active(scene, low, high, "NORMAL", front=front, rear=rear,
+                            margin=margin, margin_type=margin_type)
+
+
+def bake_selected_to_active(scene: bpy.types.Scene, low: bpy.types.Object,
+                            high: bpy.types.Object, bake_type: str, *, front: float,
+                            rear: float, margin: int, margin_type: str | None = None
+                            ) -> None:
+    """Cycles' bake of type `bake_type` ("NORMAL", "AO", ...) of `high` onto `low`
+    (selected to active) into the active image node of `low`'s material, with bakecli's
+    ray reach and padding as `bake_normal` describes them; the type's own settings are
+    the caller's. Shared with bench/blender_ao_bake.py."""
+    bake = scene.render.bake
     bake.use_selected_to_active = True
     bake.use_cage = False
     bake.cage_extrusion = float(front)
@@ -165,8 +180,6 @@ def bake_normal(scene: bpy.types.Scene, low: bpy.types.Object, high: bpy.types.O
     bake.margin = int(margin)
     if margin_type is not None:
         bake.margin_type = margin_type
-    bake.normal_space = space
-    bake.normal_r, bake.normal_g, bake.normal_b = "POS_X", "POS_Y", "POS_Z"
     bake.use_clear = True
     bake.target = "IMAGE_TEXTURES"
     bpy.ops.object.select_all(action="DESELECT")
@@ -174,7 +187,7 @@ def bake_normal(scene: bpy.types.Scene, low: bpy.types.Object, high: bpy.types.O
     high.select_set(True)
     low.select_set(True)
     bpy.context.view_layer.objects.active = low
-    bpy.ops.object.bake(type="NORMAL")
+    bpy.ops.object.bake(type=bake_type)
 
 
 def _blender_bake(scene, low, high, job: dict) -> bpy.types.Image:
