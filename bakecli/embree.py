@@ -283,6 +283,35 @@ def set_ray(rf, ru, valid, W, j, ox, oy, oz, dx, dy, dz, tnear, tfar):  # pragma
 
 
 @device
+def set_origin(rf, ru, W, ox, oy, oz, tnear):  # pragma: no cover
+    """Put one origin and tnear into every lane of a packet, with the fields `set_ray`
+    writes that no query changes (time, mask, id, flags): a packet of rays from one
+    point then needs only `set_direction` per ray."""
+    for j in range(W):
+        rf[j] = ox
+        rf[W + j] = oy
+        rf[2 * W + j] = oz
+        rf[3 * W + j] = tnear
+        rf[7 * W + j] = 0.0  # time
+        ru[9 * W + j] = 0xFFFFFFFF  # mask: every geometry
+        ru[10 * W + j] = 0  # id
+        ru[11 * W + j] = 0  # flags
+
+
+@device
+def set_direction(rf, ru, W, j, dx, dy, dz, tfar):  # pragma: no cover
+    """Lane j's unit direction and tfar, and no hit yet, in a packet whose origins
+    `set_origin` wrote (an occlusion query overwrites tfar, an intersection tfar and
+    the hit)."""
+    rf[4 * W + j] = dx
+    rf[5 * W + j] = dy
+    rf[6 * W + j] = dz
+    rf[8 * W + j] = tfar
+    ru[18 * W + j] = 0xFFFFFFFF  # geomID: no hit yet
+    ru[19 * W + j] = 0xFFFFFFFF  # instID[0]
+
+
+@device
 def trace_packet(handle, W, m, rf, valid, args):  # pragma: no cover
     """Trace the first m lanes of a packet (the others are switched off)."""
     for j in range(m, W):
@@ -456,5 +485,6 @@ def trace_rule(handle, W, m, rf, ru, valid, args, rule, eps, lane_tmax, kept_wor
 __all__ = ["MAX_BACK_LAYERS", "RULE_FIRST", "RULE_FRONT", "Scene", "available",
            "clock_available", "lane_backface", "lane_hit", "lane_occluded",
            "monotonic_seconds", "occluded_valid",
-           "packet_buffers", "packet_width", "set_ray", "trace_packet", "trace_rule",
+           "packet_buffers", "packet_width", "set_direction", "set_origin", "set_ray",
+           "trace_packet", "trace_rule",
            "trace_valid"]

@@ -22,9 +22,19 @@ a texel takes its points s * rays .. (s + 1) * rays - 1, one aligned block, so w
 power of two each sample's directions are a stratified (0, m, 2)-net and so are the
 texel's all together (with the default 4 samples of 16 rays, its 64 directions). They
 are shifted (Cranley-Patterson) by a hash of the texel's index in the whole map, mapped
-to the disk by Shirley and Chiu's concentric map and lifted to the hemisphere (Malley's
-method: cosine-weighted). So a map is the same bytes for any --threads and any tiling,
-and the error falls faster than with independent random rays.
+to the disk by the polar map (radius sqrt(u1), azimuth 2 pi u2: area-preserving) and
+lifted to the hemisphere (Malley's method: cosine-weighted). So a map is the same bytes
+for any --threads and any tiling, and the error falls faster than with independent
+random rays.
+
+Why the polar map and not Shirley and Chiu's concentric one: the shift of u2 is then a
+rotation of a precomputed (cos, sin) pair (`direction_table`), so a direction costs two
+square roots and no trigonometry, 10 ns against 20 ns for the concentric map (numba,
+this project's 2-core machine). Its error is the same where an occluder's edge runs in
+any direction (a simulated wall at random orientations, 64 rays: mean / p99 |error|
+0.0122 / 0.0427 polar, 0.0125 / 0.0468 concentric); the concentric map is better only
+where the edge runs along the sampling square's axes (tests/test_occlusion.py's wall,
+whose edge does: 0.0046 concentric, 0.0059 polar at 16 rays).
 
 A direction below the hit triangle's plane (where the shading normal tilts from the
 geometric one, so its hemisphere dips under the surface; for thickness, one that points
@@ -45,7 +55,14 @@ import numpy as np
 
 from ._numba import device, njit
 from .barycentric import lerp3, unit3
-from .embree import lane_hit, lane_occluded, occluded_valid, set_ray, trace_valid
+from .embree import (
+    lane_hit,
+    lane_occluded,
+    occluded_valid,
+    set_direction,
+    set_origin,
+    trace_valid,
+)
 from .shading import encode_tangent, sample_frame
 
 
@@ -85,14 +102,16 @@ def sobol_points(n: int) -> np.ndarray:
     return points
 
 
-@device
-def _cos_sin_octant(t):  # pragma: no cover
-    """(cos t, sin t) for |t| <= pi/4, by their Taylor polynomials (to t^8 and t^7:
-    errors at most 3.2e-7 there), cheaper than the C library's sincos in the ray loop."""
-    t2 = t * t
-    c = 1.0 + t2 * (-0.5 + t2 * (1.0 / 24.0 + t2 * (-1.0 / 720.0 + t2 / 40320.0)))
-    s = t * (1.0 + t2 * (-1.0 / 6.0 + t2 * (1.0 / 120.0 - t2 / 5040.0)))
-    return c, s
+@functools.lru_cache(maxsize=8)
+def direction_table(n: int) -> np.ndarray:
+    """(n, 3) float64: for each of the first n `sobol_points` (u1, u2), the values a
+    direction is made from: u1 (the squared disk radius), cos 2 pi u2 and sin 2 pi u2
+    (the azimuth's). Computed once, so the ray loop evaluates no trigonometry."""
+    points = sobol_points(n)
+    table = np.stack([points[:, 0], np.cos(2.0 * math.pi * points[:, 1]),
+                      np.sin(2.0 * math.pi * points[:, 1])], axis=1)
+    table.flags.writeable = False  # shared by every call (cached)
+    return table
 
 
 @device
@@ -106,43 +125,34 @@ def onb(nx, ny, nz):  # pragma: no cover
 
 
 @device
-def cosine_direction(u1, u2, r1, r2, t0, t1, t2, b0, b1, b2, nx, ny,
+def cosine_direction(u1, c, s, r1, cr, sr, t0, t1, t2, b0, b1, b2, nx, ny,
                      nz):  # pragma: no cover
     """The direction over the hemisphere around the unit vector n (basis t, b, n:
-    `onb`) of the point (u1, u2) in [0, 1)^2 (a `sobol_points` point) shifted by
-    (r1, r2) mod 1, cosine-weighted: Shirley and Chiu's concentric map to the disk (the
-    angle within a square's octant, pi/4 * (b / a) or its complement), lifted to the
-    hemisphere (Malley's method)."""
-    u1 += r1
-    u2 += r2
-    u1 -= math.floor(u1)
-    u2 -= math.floor(u2)
-    a = 2.0 * u1 - 1.0
-    b = 2.0 * u2 - 1.0
-    if a == 0.0 and b == 0.0:
-        x = 0.0
-        y = 0.0
-    elif abs(a) > abs(b):
-        c, s = _cos_sin_octant(0.25 * math.pi * (b / a))
-        x = a * c
-        y = a * s
-    else:  # phi = pi/2 - t: cos phi = sin t, sin phi = cos t
-        c, s = _cos_sin_octant(0.25 * math.pi * (a / b))
-        x = b * s
-        y = b * c
-    z = math.sqrt(max(0.0, 1.0 - x * x - y * y))
+    `onb`) of the point (u1, u2) in [0, 1)^2 (a `direction_table` row: u1, c = cos 2 pi
+    u2, s = sin 2 pi u2) shifted by (r1, r2) mod 1 (`texel_rotation`: r1, cr = cos 2 pi
+    r2, sr = sin 2 pi r2), cosine-weighted: the polar map to the unit disk (radius
+    sqrt(u1), azimuth 2 pi u2, which preserves area) lifted to the hemisphere (Malley's
+    method: z = sqrt(1 - radius^2)). Shifting u2 by r2 mod 1 turns the azimuth by 2 pi
+    r2, so the shift is a rotation of (c, s): no trigonometry per direction."""
+    u = u1 + r1
+    u = u - 1.0 if u >= 1.0 else u
+    radius = math.sqrt(u)
+    z = math.sqrt(1.0 - u)
+    x = radius * (c * cr - s * sr)
+    y = radius * (s * cr + c * sr)
     return (x * t0 + y * b0 + z * nx, x * t1 + y * b1 + z * ny, x * t2 + y * b2 + z * nz)
 
 
 @device
 def texel_rotation(texel):  # pragma: no cover
     """The (r1, r2) shift in [0, 1)^2 of a texel's directions (a Cranley-Patterson
-    rotation, the same for all its samples, so their points stay one stratified set): a
-    hash of the texel's index in the whole map."""
+    rotation, the same for all its samples, so their points stay one stratified set), a
+    hash of the texel's index in the whole map, as (r1, cos 2 pi r2, sin 2 pi r2)
+    (`cosine_direction`)."""
     h = _splitmix(np.uint64(texel))
     r1 = float(h >> np.uint64(40)) / 16777216.0
     r2 = float((h >> np.uint64(16)) & np.uint64(0xFFFFFF)) / 16777216.0
-    return r1, r2
+    return r1, math.cos(2.0 * math.pi * r2), math.sin(2.0 * math.pi * r2)
 
 
 @device
@@ -159,25 +169,26 @@ def hit_basis(hits, i, hf, u, v, high_normals, face_normals):  # pragma: no cove
 
 
 @device
-def _fill_packet(start, m, W, points, r1, r2, side, px, py, pz, nx, ny, nz, gx, gy, gz,
-                 eps, tfar, rf, ru, valid, lane_d, lane_below):  # pragma: no cover
-    """Lanes 0..m-1 of a packet: the directions of points start..start+m-1 around
-    side * n (side 1: out of the surface, -1: into it), from p moved eps along side * g,
-    reaching tfar; a direction on the wrong side of the triangle's plane is marked in
-    lane_below and switched off. lane_d holds the directions."""
+def _fill_packet(start, m, W, table, r1, cr, sr, side, nx, ny, nz, gx, gy, gz, tfar, rf,
+                 ru, valid, lane_d, lane_below):  # pragma: no cover
+    """Lanes 0..m-1 of a packet whose origins are set (`embree.set_origin`): the
+    directions of points start..start+m-1 (`direction_table` rows) around side * n
+    (side 1: out of the surface, -1: into it), reaching tfar; a direction on the wrong
+    side of the triangle's plane (normal g) is marked in lane_below and switched off.
+    lane_d holds the directions."""
     sx, sy, sz = side * nx, side * ny, side * nz
     t0, t1, t2, b0, b1, b2 = onb(sx, sy, sz)
     for j in range(W):
         valid[j] = 0
     for j in range(m):
-        dx, dy, dz = cosine_direction(points[start + j, 0], points[start + j, 1], r1, r2,
-                                      t0, t1, t2, b0, b1, b2, sx, sy, sz)
+        dx, dy, dz = cosine_direction(table[start + j, 0], table[start + j, 1],
+                                      table[start + j, 2], r1, cr, sr, t0, t1, t2, b0,
+                                      b1, b2, sx, sy, sz)
         lane_d[j, 0], lane_d[j, 1], lane_d[j, 2] = dx, dy, dz
-        lane_below[j] = side * (dx * gx + dy * gy + dz * gz) <= 0.0
-        set_ray(rf, ru, valid, W, j, px + side * eps * gx, py + side * eps * gy,
-                pz + side * eps * gz, dx, dy, dz, 0.0, tfar)
-        if lane_below[j]:
-            valid[j] = 0
+        below = side * (dx * gx + dy * gy + dz * gz) <= 0.0
+        lane_below[j] = below
+        set_direction(rf, ru, W, j, dx, dy, dz, tfar)
+        valid[j] = 0 if below else -1
 
 
 @njit(cache=True, nogil=True)
@@ -185,7 +196,7 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
                       handles, texel_base, high_normals, face_normals, frame_n, frame_t,
                       frame_s, frame_b, per_vertex_b, y_down, n_rays, ao_dist, thick_dist,
                       eps, want_ao, want_bo, want_bt, want_th, sum_ao, sum_bo, sum_bt, sum_th,
-                      points, W, rf, ru, valid, args, lane_d, lane_below):  # pragma: no cover
+                      table, W, rf, ru, valid, args, lane_d, lane_below):  # pragma: no cover
     """`shade_secondary`'s loop over the hit samples (hit_face >= 0 for each). A sum
     not wanted is a 1-element stand-in and never written."""
     want_occ = want_ao or want_bo or want_bt
@@ -193,7 +204,7 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
         handle = handles[group[i]]
         px, py, pz, nx, ny, nz, gx, gy, gz = hit_basis(
             hits, i, hit_face[i], hit_u[i], hit_v[i], high_normals, face_normals)
-        r1, r2 = texel_rotation(texel_base + texel[i])
+        r1, cr, sr = texel_rotation(texel_base + texel[i])
         first = sample[i] * n_rays  # the sample's block of the texel's sequence
         k = texel[i]
         if want_occ:
@@ -202,11 +213,11 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             bx = 0.0
             by = 0.0
             bz = 0.0
+            set_origin(rf, ru, W, px + eps * gx, py + eps * gy, pz + eps * gz, 0.0)
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                _fill_packet(first + start, m, W, points, r1, r2, 1.0, px, py, pz, nx, ny,
-                             nz, gx, gy, gz, eps, ao_dist, rf, ru, valid, lane_d,
-                             lane_below)
+                _fill_packet(first + start, m, W, table, r1, cr, sr, 1.0, nx, ny, nz, gx,
+                             gy, gz, ao_dist, rf, ru, valid, lane_d, lane_below)
                 if handle != 0:  # an empty scene occludes nothing
                     occluded_valid(handle, W, rf, valid, args)
                 for j in range(m):
@@ -242,11 +253,11 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
         if want_th:
             total = 0.0
             used = 0
+            set_origin(rf, ru, W, px - eps * gx, py - eps * gy, pz - eps * gz, 0.0)
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                _fill_packet(first + start, m, W, points, r1, r2, -1.0, px, py, pz, nx, ny,
-                             nz, gx, gy, gz, eps, thick_dist, rf, ru, valid, lane_d,
-                             lane_below)
+                _fill_packet(first + start, m, W, table, r1, cr, sr, -1.0, nx, ny, nz, gx,
+                             gy, gz, thick_dist, rf, ru, valid, lane_d, lane_below)
                 if handle != 0:  # an empty scene: every ray reaches the cap
                     trace_valid(handle, W, rf, valid, args)
                 for j in range(m):
@@ -293,6 +304,6 @@ def shade_secondary(hits: np.ndarray, texel: np.ndarray, sample: np.ndarray,
         int(rays), float(ao_distance), float(thickness_distance), float(eps), AO in sums,
         BENT_OBJECT in sums, BENT_TANGENT in sums, THICKNESS in sums, sums.get(AO, d1),
         sums.get(BENT_OBJECT, d3), sums.get(BENT_TANGENT, d3),
-        sums.get(THICKNESS, d1), sobol_points(int(rays) * MAX_SAMPLES), W, rf, ru, valid,
+        sums.get(THICKNESS, d1), direction_table(int(rays) * MAX_SAMPLES), W, rf, ru, valid,
         args, np.zeros((W, 3)),
         np.zeros(W, np.bool_))

@@ -6,8 +6,8 @@ The bake: the bench pair (bench.py's workload) at SIZE x SIZE, 4 samples, `--map
 best of 3; its figure is the secondary stage's seconds (CPU seconds / threads, as the
 bake reports it). While it bakes, the hit samples each tile hands to
 `secondary.shade_secondary` are recorded; from them the same occlusion rays are made
-(`secondary.hit_basis`, `sobol_points`, `onb`, `cosine_direction`, `texel_rotation`: the bake's own
-functions; directions below the hit triangle's plane are left out, as the bake leaves
+(`secondary.hit_basis`, `direction_table`, `onb`, `cosine_direction`, `texel_rotation`:
+the bake's own functions; directions below the hit triangle's plane are left out, as the bake leaves
 them out), packed into Embree packets before the clock starts, and traced with
 rtcOccluded on the bake's threads, best of 3. ratio = raw seconds / the stage's seconds
 (1 = the stage costs what Embree alone costs on its rays).
@@ -27,9 +27,9 @@ from bakecli.embree import occluded_valid
 from bakecli.secondary import (
     MAX_SAMPLES,
     cosine_direction,
+    direction_table,
     hit_basis,
     onb,
-    sobol_points,
     texel_rotation,
 )
 
@@ -39,17 +39,18 @@ SIZE, SAMPLES, DISTANCE = 1024, 4, 0.5
 
 @numba.njit(nogil=True)
 def _emit(hits, texel, sample, hit_face, hit_u, hit_v, high_normals, face_normals,
-          texel_base, n_rays, eps, points, origins, dirs):
+          texel_base, n_rays, eps, table, origins, dirs):
     """The occlusion rays of the recorded hit samples, as the bake makes them."""
     m = 0
     for i in range(hits.shape[0]):
         px, py, pz, nx, ny, nz, gx, gy, gz = hit_basis(
             hits, i, hit_face[i], hit_u[i], hit_v[i], high_normals, face_normals)
-        r1, r2 = texel_rotation(texel_base + texel[i])
+        r1, cr, sr = texel_rotation(texel_base + texel[i])
         t0, t1, t2, b0, b1, b2 = onb(nx, ny, nz)
         for k in range(n_rays):
-            u1, u2 = points[sample[i] * n_rays + k]
-            dx, dy, dz = cosine_direction(u1, u2, r1, r2, t0, t1, t2, b0, b1, b2, nx, ny, nz)
+            u1, c, s = table[sample[i] * n_rays + k]
+            dx, dy, dz = cosine_direction(u1, c, s, r1, cr, sr, t0, t1, t2, b0, b1, b2, nx,
+                                          ny, nz)
             if dx * gx + dy * gy + dz * gz <= 0.0:
                 continue
             origins[m, 0], origins[m, 1], origins[m, 2] = (px + eps * gx, py + eps * gy,
@@ -105,7 +106,7 @@ def measure(low_path: Path, high_path: Path, size: int = SIZE, runs: int = 3) ->
         n = len(hits) * kw["rays"]
         origins, dirs = np.empty((n, 3), np.float32), np.empty((n, 3), np.float32)
         m = _emit(hits, texel, sample, hf, hu, hv, hn, fn, base, kw["rays"], kw["eps"],
-                  sobol_points(kw["rays"] * MAX_SAMPLES), origins, dirs)
+                  direction_table(kw["rays"] * MAX_SAMPLES), origins, dirs)
         rays.append((origins[:m], dirs[:m], kw["ao_distance"]))
     n_rays = sum(len(r[0]) for r in rays)
     threads = result.plan.threads
