@@ -121,6 +121,30 @@ def test_ao_beside_a_wall_is_the_closed_form(wall_bakes) -> None:
     assert far.any() and (wall_bakes[16].maps["ao"][far] == 1.0).all()
 
 
+def rotated_about_z(mesh: MeshArrays, degrees: float) -> MeshArrays:
+    a = math.radians(degrees)
+    r = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    return MeshArrays(mesh.positions @ r.T, mesh.faces, mesh.normals @ r.T, mesh.uvs)
+
+
+def test_ao_beside_a_wall_is_as_exact_at_any_orientation(wall_bakes) -> None:
+    """The wall's edge on the floor runs along the sampling basis's axis (the floor's
+    normal is z, its basis x and y) in the test above; turned about z it does not. The
+    estimator's error must not depend on that (the polar map, secondary.py)."""
+    x, _ = sample_points(4)
+    truth = ao_truth(x).mean(axis=-1)
+    low, high = floor_and_wall()
+    errors = {0: float(np.abs(wall_bakes[16].maps["ao"] - truth).mean())}
+    for degrees in (20, 45, 70):
+        result = bakecli.bake(rotated_about_z(low, degrees), rotated_about_z(high, degrees),
+                              bakecli.BakeSettings(size=SIZE, maps=("ao",), ao_distance=D))
+        err = np.abs(result.maps["ao"] - truth)
+        errors[degrees] = float(err.mean())
+        assert err.mean() < 0.01 and np.percentile(err, 99) < 0.04, (degrees, err.mean())
+    print("AO mean |error| by the wall's turn (degrees):", errors)  # noqa: T201
+    assert max(errors.values()) < 1.2 * min(errors.values())
+
+
 def test_bent_normals_beside_a_wall_lean_away_as_the_closed_form(wall_bakes) -> None:
     x, _ = sample_points(4)
     truth = bent_truth(x).sum(axis=2)
