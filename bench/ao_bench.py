@@ -32,7 +32,9 @@ venv's interpreter (`python -P`, so the current folder does not shadow it).
    at each texel's centre d: mean absolute error and 99th percentile, over the texels
    with d < D (where AO < 1) and over the whole floor, leaving out a band of BAND texels
    at the floor's three far edges (y = 0, y = 2, x = 2: the floor, and the low-poly,
-   end there); with a profile across the wall's band.
+   end there); with a profile across the wall's band. Baked as given and turned about z
+   (--wall-turns, default 0 and 30 degrees): unturned, the wall's edge on the floor runs
+   along an axis of the floor's sampling basis, which favours some direction samplers.
 3. A table of both: wall (best, each run), CPU, peak RSS, Blender's bake call, the error
    figures, and the ratio Blender / bakecli.
 
@@ -41,7 +43,7 @@ constant; on the floor: darker next to the wall, 1 beyond D). Maps and logs go t
 bench/out/ao/ (git-ignored).
 
 Usage: python bench/ao_bench.py [--bakecli-root TREE] [--runs N] [--size N]
-           [--skip-speed] [--skip-truth] [--blender-max-bounces N]
+           [--skip-speed] [--skip-truth] [--wall-turns DEG,DEG] [--blender-max-bounces N]
        make bench-ao [AO_ARGS='--bakecli-root /work/main']
 """
 
@@ -106,24 +108,30 @@ def check_closed_form(n: int = 2_000_000, seed: int = 23) -> list[str]:
             + "; ".join(lines)]
 
 
-def make_wall_pair() -> tuple[Path, Path]:
+def make_wall_pair(turn: float = 0.0) -> tuple[Path, Path]:
     """The floor-and-wall high-poly (PLY, no normals: floor and wall share no vertex, so
     smooth shading is flat: +z on the floor, +x on the wall, facing it) and the floor
-    low-poly (OBJ with UVs (x, y) / FLOOR), in bench/out/ao/."""
+    low-poly (OBJ with UVs (x, y) / FLOOR, x and y before the turn), in bench/out/ao/;
+    both turned `turn` degrees about z (the floor's normal), so the wall's edge on the
+    floor runs along neither axis of the floor's sampling basis (x, y) when turn is not
+    a multiple of 90. The map, and each texel's distance to the wall, do not change."""
     import trimesh
 
     from bakecli.mesh.meshio import MeshArrays, write_mesh
 
     WORK.mkdir(parents=True, exist_ok=True)
-    low_path, high_path = WORK / "floor_low.obj", WORK / "wall_high.ply"
+    tag = f"_turn{turn:g}" if turn else ""
+    low_path, high_path = WORK / f"floor{tag}_low.obj", WORK / f"wall{tag}_high.ply"
     L, (y0, y1), (z0, z1) = FLOOR, WALL_Y, WALL_Z
     floor = np.array([[0, 0, 0], [L, 0, 0], [L, L, 0], [0, L, 0]], np.float64)
     quad = np.array([[0, 1, 2], [0, 2, 3]])
     wall = np.array([[0, y0, z0], [0, y1, z0], [0, y1, z1], [0, y0, z1]], np.float64)
-    hi = trimesh.Trimesh(np.vstack([floor, wall]), np.vstack([quad, quad + 4]),
+    a = np.radians(turn)
+    rot = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    hi = trimesh.Trimesh(np.vstack([floor, wall]) @ rot.T, np.vstack([quad, quad + 4]),
                          process=False)
     hi.export(str(high_path), encoding="binary")
-    write_mesh(MeshArrays(floor, quad, None, floor[:, :2] / L), low_path)
+    write_mesh(MeshArrays(floor @ rot.T, quad, None, floor[:, :2] / L), low_path)
     return low_path, high_path
 
 
@@ -349,10 +357,13 @@ def speed(tree: Tree, ao: bool, runs: int, size: int, max_bounces: int | None) -
             "pair": (low, high), "padding": tree.padding(size)}
 
 
-def truth(tree: Tree, ao: bool, size: int, max_bounces: int | None) -> dict:
-    """Part 2: the floor beside the wall, one bake of each side, errors on the closed form."""
-    low, high = make_wall_pair()
-    ours, theirs = WORK / "wall" / "bakecli", WORK / "wall" / "blender"
+def truth(tree: Tree, ao: bool, size: int, max_bounces: int | None, turn: float = 0.0
+          ) -> dict:
+    """Part 2: the floor beside the wall (turned `turn` degrees about z), one bake of
+    each side, errors on the closed form."""
+    low, high = make_wall_pair(turn)
+    where = WORK / (f"wall_turn{turn:g}" if turn else "wall")
+    ours, theirs = where / "bakecli", where / "blender"
     first, reach, job = first_bake(tree, ao, low, high, ours, theirs, size,
                                    "blender_ao_wall", max_bounces)
     result = {"reach": reach, "checks": [], "errors": {}, "runs": {}}
@@ -380,6 +391,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=SIZE)
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--skip-truth", action="store_true")
+    parser.add_argument("--wall-turns", default="0,30",
+                        help="part 2's floor and wall turned about z by each of these "
+                        "degrees (comma-separated; the table shows the first)")
     parser.add_argument("--blender-max-bounces", type=int, default=None,
                         help="set Cycles' max_bounces (default: Blender's, untouched)")
     args = parser.parse_args(argv)
@@ -398,7 +412,10 @@ def main(argv: list[str] | None = None) -> int:
           + ("has --maps ao" if ao else "NO --maps ao: the bakecli side is not run"))
     sp = None if args.skip_speed else speed(tree, ao, max(1, args.runs), size,
                                             args.blender_max_bounces)
-    tr = None if args.skip_truth else truth(tree, ao, size, args.blender_max_bounces)
+    turns = [float(t) for t in args.wall_turns.split(",") if t.strip()]
+    trs = [] if args.skip_truth else [truth(tree, ao, size, args.blender_max_bounces, t)
+                                      for t in turns]
+    tr = trs[0] if trs else None
     settings = (sp["times"]["Blender"][0] if sp else tr["runs"]["Blender"] if tr
                 else {}).get("settings", {})
     print(f"\nAO, Blender {bpy_version} (bpy, Cycles) vs bakecli, {size}x{size}, AO distance "
@@ -457,15 +474,16 @@ def main(argv: list[str] | None = None) -> int:
             print("  bakecli's --json timings, fastest run (s): "
                   + ", ".join(f"{k} {v:.2f}" for k, v in doc["timings"].items())
                   + f"; bake() {doc['seconds']:.2f}; rays {doc.get('rays', 0):,}")
-    if tr:
+    for turn, tr in zip(turns, trs, strict=False):
         front, rear = tr["reach"]
         print(f"\n2. error on analytic truth: floor {FLOOR:g} x {FLOOR:g} beside a wall "
-              f"(x = 0, y {WALL_Y}, z {WALL_Z}), D = {AO_DISTANCE}, {size}x{size} (texel "
+              f"(x = 0, y {WALL_Y}, z {WALL_Z}; the pair turned {turn:g} degrees about "
+              f"z), D = {AO_DISTANCE}, {size}x{size} (texel "
               f"{FLOOR / size:.5f}), front {front:.4f} / rear {rear:.4f}; error |map - "
               f"closed form at the texel centre's d|; 'd<D': the "
               f"texels nearer than D to the wall, 'all': the whole floor; both less "
               f"{BAND} texels at the far edges")
-        for name, e in errs.items():
+        for name, e in tr["errors"].items():
             print(f"  {name:<8} d<D: MAE {e['near']['mae']:.4f}, p99 {e['near']['p99']:.4f}, "
                   f"mean signed {e['near']['bias']:+.4f} ({e['near']['texels']:,} texels); "
                   f"all: MAE {e['all']['mae']:.4f}, p99 {e['all']['p99']:.4f} "
@@ -476,7 +494,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {name:<8} floor bake process: wall {r['wall']:.2f} s, CPU "
                   f"{r['cpu']:.2f} s, peak RSS {r['rss_mb']:.0f} MiB (one run)")
     print("\nmaps checked:")
-    for line in (sp["checks"] if sp else []) + (tr["checks"] if tr else []):
+    for line in (sp["checks"] if sp else []) + [c for t in trs for c in t["checks"]]:
         print(f"  {line}")
     print(f"maps and logs: {WORK}")
     return 0
