@@ -21,20 +21,23 @@ Directions come from the two-dimensional Sobol' sequence, a (0, 2)-sequence: sam
 a texel takes its points s * rays .. (s + 1) * rays - 1, one aligned block, so with a
 power of two each sample's directions are a stratified (0, m, 2)-net and so are the
 texel's all together (with the default 4 samples of 16 rays, its 64 directions). They
-are shifted (Cranley-Patterson) by a hash of the texel's index in the whole map, mapped
-to the disk by the polar map (radius sqrt(u1), azimuth 2 pi u2: area-preserving) and
-lifted to the hemisphere (Malley's method: cosine-weighted). So a map is the same bytes
-for any --threads and any tiling, and the error falls faster than with independent
-random rays.
+are scrambled by a hash of the texel's index in the whole map (u1 by a digital shift,
+its bits XOR a mask; u2 by a Cranley-Patterson shift, mod 1), mapped to the disk by the
+polar map (radius sqrt(u1), azimuth 2 pi u2: area-preserving) and lifted to the
+hemisphere (Malley's method: cosine-weighted). Both scrambles keep the points a net (the
+XOR permutes u1's dyadic intervals; the shift turns the azimuth, where 1 and 0 meet), so
+a map is the same bytes for any --threads and any tiling, and the error falls faster
+than with independent random rays.
 
-Why the polar map and not Shirley and Chiu's concentric one: the shift of u2 is then a
-rotation of a precomputed (cos, sin) pair (`direction_table`), so a direction costs two
-square roots and no trigonometry, 10 ns against 20 ns for the concentric map (numba,
-this project's 2-core machine). Its error is the same where an occluder's edge runs in
-any direction (a simulated wall at random orientations, 64 rays: mean / p99 |error|
-0.0122 / 0.0427 polar, 0.0125 / 0.0468 concentric); the concentric map is better only
-where the edge runs along the sampling square's axes (tests/test_occlusion.py's wall,
-whose edge does: 0.0046 concentric, 0.0059 polar at 16 rays).
+Why this: the shift of u2 is a rotation of a precomputed (cos, sin) pair
+(`direction_table`), so a direction costs two square roots and no trigonometry, 10 ns
+against 20 ns for Shirley and Chiu's concentric map (numba, this project's 2-core
+machine). And an occluder's edge in any direction is estimated alike. A simulated wall
+(64 rays, mean / p99 |error| over random distances): this sampler 0.0111 / 0.0395 with
+the wall along an axis of the sampling basis, 0.0112 / 0.0393 at random orientations;
+the concentric map with a Cranley-Patterson shift (before 7086b64) 0.0090 / 0.0318
+along an axis but 0.0126 / 0.0468 at random orientations; the polar map with a
+Cranley-Patterson shift of u1 too 0.0123 / 0.0430.
 
 A direction below the hit triangle's plane (where the shading normal tilts from the
 geometric one, so its hemisphere dips under the surface; for thickness, one that points
@@ -103,15 +106,18 @@ def sobol_points(n: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
-def direction_table(n: int) -> np.ndarray:
-    """(n, 3) float64: for each of the first n `sobol_points` (u1, u2), the values a
-    direction is made from: u1 (the squared disk radius), cos 2 pi u2 and sin 2 pi u2
-    (the azimuth's). Computed once, so the ray loop evaluates no trigonometry."""
+def direction_table(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The first n `sobol_points` (u1, u2) as a direction is made from them: (n,) uint32,
+    u1's 32 bits (u1 = bits / 2^32, the squared disk radius), and (n, 2) float64, cos 2 pi
+    u2 and sin 2 pi u2 (the azimuth's). Computed once, so the ray loop evaluates no
+    trigonometry."""
     points = sobol_points(n)
-    table = np.stack([points[:, 0], np.cos(2.0 * math.pi * points[:, 1]),
-                      np.sin(2.0 * math.pi * points[:, 1])], axis=1)
-    table.flags.writeable = False  # shared by every call (cached)
-    return table
+    bits = (points[:, 0] * 4294967296.0).astype(np.uint32)
+    azimuth = np.stack([np.cos(2.0 * math.pi * points[:, 1]),
+                        np.sin(2.0 * math.pi * points[:, 1])], axis=1)
+    bits.flags.writeable = False  # shared by every call (cached)
+    azimuth.flags.writeable = False
+    return bits, azimuth
 
 
 @device
@@ -125,17 +131,17 @@ def onb(nx, ny, nz):  # pragma: no cover
 
 
 @device
-def cosine_direction(u1, c, s, r1, cr, sr, t0, t1, t2, b0, b1, b2, nx, ny,
+def cosine_direction(bits, c, s, mask, cr, sr, t0, t1, t2, b0, b1, b2, nx, ny,
                      nz):  # pragma: no cover
     """The direction over the hemisphere around the unit vector n (basis t, b, n:
-    `onb`) of the point (u1, u2) in [0, 1)^2 (a `direction_table` row: u1, c = cos 2 pi
-    u2, s = sin 2 pi u2) shifted by (r1, r2) mod 1 (`texel_rotation`: r1, cr = cos 2 pi
-    r2, sr = sin 2 pi r2), cosine-weighted: the polar map to the unit disk (radius
-    sqrt(u1), azimuth 2 pi u2, which preserves area) lifted to the hemisphere (Malley's
-    method: z = sqrt(1 - radius^2)). Shifting u2 by r2 mod 1 turns the azimuth by 2 pi
-    r2, so the shift is a rotation of (c, s): no trigonometry per direction."""
-    u = u1 + r1
-    u = u - 1.0 if u >= 1.0 else u
+    `onb`) of the point (u1, u2) in [0, 1)^2 (a `direction_table` row: u1's bits, c =
+    cos 2 pi u2, s = sin 2 pi u2) scrambled by the texel's `texel_scramble` (mask, cr =
+    cos 2 pi r2, sr = sin 2 pi r2): u1's bits XOR mask (a digital shift), u2 + r2 mod 1
+    (a Cranley-Patterson shift); then cosine-weighted: the polar map to the unit disk
+    (radius sqrt(u1), azimuth 2 pi u2, which preserves area) lifted to the hemisphere
+    (Malley's method: z = sqrt(1 - radius^2)). Shifting u2 by r2 mod 1 turns the azimuth
+    by 2 pi r2, so it is a rotation of (c, s): no trigonometry per direction."""
+    u = float(np.uint32(bits) ^ np.uint32(mask)) * (1.0 / 4294967296.0)
     radius = math.sqrt(u)
     z = math.sqrt(1.0 - u)
     x = radius * (c * cr - s * sr)
@@ -144,15 +150,15 @@ def cosine_direction(u1, c, s, r1, cr, sr, t0, t1, t2, b0, b1, b2, nx, ny,
 
 
 @device
-def texel_rotation(texel):  # pragma: no cover
-    """The (r1, r2) shift in [0, 1)^2 of a texel's directions (a Cranley-Patterson
-    rotation, the same for all its samples, so their points stay one stratified set), a
-    hash of the texel's index in the whole map, as (r1, cos 2 pi r2, sin 2 pi r2)
-    (`cosine_direction`)."""
+def texel_scramble(texel):  # pragma: no cover
+    """How a texel's points are scrambled (`cosine_direction`), the same for all its
+    samples, so their points stay one stratified set: from a hash of the texel's index
+    in the whole map, a 32-bit mask for u1's digital shift and r2 in [0, 1) for u2's
+    shift, as (mask, cos 2 pi r2, sin 2 pi r2)."""
     h = _splitmix(np.uint64(texel))
-    r1 = float(h >> np.uint64(40)) / 16777216.0
-    r2 = float((h >> np.uint64(16)) & np.uint64(0xFFFFFF)) / 16777216.0
-    return r1, math.cos(2.0 * math.pi * r2), math.sin(2.0 * math.pi * r2)
+    mask = np.uint32(h >> np.uint64(32))
+    r2 = float(h & np.uint64(0xFFFFFF)) / 16777216.0
+    return mask, math.cos(2.0 * math.pi * r2), math.sin(2.0 * math.pi * r2)
 
 
 @device
@@ -169,7 +175,7 @@ def hit_basis(hits, i, hf, u, v, high_normals, face_normals):  # pragma: no cove
 
 
 @device
-def _fill_packet(start, m, W, table, r1, cr, sr, side, nx, ny, nz, gx, gy, gz, tfar, rf,
+def _fill_packet(start, m, W, bits, azimuth, mask, cr, sr, side, nx, ny, nz, gx, gy, gz, tfar, rf,
                  ru, valid, lane_d, lane_below):  # pragma: no cover
     """Lanes 0..m-1 of a packet whose origins are set (`embree.set_origin`): the
     directions of points start..start+m-1 (`direction_table` rows) around side * n
@@ -181,8 +187,8 @@ def _fill_packet(start, m, W, table, r1, cr, sr, side, nx, ny, nz, gx, gy, gz, t
     for j in range(W):
         valid[j] = 0
     for j in range(m):
-        dx, dy, dz = cosine_direction(table[start + j, 0], table[start + j, 1],
-                                      table[start + j, 2], r1, cr, sr, t0, t1, t2, b0,
+        dx, dy, dz = cosine_direction(bits[start + j], azimuth[start + j, 0],
+                                      azimuth[start + j, 1], mask, cr, sr, t0, t1, t2, b0,
                                       b1, b2, sx, sy, sz)
         lane_d[j, 0], lane_d[j, 1], lane_d[j, 2] = dx, dy, dz
         below = side * (dx * gx + dy * gy + dz * gz) <= 0.0
@@ -196,7 +202,8 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
                       handles, texel_base, high_normals, face_normals, frame_n, frame_t,
                       frame_s, frame_b, per_vertex_b, y_down, n_rays, ao_dist, thick_dist,
                       eps, want_ao, want_bo, want_bt, want_th, sum_ao, sum_bo, sum_bt, sum_th,
-                      table, W, rf, ru, valid, args, lane_d, lane_below):  # pragma: no cover
+                      bits, azimuth, W, rf, ru, valid, args, lane_d,
+                      lane_below):  # pragma: no cover
     """`shade_secondary`'s loop over the hit samples (hit_face >= 0 for each). A sum
     not wanted is a 1-element stand-in and never written."""
     want_occ = want_ao or want_bo or want_bt
@@ -204,7 +211,7 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
         handle = handles[group[i]]
         px, py, pz, nx, ny, nz, gx, gy, gz = hit_basis(
             hits, i, hit_face[i], hit_u[i], hit_v[i], high_normals, face_normals)
-        r1, cr, sr = texel_rotation(texel_base + texel[i])
+        mask, cr, sr = texel_scramble(texel_base + texel[i])
         first = sample[i] * n_rays  # the sample's block of the texel's sequence
         k = texel[i]
         if want_occ:
@@ -216,8 +223,8 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             set_origin(rf, ru, W, px + eps * gx, py + eps * gy, pz + eps * gz, 0.0)
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                _fill_packet(first + start, m, W, table, r1, cr, sr, 1.0, nx, ny, nz, gx,
-                             gy, gz, ao_dist, rf, ru, valid, lane_d, lane_below)
+                _fill_packet(first + start, m, W, bits, azimuth, mask, cr, sr, 1.0, nx, ny,
+                             nz, gx, gy, gz, ao_dist, rf, ru, valid, lane_d, lane_below)
                 if handle != 0:  # an empty scene occludes nothing
                     occluded_valid(handle, W, rf, valid, args)
                 for j in range(m):
@@ -256,8 +263,9 @@ def _secondary_kernel(hits, texel, sample, face, bary, hit_face, hit_u, hit_v, g
             set_origin(rf, ru, W, px - eps * gx, py - eps * gy, pz - eps * gz, 0.0)
             for start in range(0, n_rays, W):
                 m = min(W, n_rays - start)
-                _fill_packet(first + start, m, W, table, r1, cr, sr, -1.0, nx, ny, nz, gx,
-                             gy, gz, thick_dist, rf, ru, valid, lane_d, lane_below)
+                _fill_packet(first + start, m, W, bits, azimuth, mask, cr, sr, -1.0, nx, ny,
+                             nz, gx, gy, gz, thick_dist, rf, ru, valid, lane_d,
+                             lane_below)
                 if handle != 0:  # an empty scene: every ray reaches the cap
                     trace_valid(handle, W, rf, valid, args)
                 for j in range(m):
@@ -304,6 +312,5 @@ def shade_secondary(hits: np.ndarray, texel: np.ndarray, sample: np.ndarray,
         int(rays), float(ao_distance), float(thickness_distance), float(eps), AO in sums,
         BENT_OBJECT in sums, BENT_TANGENT in sums, THICKNESS in sums, sums.get(AO, d1),
         sums.get(BENT_OBJECT, d3), sums.get(BENT_TANGENT, d3),
-        sums.get(THICKNESS, d1), direction_table(int(rays) * MAX_SAMPLES), W, rf, ru, valid,
-        args, np.zeros((W, 3)),
-        np.zeros(W, np.bool_))
+        sums.get(THICKNESS, d1), *direction_table(int(rays) * MAX_SAMPLES), W, rf, ru,
+        valid, args, np.zeros((W, 3)), np.zeros(W, np.bool_))

@@ -9,7 +9,7 @@ recorded. Then, on the same high-poly scene built again as the bake builds it:
 - the stage: `shade_secondary` run again on each recorded tile (the bake's own kernel:
   directions made, packets filled, rtcOccluded, the sums);
 - raw Embree: the same occlusion rays made beforehand (`secondary.hit_basis`,
-  `direction_table`, `onb`, `cosine_direction`, `texel_rotation`: the bake's own
+  `direction_table`, `onb`, `cosine_direction`, `texel_scramble`: the bake's own
   functions; directions below the hit triangle's plane left out, as the bake leaves them
   out), packed into Embree packets before the clock starts, and traced with rtcOccluded.
 
@@ -35,7 +35,7 @@ from bakecli.secondary import (
     direction_table,
     hit_basis,
     onb,
-    texel_rotation,
+    texel_scramble,
 )
 
 HERE = Path(__file__).resolve().parent
@@ -44,18 +44,18 @@ SIZE, SAMPLES, DISTANCE = 1024, 4, 0.5
 
 @numba.njit(nogil=True)
 def _emit(hits, texel, sample, hit_face, hit_u, hit_v, high_normals, face_normals,
-          texel_base, n_rays, eps, table, origins, dirs):
+          texel_base, n_rays, eps, bits, azimuth, origins, dirs):
     """The occlusion rays of the recorded hit samples, as the bake makes them."""
     m = 0
     for i in range(hits.shape[0]):
         px, py, pz, nx, ny, nz, gx, gy, gz = hit_basis(
             hits, i, hit_face[i], hit_u[i], hit_v[i], high_normals, face_normals)
-        r1, cr, sr = texel_rotation(texel_base + texel[i])
+        mask, cr, sr = texel_scramble(texel_base + texel[i])
         t0, t1, t2, b0, b1, b2 = onb(nx, ny, nz)
         for k in range(n_rays):
-            u1, c, s = table[sample[i] * n_rays + k]
-            dx, dy, dz = cosine_direction(u1, c, s, r1, cr, sr, t0, t1, t2, b0, b1, b2, nx,
-                                          ny, nz)
+            p = sample[i] * n_rays + k
+            dx, dy, dz = cosine_direction(bits[p], azimuth[p, 0], azimuth[p, 1], mask, cr, sr,
+                                          t0, t1, t2, b0, b1, b2, nx, ny, nz)
             if dx * gx + dy * gy + dz * gz <= 0.0:
                 continue
             origins[m, 0], origins[m, 1], origins[m, 2] = (px + eps * gx, py + eps * gy,
@@ -118,7 +118,7 @@ def measure(low_path: Path, high_path: Path, size: int = SIZE, runs: int = 3) ->
         n = len(hits) * kw["rays"]
         origins, dirs = np.empty((n, 3), np.float32), np.empty((n, 3), np.float32)
         m = _emit(hits, texel, sample, hf, hu, hv, hn, fn, int(base), kw["rays"], kw["eps"],
-                  direction_table(kw["rays"] * MAX_SAMPLES), origins, dirs)
+                  *direction_table(kw["rays"] * MAX_SAMPLES), origins, dirs)
         words = -(-m // W) * 22 * W
         blob = np.zeros(words + 16 * W, np.float32)
         off = ((4 * W - blob.ctypes.data % (4 * W)) % (4 * W)) // 4
