@@ -13,16 +13,21 @@ import numpy as np
 from ._numba import device, njit
 
 
-def face_normals(positions: np.ndarray, faces: np.ndarray, chunk: int = 1 << 20
+def face_normals(positions: np.ndarray, faces: np.ndarray, dtype: type = np.float64
                  ) -> np.ndarray:
-    """(F, 3) float64 unnormalised face normals: cross(p1 - p0, p2 - p0), length = twice
-    the area. Works in chunks, so a 10 M-face mesh needs no (F, 3, 3) temporary."""
-    out = np.empty((len(faces), 3))
-    for i in range(0, len(faces), chunk):
-        f = faces[i:i + chunk]
-        p0 = positions[f[:, 0]]
-        out[i:i + chunk] = np.cross(positions[f[:, 1]] - p0, positions[f[:, 2]] - p0)
+    """(F, 3) unnormalised face normals: cross(p1 - p0, p2 - p0) in float64, length =
+    twice the area, stored as `dtype`. One compiled pass, no (F, 3, 3) temporary (numpy's
+    gathers and np.cross took 0.15 s of a 1.3M-face mesh)."""
+    out = np.empty((len(faces), 3), dtype)
+    _face_normals_kernel(np.ascontiguousarray(positions, np.float64),
+                         np.ascontiguousarray(faces, np.int64), out)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _face_normals_kernel(positions, faces, out):  # pragma: no cover - compiled
+    for f in range(faces.shape[0]):
+        out[f, 0], out[f, 1], out[f, 2] = _face_cross(positions, faces, f)
 
 
 def face_corner_normals(positions: np.ndarray, faces: np.ndarray,

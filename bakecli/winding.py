@@ -13,6 +13,7 @@ high-poly's scenes are built again with every face reversed (`prepare_high`).
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -47,7 +48,12 @@ def prepare_high(low: MeshArrays, high: MeshArrays, frames: LowFrames, plan: Bak
     front, with the winding reversed when the probe finds it inside-out (`inside_out`)."""
     quality = build_quality(plan.size, plan.samples, plan.rays_per_sample)
     groups = plan.tracing.groups
-    scenes, face_scene = build_scenes(low, high, groups, quality)
+    # the corner normals meanwhile, off this thread: Embree's build (a ctypes call) and
+    # the normals' compiled kernels both run without the GIL
+    with ThreadPoolExecutor(1) as pool:
+        normals = pool.submit(high_corner_normals, high)
+        scenes, face_scene = build_scenes(low, high, groups, quality)
+        corner_normals = normals.result()
     reversed_winding = False
     if plan.tracing.hit == "front":
         # the bake's path (fused or staged), tracing under the plain front rule: back
@@ -59,12 +65,13 @@ def prepare_high(low: MeshArrays, high: MeshArrays, frames: LowFrames, plan: Bak
         if inside_out(low, probe, high.path):
             high = replace(high, faces=np.ascontiguousarray(high.faces[:, ::-1]))
             scenes, face_scene = build_scenes(low, high, groups, quality)
+            corner_normals = high_corner_normals(high)
             reversed_winding = True
-    side = HighPoly(high, scenes, face_scene, high_corner_normals(high), reversed_winding)
+    side = HighPoly(high, scenes, face_scene, corner_normals, reversed_winding)
     if plan.secondary.wanted:
         side.occluders = occluder_scenes(low, high, scenes, plan.secondary.occluders,
                                          quality)
-        side.face_normals = face_normals(high.positions, high.faces).astype(np.float32)
+        side.face_normals = face_normals(high.positions, high.faces, np.float32)
     return side
 
 
