@@ -192,8 +192,12 @@ def atomic_batch() -> Iterator[None]:
     (`commit_renames`: under the folder's lock, after a journal is on disk), with
     a SIGINT/SIGTERM waiting for those few system calls (the run then ends just after the
     commit). On an exception every temp file of the batch is removed and no
-    destination is touched.
+    destination is touched. A batch opened inside another joins it (a --udim bake's
+    tiles are one set).
     """
+    if _batch.get() is not None:  # inside another batch: these files are part of it
+        yield
+        return
     batch: list[tuple[str, Path]] = []
     token = _batch.set(batch)
     try:

@@ -6,7 +6,9 @@ written as ``OUTDIR/<low stem>_unwrapped.obj``
 (plus the input's own format where trimesh can write it with UVs); with
 --export-tangents the low-poly and its MikkTSpace tangents go to
 ``OUTDIR/<low stem>_tangents.glb``; with --debug-rays ``<low stem>_rays.png`` and
-``<low stem>_raylength.exr`` (raydebug.py says what they hold).
+``<low stem>_raylength.exr`` (raydebug.py says what they hold). A --udim bake's maps
+(and debug maps) carry their tile's number before the extension,
+``<low stem>_<file name>.<tile>.<ext>`` (udim.py); its other files are one per bake.
 
 Only names: the bake needs them before it loads anything (to refuse overwriting an
 input), `bake --depfile` and batch manifests need them without baking; writing is
@@ -24,16 +26,19 @@ from .errors import InputError
 from .maps import kind_of
 from .mesh.meshio import MeshArrays
 from .settings import BakeSettings
+from .udim import tile_path
 
 #: Input formats trimesh can write back with UVs.
 _UV_FORMATS = (".ply", ".glb", ".gltf", ".off")
 
 
-def map_path(low: MeshArrays, out_dir: Path, fmt: str, name: str) -> Path:
-    """Where map `name` ("normal-object", ...) of a bake in format `fmt` is written."""
+def map_path(low: MeshArrays, out_dir: Path, fmt: str, name: str,
+             tile: int | None = None) -> Path:
+    """Where map `name` ("normal-object", ...) of a bake in format `fmt` is written (of
+    UDIM tile `tile`, when given)."""
     kind = kind_of(name)
     file_name = kind.file_name if kind else name.replace("-", "_")
-    return out_dir / f"{low.name}_{file_name}.{fmt}"
+    return tile_path(out_dir / f"{low.name}_{file_name}.{fmt}", tile)
 
 
 def unwrapped_paths(low: MeshArrays, out_dir: Path) -> list[Path]:
@@ -45,11 +50,12 @@ def unwrapped_paths(low: MeshArrays, out_dir: Path) -> list[Path]:
     return paths
 
 
-def debug_paths(low: MeshArrays, out_dir: Path) -> dict[str, Path]:
+def debug_paths(low: MeshArrays, out_dir: Path, tile: int | None = None
+                ) -> dict[str, Path]:
     """Where the --debug-rays maps go: {"rays": <stem>_rays.png, "ray-length":
-    <stem>_raylength.exr}."""
-    return {"rays": out_dir / f"{low.name}_rays.png",
-            "ray-length": out_dir / f"{low.name}_raylength.exr"}
+    <stem>_raylength.exr} (with the UDIM `tile`'s number, when given)."""
+    return {"rays": tile_path(out_dir / f"{low.name}_rays.png", tile),
+            "ray-length": tile_path(out_dir / f"{low.name}_raylength.exr", tile)}
 
 
 def tangents_path(low: MeshArrays, out_dir: Path) -> Path:
@@ -58,29 +64,37 @@ def tangents_path(low: MeshArrays, out_dir: Path) -> Path:
 
 
 def planned_outputs(low: MeshArrays | str | os.PathLike, out_dir: Path,
-                    settings: BakeSettings) -> list[Path]:
+                    settings: BakeSettings, tiles: list[int] | None = None) -> list[Path]:
     """Every file a bake of `low` (the mesh, or its file: only the name matters) may
-    write (used to refuse overwriting an input, before or after loading)."""
+    write (used to refuse overwriting an input, before or after loading). A --udim
+    bake's maps are those of `tiles`, else of --udim-tiles; before the low-poly's UVs
+    are read, without --udim-tiles, its tiles are unknown and its maps are left out."""
     if not isinstance(low, MeshArrays):
         low = MeshArrays(np.zeros((0, 3)), np.zeros((0, 3), np.int64), path=str(low))
     out_dir = Path(out_dir)
-    paths = [map_path(low, out_dir, settings.format, n) for n in settings.maps]
+    numbers: list[int | None] = [None]
+    if settings.udim:
+        numbers = list(tiles if tiles is not None else settings.udim_tiles or ())
+    paths = [map_path(low, out_dir, settings.format, n, t) for t in numbers
+             for n in settings.maps]
     if settings.debug_rays:
-        paths += list(debug_paths(low, out_dir).values())
+        paths += [p for t in numbers for p in debug_paths(low, out_dir, t).values()]
     if settings.export_tangents:
         paths.append(tangents_path(low, out_dir))
     return paths + unwrapped_paths(low, out_dir)
 
 
 def refuse_overwriting_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArrays | None,
-                              out_dir: str | os.PathLike, settings: BakeSettings) -> None:
+                              out_dir: str | os.PathLike, settings: BakeSettings,
+                              tiles: list[int] | None = None) -> None:
     """An output path equal to an input would destroy the input: refuse up front
-    (`InputError` naming the path), as too long a file name is."""
+    (`InputError` naming the path), as too long a file name is. `tiles`: a --udim
+    bake's tiles, once its UVs are read (`planned_outputs`)."""
     from .atomic import check_name_lengths
     from .samefile import same_file
 
     inputs = [m.path for m in (low, high, cage) if m is not None and m.path]
-    planned = planned_outputs(low, Path(out_dir), settings)
+    planned = planned_outputs(low, Path(out_dir), settings, tiles)
     check_name_lengths(planned)
     for path in planned:
         if any(same_file(path, src) for src in inputs):

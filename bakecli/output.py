@@ -145,11 +145,12 @@ def png_height_range(result: BakeResult) -> tuple[float, float] | None:
     return height_range(result)
 
 
-def map_extras(plan: BakePlan) -> dict[str, dict]:
+def map_extras(plan: BakePlan, udim: dict | None = None) -> dict[str, dict]:
     """Map name -> the ``bakecli:`` attributes its file carries besides the settings and
     its codec's own (`MapKind.records`: the tangent-space conventions, the reach, the
     secondary rays' count per sample, distance and occluders, all from the plan;
-    `MapKind.units`, `MapKind.definition`)."""
+    `MapKind.units`, `MapKind.definition`); a --udim tile's maps also `udim`
+    (`udim_metadata`)."""
     fr, reach, sec = plan.frame, plan.reach, plan.secondary
     recorded = {
         "conventions": conventions_metadata(fr.y_down, fr.bitangent, fr.tangent_basis),
@@ -167,15 +168,29 @@ def map_extras(plan: BakePlan) -> dict[str, dict]:
             extras[kind.name]["units"] = kind.units
         if kind.definition is not None:
             extras[kind.name]["definition"] = kind.definition
+        if udim is not None:
+            extras[kind.name]["udim"] = udim
     return extras
 
 
-def map_encoder(plan: BakePlan, png_range: tuple[float, float] | None = None):
-    """encode(map name, rows) -> (stored pixels, metadata) as `write_outputs` writes the
+def udim_metadata(number: int | None, offset: tuple[int, int], tiles: list[int]
+                  ) -> dict | None:
+    """What every map of UDIM tile `number` records as ``bakecli:udim``: its tile, the
+    UV offset its texels start at (texel column j of tile (u0, v0) is u = u0 + (j + 0.5)
+    / W), and every tile of the set (whose maps share one range where a range is
+    chosen: the height PNG's). None for a bake without --udim."""
+    if number is None:
+        return None
+    return {"tile": number, "offset": list(offset), "tiles": list(tiles)}
+
+
+def map_encoder(plan: BakePlan, png_range: tuple[float, float] | None = None,
+                udim: dict | None = None):
+    """encode(map name, rows) -> (stored pixels, metadata) as `write_maps` writes the
     maps: for a streaming bake (mapstream.MapStream), which encodes row bands. A PNG
     height map needs `png_range` (the data range is known only after the bake)."""
     enc = plan.encoding
-    extras = map_extras(plan)
+    extras = map_extras(plan, udim)
 
     def encode(name: str, rows: np.ndarray) -> tuple[np.ndarray, dict[str, str]]:
         return encode_map(name, rows, fmt=enc.format, bit_depth=enc.bit_depth,
@@ -185,27 +200,37 @@ def map_encoder(plan: BakePlan, png_range: tuple[float, float] | None = None):
     return encode
 
 
-def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
-                  streamed: dict[str, Path] | None = None) -> list[str]:
-    """Write every map (and the unwrapped low-poly) atomically; return the paths.
-    `streamed`: maps a streaming bake has written already (name -> path), listed in
-    the paths in their place but not written again."""
+def write_maps(result: BakeResult, out_dir: Path, streamed: dict[str, Path] | None = None,
+               *, png_range: tuple[float, float] | None = None, tile: int | None = None,
+               udim: dict | None = None) -> list[str]:
+    """Write the maps of `result` (of UDIM tile `tile`, with its `udim_metadata`) and
+    its --debug-rays maps atomically; return the paths, in the order of --maps.
+    `png_range`: the range a PNG height map is normalised to (a --udim bake's is the
+    whole asset's)."""
     st = result.settings
-    extras = map_extras(result.plan)
+    extras = map_extras(result.plan, udim)
     streamed = streamed or {}
     jobs: list[tuple[Path, str, dict]] = []
-    png_range = png_height_range(result)
     if png_range is not None:
         log.info("height map range [%g, %g] object units -> PNG [0, 1]", *png_range)
     for name in st.maps:
         if name not in streamed:
-            jobs.append((map_path(result.low, out_dir, st.format, name), name,
+            jobs.append((map_path(result.low, out_dir, st.format, name, tile), name,
                          extras[name]))
-    written = dict(zip([name for _, name, _ in jobs], _write_maps(result, jobs),
+    written = dict(zip([name for _, name, _ in jobs], _write_maps(result, jobs, png_range),
                        strict=True))
     files = [str(streamed[name]) if name in streamed else written[name] for name in st.maps]
     if result.debug:
-        files += write_debug_maps(result, out_dir)
+        files += write_debug_maps(result, out_dir, tile)
+    return files
+
+
+def write_mesh_outputs(result: BakeResult, out_dir: Path, unwrapped: bool) -> list[str]:
+    """Write the bake's files that are one per bake, whatever its tiles: the unwrapped
+    low-poly and the --export-tangents glb; return their paths. A --udim bake's glb has
+    the low-poly's UVs as given (tile offsets kept) and no material (`udim_glb_extras`)."""
+    st = result.settings
+    files: list[str] = []
     if unwrapped:
         for path in unwrapped_paths(result.low, out_dir):
             try:
@@ -215,7 +240,11 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
                 if path.suffix == ".obj":
                     raise
                 log.warning("%s: not written (%s)", path, exc)
-    if st.export_tangents:
+    if st.export_tangents and result.tiles:
+        files.append(str(write_tangent_mesh(result.low, result.frames,
+                                            tangents_path(result.low, out_dir), None,
+                                            udim_glb_extras(result), st.tangent_basis)))
+    elif st.export_tangents:
         png, extras = gltf_normal_texture(result)
         ao_png, ao_extras = gltf_occlusion_texture(result)
         files.append(str(write_tangent_mesh(result.low, result.frames,
@@ -225,7 +254,21 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
     return files
 
 
-def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]]) -> list[str]:
+def udim_glb_extras(result: BakeResult) -> dict:
+    """What a --udim bake's glb says of its maps (its ``extras``): glTF gives a material
+    one texture per slot addressed in [0, 1] (UVs outside repeat), and has no UDIM, so a
+    material of one tile's maps would show that tile wrapped over every other; the glb
+    holds the low-poly with its tangents and its UVs as given, for an engine or a tool
+    that reads the tile set (``udim.tiles``: each tile's map files), and no material."""
+    log.warning("--export-tangents with --udim: the glb holds the low-poly and its "
+                "tangents, UVs as given, and no material (glTF has no UDIM tiles)")
+    return {"udim": {"tiles": {str(n): [Path(f).name for f in tile.files]
+                               for n, tile in result.tiles.items()},
+                     "material": None}}
+
+
+def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
+                png_range: tuple[float, float] | None) -> list[str]:
     """Encode and write the maps (path, map name, extra metadata) concurrently with
     `mapfile.write_map` (OpenImageIO compresses without holding the GIL); each map is
     encoded in its writing thread, so at most `threads` encoded copies exist at once."""
@@ -234,7 +277,6 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]]) -> list[
     from .atomic import in_this_batch
 
     enc = result.plan.encoding
-    png_range = height_range(result) if enc.format == "png" else None
 
     def write(path: Path, name: str, extra: dict) -> Path:
         return write_map(path, name, result.maps[name], fmt=enc.format,
@@ -252,10 +294,12 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]]) -> list[
         return [str(f.result()) for f in futures]
 
 
-def write_debug_maps(result: BakeResult, out_dir: Path) -> list[str]:
-    """Write the --debug-rays maps of `result.debug` (raydebug.py says what they hold)."""
+def write_debug_maps(result: BakeResult, out_dir: Path, tile: int | None = None
+                     ) -> list[str]:
+    """Write the --debug-rays maps of `result.debug` (raydebug.py says what they hold),
+    of UDIM tile `tile` when given."""
     settings_json = result.plan.encoding.settings_json
-    paths = debug_paths(result.low, out_dir)
+    paths = debug_paths(result.low, out_dir, tile)
     reach = result.plan.reach
     common = {"front": reach.front, "rear": reach.rear}
     codes = result.debug["rays"]
@@ -268,25 +312,35 @@ def write_debug_maps(result: BakeResult, out_dir: Path) -> list[str]:
     return [str(paths["rays"]), str(paths["ray-length"])]
 
 
-def open_stream(files: contextlib.ExitStack, acc: Accumulator, low: MeshArrays,
-                out_dir: str | os.PathLike | None, plan: BakePlan) -> MapStream | None:
-    """The `mapstream.MapStream` of a streaming bake, inside an atomic batch entered on
-    `files` (so its maps and the bake's other files are renamed into place together),
-    or None when the bake streams no map: the accumulator's `RowStore`s, each padded
-    from its kind's sources (`Accumulator.padding_sources`)."""
-    stores = acc.stores
-    if not stores or out_dir is None:
-        return None
+def output_batch(files: contextlib.ExitStack, out_dir: str | os.PathLike) -> None:
+    """Open, on `files`, the atomic batch every file of a bake joins (its streamed maps,
+    each tile's of a --udim bake, and the files written at the end are renamed into
+    place together, or none is), inside a guard that removes the output folders the
+    bake created when it fails (a streaming bake creates its folder as it opens its
+    files, before it can fail on its misses)."""
     from .atomic import atomic_batch
-    from .mapstream import MapStream
 
     files.enter_context(_created_folders_removed_on_error(Path(out_dir)))
     files.enter_context(atomic_batch())
-    paths = {name: map_path(low, Path(out_dir), plan.encoding.format, name)
+
+
+def open_stream(files: contextlib.ExitStack, acc: Accumulator, low: MeshArrays,
+                out_dir: str | os.PathLike | None, plan: BakePlan, tile: int | None = None,
+                udim: dict | None = None) -> MapStream | None:
+    """The `mapstream.MapStream` of a streaming bake (of UDIM tile `tile`, with its
+    `udim_metadata`), entered on `files` inside the bake's `output_batch`, or None when
+    the bake streams no map: the accumulator's `RowStore`s, each padded from its kind's
+    sources (`Accumulator.padding_sources`)."""
+    stores = acc.stores
+    if not stores or out_dir is None:
+        return None
+    from .mapstream import MapStream
+
+    paths = {name: map_path(low, Path(out_dir), plan.encoding.format, name, tile)
              for name in stores}
     return files.enter_context(MapStream(
         stores, acc.padding_sources(list(stores)), plan.padding, paths,
-        map_encoder(plan, plan.encoding.height_range), plan.encoding.compression))
+        map_encoder(plan, plan.encoding.height_range, udim), plan.encoding.compression))
 
 
 @contextlib.contextmanager

@@ -10,7 +10,7 @@ the reach that the rays use is the reach the maps' metadata records.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from .maps import KINDS, MapKind
 from .raygen import ray_reach
@@ -117,6 +117,12 @@ class BakePlan:
         """The bake's tiles, (row0, row1) in row order, `tile_rows` rows each."""
         h = self.size[1]
         return [(r, min(h, r + self.tile_rows)) for r in range(0, h, self.tile_rows)]
+
+    def for_tile(self, size: tuple[int, int], padding: int) -> BakePlan:
+        """This plan for one UDIM tile's maps (udim.py): its size, its padding, and the
+        rows per tile of texel rows that size gives."""
+        return replace(self, size=tuple(size), padding=int(padding),
+                       tile_rows=tile_rows(tuple(size), self.samples))
 
     @property
     def rays_per_sample(self) -> int:

@@ -98,10 +98,21 @@ def wrap_triangles(tri_xy: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarra
 
 
 class TriangleIndex:
-    """Texel-space triangles sorted by their first row, for fast selection per tile."""
+    """Texel-space triangles sorted by their first row, for fast selection per tile.
 
-    def __init__(self, tri_xy: np.ndarray, size: tuple[int, int]) -> None:
-        tris, face = wrap_triangles(tri_xy, size)
+    tri_xy : (F, 3, 2) texel coordinates (`uv_to_texel`). faces : (F,) the face index
+    each triangle stands for (default 0..F-1). wrap : move the triangles into the map by
+    whole tiles (repeat addressing, `wrap_triangles`); False (a UDIM tile) leaves them
+    where they are, so the rasteriser clips each at the map's borders."""
+
+    def __init__(self, tri_xy: np.ndarray, size: tuple[int, int],
+                 faces: np.ndarray | None = None, wrap: bool = True) -> None:
+        if wrap:
+            tris, face = wrap_triangles(tri_xy, size)
+        else:
+            tris, face = np.asarray(tri_xy, np.float64), np.arange(len(tri_xy))
+        if faces is not None:
+            face = np.asarray(faces, np.int64)[face]
         ymin = tris[:, :, 1].min(axis=1)
         ymax = tris[:, :, 1].max(axis=1)
         order = np.argsort(ymin, kind="stable")

@@ -63,13 +63,58 @@ def bake_stats(plan: BakePlan, acc: Accumulator, uv_report: dict[str, float],
     return stats
 
 
+#: Figures of a bake that are sums over its UDIM tiles.
+_SUMMED = ("rays", "rays_missed", "backface_hits", "rays_started_inside", "texels_covered",
+           "texels_hit", "texels_missed", "secondary_rays")
+
+
+def udim_stats(tile_stats: dict[int, dict[str, Any]], size: tuple[int, int]
+               ) -> dict[str, Any]:
+    """The figures of a --udim bake from its tiles' (`bake_stats` of each): the counts
+    summed, the fractions of the sums, the height range over every tile, the --debug-rays
+    counts summed; and ``udim``: each tile's size, rays, misses and coverage."""
+    first = next(iter(tile_stats.values()))
+    stats = {k: v for k, v in first.items() if k not in _SUMMED and k != "debug_rays"}
+    stats["size"] = list(size)
+    for key in _SUMMED:
+        if key in first:
+            stats[key] = sum(s[key] for s in tile_stats.values())
+    rays = stats["rays"]
+    overlaps = sum(s["uv_overlap_fraction"] * s["rays"] for s in tile_stats.values())
+    for frac, count in (("miss_fraction", "rays_missed"), ("backface_fraction",
+                                                           "backface_hits")):
+        stats[frac] = stats[count] / rays if rays else 0.0
+    stats["uv_overlap_fraction"] = overlaps / rays if rays else 0.0
+    lows = [s["height_min"] for s in tile_stats.values() if "height_min" in s]
+    if lows:
+        stats["height_min"] = min(lows)
+        stats["height_max"] = max(s["height_max"] for s in tile_stats.values()
+                                  if "height_max" in s)
+    if "debug_rays" in first:
+        counts: dict[str, int] = {}
+        for s in tile_stats.values():
+            for code, n in s["debug_rays"].items():
+                counts[code] = counts.get(code, 0) + n
+        stats["debug_rays"] = counts
+    stats["udim"] = {"tiles": {str(n): {"size": s["size"], "rays": s["rays"],
+                                        "rays_missed": s["rays_missed"],
+                                        "miss_fraction": s["miss_fraction"],
+                                        "texels_covered": s["texels_covered"]}
+                               for n, s in tile_stats.items()}}
+    return stats
+
+
 def record_files(stats: dict[str, Any], files: list[str],
-                 height_range: tuple[float, float] | None) -> None:
+                 height_range: tuple[float, float] | None,
+                 tile_files: dict[int, list[str]] | None = None) -> None:
     """Add the files a bake wrote, and the [lo, hi] its PNG height map is normalised to
-    (None: no such map), to its figures."""
+    (None: no such map), to its figures; a --udim bake's files also per tile
+    (``udim.tiles.<n>.files``)."""
     stats["files"] = files
     if height_range is not None:
         stats["height_range"] = list(height_range)
+    for n, names in (tile_files or {}).items():
+        stats["udim"]["tiles"][str(n)]["files"] = names
 
 
 def record_timings(stats: dict[str, Any], timings: dict[str, float], seconds: float) -> None:

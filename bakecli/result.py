@@ -35,6 +35,10 @@ class BakeResult:
         "rays" (H, W) uint8 per-texel codes (`raydebug.DEBUG_CODES`) and "ray-length"
         (H, W) float32, the mean reach of the texel's rays in object units (front + rear,
         or cage distance + rear); 0 where no UV covers the texel.
+    tiles : a --udim bake's tiles, UDIM number -> that tile's own `BakeResult` (its
+        maps, coverage, figures, files and plan, whose size is the tile's); the bake's
+        own `maps`, `covered` and `hit` are then empty, its `stats` and `files` the whole
+        set's. Empty without --udim.
     """
 
     maps: dict[str, np.ndarray]
@@ -47,3 +51,4 @@ class BakeResult:
     debug: dict[str, np.ndarray] = field(default_factory=dict)
     frames: LowFrames | None = None
     plan: BakePlan | None = None
+    tiles: dict[int, BakeResult] = field(default_factory=dict)

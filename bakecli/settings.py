@@ -47,6 +47,8 @@ AO_OCCLUDERS = ("group", "all")
 MAX_AO_RAYS = 4096
 #: The settings only secondary rays read (see `BakeSettings.to_json`).
 SECONDARY_SETTINGS = ("ao_rays", "ao_distance", "thickness_distance", "ao_occluders")
+#: The UDIM settings (udim.py), recorded in a map's settings only by a --udim bake.
+UDIM_SETTINGS = ("udim", "udim_tiles", "udim_size", "udim_straddle")
 #: The spaces a normal map is in: the low-poly's tangent space or object space.
 SPACES = ("tangent", "object")
 #: height2normal's finite differences (see heightmap.height_to_normal).
@@ -308,6 +310,10 @@ class BakeSettings:
     groups: bool = True  # match *_low / *_high parts by name (bake groups)
     debug_rays: bool = False  # also write a map of hit / miss / backface per texel
     export_tangents: bool = False  # also write <low>_tangents.glb (the low-poly + TANGENT)
+    udim: bool = False  # one map set per UDIM tile holding faces (udim.py), <low>_<map>.<tile>
+    udim_tiles: tuple[int, ...] | None = None  # --udim-tiles: these tiles only; None = all
+    udim_size: tuple[tuple[int, tuple[int, int]], ...] = ()  # per-tile --size overrides
+    udim_straddle: str = "error"  # a face across a tile border: fail, or split it
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "size", parse_size(self.size))
@@ -344,6 +350,23 @@ class BakeSettings:
         object.__setattr__(self, "height_range", parse_height_range(self.height_range))
         if self.cage is not None and self.front is not None:
             raise InputError("--cage and --front contradict each other: a cage sets the ray start")
+        self._check_udim()
+
+    def _check_udim(self) -> None:
+        """The UDIM options parsed (udim.py); --udim-tiles, --udim-size and
+        --udim-straddle split without --udim are refused (they would be ignored)."""
+        from .udim import STRADDLE_MODES, parse_tile_numbers, parse_tile_sizes
+
+        object.__setattr__(self, "udim", _flag(self.udim, "--udim"))
+        object.__setattr__(self, "udim_tiles", parse_tile_numbers(self.udim_tiles))
+        object.__setattr__(self, "udim_size", parse_tile_sizes(self.udim_size))
+        _check_choice(self.udim_straddle, STRADDLE_MODES, "--udim-straddle")
+        if not self.udim:
+            for flag, given in (("--udim-tiles", self.udim_tiles is not None),
+                                ("--udim-size", bool(self.udim_size)),
+                                ("--udim-straddle", self.udim_straddle != "error")):
+                if given:
+                    raise InputError(f"{flag} applies to a --udim bake")
 
     @property
     def padding_texels(self) -> int:
@@ -364,6 +387,8 @@ class BakeSettings:
         d = dataclasses.asdict(self)
         d["size"] = list(self.size)
         d["maps"] = list(self.maps)
+        d["udim_tiles"] = None if self.udim_tiles is None else list(self.udim_tiles)
+        d["udim_size"] = {str(n): list(size) for n, size in self.udim_size}
         if self.height_range is not None:
             d["height_range"] = list(self.height_range)
         return d
@@ -375,13 +400,17 @@ class BakeSettings:
         byte for byte between two machines (or two -j settings) that baked it alike.
         `export_tangents` likewise: it adds a file beside the maps and changes no map.
         So are the secondary rays' settings (`SECONDARY_SETTINGS`) in a bake of no map
-        kind that casts them: they change nothing there.
+        kind that casts them: they change nothing there. The UDIM settings
+        (`UDIM_SETTINGS`) only in a --udim bake.
         """
         d = self.to_dict()
         d.pop("threads")
         d.pop("export_tangents")
         if not any(KINDS[name].secondary for name in self.maps):
             for key in SECONDARY_SETTINGS:
+                d.pop(key)
+        if not self.udim:  # a map of a bake without --udim reads as it did before them
+            for key in UDIM_SETTINGS:
                 d.pop(key)
         return canonical_json(d)
 
@@ -408,6 +437,13 @@ def _exr_only_choice(fmt: str, value: str | None, choices: tuple[str, ...], flag
     if fmt != "exr" and value != default:
         raise InputError(f"{flag} {value} applies to EXR output, and this writes "
                          f"{fmt.upper()}")
+    return value
+
+
+def _flag(value: Any, option: str) -> bool:
+    """A yes/no setting: a bool (a manifest's `true`), else an `InputError`."""
+    if not isinstance(value, bool):
+        raise InputError(f"{option} {value!r} must be true or false")
     return value
 
 

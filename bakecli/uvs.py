@@ -2,7 +2,8 @@
 and what the layout has that the maps will show (UVs outside [0, 1], which wrap; faces of
 zero UV area, which no texel covers).
 
-Conventions: UV u right, v up; a UV outside [0, 1] wraps (repeat addressing).
+Conventions: UV u right, v up; a UV outside [0, 1] wraps (repeat addressing), except in
+a --udim bake, where it is in another tile (udim.py).
 """
 
 from __future__ import annotations
@@ -42,9 +43,14 @@ def unwrap_if_needed(low: MeshArrays, cage: MeshArrays | None, settings: BakeSet
     return low, False
 
 
-def check_uvs(low: MeshArrays) -> dict[str, float]:
+def check_uvs(low: MeshArrays, udim: bool = False) -> dict[str, float]:
     """How much of the UV layout lies outside [0, 1] (wrapped, with a warning) and is
-    degenerate: {"faces_outside_unit_square", "faces_zero_uv_area"}, for the stats."""
+    degenerate: {"faces_outside_unit_square", "faces_zero_uv_area"}, for the stats. A
+    layout whose faces sit in whole UDIM tiles other than 1001 gets a warning that names
+    --udim (`udim.udim_hint`); with `udim` (a --udim bake) UVs outside [0, 1] are its
+    tiles, and no warning is given for them."""
+    from .udim import udim_hint
+
     uv = low.uvs[low.faces]
     outside = ((uv < -1e-6) | (uv > 1 + 1e-6)).any(axis=(1, 2))
     e1 = uv[:, 1] - uv[:, 0]
@@ -52,7 +58,11 @@ def check_uvs(low: MeshArrays) -> dict[str, float]:
     area = 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     report = {"faces_outside_unit_square": int(outside.sum()),
               "faces_zero_uv_area": int((np.abs(area) < 1e-14).sum())}
-    if outside.any():
+    if outside.any() and not udim:
+        tiles = udim_hint(uv)
+        hint = (f" (they lie in UDIM tiles {', '.join(str(n) for n in tiles)}: --udim "
+                "bakes one map per tile)" if tiles else "")
         log.warning("%s: %d of %d faces have UVs outside [0, 1]; they wrap (repeat) into "
-                    "the map", low.path or "low-poly", int(outside.sum()), len(low.faces))
+                    "the map%s", low.path or "low-poly", int(outside.sum()), len(low.faces),
+                    hint)
     return report

@@ -19,6 +19,7 @@ from ..settings import (
     check_normal_encoding,
     resolve_target,
 )
+from ..udim import STRADDLE_MODES
 from .options import (
     bit_depth_option,
     bitangent_option,
@@ -123,16 +124,29 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
               "the baked normal-tangent map embedded as PNG (glTF's +Y convention).")
 @click.option("--threads", type=int, default=None, help="Worker threads (default: all cores). "
               "Results are identical for any count.")
+@click.option("--udim", is_flag=True, help="UVs over several UDIM tiles (1001 + u + 10 v): "
+              "every tile holding faces is baked, from one BVH build, to "
+              "<low>_<map>.<tile>.<ext>; ranges (the height PNG's) are the whole "
+              "asset's. Without it UVs outside [0, 1] wrap into one map.")
+@click.option("--udim-tiles", default=None, metavar="LIST",
+              help="With --udim: bake only these tiles (1001,1002); each must hold faces.")
+@click.option("--udim-size", default=None, metavar="TILE=W[xH],...",
+              help="With --udim: a tile's own map size (1002=1024,1011=512x256); the "
+              "others take --size.")
+@click.option("--udim-straddle", type=click.Choice(STRADDLE_MODES), default="error",
+              show_default=True, help="With --udim, a face whose UVs cross a tile "
+              "border: error names it; split bakes each part into the tile it lies in.")
 @click.option("--depfile", type=click.Path(dir_okay=False), default=None,
-              help="Write a Makefile dependency file: the maps depend on the meshes.")
+              help="Write a Makefile dependency file: the maps (every tile's, with "
+              "--udim) depend on the meshes.")
 @json_option
 @click.pass_context
 def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, rear, cage,
             padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down, target,
             bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, ao_rays,
             ao_distance, thickness_distance, ao_occluders, max_miss,
-            height_range, no_groups, debug_rays, export_tangents, threads, depfile,
-            as_json) -> None:
+            height_range, no_groups, debug_rays, export_tangents, threads, udim, udim_tiles,
+            udim_size, udim_straddle, depfile, as_json) -> None:
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
 
     Rays start --front outside the low-poly surface (or at the --cage), travel inward
@@ -157,7 +171,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         ao_occluders=ao_occluders,
         height_range=height_range, threads=threads,
         groups=not no_groups, debug_rays=debug_rays,
-        export_tangents=export_tangents,
+        export_tangents=export_tangents, udim=udim, udim_tiles=udim_tiles,
+        udim_size=udim_size, udim_straddle=udim_straddle,
     )
     verbosity = ctx.obj.get("verbosity", 0) if ctx.obj else 0
     progress = _progress_bar() if (verbosity >= 0 and sys.stderr.isatty() and not as_json) \
@@ -194,9 +209,15 @@ def _print_summary(result) -> None:
     say(f"{st['rays']:,} rays, {st['rays_missed']:,} missed ({100 * st['miss_fraction']:.2f}%), "
         f"{st['backface_hits']:,} on back faces ({100 * st['backface_fraction']:.2f}%), "
         f"{st['texels_covered']:,} texels covered, {st['seconds']:.2f} s")
+    if "udim" in st:
+        tiles = st["udim"]["tiles"]
+        say(f"UDIM tiles {', '.join(tiles)}: " + ", ".join(
+            f"{n} {t['size'][0]}x{t['size'][1]} {100 * t['miss_fraction']:.2f}% missed"
+            for n, t in tiles.items()))
     if "height_range" in st:
         lo, hi = st["height_range"]
-        say(f"height PNG range [{lo:.6g}, {hi:.6g}] object units (in the map's metadata)")
+        where = "every tile's metadata" if "udim" in st else "the map's metadata"
+        say(f"height PNG range [{lo:.6g}, {hi:.6g}] object units (in {where})")
     for f in result.files:
         say(f"wrote {f}")
 

@@ -237,7 +237,9 @@ def load_config(ctx: click.Context, param: click.Parameter, value: str | None) -
         keys[name] = key
         if name in flags and not isinstance(val, bool):
             raise InputError(f"setting {key!r} = {val!r} must be true or false", path)
-        if isinstance(val, dict):
+        if isinstance(val, dict) and name == "udim_size":  # {1002 = 1024, ...}
+            val = ",".join(f"{tile}={size}" for tile, size in val.items())
+        elif isinstance(val, dict):
             raise InputError(f"setting {key!r} must be a value or a list, not a table", path)
         if isinstance(val, list):
             val = ",".join(str(v) for v in val)

@@ -1,0 +1,344 @@
+"""udim.py: UDIM, a low-poly whose UVs span several texture tiles, one map file per tile.
+
+A UDIM tile is the unit square [u0, u0 + 1] x [v0, v0 + 1] of UV space with u0 in 0..9
+and v0 in 0..9, numbered 1001 + u0 + 10 v0 (1001 is [0, 1]^2, 1002 is right of it, 1011
+above it); its maps are named with the number in place of the ``<UDIM>`` token that
+Mari, Substance, Houdini, Blender and USD read: ``<low>_<map>.<tile>.<ext>``.
+
+This module owns the tile logic of a bake and of the tools that read a tile set:
+
+- `parse_tile_numbers`, `parse_tile_sizes`: --udim-tiles and --udim-size as settings;
+- `uv_tiles`: the tiles a bake makes (`UvTile`: number, UV offset, size, padding, faces),
+  found from the low-poly's UVs, with the named failures (a face that straddles a tile
+  border, UVs in a negative tile or beyond tile 9 in u or v); without --udim one tile,
+  the whole layout wrapped into [0, 1] as before;
+- `udim_hint`: the warning of a bake without --udim whose faces sit in whole tiles other
+  than 1001;
+- `tile_path`, `expand_tile_set`: file names with a tile number, and the files of a
+  ``<UDIM>`` path.
+
+Conventions: a face lies in the tile of its UV bounding box; a corner within
+`BORDER_TOLERANCE` of a tile border counts as on it (a face that ends exactly at u = 1 is
+in tile 1001). The maps of a tile are baked from its faces' UVs moved by the tile's
+offset into [0, 1] (texel j of tile 1002 is u = 1 + (j + 0.5) / W), with the rays,
+frames and tangents of the whole low-poly: MikkTSpace is computed from the UVs as given,
+which is what an engine that reads the UDIM set computes; a tangent frame depends only on
+UV differences, so it is the same with the offset removed (to float rounding).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .mesh.meshio import MeshArrays
+    from .settings import BakeSettings
+
+#: The first tile, [0, 1]^2; tile (u0, v0) is FIRST_TILE + u0 + TILES_PER_ROW * v0.
+FIRST_TILE = 1001
+TILES_PER_ROW = 10
+#: Tile rows UDIM numbers hold here (v0 in 0..9: tiles 1001..1100).
+TILE_ROWS = 10
+LAST_TILE = FIRST_TILE + TILES_PER_ROW * TILE_ROWS - 1
+#: UV distance from a tile border within which a corner counts as on the border
+#: (float32 UVs near 10 are 1e-6 apart).
+BORDER_TOLERANCE = 1e-5
+#: The token a UDIM path holds where the tile number goes (Mari, USD, Blender).
+UDIM_TOKEN = "<UDIM>"
+#: What to do with a face whose UVs straddle a tile border: fail naming it, or bake each
+#: part into the tile its texels lie in (an engine reading the set samples it so).
+STRADDLE_MODES = ("error", "split")
+
+
+def tile_number(u0: int, v0: int) -> int:
+    """The UDIM number of tile column `u0` (0..9) and row `v0`."""
+    return FIRST_TILE + u0 + TILES_PER_ROW * v0
+
+
+def tile_offset(number: int) -> tuple[int, int]:
+    """(u0, v0): the UV corner of tile `number` (1002 -> (1, 0), 1011 -> (0, 1))."""
+    k = number - FIRST_TILE
+    return k % TILES_PER_ROW, k // TILES_PER_ROW
+
+
+def check_tile_number(number: Any, what: str = "--udim-tiles") -> int:
+    """`number` as a UDIM tile number (1001..1100), or `InputError` naming `what`."""
+    try:
+        n = int(str(number).strip())
+    except ValueError:
+        raise InputError(f"{what} {number!r} is not a UDIM tile number "
+                         f"({FIRST_TILE}..{LAST_TILE})") from None
+    if not FIRST_TILE <= n <= LAST_TILE:
+        raise InputError(f"{what} {n} is not a UDIM tile number ({FIRST_TILE}..{LAST_TILE}: "
+                         f"1001 + u + 10 v, u and v in 0..9)")
+    return n
+
+
+def parse_tile_numbers(value: Any) -> tuple[int, ...] | None:
+    """--udim-tiles: None (every tile holding faces), "1001,1002" or a list of numbers
+    -> the sorted tile numbers, each checked (`check_tile_number`)."""
+    if value is None:
+        return None
+    items = value.split(",") if isinstance(value, str) else list(value)
+    numbers = sorted({check_tile_number(i) for i in items if str(i).strip()})
+    if not numbers:
+        raise InputError("--udim-tiles names no tile")
+    return tuple(numbers)
+
+
+def parse_tile_sizes(value: Any) -> tuple[tuple[int, tuple[int, int]], ...]:
+    """--udim-size: per-tile map sizes, as "1002=1024,1011=512x256", a list of such
+    items, or a mapping (a TOML table: ``{1002 = 1024, 1011 = "512x256"}``) -> sorted
+    ((tile, (width, height)), ...). Sizes are checked as --size is."""
+    from .settings import parse_size
+
+    if value is None or value == "" or value == ():
+        return ()
+    if isinstance(value, dict):
+        pairs = list(value.items())
+    else:
+        items = value.split(",") if isinstance(value, str) else list(value)
+        pairs = []
+        for item in items:
+            if isinstance(item, tuple | list) and len(item) == 2:
+                pairs.append(tuple(item))
+                continue
+            text = str(item).strip()
+            if not text:
+                continue
+            if "=" not in text:
+                raise InputError(f"--udim-size {text!r} is not TILE=SIZE (e.g. 1002=1024 "
+                                 "or 1002=1024x512)")
+            pairs.append(tuple(text.split("=", 1)))
+    sizes: dict[int, tuple[int, int]] = {}
+    for tile, size in pairs:
+        n = check_tile_number(tile, "--udim-size")
+        if n in sizes:
+            raise InputError(f"--udim-size names tile {n} twice")
+        sizes[n] = parse_size(size if isinstance(size, int | tuple) else str(size).strip())
+    return tuple(sorted(sizes.items()))
+
+
+@dataclass(frozen=True)
+class UvTile:
+    """One map set of a bake.
+
+    number : the UDIM number, or None for a bake without --udim (the whole layout,
+        wrapped into [0, 1]). offset : (u0, v0), subtracted from the UVs of its faces.
+    size : (width, height) texels. padding : texels. faces : (n,) int64 face indices
+        of the low-poly baked into it (all faces without --udim).
+    """
+
+    number: int | None
+    offset: tuple[int, int]
+    size: tuple[int, int]
+    padding: int
+    faces: np.ndarray
+
+    @property
+    def wraps(self) -> bool:
+        """Without --udim UVs outside [0, 1] wrap into the map; a UDIM tile's faces are
+        clipped at its borders instead (a straddling face's other part is the other
+        tile's)."""
+        return self.number is None
+
+
+def face_tile_spans(face_uvs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F, 3, 2) per-corner UVs -> (lo, hi, valid): the (F, 2) int64 tile columns and
+    rows of each face's UV bounding box, lowest and highest (`BORDER_TOLERANCE` at the
+    borders), and (F,) bool, the faces that own texels (finite UVs, UV area > 0)."""
+    import numpy as np
+
+    e1 = face_uvs[:, 1] - face_uvs[:, 0]
+    e2 = face_uvs[:, 2] - face_uvs[:, 0]
+    with np.errstate(invalid="ignore", over="ignore"):
+        area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        valid = np.isfinite(face_uvs).all(axis=(1, 2)) & (area > 1e-14)
+    uv = np.where(valid[:, None, None], face_uvs, 0.5)
+    lo = np.floor(uv.min(axis=1) + BORDER_TOLERANCE).astype(np.int64)
+    hi = np.ceil(uv.max(axis=1) - BORDER_TOLERANCE).astype(np.int64) - 1
+    return lo, np.maximum(hi, lo), valid
+
+
+def uv_tiles(low: MeshArrays, settings: BakeSettings) -> list[UvTile]:
+    """The map sets a bake of `low` makes: one (number None) without --udim; with it,
+    every tile holding faces (or those --udim-tiles names), in number order, each with
+    its size (--udim-size, else --size) and padding (--padding, else the default for
+    its size). Raises `InputError` naming the low-poly file and the face for a face that
+    straddles a border (unless --udim-straddle split), UVs in a negative tile, beyond
+    u or v tile 9, or an --udim-tiles tile that holds no face."""
+    import numpy as np
+
+    from .settings import default_padding
+
+    if not settings.udim:
+        return [UvTile(None, (0, 0), settings.size, settings.padding_texels,
+                       np.arange(len(low.faces), dtype=np.int64))]
+    where = low.path or None
+    lo, hi, valid = face_tile_spans(low.uvs[low.faces])
+    _refuse_unnumbered(low, lo, hi, valid, where)
+    straddles = valid & (lo != hi).any(axis=1)
+    if straddles.any() and settings.udim_straddle == "error":
+        _refuse_straddling(low, lo, hi, straddles, where)
+    holding = _tiles_of_faces(lo, hi, valid)
+    numbers = sorted(holding)
+    if settings.udim_tiles is not None:
+        missing = [n for n in settings.udim_tiles if n not in holding]
+        if missing:
+            raise InputError(f"--udim-tiles {missing[0]}: no face of the low-poly lies in "
+                             f"that tile (its tiles: {_listed(numbers)})", where)
+        numbers = list(settings.udim_tiles)
+    sizes = dict(settings.udim_size)
+    unused = sorted(set(sizes) - set(holding))
+    if unused:
+        import logging
+
+        logging.getLogger("bakecli").warning(
+            "%s: --udim-size names tile %s, which holds no face of the low-poly (its "
+            "tiles: %s); ignored", low.path or "low-poly", _listed(unused), _listed(numbers))
+    tiles = []
+    for n in numbers:
+        size = sizes.get(n, settings.size)
+        padding = settings.padding if settings.padding is not None else default_padding(size)
+        tiles.append(UvTile(n, tile_offset(n), size, int(padding),
+                            np.asarray(holding[n], dtype=np.int64)))
+    return tiles
+
+
+def _tiles_of_faces(lo: np.ndarray, hi: np.ndarray, valid: np.ndarray
+                    ) -> dict[int, np.ndarray]:
+    """Tile number -> the faces with texels in it (a straddling face in each it spans)."""
+    import numpy as np
+
+    out: dict[int, list[np.ndarray]] = {}
+    faces = np.nonzero(valid)[0]
+    inside = faces[(lo[faces] == hi[faces]).all(axis=1)]
+    keys = tile_number(lo[inside, 0], lo[inside, 1])
+    for n in np.unique(keys):
+        out.setdefault(int(n), []).append(inside[keys == n])
+    for f in faces[(lo[faces] != hi[faces]).any(axis=1)]:  # few: straddling faces
+        for u0 in range(lo[f, 0], hi[f, 0] + 1):
+            for v0 in range(lo[f, 1], hi[f, 1] + 1):
+                out.setdefault(tile_number(u0, v0), []).append(np.array([f]))
+    return {n: np.sort(np.concatenate(parts)) for n, parts in sorted(out.items())}
+
+
+def _refuse_unnumbered(low: MeshArrays, lo: np.ndarray, hi: np.ndarray,
+                       valid: np.ndarray, where: str | None) -> None:
+    """`InputError` for the first face (in face order) with UVs in a negative tile or in
+    u or v tile 10 or beyond: no UDIM number names them."""
+    import numpy as np
+
+    negative = valid & (lo < 0).any(axis=1)
+    beyond = valid & (hi >= TILES_PER_ROW).any(axis=1)
+    bad = np.nonzero(negative | beyond)[0]
+    if not len(bad):
+        return
+    f = int(bad[0])
+    uv = low.uvs[low.faces[f]]
+    span = (f"u {uv[:, 0].min():.6g}..{uv[:, 0].max():.6g}, "
+            f"v {uv[:, 1].min():.6g}..{uv[:, 1].max():.6g}")
+    more = f" (and {len(bad) - 1} more faces)" if len(bad) > 1 else ""
+    if negative[f]:
+        reason = ("has UVs in a negative tile: UDIM tiles start at u = 0, v = 0 (tile "
+                  f"{FIRST_TILE})")
+    else:
+        axis = "u" if hi[f, 0] >= TILES_PER_ROW else "v"
+        reason = (f"has UVs in {axis} tile {int(hi[f, 0 if axis == 'u' else 1])}: UDIM "
+                  f"numbers hold u and v tiles 0..9 (tiles {FIRST_TILE}..{LAST_TILE})")
+    raise InputError(f"--udim: face {f} ({span}) {reason}{more}", where)
+
+
+def _refuse_straddling(low: MeshArrays, lo: np.ndarray, hi: np.ndarray,
+                       straddles: np.ndarray, where: str | None) -> None:
+    """`InputError` naming the first face that straddles a tile border and its tiles."""
+    import numpy as np
+
+    bad = np.nonzero(straddles)[0]
+    f = int(bad[0])
+    tiles = [tile_number(u0, v0) for v0 in range(lo[f, 1], hi[f, 1] + 1)
+             for u0 in range(lo[f, 0], hi[f, 0] + 1)]
+    uv = low.uvs[low.faces[f]]
+    more = f"; {len(bad) - 1} more faces straddle a border" if len(bad) > 1 else ""
+    raise InputError(
+        f"--udim: face {f} straddles UDIM tiles {_listed(tiles)} (u "
+        f"{uv[:, 0].min():.6g}..{uv[:, 0].max():.6g}, v {uv[:, 1].min():.6g}.."
+        f"{uv[:, 1].max():.6g}){more}; move it into one tile, or --udim-straddle split "
+        "bakes each part into the tile it lies in", where)
+
+
+def udim_hint(face_uvs: np.ndarray) -> list[int] | None:
+    """For a bake without --udim: the tiles, when every face that owns texels sits in
+    one whole tile with a UDIM number and some tile is not 1001 (a UDIM layout that
+    would wrap into one map); else None."""
+    lo, hi, valid = face_tile_spans(face_uvs)
+    if not valid.any():
+        return None
+    lo, hi = lo[valid], hi[valid]
+    if (lo != hi).any() or (lo < 0).any() or (hi >= TILES_PER_ROW).any():
+        return None
+    import numpy as np
+
+    tiles = sorted(int(n) for n in np.unique(tile_number(lo[:, 0], lo[:, 1])))
+    return tiles if tiles != [FIRST_TILE] else None
+
+
+def _listed(numbers: list[int]) -> str:
+    return ", ".join(str(n) for n in numbers)
+
+
+def tile_path(path: Path, number: int | None) -> Path:
+    """``name.ext`` -> ``name.<number>.ext`` (unchanged for number None)."""
+    if number is None:
+        return path
+    return path.with_name(f"{path.stem}.{number}{path.suffix}")
+
+
+_TILE_FILE = re.compile(r"^(?P<head>.*)\.(?P<tile>1\d\d\d)(?P<tail>\.[^.]+)$")
+
+
+def udim_pattern(path: str | Path) -> str | None:
+    """The ``<UDIM>`` pattern of a map path: a path with the token as given, else one
+    whose name ends ``.<tile>.<ext>`` with a UDIM number (``crate_height.1002.png`` ->
+    ``crate_height.<UDIM>.png``); None for a plain map."""
+    text = str(path)
+    if UDIM_TOKEN in Path(text).name:
+        return text
+    m = _TILE_FILE.match(Path(text).name)
+    if m is None or not FIRST_TILE <= int(m["tile"]) <= LAST_TILE:
+        return None
+    return str(Path(text).with_name(f"{m['head']}.{UDIM_TOKEN}{m['tail']}"))
+
+
+def expand_tile_set(pattern: str | Path) -> dict[int, Path]:
+    """The files of a ``<UDIM>`` path: tile number -> path, in number order, for every
+    file in its folder that matches it with a UDIM number. Raises `InputError` naming
+    the pattern when none does."""
+    text = str(pattern)
+    name = Path(text).name
+    if name.count(UDIM_TOKEN) != 1:
+        raise InputError(f"a UDIM path holds {UDIM_TOKEN} once in its file name", text)
+    folder = Path(text).parent
+    head, tail = name.split(UDIM_TOKEN)
+    rx = re.compile(re.escape(head) + r"(1\d\d\d)" + re.escape(tail) + r"$")
+    found: dict[int, Path] = {}
+    try:
+        entries = sorted(p.name for p in (folder if str(folder) else Path(".")).iterdir())
+    except OSError as exc:
+        raise InputError(f"cannot list the folder of a UDIM path ({exc.strerror or exc})",
+                         text) from None
+    for entry in entries:
+        m = rx.match(entry)
+        if m and FIRST_TILE <= int(m[1]) <= LAST_TILE:
+            found[int(m[1])] = folder / entry
+    if not found:
+        raise InputError(f"no file matches this UDIM path (tiles {FIRST_TILE}..{LAST_TILE} "
+                         f"in place of {UDIM_TOKEN})", text)
+    return dict(sorted(found.items()))
