@@ -22,18 +22,21 @@ from .system import address_space_left, available_cores, available_memory
 STREAM_RESERVE = 256 * 2**20
 
 
-def memory_needed(settings: BakeSettings, streamed: list[str]) -> int:
+def memory_needed(settings: BakeSettings, streamed: list[str],
+                  sizes: list[tuple[int, int]] | None = None) -> int:
     """Bytes a bake needs, estimated: per-texel arrays of the maps kept whole (the maps
     in `streamed` hold a few bands of rows, counted with the tiles), an encoded copy of
-    one map for writing, and a fixed part for tiles, BVH and interpreter."""
-    w, h = settings.size
+    one map for writing, and a fixed part for tiles, BVH and interpreter. `sizes`: a
+    --udim bake's tiles, whose kept maps all live until the end (the whole asset's
+    height range is known only then): their texels are summed."""
+    texels = sum(w * h for w, h in sizes) if sizes else settings.size[0] * settings.size[1]
     per_texel = 2 + 4  # coverage/hit masks, counts, debug
     kept = [name for name in settings.maps if name not in streamed]
     for name in kept:
         per_texel += 4 * KINDS[name].channels  # float32 sums
     if kept:
         per_texel += max(per_texel // 2, 4)  # encoded copy for writing, one map at a time
-    need = w * h * per_texel + 512 * 2**20  # + tiles, BVH and interpreter
+    need = texels * per_texel + 512 * 2**20  # + tiles, BVH and interpreter
     if streamed:
         # the band writers (OpenImageIO's EXR/PNG writers and their threads) and the rows
         # awaiting padding: at 8K this estimate was 0.9 GiB without it, the peak RSS 1.0-1.15
@@ -41,31 +44,34 @@ def memory_needed(settings: BakeSettings, streamed: list[str]) -> int:
     return need
 
 
-def check_memory(settings: BakeSettings, streamed: list[str] = ()) -> None:
+def check_memory(settings: BakeSettings, streamed: list[str] = (),
+                 sizes: list[tuple[int, int]] | None = None) -> None:
     """Fail up front when the map buffers alone would not fit in the machine's memory.
     The maps in `streamed` are written as they are baked: they hold a few bands of rows
-    (mapstream.py), counted with the tiles.
+    (mapstream.py), counted with the tiles. `sizes`: a --udim bake's tile sizes, once
+    its UVs are read (`memory_needed`).
 
     Raises `BakeFailed` (exit 1: the same bake can run on a bigger machine) with the
     estimate and the memory available, instead of being killed by the OOM killer halfway.
     """
     w, h = settings.size
-    need = memory_needed(settings, streamed)
+    what = f"a {len(sizes)}-tile UDIM" if sizes else f"a {w}x{h}"
+    need = memory_needed(settings, streamed, sizes)
     avail = available_memory()
     if avail and need > avail:
         raise BakeFailed(
-            f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
+            f"{what} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
             f"of memory; this machine has {avail / 2**30:.1f} GiB available"
         )
     # Under ulimit -v, address space runs out, not RSS: the libraries, the writers' threads
     # and their malloc arenas reserve it whether or not the maps stream. A streamed 4096 bake
     # under 1.4 GB passed the streamed estimate and aborted ("cannot allocate memory for
     # thread-local data"), so the limit is held to the estimate of maps kept whole.
-    need = memory_needed(settings, [])
+    need = memory_needed(settings, [], sizes)
     space = address_space_left(settings.threads or available_cores())
     if space is not None and need > space:
         raise BakeFailed(
-            f"a {w}x{h} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
+            f"{what} bake of {', '.join(settings.maps)} needs about {need / 2**30:.1f} GiB "
             f"of memory; the address-space limit (ulimit -v) leaves {space / 2**30:.2f} GiB"
         )
 

@@ -128,9 +128,11 @@ def bake(
     t0 = lap("unwrap", t0)
     uv_report = check_uvs(low_mesh, settings.udim)
     uv_sets = uv_tiles(low_mesh, settings)
-    if out_dir is not None and settings.udim:
-        refuse_overwriting_inputs(low_mesh, high_mesh, cage_mesh, out_dir, settings,
-                                  [t.number for t in uv_sets])
+    if settings.udim:  # the tiles' outputs and memory, known now
+        check_memory(settings, streamed, [t.size for t in uv_sets])
+        if out_dir is not None:
+            refuse_overwriting_inputs(low_mesh, high_mesh, cage_mesh, out_dir, settings,
+                                      [t.number for t in uv_sets])
 
     # 4. the plan (the reach resolved), the low-poly's frames
     plan = make_plan(settings, low_mesh.positions, streamed)

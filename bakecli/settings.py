@@ -49,6 +49,11 @@ MAX_AO_RAYS = 4096
 SECONDARY_SETTINGS = ("ao_rays", "ao_distance", "thickness_distance", "ao_occluders")
 #: The UDIM settings (udim.py), recorded in a map's settings only by a --udim bake.
 UDIM_SETTINGS = ("udim", "udim_tiles", "udim_size", "udim_straddle")
+#: The UDIM tile numbers a bake takes: 1001 + u + 10 v, u and v tiles 0..9 (udim.py).
+UDIM_TILE_RANGE = (1001, 1100)
+#: --udim-straddle, a face whose UVs cross a tile border: fail naming it, or bake each
+#: part into the tile its texels lie in (as an engine reading the set samples it).
+STRADDLE_MODES = ("error", "split")
 #: The spaces a normal map is in: the low-poly's tangent space or object space.
 SPACES = ("tangent", "object")
 #: height2normal's finite differences (see heightmap.height_to_normal).
@@ -355,8 +360,6 @@ class BakeSettings:
     def _check_udim(self) -> None:
         """The UDIM options parsed (udim.py); --udim-tiles, --udim-size and
         --udim-straddle split without --udim are refused (they would be ignored)."""
-        from .udim import STRADDLE_MODES, parse_tile_numbers, parse_tile_sizes
-
         object.__setattr__(self, "udim", _flag(self.udim, "--udim"))
         object.__setattr__(self, "udim_tiles", parse_tile_numbers(self.udim_tiles))
         object.__setattr__(self, "udim_size", parse_tile_sizes(self.udim_size))
@@ -438,6 +441,64 @@ def _exr_only_choice(fmt: str, value: str | None, choices: tuple[str, ...], flag
         raise InputError(f"{flag} {value} applies to EXR output, and this writes "
                          f"{fmt.upper()}")
     return value
+
+
+def check_tile_number(number: Any, what: str = "--udim-tiles") -> int:
+    """`number` as a UDIM tile number (`UDIM_TILE_RANGE`), or `InputError` naming
+    `what`."""
+    first, last = UDIM_TILE_RANGE
+    try:
+        n = int(str(number).strip())
+    except ValueError:
+        raise InputError(f"{what} {number!r} is not a UDIM tile number ({first}..{last})"
+                         ) from None
+    if not first <= n <= last:
+        raise InputError(f"{what} {n} is not a UDIM tile number ({first}..{last}: "
+                         f"1001 + u + 10 v, u and v in 0..9)")
+    return n
+
+
+def parse_tile_numbers(value: Any) -> tuple[int, ...] | None:
+    """--udim-tiles: None (every tile holding faces), "1001,1002" or a list of numbers
+    -> the sorted tile numbers, each checked (`check_tile_number`)."""
+    if value is None:
+        return None
+    items = value.split(",") if isinstance(value, str) else list(value)
+    numbers = sorted({check_tile_number(i) for i in items if str(i).strip()})
+    if not numbers:
+        raise InputError("--udim-tiles names no tile")
+    return tuple(numbers)
+
+
+def parse_tile_sizes(value: Any) -> tuple[tuple[int, tuple[int, int]], ...]:
+    """--udim-size: per-tile map sizes, as "1002=1024,1011=512x256", a list of such
+    items, or a mapping (a TOML table: ``{1002 = 1024, 1011 = "512x256"}``) -> sorted
+    ((tile, (width, height)), ...). Sizes are checked as --size is."""
+    if value is None or value == "" or value == ():
+        return ()
+    if isinstance(value, dict):
+        pairs = list(value.items())
+    else:
+        items = value.split(",") if isinstance(value, str) else list(value)
+        pairs = []
+        for item in items:
+            if isinstance(item, tuple | list) and len(item) == 2:
+                pairs.append(tuple(item))
+                continue
+            text = str(item).strip()
+            if not text:
+                continue
+            if "=" not in text:
+                raise InputError(f"--udim-size {text!r} is not TILE=SIZE (e.g. 1002=1024 "
+                                 "or 1002=1024x512)")
+            pairs.append(tuple(text.split("=", 1)))
+    sizes: dict[int, tuple[int, int]] = {}
+    for tile, size in pairs:
+        n = check_tile_number(tile, "--udim-size")
+        if n in sizes:
+            raise InputError(f"--udim-size names tile {n} twice")
+        sizes[n] = parse_size(size if isinstance(size, int | tuple) else str(size).strip())
+    return tuple(sorted(sizes.items()))
 
 
 def _flag(value: Any, option: str) -> bool:

@@ -7,7 +7,6 @@ Mari, Substance, Houdini, Blender and USD read: ``<low>_<map>.<tile>.<ext>``.
 
 This module owns the tile logic of a bake and of the tools that read a tile set:
 
-- `parse_tile_numbers`, `parse_tile_sizes`: --udim-tiles and --udim-size as settings;
 - `uv_tiles`: the tiles a bake makes (`UvTile`: number, UV offset, size, padding, faces),
   found from the low-poly's UVs, with the named failures (a face that straddles a tile
   border, UVs in a negative tile or beyond tile 9 in u or v); without --udim one tile,
@@ -31,30 +30,26 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from .errors import InputError
+from .settings import UDIM_TILE_RANGE, BakeSettings
 
 if TYPE_CHECKING:
     import numpy as np
 
     from .mesh.meshio import MeshArrays
-    from .settings import BakeSettings
 
-#: The first tile, [0, 1]^2; tile (u0, v0) is FIRST_TILE + u0 + TILES_PER_ROW * v0.
-FIRST_TILE = 1001
+#: The first tile, [0, 1]^2, and the last a bake takes (u0 and v0 in 0..9; the numbers
+#: are settings.py's, which checks --udim-tiles and --udim-size with them); tile (u0, v0)
+#: is FIRST_TILE + u0 + TILES_PER_ROW * v0.
+FIRST_TILE, LAST_TILE = UDIM_TILE_RANGE
 TILES_PER_ROW = 10
-#: Tile rows UDIM numbers hold here (v0 in 0..9: tiles 1001..1100).
-TILE_ROWS = 10
-LAST_TILE = FIRST_TILE + TILES_PER_ROW * TILE_ROWS - 1
 #: UV distance from a tile border within which a corner counts as on the border
 #: (float32 UVs near 10 are 1e-6 apart).
 BORDER_TOLERANCE = 1e-5
 #: The token a UDIM path holds where the tile number goes (Mari, USD, Blender).
 UDIM_TOKEN = "<UDIM>"
-#: What to do with a face whose UVs straddle a tile border: fail naming it, or bake each
-#: part into the tile its texels lie in (an engine reading the set samples it so).
-STRADDLE_MODES = ("error", "split")
 
 
 def tile_number(u0: int, v0: int) -> int:
@@ -66,64 +61,6 @@ def tile_offset(number: int) -> tuple[int, int]:
     """(u0, v0): the UV corner of tile `number` (1002 -> (1, 0), 1011 -> (0, 1))."""
     k = number - FIRST_TILE
     return k % TILES_PER_ROW, k // TILES_PER_ROW
-
-
-def check_tile_number(number: Any, what: str = "--udim-tiles") -> int:
-    """`number` as a UDIM tile number (1001..1100), or `InputError` naming `what`."""
-    try:
-        n = int(str(number).strip())
-    except ValueError:
-        raise InputError(f"{what} {number!r} is not a UDIM tile number "
-                         f"({FIRST_TILE}..{LAST_TILE})") from None
-    if not FIRST_TILE <= n <= LAST_TILE:
-        raise InputError(f"{what} {n} is not a UDIM tile number ({FIRST_TILE}..{LAST_TILE}: "
-                         f"1001 + u + 10 v, u and v in 0..9)")
-    return n
-
-
-def parse_tile_numbers(value: Any) -> tuple[int, ...] | None:
-    """--udim-tiles: None (every tile holding faces), "1001,1002" or a list of numbers
-    -> the sorted tile numbers, each checked (`check_tile_number`)."""
-    if value is None:
-        return None
-    items = value.split(",") if isinstance(value, str) else list(value)
-    numbers = sorted({check_tile_number(i) for i in items if str(i).strip()})
-    if not numbers:
-        raise InputError("--udim-tiles names no tile")
-    return tuple(numbers)
-
-
-def parse_tile_sizes(value: Any) -> tuple[tuple[int, tuple[int, int]], ...]:
-    """--udim-size: per-tile map sizes, as "1002=1024,1011=512x256", a list of such
-    items, or a mapping (a TOML table: ``{1002 = 1024, 1011 = "512x256"}``) -> sorted
-    ((tile, (width, height)), ...). Sizes are checked as --size is."""
-    from .settings import parse_size
-
-    if value is None or value == "" or value == ():
-        return ()
-    if isinstance(value, dict):
-        pairs = list(value.items())
-    else:
-        items = value.split(",") if isinstance(value, str) else list(value)
-        pairs = []
-        for item in items:
-            if isinstance(item, tuple | list) and len(item) == 2:
-                pairs.append(tuple(item))
-                continue
-            text = str(item).strip()
-            if not text:
-                continue
-            if "=" not in text:
-                raise InputError(f"--udim-size {text!r} is not TILE=SIZE (e.g. 1002=1024 "
-                                 "or 1002=1024x512)")
-            pairs.append(tuple(text.split("=", 1)))
-    sizes: dict[int, tuple[int, int]] = {}
-    for tile, size in pairs:
-        n = check_tile_number(tile, "--udim-size")
-        if n in sizes:
-            raise InputError(f"--udim-size names tile {n} twice")
-        sizes[n] = parse_size(size if isinstance(size, int | tuple) else str(size).strip())
-    return tuple(sorted(sizes.items()))
 
 
 @dataclass(frozen=True)

@@ -13,13 +13,13 @@ from ..settings import (
     HIT_MODES,
     RAY_NORMALS,
     SAMPLE_COUNTS,
+    STRADDLE_MODES,
     UNWRAP_MODES,
     BakeSettings,
     check_exr_compression,
     check_normal_encoding,
     resolve_target,
 )
-from ..udim import STRADDLE_MODES
 from .options import (
     bit_depth_option,
     bitangent_option,
