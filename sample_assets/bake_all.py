@@ -2,7 +2,9 @@
 
 Usage: python sample_assets/bake_all.py --out out [--size 2048] [--samples 4] [--format png]
 Writes out/<name>_low_normal_tangent.png etc., and prints one line per pair with the time,
-ray count and miss fraction.
+ray count and miss fraction. A low-poly whose faces sit in whole UDIM tiles other than
+1001 (the column) is baked with --udim: out/<name>_low_normal_tangent.<tile>.png, one set
+per tile.
 """
 
 from __future__ import annotations
@@ -31,6 +33,16 @@ def find_pairs(folder: Path) -> list[tuple[Path, list[Path]]]:
     return pairs
 
 
+def udim_tiles(low: Path) -> list[int] | None:
+    """The UDIM tiles of `low`'s UVs when they form a UDIM layout (every face in one
+    whole tile, some tile not 1001), else None."""
+    from bakecli.mesh.meshio import load_mesh
+    from bakecli.udim import udim_hint
+
+    mesh = load_mesh(low)
+    return None if mesh.uvs is None else udim_hint(mesh.uvs[mesh.faces])
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out")
@@ -44,10 +56,13 @@ def main() -> int:
         return 2
     for low, highs in pairs:
         t0 = time.perf_counter()
-        settings = bakecli.BakeSettings(size=args.size, samples=args.samples, format=args.format)
+        tiles = udim_tiles(low)
+        settings = bakecli.BakeSettings(size=args.size, samples=args.samples, format=args.format,
+                                        udim=tiles is not None)
         result = bakecli.bake(low, highs, settings, out_dir=args.out)
         st = result.stats
-        print(f"{low.name}: {time.perf_counter() - t0:.2f} s, {st['rays']:,} rays, "
+        on = f" (UDIM tiles {', '.join(map(str, tiles))})" if tiles else ""
+        print(f"{low.name}{on}: {time.perf_counter() - t0:.2f} s, {st['rays']:,} rays, "
               f"{100 * st['miss_fraction']:.3f}% missed, front/rear {st['front']:.4g}/"
               f"{st['rear']:.4g}, {len(result.files)} files")
         for f in result.files:

@@ -21,6 +21,11 @@ spot   Keenan Crane's Spot cow (CC0). high: two Loop subdivisions plus a faint a
 drum   steel drum, radius 0.45, height 1.1; low: 24-sided cylinder with smooth sides,
        hard cap edges and UVs. high: rounded rims, rolling hoops, lid rings, a bung boss
        and a vertical weld seam.
+column fluted column, radius 0.3, height 1.6, laid out over three UDIM tiles (bake it
+       with --udim): low: 24-sided cylinder, smooth side, hard cap edges; the side's
+       front half (theta in [0, pi]) in tile 1001, its back half in 1002, both caps in
+       1003. high: rounded rims, 16 flutes, a band near each end, a ring groove on each
+       cap.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from scipy.spatial import cKDTree
 HERE = Path(__file__).resolve().parent
 DEFAULT_SPOT = HERE / "source" / "spot.obj"
 SEED = 20240607
-PAIRS = ("crate", "spot", "drum")
+PAIRS = ("crate", "spot", "drum", "column")
 
 # --------------------------------------------------------------------------------------
 # crate geometry constants (object units)
@@ -333,12 +338,13 @@ def spot_low(source: trimesh.Trimesh, target: int = 1200) -> trimesh.Trimesh:
 # ======================================================================================
 # drum
 # ======================================================================================
-def drum_profile(s: np.ndarray):
-    """Rounded-cylinder profile by arc length `s`, bottom pole to top pole.
+def drum_profile(s: np.ndarray, r: float = DRUM_BEVEL, big: float = DRUM_RADIUS,
+                 h: float = DRUM_HALF_HEIGHT):
+    """Rounded-cylinder profile by arc length `s`, bottom pole to top pole: radius
+    `big`, half height `h`, rims rounded with radius `r` (the drum's by default).
 
-    Returns (rho, z, normal_rho, normal_z) for the drum without surface detail.
+    Returns (rho, z, normal_rho, normal_z) for the cylinder without surface detail.
     """
-    r, big, h = DRUM_BEVEL, DRUM_RADIUS, DRUM_HALF_HEIGHT
     cap, arc, side = big - r, 0.5 * np.pi * r, 2 * (h - r)
     seg = np.cumsum([0.0, cap, arc, side, arc, cap])
     rho, z = np.zeros_like(s), np.zeros_like(s)
@@ -360,11 +366,10 @@ def drum_profile(s: np.ndarray):
     return rho, z, nr, nz
 
 
-def drum_profile_length() -> float:
-    """Total arc length of the drum profile."""
-    return 2 * (DRUM_RADIUS - DRUM_BEVEL) + np.pi * DRUM_BEVEL + 2 * (
-        DRUM_HALF_HEIGHT - DRUM_BEVEL
-    )
+def drum_profile_length(r: float = DRUM_BEVEL, big: float = DRUM_RADIUS,
+                        h: float = DRUM_HALF_HEIGHT) -> float:
+    """Total arc length of the drum profile (of `drum_profile`'s cylinder)."""
+    return 2 * (big - r) + np.pi * r + 2 * (h - r)
 
 
 def drum_detail(rho, z, nz, theta) -> np.ndarray:
@@ -462,6 +467,94 @@ def drum_low() -> dict[str, np.ndarray]:
         uvs.append(centre_uv + flat * scale)
         nxt = 1 + (col + 1) % n
         tri = np.stack([np.zeros(n, int), 1 + col, nxt], 1)
+        faces.append((tri if sign > 0 else tri[:, ::-1]) + offset)
+        offset += n + 1
+    return {"positions": np.concatenate(positions), "normals": np.concatenate(normals),
+            "uvs": np.concatenate(uvs), "faces": np.concatenate(faces)}
+
+
+# --------------------------------------------------------------------------------------
+# column: a UDIM asset (three tiles)
+# --------------------------------------------------------------------------------------
+COLUMN_RADIUS, COLUMN_HALF_HEIGHT, COLUMN_BEVEL, COLUMN_SIDES = 0.3, 0.8, 0.03, 24
+COLUMN_FLUTES = 16
+COLUMN_BANDS = (-0.62, 0.62)
+
+
+def column_detail(rho, z, nz, theta) -> np.ndarray:
+    """Displacement: 16 flutes (grooves 0.012 deep) between the bands, a raised band
+    near each end, a ring groove on each cap."""
+    side = np.abs(nz) < 1e-9
+    caps = np.abs(nz) > 1 - 1e-9
+    flute = 0.5 + 0.5 * np.cos(COLUMN_FLUTES * theta)
+    shaft = 1.0 - smoothstep(0.52, 0.56, np.abs(z))
+    height = np.where(side, -0.012 * flute ** 3 * shaft, 0.0)
+    for bz in COLUMN_BANDS:
+        t = np.clip(np.abs(z - bz) / 0.04, 0.0, 1.0)
+        height += np.where(side, 0.012 * np.cos(0.5 * np.pi * t) ** 2, 0.0)
+    height += np.where(caps, groove(np.abs(rho - 0.18)), 0.0)
+    return height
+
+
+def column_high() -> trimesh.Trimesh:
+    """Surface of revolution of the detailed column profile, closed with pole fans."""
+    r, big, h = COLUMN_BEVEL, COLUMN_RADIUS, COLUMN_HALF_HEIGHT
+    length = drum_profile_length(r, big, h)
+    arc0 = big - r
+    side0 = arc0 + 0.5 * np.pi * r
+    refine = [(arc0 + 0.25 * np.pi * r, 0.25 * np.pi * r, 0.006),
+              (length - arc0 - 0.25 * np.pi * r, 0.25 * np.pi * r, 0.006)]
+    refine += [(side0 + bz + (h - r), 0.045, 0.006) for bz in COLUMN_BANDS]
+    refine += [(0.18, 0.02, 0.005), (length - 0.18, 0.02, 0.005)]
+    s = graded_coords(0.0, length, 0.03, refine)
+    theta = np.linspace(0.0, 2 * np.pi, COLUMN_FLUTES * 16 + 1)[:-1]
+    rho, z, nr, nz = drum_profile(s[1:-1], r, big, h)
+    th, ring = np.meshgrid(theta, np.arange(len(rho)), indexing="ij")
+    th, ring = th.ravel(), ring.ravel()
+    height = column_detail(rho[ring], z[ring], nz[ring], th)
+    prho = rho[ring] + height * nr[ring]
+    pz = z[ring] + height * nz[ring]
+    ring_pts = np.column_stack([prho * np.cos(th), prho * np.sin(th), pz])
+    poles = np.column_stack([np.zeros(2), np.zeros(2), [-h, h]])
+    faces = _revolved_faces(len(theta), len(rho))
+    return trimesh.Trimesh(np.concatenate([ring_pts, poles]), faces, process=False)
+
+
+def column_low() -> dict[str, np.ndarray]:
+    """24-sided cylinder laid out over UDIM tiles: the side's half theta in [0, pi] in
+    tile 1001 (u in [0, 1]) and the other half in 1002 (u in [1, 2]), one texel density
+    for both (UV_GAP margins), the two cap discs in 1003; smooth side, hard cap edges."""
+    n, big, h = COLUMN_SIDES, COLUMN_RADIUS, COLUMN_HALF_HEIGHT
+    half = n // 2
+    scale = (1.0 - 2 * UV_GAP) / (2 * h)  # the side's height fills a tile
+    positions, normals, uvs, faces = [], [], [], []
+    offset = 0
+    for tile_u, first in ((0.0, 0), (1.0, half)):
+        angle = 2 * np.pi * (first + np.arange(half + 1)) / n
+        ring = np.column_stack([big * np.cos(angle), big * np.sin(angle)])
+        positions.append(np.concatenate([np.column_stack([ring, np.full(half + 1, z)])
+                                         for z in (-h, h)]))
+        normals.append(np.concatenate([np.column_stack([ring / big,
+                                                        np.zeros(half + 1)])] * 2))
+        u = tile_u + UV_GAP + big * (angle - angle[0]) * scale
+        uvs.append(np.concatenate([np.column_stack([u, np.full(half + 1, v)])
+                                   for v in (UV_GAP, 1.0 - UV_GAP)]))
+        col = np.arange(half)
+        faces.append(offset + np.concatenate([np.stack([col, col + 1, col + half + 2], 1),
+                                              np.stack([col, col + half + 2,
+                                                        col + half + 1], 1)]))
+        offset += 2 * (half + 1)
+    angle = 2 * np.pi * np.arange(n) / n
+    ring = np.column_stack([big * np.cos(angle), big * np.sin(angle)])
+    disc_scale = (0.5 - 2 * UV_GAP) / (2 * big)
+    col = np.arange(n)
+    for sign, centre in ((-1.0, (2.25, 0.5)), (1.0, (2.75, 0.5))):
+        pos = np.vstack([[0.0, 0.0, sign * h], np.column_stack([ring, np.full(n, sign * h)])])
+        flat = pos[:, :2] * [sign, 1.0]  # the bottom disc seen from below, not flipped
+        positions.append(pos)
+        normals.append(np.tile([0.0, 0.0, sign], (n + 1, 1)))
+        uvs.append(np.asarray(centre) + flat * disc_scale)
+        tri = np.stack([np.zeros(n, int), 1 + col, 1 + (col + 1) % n], 1)
         faces.append((tri if sign > 0 else tri[:, ::-1]) + offset)
         offset += n + 1
     return {"positions": np.concatenate(positions), "normals": np.concatenate(normals),
@@ -634,6 +727,25 @@ def make_drum(out: Path) -> None:
     report("drum", low_mesh, high, (low_path, high_path))
 
 
+def make_column(out: Path) -> None:
+    """Write column_low.obj (UVs over tiles 1001, 1002, 1003) and column_high.ply."""
+    low = column_low()
+    low_path, high_path = out / "column_low.obj", out / "column_high.ply"
+    write_obj(low_path, low["positions"], low["faces"], low["normals"], low["uvs"],
+              "bakecli sample: column low-poly, UVs over UDIM tiles 1001, 1002, 1003 "
+              "(bake with --udim)")
+    check_obj(low_path, len(low["positions"]), has_uv=True, has_normals=True)
+    welded = trimesh.Trimesh(low["positions"], low["faces"], process=True)  # seams merged
+    assert welded.is_watertight and welded.is_winding_consistent and welded.volume > 0
+    tiles = np.floor(low["uvs"][low["faces"]].mean(axis=1)).astype(int)
+    assert sorted({1001 + u + 10 * v for u, v in tiles}) == [1001, 1002, 1003]
+    low_mesh = trimesh.Trimesh(low["positions"], low["faces"], process=False)
+    high = column_high()
+    assert high.is_watertight and high.is_winding_consistent and high.volume > 0
+    write_ply(high_path, high)
+    report("column", low_mesh, high, (low_path, high_path))
+
+
 def main(argv: list[str] | None = None) -> None:
     """Command line: which pairs to build, where Spot is, where to write."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -650,8 +762,10 @@ def main(argv: list[str] | None = None) -> None:
             make_crate(args.out)
         elif name == "spot":
             make_spot(args.out, args.spot)
-        else:
+        elif name == "drum":
             make_drum(args.out)
+        else:
+            make_column(args.out)
 
 
 if __name__ == "__main__":

@@ -64,3 +64,37 @@ def test_make_rebuilds_only_what_changed(tmp_path):
     bump(tmp_path / "bake.toml")
     dry = make(tmp_path, "-n")
     assert "a_low.obj" in dry.stdout and "b_low.obj" in dry.stdout
+
+
+def test_a_udim_pair_bakes_every_tile_and_rebuilds_alone(tmp_path):
+    """A pair in UDIM_PAIRS is baked with --udim: its targets are every tile's maps
+    (TILES_<name>), its depfile names them, and touching it rebuilds it alone."""
+    import numpy as np
+
+    from bakecli.mesh.meshio import MeshArrays
+
+    src = tmp_path / "src"
+    src.mkdir()
+    low, high, _, _ = heightfield_pair(n=21)
+    write_mesh(low, src / "a_low.obj")
+    write_mesh(high, src / "a_high.ply")
+    # the same quad, its two triangles in tiles 1001 and 1002 (split along the diagonal)
+    pos = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    uv = pos[:, :2] + np.array([[0, 0]] * 3 + [[1, 0]] * 3)
+    tiled = MeshArrays(pos, np.arange(6).reshape(2, 3), np.tile([0.0, 0, 1], (6, 1)), uv)
+    write_mesh(tiled, src / "u_low.obj")
+    write_mesh(high, src / "u_high.ply")
+    (tmp_path / "bake.toml").write_text("padding = 2\n")
+    tiles = ("UDIM_PAIRS=u", "TILES_u=1001 1002")
+
+    first = make(tmp_path, "-j2", *tiles)
+    assert first.returncode == 0, first.stderr
+    assert first.stdout.count(" --udim ") == 1 and first.stdout.count(" bake ") == 2
+    maps = [tmp_path / "out" / f"u_low_{m}.{t}.exr" for t in (1001, 1002) for m in MAPS]
+    assert all(p.is_file() for p in maps)
+    targets = (tmp_path / "out" / "u.d").read_text().split(":", 1)[0].split()
+    assert sorted(targets) == sorted(f"out/{p.name}" for p in maps)
+    assert make(tmp_path, "-q", *tiles).returncode == 0
+    bump(src / "u_high.ply")
+    dry = make(tmp_path, "-n", *tiles)
+    assert "u_low.obj" in dry.stdout and "a_low.obj" not in dry.stdout
