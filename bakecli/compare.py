@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import logging
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -118,15 +118,23 @@ def nonfinite_texels(m: MapFile) -> np.ndarray:
     return bad.any(axis=-1) if m.kind == "normal" else bad
 
 
-def mesh_mask(mesh_path: str | os.PathLike, size: tuple[int, int]) -> np.ndarray:
-    """(H, W) bool: texels covered by the UV triangles of the mesh at `mesh_path`."""
+def mesh_mask(mesh_path: str | os.PathLike, size: tuple[int, int],
+              tile: int | None = None) -> np.ndarray:
+    """(H, W) bool: texels covered by the UV triangles of the mesh at `mesh_path` (UVs
+    outside [0, 1] wrapped); of UDIM tile `tile`, when given: its faces' UVs less the
+    tile's offset, clipped at its borders (udim.py)."""
     from .mesh.meshio import load_mesh
     from .rasterize import coverage_mask
 
     mesh = load_mesh(mesh_path, role="mask mesh")
     if mesh.uvs is None:
         raise InputError("mesh has no UVs to take the covered texels from", mesh_path)
-    return coverage_mask(mesh.uvs[mesh.faces], size)
+    if tile is None:
+        return coverage_mask(mesh.uvs[mesh.faces], size)
+    from .udim import tile_offset
+
+    return coverage_mask(mesh.uvs[mesh.faces] - np.asarray(tile_offset(tile), float), size,
+                         wrap=False)
 
 
 def compare_maps(
@@ -212,6 +220,52 @@ def compare_maps(
     stats["failed"] = failed
     stats["ok"] = not failed
     return Comparison(err, mask, stats)
+
+
+def compare_tile_sets(baked: dict[int, MapFile], reference: dict[int, MapFile], *,
+                      masks: dict[int, np.ndarray] | None = None,
+                      max_mean_deg: float = DEFAULT_MAX_MEAN_DEG,
+                      max_p99_deg: float = DEFAULT_MAX_P99_DEG,
+                      max_height_err: float | None = None
+                      ) -> tuple[dict[int, Comparison], Comparison]:
+    """Compare two UDIM sets (tile number -> map, the same tiles) tile by tile and
+    overall. The overall figures are over every tile's compared texels together (its
+    default height limit 1% of the whole reference's span, as a range is chosen over
+    the whole asset); each tile is held to the overall limits. The overall comparison
+    fails when any tile does. Raises `InputError` as `compare_maps` does."""
+    tiles = sorted(baked)
+
+    def joined(maps: dict[int, MapFile]) -> MapFile:
+        first = maps[tiles[0]]
+        rows = [maps[n].values.reshape((1, -1) + maps[n].values.shape[2:]) for n in tiles]
+        return replace(first, values=np.concatenate(rows, axis=1))
+
+    for n in tiles:  # sizes, kinds and conventions named per tile
+        if baked[n].size != reference[n].size or baked[n].kind != reference[n].kind:
+            compare_maps(baked[n], reference[n])
+    mask = None if masks is None else np.concatenate(
+        [masks[n].reshape(1, -1) for n in tiles], axis=1)
+    overall = compare_maps(joined(baked), joined(reference), mask=mask,
+                           max_mean_deg=max_mean_deg, max_p99_deg=max_p99_deg,
+                           max_height_err=max_height_err)
+    limit = overall.stats["limits"]
+    per_tile = {}
+    for n in tiles:
+        try:
+            per_tile[n] = compare_maps(
+                baked[n], reference[n], mask=None if masks is None else masks[n],
+                max_mean_deg=limit.get("mean", max_mean_deg),
+                max_p99_deg=limit.get("p99", max_p99_deg),
+                max_height_err=limit["p99"] if baked[n].kind != "normal" else None)
+        except InputError as exc:  # a tile with nothing to compare: others may have
+            if "no covered texel" not in str(exc):
+                raise
+    failed = [f"tile {n}: {reason}" for n, c in per_tile.items() for reason in
+              c.stats["failed"]]
+    overall.stats["failed"] = overall.stats["failed"] + failed
+    overall.stats["ok"] = not overall.stats["failed"]
+    overall.stats["size"] = None
+    return per_tile, overall
 
 
 #: The heat map's colour of a compared texel where either map is NaN or infinite.

@@ -134,3 +134,27 @@ def describe_map(path: str | os.PathLike) -> dict[str, Any]:
             label = "height" if decoded.kind == "height" else "value"
             info["decoded_ranges"] = {label: finite_range(v)}
     return info
+
+
+def describe_map_set(pattern: str | os.PathLike) -> dict[str, Any]:
+    """What `bakecli info` shows of a UDIM set (a path holding ``<UDIM>``): each tile's
+    `describe_map`, the tiles its maps' ``bakecli:udim`` record as the set and those of
+    them with no file (`missing`), and the distinct PNG height ranges of its tiles (one
+    for a set baked together: the range is the whole asset's)."""
+    from .udim import expand_tile_set
+
+    tiles = {n: describe_map(p) for n, p in expand_tile_set(pattern).items()}
+    recorded: set[int] = set()
+    for info in tiles.values():
+        udim = info["bakecli"].get("udim")
+        if isinstance(udim, dict) and isinstance(udim.get("tiles"), list):
+            recorded.update(int(n) for n in udim["tiles"])
+    ranges = []
+    for info in tiles.values():
+        hr = info["bakecli"].get("height_range")
+        if hr is not None and hr not in ranges:
+            ranges.append(hr)
+    return {"path": str(pattern), "udim": {
+        "tiles": {str(n): info for n, info in tiles.items()},
+        "recorded": sorted(recorded) if recorded else None,
+        "missing": sorted(recorded - set(tiles)), "height_ranges": ranges}}

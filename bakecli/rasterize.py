@@ -229,8 +229,10 @@ def ray_order(samples: int, rows: int, width: int, block: int = RAY_BLOCK) -> np
     return order
 
 
-def coverage_mask(faces_uv: np.ndarray, size: tuple[int, int], samples: int = 1) -> np.ndarray:
-    """(H, W) bool: texels with at least one covered sample, for per-corner UVs (F, 3, 2)."""
-    index = TriangleIndex(uv_to_texel(faces_uv, size), size)
+def coverage_mask(faces_uv: np.ndarray, size: tuple[int, int], samples: int = 1,
+                  wrap: bool = True) -> np.ndarray:
+    """(H, W) bool: texels with at least one covered sample, for per-corner UVs (F, 3, 2)
+    (`wrap`: UVs outside [0, 1] repeat into the map; False clips them, as a UDIM tile)."""
+    index = TriangleIndex(uv_to_texel(faces_uv, size), size, wrap=wrap)
     face, _, _ = rasterize_tile(index, 0, size[1], sample_offsets(samples))
     return (face >= 0).any(axis=0)

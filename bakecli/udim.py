@@ -254,6 +254,28 @@ def udim_pattern(path: str | Path) -> str | None:
     return str(Path(text).with_name(f"{m['head']}.{UDIM_TOKEN}{m['tail']}"))
 
 
+def map_set(path: str | Path) -> dict[int | None, Path]:
+    """The maps a tool is given as one argument: a ``<UDIM>`` path -> its tiles' files
+    (`expand_tile_set`), any other path -> {None: path} (one map)."""
+    if UDIM_TOKEN in Path(str(path)).name:
+        return dict(expand_tile_set(path))
+    return {None: Path(path)}
+
+
+def same_tiles(a: dict, b: dict, what_a: str, what_b: str, where: str | Path) -> list:
+    """The tile numbers of two map sets (`map_set`), which must be the same: an
+    `InputError` naming `where` and the first tile one has and the other lacks."""
+    for n in a:
+        if n not in b:
+            raise InputError(f"tile {n} of {what_a} has no tile in {what_b} (its tiles: "
+                             f"{_listed([t for t in b if t is not None]) or 'none'})", where)
+    for n in b:
+        if n not in a:
+            raise InputError(f"tile {n} of {what_b} has no tile in {what_a} (its tiles: "
+                             f"{_listed([t for t in a if t is not None]) or 'none'})", where)
+    return list(a)
+
+
 def expand_tile_set(pattern: str | Path) -> dict[int, Path]:
     """The files of a ``<UDIM>`` path: tile number -> path, in number order, for every
     file in its folder that matches it with a UDIM number. Raises `InputError` naming

@@ -467,3 +467,74 @@ def test_a_manifest_job_bakes_its_tiles(quad_files, tmp_path):
     assert report["ok"], report
     assert [p.rsplit("/", 1)[1] for p in report["files"]] == ["quads_low_height.1002.exr"]
     assert read_map(tmp_path / "o" / "quads_low_height.1002.exr").values.shape == (8, 8)
+
+
+# -- the tools take a UDIM set ------------------------------------------------------
+
+
+def _bake_quads(quad_files, out, *extra):
+    low, high = quad_files
+    bakecli.bake(low, high, out_dir=out, udim=True, size=(16, 16),
+                 maps=("height", "normal-tangent"), front=0.1, rear=0.1, **dict(extra))
+
+
+def test_check_compares_two_udim_sets_per_tile_and_overall(quad_files, tmp_path, capsys):
+    import json
+
+    import jsonschema
+
+    from bakecli.mesh.meshio import MeshArrays
+    from tests.clitools import run_main
+    from tests.test_json_schema import schema
+
+    _bake_quads(quad_files, tmp_path / "ref")
+    _bake_quads(quad_files, tmp_path / "new")
+    pattern = "quads_low_height.<UDIM>.exr"
+    code, out, _ = run_main(["check", tmp_path / "new" / pattern, tmp_path / "ref" / pattern,
+                             "--json"], capsys)
+    assert code == 0
+    doc = json.loads(out)
+    jsonschema.validate(doc, schema("check"))
+    assert sorted(doc["udim"]["tiles"]) == ["1001", "1002"] and doc["max"] == 0.0
+    assert doc["texels"] == sum(t["texels"] for t in doc["udim"]["tiles"].values())
+    # a high-poly 0.01 higher: every tile differs by 0.01, over the limit
+    low, _ = quad_files
+    plane = _plane_under(_quad_mesh([(0.1, 0.1, 0.9, 0.9), (1.1, 0.1, 1.9, 0.9)]))
+    higher = MeshArrays(plane.positions + [0, 0, 0.01], plane.faces)
+    bakecli.bake(low, higher, out_dir=tmp_path / "moved", udim=True, size=(16, 16),
+                 maps=("height",), front=0.1, rear=0.1)
+    code, out, err = run_main(["check", tmp_path / "moved" / pattern,
+                               tmp_path / "ref" / pattern, "--max-height-err", "0.001"],
+                              capsys)
+    assert code == 1
+    assert "1001: 256 texels" in out and "1002: 256 texels" in out and "overall: 512" in out
+    assert "tile 1001: p99 0.01 > 0.001" in err and "tile 1002: p99 0.01 > 0.001" in err
+    (tmp_path / "ref" / "quads_low_height.1002.exr").unlink()
+    code, _, err = run_main(["check", tmp_path / "new" / pattern, tmp_path / "ref" / pattern],
+                            capsys)
+    assert code == 2 and "tile 1002 of BAKED has no tile in REFERENCE (its tiles: 1001)" in err
+
+
+def test_info_shows_a_udim_set_and_its_missing_tiles(quad_files, tmp_path, capsys):
+    import json
+
+    import jsonschema
+
+    from tests.clitools import run_main
+    from tests.test_json_schema import schema
+
+    low, high = quad_files
+    bakecli.bake(low, high, out_dir=tmp_path / "o", udim=True, size=(16, 16),
+                 maps=("height",), format="png", front=0.1, rear=0.1)
+    pattern = tmp_path / "o" / "quads_low_height.<UDIM>.png"
+    code, out, _ = run_main(["info", pattern], capsys)
+    assert code == 0
+    assert "UDIM set of 2 tiles (1001, 1002)" in out and "one height range in every tile" in out
+    (tmp_path / "o" / "quads_low_height.1001.png").unlink()
+    code, out, _ = run_main(["info", pattern, "--json"], capsys)
+    doc = json.loads(out)
+    jsonschema.validate(doc, schema("info"))
+    assert doc["udim"]["missing"] == [1001] and doc["udim"]["recorded"] == [1001, 1002]
+    assert list(doc["udim"]["tiles"]) == ["1002"]
+    code, _, err = run_main(["info", tmp_path / "o" / "none.<UDIM>.png"], capsys)
+    assert code == 2 and "no file matches this UDIM path" in err

@@ -37,6 +37,10 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
             heatmap, as_json) -> None:
     """Compare BAKED with REFERENCE: normal maps by angle, height maps by value.
 
+    BAKED and REFERENCE may be UDIM sets, paths holding <UDIM> (quote them): every tile
+    is compared and the figures given per tile and overall (--heatmap then needs
+    <UDIM> too).
+
     \b
     Example (CI):
       bakecli check out/crate_low_normal_tangent.exr ref/crate_low_normal_tangent.exr \\
@@ -56,6 +60,12 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
                         ("--max-height-err", max_height_err)):
         if value is not None and not value >= 0:
             raise InputError(f"{name} {value} must be >= 0")
+    from ..udim import UDIM_TOKEN
+
+    if UDIM_TOKEN in str(baked) or UDIM_TOKEN in str(reference):
+        return _check_sets(baked, reference, mask_from, heatmap, as_json,
+                           max_mean_deg=max_mean_deg, max_p99_deg=max_p99_deg,
+                           max_height_err=max_height_err)
     if heatmap:
         from ..samefile import refuse_overwrite
 
@@ -96,4 +106,66 @@ def command(baked, reference, max_mean_deg, max_p99_deg, max_height_err, mask_fr
         if heatmap:
             click.echo(f"  heat map: {st['heatmap']}")
     if not result.ok:
+        raise BakeFailed(f"{baked}: differs from {reference}: " + "; ".join(st["failed"]))
+
+
+def _check_sets(baked: str, reference: str, mask_from: str | None, heatmap: str | None,
+                as_json: bool, **limits: float | None) -> None:
+    """`check` of two UDIM sets (`compare.compare_tile_sets`): the same tiles in both,
+    the figures per tile and overall, a heat map per tile (--heatmap with <UDIM>)."""
+    from ..compare import (
+        COMPARE_BYTES_PER_TEXEL,
+        check_heatmap_path,
+        compare_tile_sets,
+        load_map,
+        mesh_mask,
+        write_heatmap,
+    )
+    from ..errors import BakeFailed, InputError
+    from ..udim import UDIM_TOKEN, expand_tile_set, same_tiles
+
+    for path in (baked, reference) + ((heatmap,) if heatmap else ()):
+        if UDIM_TOKEN not in str(path):
+            raise InputError(f"compared with a UDIM set, this must be one too (a path "
+                             f"holding {UDIM_TOKEN})", path)
+    a_files, b_files = expand_tile_set(baked), expand_tile_set(reference)
+    tiles = same_tiles(a_files, b_files, "BAKED", "REFERENCE", baked)
+    heat = {n: str(heatmap).replace(UDIM_TOKEN, str(n)) for n in tiles} if heatmap else {}
+    if heat:
+        from ..samefile import refuse_overwrite
+
+        for path in heat.values():
+            check_heatmap_path(path)
+        refuse_overwrite(list(heat.values()), [*a_files.values(), *b_files.values(),
+                                               mask_from], "compared file")
+    a = {n: load_map(p, work_per_texel=COMPARE_BYTES_PER_TEXEL + 16) for n, p in
+         a_files.items()}
+    b = {n: load_map(p, work_per_texel=COMPARE_BYTES_PER_TEXEL) for n, p in b_files.items()}
+    masks = {n: mesh_mask(mask_from, a[n].size, n) for n in tiles} if mask_from else None
+    per_tile, overall = compare_tile_sets(a, b, masks=masks, **limits)
+    st = overall.stats
+    st["udim"] = {"tiles": {str(n): c.stats for n, c in per_tile.items()}}
+    for n, c in per_tile.items():
+        if n in heat:
+            c.stats["heatmap"] = str(write_heatmap(heat[n], c))
+    if as_json:
+        from ..info import finite_or_null
+
+        echo_json(finite_or_null({**st, "baked": str(baked), "reference": str(reference)}))
+    else:
+        unit = "deg" if st["kind"] == "normal" else st["units"]
+        click.echo(f"{baked} vs {reference}: {st['map']} map, UDIM tiles "
+                   f"{', '.join(str(n) for n in tiles)}")
+        for n, c in per_tile.items():
+            t = c.stats
+            figures = ("no finite texel" if t["mean"] is None else
+                       f"mean {t['mean']:.4g}  p99 {t['p99']:.4g}  max {t['max']:.4g} {unit}")
+            click.echo(f"  {n}: {t['texels']:,} texels, {figures}"
+                       f"{'' if c.ok else '  FAILED'}")
+        if st["mean"] is not None:
+            click.echo(f"  overall: {st['texels']:,} texels, mean {st['mean']:.4g}  p99 "
+                       f"{st['p99']:.4g}  max {st['max']:.4g} {unit}")
+        limits_text = ", ".join(f"{k} <= {v:.4g}" for k, v in st["limits"].items())
+        click.echo(f"  {'ok' if overall.ok else 'FAILED'}: limits {limits_text}")
+    if not overall.ok:
         raise BakeFailed(f"{baked}: differs from {reference}: " + "; ".join(st["failed"]))

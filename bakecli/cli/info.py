@@ -14,14 +14,50 @@ from .options import echo_json, json_option
 @json_option
 def command(map_path, as_json) -> None:
     """Show MAP's size, file format, channels, stored type, value ranges and the bake
-    settings stored in its metadata."""
-    from ..errors import shown
-    from ..info import describe_map, finite_or_null
+    settings stored in its metadata. MAP may be a UDIM set, a path holding <UDIM>
+    (quote it): every tile is shown, and the set's tiles, missing tiles and height
+    ranges."""
+    from ..info import describe_map, describe_map_set, finite_or_null
+    from ..udim import UDIM_TOKEN
 
+    if UDIM_TOKEN in str(map_path):
+        doc = describe_map_set(map_path)
+        if as_json:
+            echo_json(finite_or_null(doc))
+            return
+        _show_set(doc)
+        return
     info = describe_map(map_path)
     if as_json:
         echo_json(finite_or_null(info))
         return
+    _show(info)
+
+
+def _show_set(doc: dict) -> None:
+    """The set's summary line, its missing tiles and height ranges, then every tile."""
+    from ..errors import shown
+
+    udim = doc["udim"]
+    say = click.echo
+    say(f"{shown(doc['path'])}: UDIM set of {len(udim['tiles'])} tiles "
+        f"({', '.join(udim['tiles'])})")
+    if udim["missing"]:
+        say(f"  MISSING: tiles {', '.join(map(str, udim['missing']))} (named in the maps' "
+            "bakecli:udim, no file)")
+    if len(udim["height_ranges"]) > 1:
+        say(f"  the tiles' height ranges differ: {udim['height_ranges']} (not one field)")
+    elif udim["height_ranges"]:
+        lo, hi = udim["height_ranges"][0]
+        say(f"  one height range in every tile: {lo:.6g} .. {hi:.6g} object units")
+    for info in udim["tiles"].values():
+        _show(info)
+
+
+def _show(info: dict) -> None:
+    """One map's lines."""
+    from ..errors import shown
+
     w, h = info["size"]
     say = click.echo
     say(f"{shown(info['path'])}: {w}x{h} {info['format']}, {len(info['channels'])} channels "
