@@ -74,6 +74,7 @@ def convert_normal_map(
     bitangent: str = "per-pixel",
     radius: int | None = None,
     frames: LowFrames | None = None,
+    tile: int | None = None,
 ) -> tuple[np.ndarray, ConvertReport]:
     """Convert a normal map between object space and the low-poly's tangent space.
 
@@ -91,6 +92,9 @@ def convert_normal_map(
         for this size (`settings.default_padding`).
     frames : precomputed `low_frames(low)` (saves the MikkTSpace pass when converting
         several maps).
+    tile : the map is UDIM tile `tile` of a set (udim.py): the low-poly's UVs less the
+        tile's offset, clipped at the map's borders (the faces of other tiles fall
+        outside it); None: UVs outside [0, 1] wrap, as the bake's.
 
     Returns
     -------
@@ -115,7 +119,12 @@ def convert_normal_map(
     if radius < 0:
         raise InputError(f"padding radius {radius} must be >= 0")
 
-    index = TriangleIndex(uv_to_texel(low.uvs[low.faces], (w, h)), (w, h))
+    uv = low.uvs[low.faces]
+    if tile is not None:
+        from .udim import tile_offset
+
+        uv = uv - np.asarray(tile_offset(tile), np.float64)
+    index = TriangleIndex(uv_to_texel(uv, (w, h)), (w, h), wrap=tile is None)
     offsets = sample_offsets(1)  # the texel centre
     out = np.empty((h, w, 3), np.float32)
     out[:] = np.asarray(BACKGROUNDS[NORMAL_MAP_OF_SPACE[to]], np.float32)

@@ -124,8 +124,12 @@ def sample_bilinear(image: np.ndarray, uv: np.ndarray, *, wrap: bool = True) -> 
 
     Returns
     -------
-    (n,) or (n, C) float64.
+    (n,) or (n, C) float64. A UDIM set (`udim.TileImages`) is sampled in each UV's tile.
     """
+    from .udim import TileImages
+
+    if isinstance(image, TileImages):
+        return image.sample(uv, sample_bilinear, wrap=wrap)
     img = np.asarray(image)
     rows, cols = img.shape[:2]
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
@@ -167,7 +171,8 @@ def displace_mesh(
     Parameters
     ----------
     low : MeshArrays with UVs (the ones the height map was baked for).
-    height : (H, W) float, object units, positive outward; row 0 = top (v = 1).
+    height : (H, W) float, object units, positive outward; row 0 = top (v = 1); or a
+        UDIM set of them (`udim.TileImages`), each UV reading its tile's.
     level : uniform subdivision level (4**level triangles per face), or
     max_edge : adaptive subdivision until every edge is at most this long (object units);
         exactly one of `level` and `max_edge`.
@@ -190,10 +195,12 @@ def displace_mesh(
         raise InputError("low-poly has no UVs; displace needs the UVs the height map was "
                          "baked for (bake writes <low>_unwrapped.obj when it unwraps)",
                          low.path or None)
-    h = np.asarray(height, dtype=np.float64)
-    if h.ndim == 3:
+    from .udim import TileImages
+
+    h = height if isinstance(height, TileImages) else np.asarray(height, dtype=np.float64)
+    if not isinstance(h, TileImages) and h.ndim == 3:
         h = h[..., 0]
-    if h.ndim != 2 or h.size == 0:
+    if not isinstance(h, TileImages) and (h.ndim != 2 or h.size == 0):
         raise InputError(f"height map must be an (H, W) array, got shape {h.shape}")
     if ray_normals not in RAY_NORMALS:
         raise InputError(f"unknown ray normals {ray_normals!r}; choose one of "

@@ -30,7 +30,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from .errors import InputError
 from .settings import UDIM_TILE_RANGE, BakeSettings
@@ -274,6 +274,51 @@ def same_tiles(a: dict, b: dict, what_a: str, what_b: str, where: str | Path) ->
             raise InputError(f"tile {n} of {what_b} has no tile in {what_a} (its tiles: "
                              f"{_listed([t for t in a if t is not None]) or 'none'})", where)
     return list(a)
+
+
+class TileImages:
+    """The decoded maps of a UDIM set, sampled as one texture over UV space, as an
+    engine that reads the set samples it: a UV in tile (u0, v0) reads that tile's map at
+    (u - u0, v - v0); a UV in a tile the set lacks reads `missing`.
+
+    tiles : tile number -> (H, W) or (H, W, C) array (sizes may differ between tiles).
+    """
+
+    def __init__(self, tiles: dict[int, np.ndarray], missing: Any = 0.0) -> None:
+        self.tiles = dict(tiles)
+        self.missing = missing
+        first = next(iter(self.tiles.values()))
+        self.channel_shape = first.shape[2:]
+
+    def sample(self, uv: np.ndarray, sampler, wrap: bool = True) -> np.ndarray:
+        """`sampler(image, uv, wrap=...)` (`displace.sample_bilinear`) of each UV in its
+        tile's map, (n,) or (n, C) float64; inside a tile the addressing is `wrap`'s
+        (repeat or clamp at the tile's edges)."""
+        import numpy as np
+
+        uv = np.asarray(uv, np.float64).reshape(-1, 2)
+        out = np.full((len(uv),) + self.channel_shape, self.missing, np.float64)
+        with np.errstate(invalid="ignore"):
+            cell = np.floor(uv).astype(np.int64)
+        number = tile_number(cell[:, 0], cell[:, 1])
+        inside = (cell[:, 0] >= 0) & (cell[:, 0] < TILES_PER_ROW) & (cell[:, 1] >= 0)
+        for n, image in self.tiles.items():
+            sel = np.nonzero(inside & (number == n))[0]
+            if len(sel):
+                out[sel] = sampler(image, uv[sel] - cell[sel], wrap=wrap)
+        return out
+
+    def span(self) -> tuple[float, float]:
+        """(lowest, highest) value of every tile's map."""
+        return (min(float(a.min()) for a in self.tiles.values()),
+                max(float(a.max()) for a in self.tiles.values()))
+
+
+def value_span(values: np.ndarray | TileImages) -> tuple[float, float]:
+    """(lowest, highest) value of a map or of every map of a UDIM set."""
+    if isinstance(values, TileImages):
+        return values.span()
+    return float(values.min()), float(values.max())
 
 
 def expand_tile_set(pattern: str | Path) -> dict[int, Path]:

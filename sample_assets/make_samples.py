@@ -405,20 +405,27 @@ def drum_high() -> trimesh.Trimesh:
     s = graded_coords(0.0, length, 0.04, refine)
     theta = graded_coords(0.0, 2 * np.pi, 2 * np.pi / 80,
                           [(DRUM_SEAM_ANGLE, 0.03, 0.004 / DRUM_RADIUS)])[:-1]
-    rho, z, nr, nz = drum_profile(s[1:-1])
-    th, ring = np.meshgrid(theta, np.arange(len(rho)), indexing="ij")
-    th, ring = th.ravel(), ring.ravel()
-    height = drum_detail(rho[ring], z[ring], nz[ring], th)
-    prho = rho[ring] + height * nr[ring]
-    pz = z[ring] + height * nz[ring]
-    ring_pts = np.column_stack([prho * np.cos(th), prho * np.sin(th), pz])
+    ring_pts = revolved_points(drum_profile(s[1:-1]), theta, drum_detail)
     pole_z = np.array([-h, h])
     pole_h = drum_detail(np.zeros(2), pole_z, np.sign(pole_z), np.zeros(2))
     poles = np.column_stack([np.zeros(2), np.zeros(2), pole_z + np.sign(pole_z) * pole_h])
-    n_t, n_r = len(theta), len(rho)
+    n_t, n_r = len(theta), len(s) - 2
     faces = _revolved_faces(n_t, n_r)
     vertices = np.concatenate([ring_pts, poles])
     return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def revolved_points(profile, theta: np.ndarray, detail) -> np.ndarray:
+    """The points of a surface of revolution, theta-major: `profile` (rho, z, normal_rho,
+    normal_z) swept over `theta`, each displaced along its profile normal by
+    `detail(rho, z, normal_z, theta)`."""
+    rho, z, nr, nz = profile
+    th, ring = np.meshgrid(theta, np.arange(len(rho)), indexing="ij")
+    th, ring = th.ravel(), ring.ravel()
+    height = detail(rho[ring], z[ring], nz[ring], th)
+    prho = rho[ring] + height * nr[ring]
+    pz = z[ring] + height * nz[ring]
+    return np.column_stack([prho * np.cos(th), prho * np.sin(th), pz])
 
 
 def _revolved_faces(n_theta: int, n_rings: int) -> np.ndarray:
@@ -508,15 +515,9 @@ def column_high() -> trimesh.Trimesh:
     refine += [(0.18, 0.02, 0.005), (length - 0.18, 0.02, 0.005)]
     s = graded_coords(0.0, length, 0.03, refine)
     theta = np.linspace(0.0, 2 * np.pi, COLUMN_FLUTES * 16 + 1)[:-1]
-    rho, z, nr, nz = drum_profile(s[1:-1], r, big, h)
-    th, ring = np.meshgrid(theta, np.arange(len(rho)), indexing="ij")
-    th, ring = th.ravel(), ring.ravel()
-    height = column_detail(rho[ring], z[ring], nz[ring], th)
-    prho = rho[ring] + height * nr[ring]
-    pz = z[ring] + height * nz[ring]
-    ring_pts = np.column_stack([prho * np.cos(th), prho * np.sin(th), pz])
+    ring_pts = revolved_points(drum_profile(s[1:-1], r, big, h), theta, column_detail)
     poles = np.column_stack([np.zeros(2), np.zeros(2), [-h, h]])
-    faces = _revolved_faces(len(theta), len(rho))
+    faces = _revolved_faces(len(theta), len(s) - 2)
     return trimesh.Trimesh(np.concatenate([ring_pts, poles]), faces, process=False)
 
 

@@ -538,3 +538,95 @@ def test_info_shows_a_udim_set_and_its_missing_tiles(quad_files, tmp_path, capsy
     assert list(doc["udim"]["tiles"]) == ["1002"]
     code, _, err = run_main(["info", tmp_path / "o" / "none.<UDIM>.png"], capsys)
     assert code == 2 and "no file matches this UDIM path" in err
+
+
+def test_convert_converts_every_tile_of_a_set(tmp_path, capsys):
+    """Object-space tiles converted to tangent space with the low-poly's faces in each
+    tile equal the baked tangent-space tiles (to 1e-3 degrees)."""
+    from bakecli.compare import angle_error
+    from bakecli.mesh.meshio import write_mesh
+    from tests.clitools import run_main
+
+    low, _ = two_by_two_low()
+    write_mesh(low, tmp_path / "cyl_low.obj")
+    bakecli.bake(low, bumpy_high(), out_dir=tmp_path, udim=True, size=(32, 32), samples=1,
+                 maps=("normal-object", "normal-tangent"), **REACH)
+    code, _, err = run_main(["convert", tmp_path / "cyl_low_normal_object.<UDIM>.exr",
+                             tmp_path / "cyl_low.obj", "-o", tmp_path / "conv.<UDIM>.exr",
+                             "--to", "tangent"], capsys)
+    assert code == 0, err
+    for n in (1001, 1002, 1011, 1012):
+        conv = read_map(tmp_path / f"conv.{n}.exr")
+        baked = read_map(tmp_path / f"cyl_low_normal_tangent.{n}.exr")
+        covered = read_map(tmp_path / f"cyl_low_normal_object.{n}.exr").foreground()
+        assert angle_error(conv.values, baked.values)[covered].max() < 1e-3
+        assert '"tile": ' + str(n) in conv.meta["bakecli:udim"]
+    code, _, err = run_main(["convert", tmp_path / "cyl_low_normal_object.<UDIM>.exr",
+                             tmp_path / "cyl_low.obj", "-o", tmp_path / "one.exr", "--to",
+                             "tangent"], capsys)
+    assert code == 2 and "-o must hold <UDIM> too" in err
+
+
+def test_a_tile_set_samples_each_uv_in_its_tile():
+    from bakecli.displace import sample_bilinear
+    from bakecli.udim import TileImages
+
+    tiles = TileImages({n: np.full((4, 8), float(n), np.float32) for n in (1001, 1002, 1011)},
+                       missing=-1.0)
+    uv = np.array([[0.5, 0.5], [1.25, 0.75], [0.1, 1.9], [1.5, 1.5], [-0.5, 0.5]])
+    assert sample_bilinear(tiles, uv).tolist() == [1001, 1002, 1011, -1, -1]
+    ramp = TileImages({1002: np.tile(np.arange(8, dtype=np.float32), (4, 1))})
+    # inside its tile, a map is addressed as on its own: u = 1 + (j + 0.5) / 8 is texel j
+    assert sample_bilinear(ramp, [[1 + 3.5 / 8, 0.5]]).tolist() == [3.0]
+
+
+def test_preview_shades_the_low_poly_from_all_its_tiles(tmp_path, capsys):
+    """The sample column (three tiles) previewed with its tile sets: the normal-mapped
+    render is closer to the high-poly's than the flat one, by more than 3 dB."""
+    import re
+    from pathlib import Path
+
+    from tests.clitools import run_main
+
+    assets = Path(__file__).resolve().parents[1] / "sample_assets"
+    low, high = assets / "column_low.obj", assets / "column_high.ply"
+    bakecli.bake(low, high, out_dir=tmp_path, udim=True, size=(128, 128), samples=1,
+                 maps=("normal-tangent", "height"))
+    psnr = {}
+    for mode in ("flat", "normal", "pom"):
+        code, out, err = run_main(["preview", low, "--normal-map",
+                                   tmp_path / "column_low_normal_tangent.<UDIM>.exr",
+                                   "--height-map", tmp_path / "column_low_height.<UDIM>.exr",
+                                   "--high", high, "--mode", mode, "--size", "96", "-o",
+                                   tmp_path / f"{mode}.png"], capsys)
+        assert code == 0, err
+        psnr[mode] = float(re.search(r"psnr_db=([0-9.]+)", out)[1])
+    assert psnr["normal"] > psnr["flat"] + 3 and psnr["pom"] > psnr["flat"] + 3, psnr
+    code, _, err = run_main(["preview", low, "--normal-map",
+                             tmp_path / "column_low_normal_tangent.<UDIM>.exr",
+                             "--height-map", tmp_path / "column_low_height.1001.exr",
+                             "-o", tmp_path / "x.png"], capsys)
+    assert code == 2 and "must be one too" in err
+
+
+def test_the_glb_of_a_udim_bake_keeps_its_uvs_and_says_why_it_has_no_material(
+        tmp_path, caplog):
+    import json
+    import struct
+
+    low = _quad_mesh([(0.1, 0.1, 0.9, 0.9), (1.1, 0.1, 1.9, 0.9)])
+    with caplog.at_level(logging.WARNING, logger="bakecli"):
+        result = _bake(low, maps=("normal-tangent",), export_tangents=True, out_dir=tmp_path)
+    glb = (tmp_path / "quads_low_tangents.glb").read_bytes()
+    length = struct.unpack_from("<I", glb, 12)[0]
+    doc = json.loads(glb[20:20 + length])
+    assert "materials" not in doc and "images" not in doc
+    assert doc["extras"]["bakecli"]["udim"] == {
+        "material": None, "tiles": {"1001": ["quads_low_normal_tangent.1001.exr"],
+                                    "1002": ["quads_low_normal_tangent.1002.exr"]}}
+    assert "no material (glTF has no UDIM tiles)" in caplog.text
+    from bakecli.mesh.meshio import load_mesh
+
+    back = load_mesh(tmp_path / "quads_low_tangents.glb")
+    assert np.abs(np.sort(back.uvs[:, 0]) - np.sort(low.uvs[:, 0])).max() < 1e-6
+    assert str(tmp_path / "quads_low_tangents.glb") in result.files

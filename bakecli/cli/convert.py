@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -60,7 +61,8 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
     that unwrapped, <low>_unwrapped.obj). Each texel uses LOW's MikkTSpace frame at its
     centre; padding texels use their nearest island texel's frame. When MAP is a
     tangent-space bakecli map, its metadata gives --y-down, --bitangent and
-    --tangent-basis unless set.
+    --tangent-basis unless set. MAP may be a UDIM set, a path holding <UDIM> (quote
+    it), with -o holding <UDIM> too: every tile is converted with LOW's faces in it.
     MAP is decoded by its bakecli:normal_encoding (maps without it: EXR raw, PNG
     rgb = n*0.5+0.5).
 
@@ -70,42 +72,83 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
           -o out/crate_normal_unreal.png --to tangent --target unreal
       bakecli convert wrong_space.png crate_low.obj -o object.exr --to object
     """
-    from ..convert import convert_normal_map
-    from ..frames import low_frames
-    from ..mapfile import NORMAL_MAP_OF_SPACE, conventions_metadata, read_map, write_map
+    from ..atomic import atomic_batch
     from ..mesh.meshio import load_mesh
+    from ..samefile import refuse_overwrite
 
     out = Path(out_path)
     fmt, depth, compression, encoding = output_encoding(out, fmt, bit_depth, exr_compression,
                                                         normal_encoding)
-    from ..samefile import refuse_overwrite
-
-    refuse_overwrite([out], [map_path], "input map")
-    refuse_overwrite([out], [low], "low-poly")
+    jobs = _tile_jobs(map_path, out)
+    for _, src, dst in jobs:
+        refuse_overwrite([dst], [src], "input map")
+        refuse_overwrite([dst], [low], "low-poly")
     if padding is not None and padding < 0:
         raise InputError(f"--padding {padding} must be >= 0 texels")
+    low_mesh = load_mesh(low, role="low-poly")
+    frames: dict[str, object] = {}  # the low-poly's frames per tangent basis
+    flags = (y_down, bitangent, tangent_basis, target)
+    with atomic_batch():  # a UDIM set's tiles land together
+        docs = [_convert_file(src, dst, tile, low, low_mesh, frames, to, flags, padding,
+                              (fmt, depth, compression, encoding)) for tile, src, dst in jobs]
+    doc = docs[0] if len(docs) == 1 and jobs[0][0] is None else {
+        "ok": True, "files": [d["file"] for d in docs], "to": to,
+        "udim": {"tiles": {str(t): d for (t, _, _), d in zip(jobs, docs, strict=True)}}}
+    if as_json:
+        echo_json(doc)
+    else:
+        for d in docs:
+            w, h = d["size"]
+            say(f"wrote {d['file']} ({w}x{h}, {to} space, {d['texels_covered']:,} texels "
+                f"on the UVs, {d['texels_padded']:,} padding texels)")
 
-    from ..convert import CONVERT_BYTES_PER_TEXEL
 
+def _tile_jobs(map_path: str, out: Path) -> list[tuple[int | None, Path, Path]]:
+    """(tile, source, output) of each map to convert: MAP itself, or with <UDIM> in MAP
+    (and then in -o too) every tile of the set (`udim.expand_tile_set`)."""
+    from ..udim import UDIM_TOKEN, expand_tile_set
+
+    if UDIM_TOKEN not in str(map_path):
+        if UDIM_TOKEN in out.name:
+            raise InputError(f"-o holds {UDIM_TOKEN} and MAP does not (convert a UDIM set "
+                             f"with {UDIM_TOKEN} in both)", out)
+        return [(None, Path(map_path), out)]
+    if UDIM_TOKEN not in out.name:
+        raise InputError(f"MAP is a UDIM set: -o must hold {UDIM_TOKEN} too (one file per "
+                         "tile)", out)
+    return [(n, src, out.with_name(out.name.replace(UDIM_TOKEN, str(n))))
+            for n, src in expand_tile_set(map_path).items()]
+
+
+def _convert_file(map_path: Path, out: Path, tile: int | None, low: str, low_mesh,
+                  frames: dict, to: str, flags: tuple, padding: int | None,
+                  encoding_of: tuple) -> dict:
+    """Convert one map (of UDIM tile `tile`: the low-poly's faces rasterised with the
+    tile's offset) and write it; returns its --json document."""
+    from ..convert import CONVERT_BYTES_PER_TEXEL, convert_normal_map
+    from ..frames import low_frames
+    from ..mapfile import NORMAL_MAP_OF_SPACE, conventions_metadata, read_map, write_map
+
+    fmt, depth, compression, encoding = encoding_of
     source = read_map(map_path, kind="normal", work_per_texel=CONVERT_BYTES_PER_TEXEL)
     kind = source.map_name
     if kind == NORMAL_MAP_OF_SPACE[to]:
         raise InputError(f"map is already {to}-space ({kind}, from its metadata)", map_path)
     source_settings = source.settings
-    y_down, bitangent, basis = _tangent_side(to, y_down, bitangent, tangent_basis, target,
-                                             source)
+    y_down, bitangent, basis = _tangent_side(to, *flags, source)
     w, h = source.size
     if padding is None:
         padding = source_settings.get("padding") if isinstance(
             source_settings.get("padding"), int) else default_padding((w, h))
-
-    low_mesh = load_mesh(low, role="low-poly")
+    if basis not in frames:
+        frames[basis] = low_frames(low_mesh, basis=basis)
     converted, report = convert_normal_map(source.values, low_mesh, to, y_down=y_down,
                                            bitangent=bitangent, radius=padding,
-                                           frames=low_frames(low_mesh, basis=basis))
+                                           frames=frames[basis], tile=tile)
     if report.covered == 0:
-        raise InputError(f"the low-poly's UVs cover no texel of this {w}x{h} map; is it "
-                         "the mesh the map was baked on?", low)
+        where = f" (UDIM tile {tile})" if tile is not None else ""
+        raise InputError(f"the low-poly's UVs cover no texel of this {w}x{h} map{where}; "
+                         "is it the mesh the map was baked on?", low)
 
     settings = dict(source_settings)
     settings.update({"size": [w, h], "maps": [NORMAL_MAP_OF_SPACE[to]], "format": fmt,
@@ -115,19 +158,16 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
         "converted_from": str(map_path),
         "low_poly": str(low),
     }
+    if "bakecli:udim" in source.meta:
+        extra["udim"] = json.loads(source.meta["bakecli:udim"])
     if to == "tangent":
         settings.update({"y_down": y_down, "bitangent": bitangent, "tangent_basis": basis})
         extra.update(conventions_metadata(y_down, bitangent, basis))
     write_map(out, NORMAL_MAP_OF_SPACE[to], converted, fmt=fmt, bit_depth=depth,
               settings_json=canonical_json(settings), extra=extra, compression=compression,
               normal_encoding=encoding)
-    doc = {"ok": True, "file": str(out), "to": to, "size": [w, h], "y_down": y_down,
-           "bitangent": bitangent, **report.as_dict()}
-    if as_json:
-        echo_json(doc)
-    else:
-        say(f"wrote {out} ({w}x{h}, {to} space, {report.covered:,} texels "
-            f"on the UVs, {report.padded:,} padding texels)")
+    return {"ok": True, "file": str(out), "to": to, "size": [w, h], "y_down": y_down,
+            "bitangent": bitangent, **report.as_dict()}
 
 
 def _tangent_side(to: str, y_down: bool | None, bitangent: str | None, basis: str | None,

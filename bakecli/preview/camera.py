@@ -98,6 +98,9 @@ def frame_mesh(low: MeshArrays, height: np.ndarray | None = None) -> tuple[np.nd
     centre and half diagonal, widened by 5% and by the largest |height| of the map."""
     lo, hi = low.positions.min(axis=0), low.positions.max(axis=0)
     radius = 0.5 * float(np.linalg.norm(hi - lo)) * 1.05
-    if height is not None and height.size:
-        radius += float(np.abs(height).max())
+    if height is not None:
+        from ..udim import TileImages, value_span
+
+        if isinstance(height, TileImages) or height.size:
+            radius += max(abs(v) for v in value_span(height))
     return (lo + hi) * 0.5, max(radius, 1e-9)

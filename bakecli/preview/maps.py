@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..settings import BakeSettings
+from ..udim import UDIM_TOKEN
 
 
 @dataclass
@@ -59,6 +60,9 @@ def read_maps(normal_path: str | os.PathLike | None,
     from ..heightmap import read_height_map
     from ..mapfile import read_map
 
+    if any(UDIM_TOKEN in str(p) for p in (normal_path, height_path, ao_path) if p):
+        return _read_tile_sets(normal_path, height_path, space=space, y_down=y_down,
+                               height_range=height_range, ao_path=ao_path)
     maps = PreviewMaps()
     if normal_path is not None:
         m = read_map(normal_path, kind="normal")
@@ -92,6 +96,38 @@ def read_maps(normal_path: str | os.PathLike | None,
                                  f"{shape[1]}x{shape[0]}: a preview applies maps of one size",
                                  ao_path)
         maps.ao = ao
+    return maps
+
+
+def _read_tile_sets(normal_path, height_path, *, space, y_down, height_range,
+                    ao_path) -> PreviewMaps:
+    """`read_maps` of UDIM sets (paths holding ``<UDIM>``): each map given must be one,
+    and the sets must hold the same tiles; every tile is read as `read_maps` reads one
+    map (the first tile's metadata gives the conventions), and the maps are
+    `udim.TileImages`, each UV sampling its tile's."""
+    from ..udim import TileImages, expand_tile_set, same_tiles
+
+    given = {k: p for k, p in (("normal", normal_path), ("height", height_path),
+                               ("ao", ao_path)) if p is not None}
+    for path in given.values():
+        if UDIM_TOKEN not in str(path):
+            raise InputError(f"beside a UDIM set, this map must be one too (a path holding "
+                             f"{UDIM_TOKEN})", path)
+    files = {k: expand_tile_set(p) for k, p in given.items()}
+    first = next(iter(files))
+    for k in files:
+        same_tiles(files[first], files[k], given[first], given[k], given[k])
+    per_tile = {n: read_maps(*(files[k][n] if k in files else None
+                               for k in ("normal", "height")), space=space, y_down=y_down,
+                             height_range=height_range,
+                             ao_path=files["ao"][n] if "ao" in files else None)
+                for n in files[first]}
+    maps = next(iter(per_tile.values()))
+    flat = {"tangent": (0.0, 0.0, 1.0), "object": 0.0}[maps.normal_space]
+    for key, missing in (("normal", flat), ("height", 0.0), ("ao", 1.0)):
+        if key in files:
+            setattr(maps, key, TileImages({n: getattr(m, key) for n, m in per_tile.items()},
+                                          missing))
     return maps
 
 

@@ -334,8 +334,10 @@ class Previewer:
         the surface while f(z) = z - h(uv + z d) > 0. At the lowest height f <= 0, so
         every ray ends with a crossing.
         """
-        h = self.maps.height * self.height_scale
-        z_top, z_bot = float(h.max()), float(h.min())
+        from ..udim import value_span
+
+        lo, hi = (v * self.height_scale for v in value_span(self.maps.height))
+        z_top, z_bot = max(lo, hi), min(lo, hi)
         n = len(uv)
         z_hit = np.full(n, z_bot)
         if z_top - z_bot <= 0:
