@@ -250,10 +250,13 @@ def _bake_uv_tile(tile: UvTile, plan: BakePlan, settings: BakeSettings, low: Mes
     for stage, secs in add.items():
         timings[stage] = timings.get(stage, 0.0) + secs
 
-    # 8. its figures
-    stats = bake_stats(plan, acc, *figures)
-    result = BakeResult(maps, acc.covered, acc.hit, stats, settings, low, frames=frames,
-                        plan=plan)
+    # 8. its figures; a streaming --udim bake keeps no tile's coverage (only its figures),
+    # so its memory does not grow with the tiles
+    stats = bake_stats(plan, acc, *figures, tile=tile.number)
+    covered, hit = acc.covered, acc.hit
+    if tile.number is not None and plan.streamed:
+        covered = hit = np.zeros((0, 0), bool)
+    result = BakeResult(maps, covered, hit, stats, settings, low, frames=frames, plan=plan)
     if plan.tracing.debug_rays:
         result.debug = {"rays": acc.debug, "ray-length": acc.reach}
     return result, (stream.paths if stream is not None else {})

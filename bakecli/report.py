@@ -23,9 +23,11 @@ log = logging.getLogger("bakecli")
 
 
 def bake_stats(plan: BakePlan, acc: Accumulator, uv_report: dict[str, float],
-               unwrapped: bool, winding_reversed: bool) -> dict[str, Any]:
+               unwrapped: bool, winding_reversed: bool, tile: int | None = None
+               ) -> dict[str, Any]:
     """The bake's figures for people and --json: rays, misses, coverage, the reach the
-    rays had (the plan's), the high-poly's winding, the --debug-rays codes' counts."""
+    rays had (the plan's), the high-poly's winding, the --debug-rays codes' counts (of
+    UDIM tile `tile`, which its warnings name, when given)."""
     covered = int(acc.covered.sum())
     hit = int(acc.hit.sum())
     stats: dict[str, Any] = {
@@ -53,8 +55,9 @@ def bake_stats(plan: BakePlan, acc: Accumulator, uv_report: dict[str, float],
         stats["height_min"] = acc.height_min
         stats["height_max"] = acc.height_max
     if stats["uv_overlap_fraction"] > 0.001:
-        log.warning("UV islands overlap: %.1f%% of covered samples lie in more than one "
-                    "triangle", 100 * stats["uv_overlap_fraction"])
+        log.warning("UV islands overlap%s: %.1f%% of covered samples lie in more than one "
+                    "triangle", "" if tile is None else f" in UDIM tile {tile}",
+                    100 * stats["uv_overlap_fraction"])
     if plan.secondary.wanted:  # ao, bent normals, thickness: from every hit sample
         stats["secondary_rays"] = (acc.rays - acc.misses) * (plan.rays_per_sample - 1)
     stats["high_winding_reversed"] = winding_reversed

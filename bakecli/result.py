@@ -38,7 +38,8 @@ class BakeResult:
     tiles : a --udim bake's tiles, UDIM number -> that tile's own `BakeResult` (its
         maps, coverage, figures, files and plan, whose size is the tile's); the bake's
         own `maps`, `covered` and `hit` are then empty, its `stats` and `files` the whole
-        set's. Empty without --udim.
+        set's (and a streaming bake's tiles, `keep_maps=False`, keep no `covered` and
+        `hit` either). Empty without --udim.
     """
 
     maps: dict[str, np.ndarray]

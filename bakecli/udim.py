@@ -131,6 +131,8 @@ def uv_tiles(low: MeshArrays, settings: BakeSettings) -> list[UvTile]:
         if missing:
             raise InputError(f"--udim-tiles {missing[0]}: no face of the low-poly lies in "
                              f"that tile (its tiles: {_listed(numbers)})", where)
+        if len(settings.udim_tiles) < len(holding):
+            _warn_partial_range(low, settings)
         numbers = list(settings.udim_tiles)
     sizes = dict(settings.udim_size)
     unused = sorted(set(sizes) - set(holding))
@@ -147,6 +149,22 @@ def uv_tiles(low: MeshArrays, settings: BakeSettings) -> list[UvTile]:
         tiles.append(UvTile(n, tile_offset(n), size, int(padding),
                             np.asarray(holding[n], dtype=np.int64)))
     return tiles
+
+
+def _warn_partial_range(low: MeshArrays, settings: BakeSettings) -> None:
+    """Some tiles baked with a range chosen from the data (a PNG height map without
+    --height-range): the range is those tiles', which a tile rebaked into an existing set
+    must not have; say so, and what to give."""
+    import logging
+
+    from .maps import KINDS
+
+    if any(KINDS[n].codec.needs_whole_map(settings.format, settings.height_range)
+           for n in settings.maps):
+        logging.getLogger("bakecli").warning(
+            "%s: --udim-tiles bakes some of the tiles, and the PNG height range is chosen "
+            "over those alone; to rebake tiles into an existing set give its range, "
+            "--height-range LO,HI (bakecli info shows it)", low.path or "low-poly")
 
 
 def _tiles_of_faces(lo: np.ndarray, hi: np.ndarray, valid: np.ndarray

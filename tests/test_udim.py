@@ -177,11 +177,16 @@ def test_the_height_png_tiles_share_the_range_of_the_whole_asset(tmp_path):
     low, tiles = two_by_two_low()
     result = bakecli.bake(low, bumpy_high(), out_dir=tmp_path, keep_maps=True, udim=True,
                           size=(32, 32), maps=("height",), format="png", **REACH)
+    streamed = tmp_path / "streamed"  # as the CLI bakes: the maps that can stream do
+    bakecli.bake(low, bumpy_high(), out_dir=streamed, keep_maps=False, udim=True,
+                 size=(32, 32), maps=("height", "normal-tangent"), format="png", **REACH)
     whole = (result.stats["height_min"], result.stats["height_max"])
     ranges, own = set(), []
     for n in tiles:
         mapped = read_map(tmp_path / f"cyl_low_height.{n}.png")
         ranges.add(tuple(mapped.height_range))
+        assert np.array_equal(read_map(streamed / f"cyl_low_height.{n}.png").values,
+                              mapped.values)
         tile = result.tiles[n]
         own.append((tile.stats["height_min"], tile.stats["height_max"]))
         # decoded through the shared range, each tile's heights are its baked heights
@@ -312,6 +317,17 @@ def test_uvs_beyond_tile_nine_have_no_udim_number(quad, axis):
     with pytest.raises(InputError, match=f"face 2 .* has UVs in {axis}: UDIM numbers "
                                          r"hold u and v tiles 0..9 \(tiles 1001..1100\)"):
         _bake(low)
+
+
+def test_udim_tiles_with_a_data_range_warns_that_the_range_is_theirs(caplog):
+    low = _quad_mesh([(0.1, 0.1, 0.9, 0.9), (1.1, 0.1, 1.9, 0.9)])
+    with caplog.at_level(logging.WARNING, logger="bakecli"):
+        _bake(low, udim_tiles="1002", format="png")
+        assert "the PNG height range is chosen over those alone" in caplog.text
+        caplog.clear()
+        _bake(low, udim_tiles="1002", format="png", height_range="-1,1")
+        _bake(low, udim_tiles="1001,1002", format="png")
+    assert "height range" not in caplog.text
 
 
 def test_udim_tiles_bakes_some_and_refuses_an_empty_tile(tmp_path):
@@ -630,3 +646,32 @@ def test_the_glb_of_a_udim_bake_keeps_its_uvs_and_says_why_it_has_no_material(
     back = load_mesh(tmp_path / "quads_low_tangents.glb")
     assert np.abs(np.sort(back.uvs[:, 0]) - np.sort(low.uvs[:, 0])).max() < 1e-6
     assert str(tmp_path / "quads_low_tangents.glb") in result.files
+
+
+def test_debug_rays_write_each_tiles_maps_and_a_failed_bake_leaves_them_alone(tmp_path):
+    low = _quad_mesh([(0.1, 0.1, 0.9, 0.9), (1.1, 0.1, 1.9, 0.9)])
+    result = _bake(low, debug_rays=True, out_dir=tmp_path)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == sorted([f"quads_low_{m}.{n}.{e}" for n in (1001, 1002)
+                            for m, e in (("height", "exr"), ("rays", "png"),
+                                         ("raylength", "exr"))])
+    assert result.stats["debug_rays"] == {k: sum(t.stats["debug_rays"].get(k, 0)
+                                                 for t in result.tiles.values())
+                                          for k in result.stats["debug_rays"]}
+    # every ray misses (the plane is out of reach): no map lands, the debug maps do
+    from bakecli.errors import BakeFailed
+
+    out = tmp_path / "miss"
+    with pytest.raises(BakeFailed, match="see .*quads_low_rays.1001.png"):
+        _bake(low, debug_rays=True, out_dir=out, front=0.001, rear=0.001)
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        f"quads_low_{m}.{n}.{e}" for n in (1001, 1002)
+        for m, e in (("rays", "png"), ("raylength", "exr")))
+
+
+def test_a_streaming_udim_bake_keeps_only_the_figures_of_its_tiles(tmp_path):
+    low = _quad_mesh([(0.1, 0.1, 0.9, 0.9), (1.1, 0.1, 1.9, 0.9)])
+    result = _bake(low, out_dir=tmp_path, keep_maps=False)
+    for tile in result.tiles.values():
+        assert tile.covered.size == 0 and not tile.maps
+        assert tile.stats["texels_covered"] > 0
