@@ -235,8 +235,9 @@ def _bake_uv_tile(tile: UvTile, plan: BakePlan, settings: BakeSettings, low: Mes
         t0 = time.perf_counter()
         run_tiles(tile_fn, plan.tiles, threads, progress, tile_done,
                   queue_depth(threads, stream is not None, plan.tile_rows))
+        # CPU seconds spread over the threads
         add = {stage: secs / threads for stage, secs in tile_fn.timings.items()}
-        add["tiles_wall"] = time.perf_counter() - t0  # CPU seconds spread over threads
+        add["tiles_wall"] = time.perf_counter() - t0
 
         # 7. padding of the maps kept whole (a streaming bake's ran during the tiles)
         t0 = time.perf_counter()
