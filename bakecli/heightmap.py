@@ -42,6 +42,7 @@ def height_to_normal(
     wrap: bool = WRAP_DEFAULT,
     method: str = "central",
     y_down: bool = False,
+    bordered: bool = False,
 ) -> np.ndarray:
     """Tangent-space unit normals of the height field `height`, by finite differences.
 
@@ -66,6 +67,10 @@ def height_to_normal(
         (1, 2, 1) / 4.
     y_down : bool
         DirectX convention: flip the green (Y) component.
+    bordered : bool
+        `height` is (H + 2, W + 2): the map with a border of one texel around it, its
+        neighbours' texels (a UDIM tile's, `udim.with_neighbours`); `wrap` is then
+        unused, and the normals are the inner (H, W).
 
     Returns
     -------
@@ -73,6 +78,11 @@ def height_to_normal(
         Unit normals (x, y, z), z > 0.
     """
     h = np.asarray(height, dtype=np.float64)
+    if bordered:
+        if h.ndim != 2 or min(h.shape) < 3:
+            raise InputError(f"a bordered height map must be at least 3x3, got shape "
+                             f"{h.shape}")
+        inner, h = h, h[1:-1, 1:-1]
     if h.ndim != 2 or h.size == 0:
         raise InputError(f"height map must be a non-empty (H, W) array, got shape {h.shape}")
     if method not in METHODS:
@@ -86,7 +96,8 @@ def height_to_normal(
         raise InputError(f"extent {ex:g}x{ey:g} cannot encode slopes: a texel must be at "
                          f"least {MIN_TEXEL:g} and the map at most {MAX_EXTENT:g} object "
                          f"units across (here {min(dx, dy):g})")
-    p = np.pad(h * float(strength), 1, mode="wrap" if wrap else "edge")
+    p = (inner if bordered else np.pad(h, 1, mode="wrap" if wrap else "edge")) * float(
+        strength)
     # p[1 + i, 1 + j] is texel (i, j); these are its neighbours
     right, left = p[1:-1, 2:], p[1:-1, :-2]
     above, below = p[:-2, 1:-1], p[2:, 1:-1]

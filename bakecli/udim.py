@@ -280,6 +280,24 @@ def map_set(path: str | Path) -> dict[int | None, Path]:
     return {None: Path(path)}
 
 
+def tile_outputs(source: str | Path, out: str | Path
+                 ) -> list[tuple[int | None, Path, Path]]:
+    """(tile, input, output) of each map a command that makes one map of another
+    (convert, height2normal) makes: `source` itself, or with <UDIM> in `source` (and
+    then in `out` too) every tile of the set. `InputError` when only one holds it."""
+    out = Path(out)
+    if UDIM_TOKEN not in str(source):
+        if UDIM_TOKEN in out.name:
+            raise InputError(f"-o holds {UDIM_TOKEN} and the input does not (a UDIM set "
+                             f"has {UDIM_TOKEN} in both)", out)
+        return [(None, Path(source), out)]
+    if UDIM_TOKEN not in out.name:
+        raise InputError(f"the input is a UDIM set: -o must hold {UDIM_TOKEN} too (one file "
+                         "per tile)", out)
+    return [(n, src, out.with_name(out.name.replace(UDIM_TOKEN, str(n))))
+            for n, src in expand_tile_set(source).items()]
+
+
 def same_tiles(a: dict, b: dict, what_a: str, what_b: str, where: str | Path) -> list:
     """The tile numbers of two map sets (`map_set`), which must be the same: an
     `InputError` naming `where` and the first tile one has and the other lacks."""
@@ -309,9 +327,10 @@ class TileImages:
         self.channel_shape = first.shape[2:]
 
     def sample(self, uv: np.ndarray, sampler, wrap: bool = True) -> np.ndarray:
-        """`sampler(image, uv, wrap=...)` (`displace.sample_bilinear`) of each UV in its
-        tile's map, (n,) or (n, C) float64; inside a tile the addressing is `wrap`'s
-        (repeat or clamp at the tile's edges)."""
+        """`sampler(image, uv, wrap=False)` (`displace.sample_bilinear`) of each UV in its
+        tile's map, (n,) or (n, C) float64. A tile's edge texels are clamped whatever
+        `wrap` says: across a tile's border lies another tile's file, not its own other
+        edge (the bake pads each tile, so its edge texels hold its islands' values)."""
         import numpy as np
 
         uv = np.asarray(uv, np.float64).reshape(-1, 2)
@@ -323,13 +342,43 @@ class TileImages:
         for n, image in self.tiles.items():
             sel = np.nonzero(inside & (number == n))[0]
             if len(sel):
-                out[sel] = sampler(image, uv[sel] - cell[sel], wrap=wrap)
+                out[sel] = sampler(image, uv[sel] - cell[sel], wrap=False)
         return out
 
     def span(self) -> tuple[float, float]:
         """(lowest, highest) value of every tile's map."""
         return (min(float(a.min()) for a in self.tiles.values()),
                 max(float(a.max()) for a in self.tiles.values()))
+
+
+def with_neighbours(tiles: dict[int, np.ndarray], number: int, wrap: bool) -> np.ndarray:
+    """Tile `number`'s (H, W) map with a border of one texel taken from its neighbours
+    in the set (the tile above's bottom row, the right one's left column, the diagonal
+    ones' corners; neighbours of another size are no neighbours), where the set has
+    none repeated from its own edge, or with `wrap` its opposite edge: (H + 2, W + 2),
+    for finite differences that run across tile borders as inside a tile."""
+    import numpy as np
+
+    h = tiles[number]
+    p = np.pad(h, 1, mode="wrap" if wrap else "edge")
+    u0, v0 = tile_offset(number)
+
+    def neighbour(du: int, dv: int) -> np.ndarray | None:
+        u, v = u0 + du, v0 + dv
+        if not (0 <= u < TILES_PER_ROW and 0 <= v < TILES_PER_ROW):
+            return None
+        other = tiles.get(tile_number(u, v))
+        return other if other is not None and other.shape == h.shape else None
+
+    sides = {(0, 1): (np.s_[0, 1:-1], np.s_[-1, :]), (0, -1): (np.s_[-1, 1:-1], np.s_[0, :]),
+             (-1, 0): (np.s_[1:-1, 0], np.s_[:, -1]), (1, 0): (np.s_[1:-1, -1], np.s_[:, 0]),
+             (-1, 1): (np.s_[0, 0], np.s_[-1, -1]), (1, 1): (np.s_[0, -1], np.s_[-1, 0]),
+             (-1, -1): (np.s_[-1, 0], np.s_[0, -1]), (1, -1): (np.s_[-1, -1], np.s_[0, 0])}
+    for (du, dv), (dst, src) in sides.items():
+        other = neighbour(du, dv)
+        if other is not None:
+            p[dst] = other[src]
+    return p
 
 
 def value_span(values: np.ndarray | TileImages) -> tuple[float, float]:

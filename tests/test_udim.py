@@ -580,7 +580,7 @@ def test_convert_converts_every_tile_of_a_set(tmp_path, capsys):
     code, _, err = run_main(["convert", tmp_path / "cyl_low_normal_object.<UDIM>.exr",
                              tmp_path / "cyl_low.obj", "-o", tmp_path / "one.exr", "--to",
                              "tangent"], capsys)
-    assert code == 2 and "-o must hold <UDIM> too" in err
+    assert code == 2 and "the input is a UDIM set: -o must hold <UDIM> too" in err
 
 
 def test_a_tile_set_samples_each_uv_in_its_tile():
@@ -675,3 +675,51 @@ def test_a_streaming_udim_bake_keeps_only_the_figures_of_its_tiles(tmp_path):
     for tile in result.tiles.values():
         assert tile.covered.size == 0 and not tile.maps
         assert tile.stats["texels_covered"] > 0
+
+
+def test_height2normal_of_a_set_runs_its_slopes_across_tile_borders(tmp_path, capsys):
+    """A height field cut into the four tiles 1001, 1002, 1011, 1012: the normals of
+    the set, tile by tile, equal those of the whole field as one map (its edge repeated
+    at the outer borders, --clamp), to float rounding."""
+    from bakecli.heightmap import height_to_normal
+    from bakecli.mapfile import write_map
+    from tests.clitools import run_main
+
+    rng = np.random.default_rng(5)
+    field = rng.normal(size=(32, 48)).astype(np.float32) * 0.01  # row 0: v = 2
+    quarter = {1011: np.s_[:16, :24], 1012: np.s_[:16, 24:], 1001: np.s_[16:, :24],
+               1002: np.s_[16:, 24:]}
+    for n, part in quarter.items():
+        write_map(tmp_path / f"h.{n}.exr", "height", field[part], fmt="exr", bit_depth=32,
+                  settings_json="{}")
+    code, _, err = run_main(["height2normal", tmp_path / "h.<UDIM>.exr", "-o",
+                             tmp_path / "n.<UDIM>.exr", "--clamp"], capsys)
+    assert code == 0, err
+    whole = height_to_normal(field, wrap=False, extent=(2, 2))
+    for n, part in quarter.items():
+        got = read_map(tmp_path / f"n.{n}.exr").values
+        assert np.abs(got - whole[part]).max() < 1e-6, n
+    # without its neighbours a tile's seam column differs: the test can fail
+    alone = height_to_normal(field[quarter[1001]], wrap=False)
+    assert np.abs(alone[:, -1] - whole[quarter[1001]][:, -1]).max() > 1e-3
+
+
+def test_displace_reads_each_vertex_from_its_tile(tmp_path, capsys):
+    """The sample column displaced by its three height tiles lies closer to its
+    high-poly than the undisplaced low-poly does (mean distance)."""
+    import json
+    from pathlib import Path
+
+    from tests.clitools import run_main
+
+    assets = Path(__file__).resolve().parents[1] / "sample_assets"
+    low, high = assets / "column_low.obj", assets / "column_high.ply"
+    bakecli.bake(low, high, out_dir=tmp_path, udim=True, size=(128, 128), maps=("height",))
+    mean = {}
+    for strength in ("1", "0"):
+        code, out, err = run_main(["displace", low, tmp_path / "column_low_height.<UDIM>.exr",
+                                   "-o", tmp_path / f"d{strength}.obj", "--high", high,
+                                   "--level", "4", "--strength", strength, "--json"], capsys)
+        assert code == 0, err
+        mean[strength] = json.loads(out)["mean"]
+    assert mean["1"] < 0.6 * mean["0"], mean

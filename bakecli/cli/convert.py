@@ -75,11 +75,12 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
     from ..atomic import atomic_batch
     from ..mesh.meshio import load_mesh
     from ..samefile import refuse_overwrite
+    from ..udim import tile_outputs
 
     out = Path(out_path)
     fmt, depth, compression, encoding = output_encoding(out, fmt, bit_depth, exr_compression,
                                                         normal_encoding)
-    jobs = _tile_jobs(map_path, out)
+    jobs = tile_outputs(map_path, out)
     for _, src, dst in jobs:
         refuse_overwrite([dst], [src], "input map")
         refuse_overwrite([dst], [low], "low-poly")
@@ -101,23 +102,6 @@ def command(map_path, low, out_path, to, y_down, bitangent, target, tangent_basi
             w, h = d["size"]
             say(f"wrote {d['file']} ({w}x{h}, {to} space, {d['texels_covered']:,} texels "
                 f"on the UVs, {d['texels_padded']:,} padding texels)")
-
-
-def _tile_jobs(map_path: str, out: Path) -> list[tuple[int | None, Path, Path]]:
-    """(tile, source, output) of each map to convert: MAP itself, or with <UDIM> in MAP
-    (and then in -o too) every tile of the set (`udim.expand_tile_set`)."""
-    from ..udim import UDIM_TOKEN, expand_tile_set
-
-    if UDIM_TOKEN not in str(map_path):
-        if UDIM_TOKEN in out.name:
-            raise InputError(f"-o holds {UDIM_TOKEN} and MAP does not (convert a UDIM set "
-                             f"with {UDIM_TOKEN} in both)", out)
-        return [(None, Path(map_path), out)]
-    if UDIM_TOKEN not in out.name:
-        raise InputError(f"MAP is a UDIM set: -o must hold {UDIM_TOKEN} too (one file per "
-                         "tile)", out)
-    return [(n, src, out.with_name(out.name.replace(UDIM_TOKEN, str(n))))
-            for n, src in expand_tile_set(map_path).items()]
 
 
 def _convert_file(map_path: Path, out: Path, tile: int | None, low: str, low_mesh,

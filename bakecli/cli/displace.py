@@ -40,6 +40,8 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     """Tessellate LOW and move its vertices along their normals by the height map HEIGHT.
 
     The result is the high-poly rebuilt from the bake, for engines without tessellation.
+    HEIGHT may be a UDIM set, a path holding <UDIM> (quote it): each vertex reads its
+    tile's map.
     Prints `triangles=N` and, with --high, `mean=D max=D` (object units), on stdout.
 
     \b
@@ -48,7 +50,6 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
           --high rock_high.ply
     """
     from ..displace import compare_to, displace_mesh
-    from ..heightmap import read_height_map
     from ..mesh.meshio import MESH_EXTENSIONS, load_mesh, write_mesh
 
     high = high_path(high, high_alias)
@@ -67,7 +68,7 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
     t0 = time.perf_counter()
     low_mesh = load_mesh(low, role="low-poly")
     high_mesh = load_mesh(high, role="high-poly") if high else None
-    h, info = read_height_map(height)  # refuses a normal map, naming its kind
+    h, info = _read_heights(height)
     if ray_normals is None:
         ray_normals = str(info.settings.get("ray_normals", BakeSettings.ray_normals))
     if low_mesh.uvs is None:
@@ -89,3 +90,18 @@ def command(low, height, out_path, level, max_edge, strength, ray_normals, wrap,
         line += f" mean={doc['mean']:.6g} max={doc['max']:.6g}"
     click.echo(line)
     say(f"wrote {out} ({doc['vertices']:,} vertices, {doc['seconds']:.2f} s)")
+
+
+def _read_heights(height: str):
+    """The height map HEIGHT (`heightmap.read_height_map`: a normal map is refused,
+    naming its kind), or with <UDIM> in it every tile of the set as one
+    `udim.TileImages` (each UV displaced by its tile's map) and the first tile's
+    metadata."""
+    from ..heightmap import read_height_map
+    from ..udim import UDIM_TOKEN, TileImages, expand_tile_set
+
+    if UDIM_TOKEN not in str(height):
+        return read_height_map(height)
+    tiles = {n: read_height_map(p) for n, p in expand_tile_set(height).items()}
+    return (TileImages({n: h for n, (h, _) in tiles.items()}),
+            next(iter(tiles.values()))[1])

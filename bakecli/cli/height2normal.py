@@ -38,6 +38,10 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
             exr_compression, normal_encoding) -> None:
     """Make a tangent-space normal map from the height map HEIGHT (EXR or 8/16-bit PNG).
 
+    HEIGHT may be a UDIM set, a path holding <UDIM> (quote it), with -o holding <UDIM>
+    too: every tile's border texels take their neighbours from the adjacent tiles of the
+    set (of the same size), so the slopes run across tile borders as inside a tile.
+
     n = normalize(-dh/dx, -dh/dy, 1) with dh/dx = (h[x+1] - h[x-1]) / 2dx (the
     D3DXComputeNormalMap recipe); +Y follows +V (up the image) unless --y-down.
 
@@ -46,7 +50,6 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
       bakecli height2normal rock_height.exr -o rock_normal.png --strength 2 --wrap
     """
     from ..heightmap import NORMALS_BYTES_PER_TEXEL, height_to_normal, read_height_map
-    from ..mapfile import conventions_metadata, write_map
 
     out = Path(out_path)
     fmt, depth, compression, encoding = output_encoding(out, fmt, bit_depth, exr_compression,
@@ -54,17 +57,39 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
     ext = _parse_extent(extent)
     if not math.isfinite(strength):
         raise InputError(f"--strength {strength} must be a finite number")
+    from ..atomic import atomic_batch
     from ..samefile import refuse_overwrite
+    from ..udim import tile_outputs, with_neighbours
 
-    refuse_overwrite([out], [height], "input height map")
+    jobs = tile_outputs(height, out)
+    for _, src, dst in jobs:
+        refuse_overwrite([dst], [src], "input height map")
+    read = {n: read_height_map(src, work_per_texel=NORMALS_BYTES_PER_TEXEL)
+            for n, src, _ in jobs}
+    heights = {n: h for n, (h, _) in read.items()}
+    with atomic_batch():  # a UDIM set's tiles land together
+        for n, src, dst in jobs:
+            h, info = read[n]
+            given = h if n is None else with_neighbours(heights, n, wrap)
+            try:
+                normals = height_to_normal(given, strength=strength, extent=ext, wrap=wrap,
+                                           method=method, y_down=bool(y_down),
+                                           bordered=n is not None)
+            except MemoryError:  # the estimate (NORMALS_BYTES_PER_TEXEL) fell short
+                raise InputError(f"out of memory making the normals of a {h.shape[1]}x"
+                                 f"{h.shape[0]} height map", src) from None
+            _write_normals(dst, src, normals, h, info, n, strength, ext, wrap, method,
+                           y_down, (fmt, depth, compression, encoding))
 
-    h, info = read_height_map(height, work_per_texel=NORMALS_BYTES_PER_TEXEL)
-    try:
-        normals = height_to_normal(h, strength=strength, extent=ext, wrap=wrap,
-                                   method=method, y_down=bool(y_down))
-    except MemoryError:  # the estimate (heightmap.NORMALS_BYTES_PER_TEXEL) fell short
-        raise InputError(f"out of memory making the normals of a {h.shape[1]}x{h.shape[0]} "
-                         "height map", height) from None
+
+def _write_normals(out: Path, height: Path, normals, h, info, tile: int | None,
+                   strength: float, ext: tuple[float, float], wrap: bool, method: str,
+                   y_down: bool, encoding_of: tuple) -> None:
+    """Write the normals of one height map (of UDIM tile `tile`, whose borders took
+    their neighbours from the set's other tiles) with what made them."""
+    from ..mapfile import conventions_metadata, write_map
+
+    fmt, depth, compression, encoding = encoding_of
     settings = {
         "command": "height2normal", "source": str(height), "strength": strength,
         "extent": list(ext), "wrap": bool(wrap), "method": method, "y_down": bool(y_down),
@@ -73,6 +98,8 @@ def command(height, out_path, strength, wrap, method, y_down, extent, fmt, bit_d
         "source_height_range": list(info.height_range) if info.height_range else None,
         "size": [h.shape[1], h.shape[0]],
     }
+    if tile is not None:
+        settings["udim_tile"] = tile
     # the frame of the UV square, not a mesh's MikkTSpace basis: recorded as such
     extra = conventions_metadata(bool(y_down), tangent_basis="uv-square (T = +U, B = +V)")
     write_map(out, "normal-tangent", normals, fmt=fmt, bit_depth=depth,
