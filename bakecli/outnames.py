@@ -25,7 +25,7 @@ import numpy as np
 from .errors import InputError
 from .maps import kind_of
 from .mesh.meshio import MeshArrays
-from .settings import BakeSettings
+from .settings import UDIM_TILE_RANGE, BakeSettings
 from .udim import tile_path
 
 #: Input formats trimesh can write back with UVs.
@@ -68,13 +68,15 @@ def planned_outputs(low: MeshArrays | str | os.PathLike, out_dir: Path,
     """Every file a bake of `low` (the mesh, or its file: only the name matters) may
     write (used to refuse overwriting an input, before or after loading). A --udim
     bake's maps are those of `tiles`, else of --udim-tiles; before the low-poly's UVs
-    are read, without --udim-tiles, its tiles are unknown and its maps are left out."""
+    are read, without --udim-tiles, those of every tile it may write (1001..1100)."""
     if not isinstance(low, MeshArrays):
         low = MeshArrays(np.zeros((0, 3)), np.zeros((0, 3), np.int64), path=str(low))
     out_dir = Path(out_dir)
     numbers: list[int | None] = [None]
     if settings.udim:
-        numbers = list(tiles if tiles is not None else settings.udim_tiles or ())
+        first, last = UDIM_TILE_RANGE
+        numbers = list(tiles if tiles is not None else
+                       settings.udim_tiles or range(first, last + 1))
     paths = [map_path(low, out_dir, settings.format, n, t) for t in numbers
              for n in settings.maps]
     if settings.debug_rays:

@@ -723,3 +723,26 @@ def test_displace_reads_each_vertex_from_its_tile(tmp_path, capsys):
         assert code == 0, err
         mean[strength] = json.loads(out)["mean"]
     assert mean["1"] < 0.6 * mean["0"], mean
+
+
+def test_a_depfile_or_a_job_that_would_overwrite_a_tile_is_refused_before_the_bake(
+        quad_files, tmp_path, capsys):
+    from bakecli.batch import parse_manifest
+    from tests.clitools import run_main
+
+    low, high = quad_files
+    out = tmp_path / "out"
+    depfile = out / "quads_low_height.1002.exr"
+    code, _, err = run_main(["bake", low, high, "-o", out, "--udim", "--maps", "height",
+                             "--depfile", depfile], capsys)
+    assert code == 2 and "--depfile is also a file the bake writes" in err
+    assert not out.exists()
+    # job 2 would write tile 1001's map over job 1's high-poly
+    (tmp_path / "o").mkdir()
+    victim = tmp_path / "o" / "quads_low_height.1001.exr"
+    victim.write_bytes(b"high-poly stand-in")
+    with pytest.raises(InputError, match="would overwrite .*quads_low_height.1001.exr"):
+        parse_manifest({"job": [{"name": "a", "low": str(low), "high": str(victim),
+                                 "out": "x"},
+                                {"low": str(low), "high": str(high), "out": "o",
+                                 "udim": True, "maps": ["height"]}]}, tmp_path)
