@@ -40,14 +40,11 @@ assumed finite (the loaders refuse NaN and infinite coordinates).
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import functools
-import os
-from pathlib import Path
 
 import numpy as np
 
+from ._c import library
 from .settings import TANGENT_BASES
 
 __all__ = ["corner_tangents", "mesh_tangents"]
@@ -61,44 +58,9 @@ _DEFAULT_SIGN = np.float32(-1.0)
 MAX_TRIANGLES = (2**31 - 1) // 4
 
 
-@functools.cache
-def _library() -> ctypes.CDLL:
-    """The compiled MikkTSpace library (bakecli/_c/): the one ``pip install`` built, else
-    one compiled now into the cache folder (a source tree on PYTHONPATH, or C sources
-    edited since the install); either way built from the current sources (its key)."""
-    from . import _numba
-    from ._c import build
-
-    key = build.source_key()
-    for path in build.installed_libraries():
-        lib = _open(path)
-        if lib.bakecli_mikk_key() == key.encode():
-            return lib
-    name = f"mikktspace-{key}{build.LIBRARY_SUFFIX}"
-    for folder in (_numba.cache_root(), _numba._fallback_dir().parent):
-        path = folder / name
-        if not path.is_file():
-            try:
-                build.compile_library(path)
-            except OSError:  # not writable (a read-only home): the temp folder's
-                continue
-        with contextlib.suppress(OSError):
-            os.utime(path)  # "last used", for `_numba._sweep_stale`
-        return _open(path)
-    raise RuntimeError(f"no writable folder to build bakecli's MikkTSpace library in "
-                       f"({_numba.cache_root()}, {_numba._fallback_dir().parent})")
-
-
-def _open(path: Path) -> ctypes.CDLL:
-    """Load the library at `path` and declare its two functions (bakecli_mikk.c)."""
-    lib = ctypes.CDLL(str(path))
-    lib.bakecli_mikk_key.argtypes = []
-    lib.bakecli_mikk_key.restype = ctypes.c_char_p
-    fptr = ctypes.POINTER(ctypes.c_float)
-    lib.bakecli_mikk_tangents.argtypes = [ctypes.c_int, fptr, fptr, fptr, fptr, fptr,
-                                          ctypes.c_int]
-    lib.bakecli_mikk_tangents.restype = ctypes.c_int
-    return lib
+#: The compiled library (bakecli/_c/library.py) and its loader, as the tests name them.
+_library = library.library
+_open = library.open_library
 
 
 def _check_corner_array(name: str, array: np.ndarray, width: int) -> np.ndarray:

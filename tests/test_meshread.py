@@ -364,7 +364,7 @@ def _outcome(load, path: Path) -> tuple:
 def _load_mesh_by_trimesh(path: Path, role: str = "mesh"):
     """load_mesh as it was: every file through trimesh."""
     saved = meshio._read_direct
-    meshio._read_direct = lambda p, strict=False: None
+    meshio._read_direct = lambda p, strict=False, data=None, scan=None: None
     try:
         return meshio.load_mesh(path, role=role)
     finally:

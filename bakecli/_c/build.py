@@ -26,7 +26,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: Compiled, in this order; mikktspace.h is the third input of the key.
-SOURCES = ("mikktspace.c", "bakecli_mikk.c")
+SOURCES = ("mikktspace.c", "bakecli_mikk.c", "bakecli_obj.c")
 HEADERS = ("mikktspace.h",)
 #: The extension's module name: the library is a plain C library loaded with ctypes,
 #: built as a setuptools extension only to be compiled and installed by ``pip install``.

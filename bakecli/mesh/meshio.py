@@ -108,9 +108,8 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     """
     p = Path(path)
     _check_readable(p, role)
-    if p.suffix.lower() == ".obj":
-        _check_obj_text(p, role)
-    parts = _read_direct(p, role)
+    data, scan = _check_obj_text(p, role) if p.suffix.lower() == ".obj" else (None, None)
+    parts = _read_direct(p, role, data=data, scan=scan)
     if parts is None:
         parts = _load_with_trimesh(p, role)
     if not parts:
@@ -121,24 +120,25 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     if len(mesh.faces) == 0:
         raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
     if mesh.uvs is None:
-        _refuse_dropped_uvs(p, parts, role)
+        _refuse_dropped_uvs(p, parts, role, data, no_vt=scan is not None and scan.vt is None)
     _check_declared_counts(p, mesh, role)
     validate_mesh(mesh, role)
     return mesh
 
 
-def _read_direct(p: Path, role: str = "mesh", strict: bool = False
-                 ) -> list[tuple[str, MeshArrays]] | None:
+def _read_direct(p: Path, role: str = "mesh", strict: bool = False,
+                 data: bytes | None = None, scan=None) -> list[tuple[str, MeshArrays]] | None:
     """The parts of a PLY or OBJ read by `meshread`, or None when it declines the file
     (or the format is another): then trimesh loads it, and words what is wrong.
-    `strict` (for tests): raise what meshread raised instead."""
+    `strict` (for tests): raise what meshread raised instead. `data`, `scan`: the OBJ's
+    bytes and compiled scan (`meshread.ObjScan`), when `_check_obj_text` made them."""
     from . import meshread
 
-    reader = {".ply": meshread.read_ply, ".obj": meshread.read_obj}.get(p.suffix.lower())
-    if reader is None:
+    ext = p.suffix.lower()
+    if ext not in (".ply", ".obj"):
         return None
     try:
-        parts = reader(p)
+        parts = meshread.read_obj(p, data, scan) if ext == ".obj" else meshread.read_ply(p)
     except meshread.Invalid as exc:  # wrong in a way trimesh would not say
         raise InputError(f"cannot read {role}: {exc}", p) from None
     except Exception as exc:  # Unsupported, or any surprise: trimesh loads it
@@ -390,18 +390,20 @@ def _gltf_structure_problem(doc: dict) -> str | None:
     return None
 
 
-def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
+def _refuse_dropped_uvs(p: Path, parts: list, role: str, data: bytes | None = None,
+                        no_vt: bool = False) -> None:
     """The mesh came out without UVs: refuse, naming the faces or parts, when the file
     holds UVs (OBJ ``vt`` lines that some face does not use or cannot, or some parts with
-    UVs and some without) rather than let the bake unwrap and not match the asset."""
+    UVs and some without) rather than let the bake unwrap and not match the asset.
+    `data`: the OBJ's bytes, when read; `no_vt`: its scan found no vt lines."""
     with_uv = [name for name, m in parts if m.uvs is not None]
     if with_uv:
         without = [name for name, m in parts if m.uvs is None]
         raise InputError(f"{role}: parts {', '.join(without[:3])}"
                          f"{' and more' if len(without) > 3 else ''} have no UVs while "
                          f"{', '.join(with_uv[:3])} have; give every part UVs", p)
-    if p.suffix.lower() == ".obj":
-        problem = _obj_uv_problem(p.read_bytes())
+    if p.suffix.lower() == ".obj" and not no_vt:
+        problem = _obj_uv_problem(p.read_bytes() if data is None else data)
         if problem:
             raise InputError(f"{role} has texture coordinates (vt) that cannot be used: "
                              f"{problem}; give every face valid vt indices, or remove the "
@@ -411,6 +413,8 @@ def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
 def _obj_uv_problem(data: bytes) -> str | None:
     """Which face lines of an OBJ with ``vt`` lines lack a texture index or name one the
     file does not have ("line 10: a face without vt; line 12: vt 9 of 4"), or None."""
+    if b"vt" not in data:  # a scan of the bytes, 30x faster than the pattern's
+        return None
     n_vt = len(re.findall(rb"^[ \t]*vt[ \t]", data, re.M))
     if n_vt == 0:
         return None
@@ -629,20 +633,33 @@ _OBJ_SHORT_LINES = (
 )
 
 
-def _check_obj_text(p: Path, role: str) -> None:
-    """Refuse an OBJ that is not text or has a truncated element line.
+def _check_obj_text(p: Path, role: str) -> tuple[bytes, object]:
+    """Refuse an OBJ that is not text or has a truncated element line; return its bytes
+    and its compiled scan (`meshread.ObjScan`, or None where the scanner declined).
 
     trimesh's OBJ reader skips a malformed last face silently and would bake a mesh with
     a hole; a file cut short usually ends inside a line, which leaves a face with fewer
     than 3 corners or a vertex with fewer than 3 coordinates. A cut that falls exactly at
     a line end cannot be told from a complete file (OBJ has no element counts).
+
+    A file the compiled scanner accepts (`meshread.scan_obj`: its plain grammar has none
+    of the lines below) skips the patterns, which take seconds on a million faces; the
+    others are searched as before.
     """
+    from . import meshread
+
     try:
         with open(p, "rb") as fh:  # junk shows in its first MiB: judge that before it all
             nul = fh.read(2**20).find(b"\0")
         data = p.read_bytes() if nul < 0 else b""
     except OSError as exc:
         raise InputError(f"cannot read {role} ({exc.strerror or exc})", p) from None
+    scan = meshread.scan_obj(data) if nul < 0 else "binary"
+    if not isinstance(scan, str):
+        if scan.last_is_element and not scan.final_newline:
+            log.warning("%s: the last line has no line break: if the file was cut short, "
+                        "elements are missing", p)
+        return data, scan
     nul = nul if nul >= 0 else data.find(b"\0")
     if nul >= 0:
         raise InputError(f"cannot read {role}: not a text OBJ file (binary data at byte "
@@ -666,6 +683,7 @@ def _check_obj_text(p: Path, role: str) -> None:
     if last and last[0] in (b"v", b"vt", b"vn", b"f") and not data.endswith(b"\n"):
         log.warning("%s: the last line has no line break: if the file was cut short, "
                     "elements are missing", p)
+    return data, None
 
 
 def _declared_counts(p: Path) -> tuple[int, int] | None:

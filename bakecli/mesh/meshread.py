@@ -12,7 +12,13 @@ It also holds the one reading of PLY headers (`ply_header`): the header checks o
 `meshio` (sizes against the file, declared counts, encoding, tristrips) read through it
 as `read_ply` does.
 
-It is a leaf: numpy and the standard library only. Anything it does not reproduce
+A plain OBJ (the grammar exporters write; bakecli/_c/bakecli_obj.c) is read by
+bakecli's compiled scanner (`scan_obj`) in about 0.3 s for 1.3M triangles, where the
+Python reading (`read_obj_reference`, kept as the reference the tests compare it with)
+takes about 7 s; the parts are built from its arrays by the same numpy code.
+
+It is a leaf: numpy, the standard library and bakecli's C library (`_c/library.py`)
+only. Anything it does not reproduce
 raises `Unsupported`, and `meshio` then loads the file through trimesh as before, so a
 file this reader declines loads (or is refused, with the same message) exactly as it
 was. Declined on purpose (rare in bakes, or where trimesh's answer is an error message):
@@ -613,24 +619,38 @@ def _ply_strips(by_name: dict, positions, normals, stem: str) -> list[ReadPart]:
 
 # ------------------------------------------------------------------------------- OBJ
 
-def read_obj(path: str | Path) -> list[ReadPart]:
+def read_obj(path: str | Path, data: bytes | None = None, scan: ObjScan | None = None
+             ) -> list[ReadPart]:
     """The meshes of a Wavefront OBJ file as trimesh 5.2.5 ``load(process=False)``
     builds them: one part per ``usemtl`` material (named after the file, or after the
     ``o`` object in force where trimesh picks it up), parts in trimesh's order (the
-    last group first). Raises `Unsupported` (see the module docstring)."""
+    last group first). Raises `Unsupported` (see the module docstring).
+
+    A plain OBJ (the grammar in bakecli/_c/bakecli_obj.c: what exporters write) is read
+    by the compiled scanner (`_read_obj_compiled`); any other by `read_obj_reference`,
+    the same arrays from Python string operations, and the reference the tests compare
+    the compiled path with. `data`, `scan`: the file's bytes and their `scan_obj`, when
+    the caller has made them."""
+    p = Path(path)
+    data = p.read_bytes() if data is None else data
+    parts = _read_obj_compiled(p, data, scan)
+    return read_obj_reference(p, data) if parts is None else parts
+
+
+def read_obj_reference(path: str | Path, data: bytes | None = None) -> list[ReadPart]:
+    """`read_obj` by Python string operations and numpy alone: every file meshread
+    reads, at about 7 s for 1.3M triangles (the compiled path: a fraction of a
+    second)."""
     p = Path(path)
     try:
-        text = p.read_bytes().decode("utf-8")
+        text = (p.read_bytes() if data is None else data).decode("utf-8")
     except UnicodeDecodeError:
         raise Unsupported("not UTF-8") from None
     # trimesh: one leading and trailing newline, CRLF as LF, backslash continuations
     text = "\n{}\n".format(text.strip().replace("\r\n", "\n")).replace("\\\n", "")
     at = text.find("mtllib")
     if at >= 0:
-        name = text[at + 6: text.find("\n", at)].strip()
-        if any((p.parent / c).is_file() for c in (name, name.lstrip("/"),
-                                                     name.replace("\\", "/").split("/")[-1])):
-            raise Unsupported("mtllib with a material file")
+        _refuse_material_file(p, text[at + 6: text.find("\n", at)].strip())
     v, vt, vn = _obj_vertices(text)
     groups = _obj_group_by_material(_obj_face_chunks(text))
     if not groups or v is None:
@@ -645,6 +665,176 @@ def read_obj(path: str | Path) -> list[ReadPart]:
     if len(parts) == 1:  # trimesh returns the Trimesh itself: its metadata has no name
         parts[0].name = "mesh"
     return parts
+
+
+def _refuse_material_file(p: Path, name: str) -> None:
+    """Unsupported when the ``mtllib`` name `name` is a file beside `p` (trimesh reads
+    its materials, which name the parts)."""
+    if any((p.parent / c).is_file() for c in (name, name.lstrip("/"),
+                                                 name.replace("\\", "/").split("/")[-1])):
+        raise Unsupported("mtllib with a material file")
+
+
+#: Why bakecli_obj.c's scan declined a file (its return codes), for the debug log.
+_OBJ_DECLINED = {1: "bytes other than printable ASCII, or 'usemtl ' inside a line",
+                 2: "a line outside the plain grammar", 3: "a value that is not a number",
+                 4: "rows of differing lengths", 5: "a face corner outside the plain forms",
+                 6: "corners of several forms on one line", 7: "a face of fewer than 3 corners",
+                 8: "an index outside its list", 9: "a name of other bytes",
+                 10: "counts that changed between the passes", 11: "no vertices"}
+
+
+@dataclass
+class ObjScan:
+    """A plain OBJ as bakecli_obj.c reads it (`scan_obj`): v (n, w) with every v line's
+    numbers (colours included), vt (n, w) and vn (n, 3) or None; per face line its
+    corner count and form (0 v, 1 v/vt, 2 v//vn, 3 v/vt/vn); the face indices corner by
+    corner, 0-based; the usemtl (1), o (2), g (3) and s (4) lines with the face lines
+    before each and the byte span of their names; and whether the file ends in a line
+    break and its last line is an element (v, vt, vn, f)."""
+
+    v: np.ndarray
+    vt: np.ndarray | None
+    vn: np.ndarray | None
+    face_corners: np.ndarray
+    face_form: np.ndarray
+    numbers: np.ndarray
+    struct_kind: np.ndarray
+    struct_faces: np.ndarray
+    struct_start: np.ndarray
+    struct_end: np.ndarray
+    final_newline: bool
+    last_is_element: bool
+
+
+def scan_obj(data: bytes, fill: bool = True) -> ObjScan | str:
+    """The plain OBJ in `data` read by the compiled scanner (two passes: check and
+    count, then parse into arrays allocated from the counts), or why it declined
+    ("line 12: a face corner outside the plain forms"). `fill=False`: the first pass
+    alone (the checks), its arrays left empty."""
+    import ctypes
+
+    from .._c.library import ObjArrays, ObjCounts, library
+
+    lib = library()
+    counts = ObjCounts()
+    code = lib.bakecli_obj_scan(data, len(data), ctypes.byref(counts), None, 0)
+    if code:
+        return f"line {counts.line}: {_OBJ_DECLINED.get(code, code)}"
+    n = counts
+    arrays = {"v": np.empty((n.n_v, n.w_v) if fill else (0, 3)),
+              "vt": np.empty((n.n_vt, n.w_vt) if fill else (0, 2)),
+              "vn": np.empty((n.n_vn, 3) if fill else (0, 3)),
+              "face_corners": np.empty(n.n_f if fill else 0, np.int32),
+              "face_form": np.empty(n.n_f if fill else 0, np.int8),
+              "numbers": np.empty(n.n_numbers if fill else 0, np.int64),
+              "struct_kind": np.empty(n.n_struct if fill else 0, np.int8),
+              "struct_faces": np.empty(n.n_struct if fill else 0, np.int64),
+              "struct_start": np.empty(n.n_struct if fill else 0, np.int64),
+              "struct_end": np.empty(n.n_struct if fill else 0, np.int64)}
+    if fill:
+        out = ObjArrays(**{k: a.ctypes.data for k, a in arrays.items()})
+        code = lib.bakecli_obj_scan(data, len(data), ctypes.byref(counts),
+                                    ctypes.byref(out), 1)
+        if code:
+            return f"line {counts.line}: {_OBJ_DECLINED.get(code, code)}"
+    for k in ("vt", "vn"):
+        if fill and len(arrays[k]) == 0:
+            arrays[k] = None
+    return ObjScan(**arrays, final_newline=bool(counts.final_newline),
+                   last_is_element=bool(counts.last_is_element))
+
+
+def _read_obj_compiled(p: Path, data: bytes, scan: ObjScan | None = None
+                       ) -> list[ReadPart] | None:
+    """`read_obj` of a plain OBJ through `scan_obj`: the parts, named and ordered as
+    `read_obj_reference` (trimesh) makes them, or None when the scanner declines or the
+    file has what this path leaves to the reference (corners of several forms in one
+    material's faces)."""
+    at = data.find(b"mtllib")
+    if at >= 0:
+        stop = data.find(b"\n", at)
+        _refuse_material_file(p, data[at + 6: stop if stop >= 0 else len(data)]
+                              .decode("utf-8", "replace").strip())
+    scan = scan_obj(data) if scan is None else scan
+    if isinstance(scan, str):
+        import logging
+
+        logging.getLogger("bakecli").debug("%s: read by the Python OBJ reader (%s)", p, scan)
+        return None
+    if len(scan.face_corners) == 0:
+        raise Unsupported("no faces")
+    v = scan.v[:, :3]
+    vt = None if scan.vt is None else scan.vt[:, :2]
+    per = np.array([1, 2, 2, 3])[scan.face_form]
+    starts = np.cumsum(per * scan.face_corners) - per * scan.face_corners
+    geometry: dict[str, ReadPart] = {}
+    groups = _obj_scan_groups(scan, data)
+    while groups:  # trimesh pops its groups from the end
+        obj, lines = groups.pop()
+        faces = _obj_scan_faces(scan, lines, per, starts)
+        if faces is None:
+            return None
+        name = _unique_name(obj if obj is not None else p.name, geometry)
+        geometry[name] = _obj_part(name, v, vt, scan.vn, *faces)
+    parts = list(geometry.values())
+    if len(parts) == 1:  # trimesh returns the Trimesh itself: its metadata has no name
+        parts[0].name = "mesh"
+    return parts
+
+
+def _obj_scan_groups(scan: ObjScan, data: bytes) -> list[tuple[str | None, np.ndarray]]:
+    """`_obj_face_chunks` and `_obj_group_by_material` of a scanned file: (object name,
+    face line numbers) per material, in order of each material's first piece. The face
+    region is cut before every usemtl line inside it; its first piece is named by its
+    first line when that is an ``o`` line (a ``g`` line there names a group, which names
+    nothing), each later piece by its usemtl; the object name in force is the first
+    piece's for every piece."""
+    n_f = len(scan.face_corners)
+    kind, before = scan.struct_kind, scan.struct_faces
+
+    def name(i: int) -> str:
+        return data[scan.struct_start[i]: scan.struct_end[i]].decode("ascii").strip()
+
+    obj = None
+    first = np.flatnonzero(before == 0)
+    if first.size and kind[first[0]] == 2:
+        obj = name(int(first[0]))
+    cuts = np.flatnonzero((kind == 1) & (before < n_f))
+    bounds = [0, *before[cuts].tolist(), n_f]
+    materials = [None, *(name(int(i)) for i in cuts)]
+    grouped: dict = {}
+    for material, lo, hi in zip(materials, bounds[:-1], bounds[1:], strict=True):
+        if hi > lo:
+            grouped.setdefault(material, []).append(np.arange(lo, hi))
+    return [(obj, np.concatenate(pieces)) for pieces in grouped.values()]
+
+
+def _obj_scan_faces(scan: ObjScan, lines: np.ndarray, per: np.ndarray,
+                    starts: np.ndarray):
+    """(faces, faces_tex, faces_norm) of the face lines `lines` of a scan, as
+    `_obj_chunk_faces` reads them: lines of one length as (n, k) polygons, of differing
+    lengths as triangles (`_ragged_faces`); None when their corners have several forms
+    (trimesh's reading of those depends on its first line's text: the reference reads
+    them)."""
+    forms = scan.face_form[lines]
+    form = int(forms[0])
+    if (forms != form).any():
+        return None
+    k = int(per[lines[0]])
+    counts = scan.face_corners[lines].astype(np.int64)
+    if len(lines) == len(scan.face_corners):
+        table = scan.numbers.reshape(-1, k)
+    else:
+        size = counts * k
+        at = np.repeat(starts[lines] - (np.cumsum(size) - size), size) + np.arange(size.sum())
+        table = scan.numbers[at].reshape(-1, k)
+    has_vt, has_vn = form in (1, 3), form in (2, 3)
+    if (counts == counts[0]).all():
+        polys = table.reshape(len(lines), int(counts[0]), k)
+        return (polys[:, :, 0], polys[:, :, 1] if has_vt else None,
+                polys[:, :, k - 1] if has_vn else None)
+    return _ragged_faces(table, counts, has_vt, has_vn)
 
 
 def _obj_vertices(text: str):
@@ -803,7 +993,17 @@ def _obj_faces_ragged(joined: str, numbers: np.ndarray, columns: np.ndarray):
     corners = np.bincount(line_of, minlength=len(columns))
     if (corners < 3).any():
         raise Unsupported("a face of fewer than 3 corners")
-    table = numbers.reshape(-1, k)
+    has_vt = k == 3 or (k == 2 and "//" not in joined)
+    has_vn = k == 3 or (k == 2 and "//" in joined)
+    return _ragged_faces(numbers.reshape(-1, k), corners, has_vt, has_vn)
+
+
+def _ragged_faces(table: np.ndarray, corners: np.ndarray, has_vt: bool, has_vn: bool):
+    """(faces, faces_tex, faces_norm) triangles of face lines of differing lengths in
+    trimesh's line-by-line order: line by line, a fan (0, j + 1, j + 2), a quad as
+    (0, 1, 2), (2, 3, 0). `table`: (corners in all, k) indices, corner by corner (v,
+    then vt and/or vn); `corners`: each line's count (3 or more)."""
+    k = table.shape[1]
     starts = np.cumsum(corners) - corners
     n_tri = corners - 2
     line_first = np.repeat(starts, n_tri)
@@ -813,8 +1013,6 @@ def _obj_faces_ragged(joined: str, numbers: np.ndarray, columns: np.ndarray):
     tri[quad2] = np.stack([line_first[quad2] + 2, line_first[quad2] + 3,
                            line_first[quad2]], axis=1)
     faces = table[tri, 0]
-    has_vt = k == 3 or (k == 2 and "//" not in joined)
-    has_vn = k == 3 or (k == 2 and "//" in joined)
     faces_tex = table[tri, 1] if has_vt else None
     faces_norm = table[tri, k - 1] if has_vn else None
     return faces, faces_tex, faces_norm
