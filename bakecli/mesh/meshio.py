@@ -46,8 +46,11 @@ from .meshread import ply_header, strips_to_triangles
 
 log = logging.getLogger("bakecli")
 
-#: Extensions trimesh reads as meshes (lower case, with the dot).
-MESH_EXTENSIONS = (".obj", ".ply", ".stl", ".gltf", ".glb", ".off")
+#: Extensions of the mesh files bakecli reads (lower case, with the dot).
+MESH_EXTENSIONS = (".obj", ".ply", ".stl", ".gltf", ".glb", ".off", ".fbx", ".usd", ".usda",
+                   ".usdc", ".usdz")
+#: The scene formats read by their own libraries (`fbx.py`, `usd.py`), not trimesh.
+SCENE_EXTENSIONS = (".fbx", ".usd", ".usda", ".usdc", ".usdz")
 
 
 @dataclass
@@ -96,20 +99,27 @@ class MeshArrays:
         )
 
 
-def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
-    """Load a mesh file (OBJ, PLY, STL, glTF/GLB, OFF) into `MeshArrays`.
+def load_mesh(path: str | os.PathLike, *, role: str = "mesh", uv_set: str | None = None
+              ) -> MeshArrays:
+    """Load a mesh file (OBJ, PLY, STL, glTF/GLB, OFF, FBX, USD) into `MeshArrays`.
 
     Raises `InputError` naming the file for a missing, unreadable, unknown, corrupt or
     empty file, for a file with only points or lines, and for non-finite values (see the
     module docstring for the full list). PLY and OBJ are read by `meshread` (numpy only,
     the arrays trimesh gave, without importing trimesh); what it declines, and every
     other format, is loaded by trimesh, whose polygons are triangulated on load.
-    `role` ("low-poly", "high-poly", "cage") only words the messages.
+    `role` ("low-poly", "high-poly", "cage") only words the messages. `uv_set`: the UV
+    set to read of an FBX or USD file (its name; None: the first); other formats have
+    one.
     """
     p = Path(path)
     _check_readable(p, role)
+    if uv_set is not None and p.suffix.lower() not in SCENE_EXTENSIONS:
+        raise InputError(f"{role}: a UV set ({uv_set!r}) can be chosen in FBX and USD "
+                         f"files only; {p.suffix or 'this file'} has one", p)
     data, scan = _check_obj_text(p, role) if p.suffix.lower() == ".obj" else (None, None)
-    parts = _read_direct(p, role, data=data, scan=scan)
+    parts = (_read_scene(p, role, uv_set) if p.suffix.lower() in SCENE_EXTENSIONS
+             else _read_direct(p, role, data=data, scan=scan))
     if parts is None:
         parts = _load_with_trimesh(p, role)
     if not parts:
@@ -148,6 +158,27 @@ def _read_direct(p: Path, role: str = "mesh", strict: bool = False,
         return None
     return [(part.name, MeshArrays(part.positions, part.faces, part.normals, part.uvs,
                                    None, [part.name], str(p))) for part in parts]
+
+
+def _read_scene(p: Path, role: str, uv_set: str | None) -> list[tuple[str, MeshArrays]]:
+    """The parts of an FBX or USD file (`fbx.py`, `usd.py`): world space, +Y up, metres;
+    each part's colours and materials kept where `MeshArrays` has fields for them."""
+    if p.suffix.lower() == ".fbx":
+        from .fbx import read_fbx as read
+    else:
+        from .usd import read_usd as read
+    fields = MeshArrays.__dataclass_fields__
+    parts = []
+    for part in read(p, role, uv_set):
+        extra = {}
+        if "colors" in fields and part.colors is not None:
+            extra["colors"] = np.clip(part.colors, 0.0, 1.0)
+        if "face_material" in fields and part.face_material is not None:
+            extra["face_material"] = part.face_material
+            extra["material_names"] = list(part.material_names)
+        parts.append((part.name, MeshArrays(part.positions, part.faces, part.normals,
+                                            part.uvs, None, [part.name], str(p), **extra)))
+    return parts
 
 
 def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
