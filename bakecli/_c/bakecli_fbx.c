@@ -47,14 +47,30 @@ void *bakecli_fbx_load(const char *path, int64_t memory_limit, char *error, int6
 	opts.target_axes = ufbx_axes_right_handed_y_up;
 	opts.target_unit_meters = 1.0;
 	opts.space_conversion = UFBX_SPACE_CONVERSION_TRANSFORM_ROOT;
+	opts.index_error_handling = UFBX_INDEX_ERROR_HANDLING_ABORT_LOADING;
 	opts.temp_allocator.memory_limit = (size_t) memory_limit;
 	opts.result_allocator.memory_limit = (size_t) memory_limit;
 	scene = ufbx_load_file(path, &opts, &err);
 	if (!scene && size > 0) {
-		if (err.info_length > 0)
-			snprintf(error, (size_t) size, "%s: %s", err.description.data, err.info);
+		/* ufbx describes many errors only as "Failed to load": the innermost failed
+		 * check (the error stack) says which part of the file was wrong */
+		const char *inner = err.stack_size ? err.stack[0].function.data : "";
+		int unknown = err.type == UFBX_ERROR_UNKNOWN;
+		const char *what = err.type == UFBX_ERROR_MEMORY_LIMIT
+		                   ? "its arrays need more memory than a file of its size can hold"
+		                   : err.type == UFBX_ERROR_TRUNCATED_FILE ? "truncated file"
+		                   : err.type == UFBX_ERROR_BAD_INDEX || (unknown && strstr(inner, "indices"))
+		                   ? "a polygon index outside the vertices"
+		                   : unknown && (strstr(inner, "binary") || strstr(inner, "inflate"))
+		                   ? "corrupt binary data: truncated or damaged"
+		                   : unknown && strstr(inner, "ascii") ? "malformed ASCII FBX"
+		                   : err.description.data;
+		if (err.info_length > 0 && err.type != UFBX_ERROR_MEMORY_LIMIT)
+			snprintf(error, (size_t) size, "%s: %s", what, err.info);
+		else if (err.type == UFBX_ERROR_UNKNOWN && err.stack_size && what == err.description.data)
+			snprintf(error, (size_t) size, "%s (%s)", what, inner);
 		else
-			snprintf(error, (size_t) size, "%s", err.description.data);
+			snprintf(error, (size_t) size, "%s", what);
 	}
 	return scene;
 }

@@ -34,6 +34,9 @@ LIBRARIES = {
                    "_mikktspace", "BAKECLI_MIKK_KEY"),
     "fbx": (("ufbx/ufbx.c", "bakecli_fbx.c"), ("ufbx/ufbx.h",), "_fbx", "BAKECLI_FBX_KEY"),
 }
+#: Macros each library is compiled with (inputs of its key): ufbx keeps the stack of
+#: checks that failed, which words a corrupt file's error.
+DEFINES = {"mikktspace": (), "fbx": ("UFBX_ENABLE_ERROR_STACK",)}
 SOURCES, HEADERS = LIBRARIES["mikktspace"][:2]
 #: The extension's module name: the library is a plain C library loaded with ctypes,
 #: built as a setuptools extension only to be compiled and installed by ``pip install``.
@@ -53,7 +56,7 @@ def source_key(library: str = "mikktspace") -> str:
     for name in (*sources, *headers):
         digest.update(f"{name}:".encode())
         digest.update(hashlib.sha256((HERE / name).read_bytes()).digest())
-    digest.update(" ".join(CFLAGS + MSVC_FLAGS).encode())
+    digest.update(" ".join(CFLAGS + MSVC_FLAGS + DEFINES[library]).encode())
     return digest.hexdigest()[:16]
 
 
@@ -65,7 +68,8 @@ def extension_kwargs(library: str = "mikktspace") -> dict:
         "name": f"bakecli._c.{stem}",
         "sources": [f"bakecli/_c/{name}" for name in sources],
         "depends": [f"bakecli/_c/{name}" for name in headers],
-        "define_macros": [(macro, f'"{source_key(library)}"')],
+        "define_macros": [(macro, f'"{source_key(library)}"'),
+                          *((name, None) for name in DEFINES[library])],
         "extra_compile_args": list(MSVC_FLAGS if msvc else CFLAGS),
         "libraries": [] if msvc else ["m"],
     }
@@ -98,7 +102,8 @@ def compile_library(target: Path, library: str = "mikktspace") -> None:
         raise PermissionError(f"{target.parent} is not writable")
     tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
     cmd = [compiler, *CFLAGS, "-fPIC", "-shared", f'-D{macro}="{source_key(library)}"',
-           "-o", str(tmp), *(str(HERE / name) for name in sources), "-lm"]
+           *(f"-D{name}" for name in DEFINES[library]), "-o", str(tmp),
+           *(str(HERE / name) for name in sources), "-lm"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         tmp.unlink(missing_ok=True)

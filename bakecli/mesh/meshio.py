@@ -567,7 +567,7 @@ def _check_load_memory(p: Path, role: str) -> None:
     from ..system import address_space_left, available_memory
 
     size = p.stat().st_size
-    text = p.suffix.lower() in (".obj", ".off") or _ascii_ply(p)
+    text = p.suffix.lower() in (".obj", ".off", ".usda", ".fbx") or _ascii_ply(p)
     need = size * _LOAD_BYTES_PER_BYTE["text" if text else "binary"]
     limits = [(available_memory(), "this machine has {} GiB available"),
               (address_space_left(0), "the address-space limit (ulimit -v) leaves {} GiB")]
@@ -605,6 +605,8 @@ def _header_problem(p: Path) -> str | None:
         head = fh.read(1 << 16)
     if ext == ".ply":
         return _ply_header_problem(head, size)
+    if ext in SCENE_EXTENSIONS:
+        return _scene_magic_problem(ext, head)
     if ext == ".glb":
         if head[:4] != b"glTF":
             return "not a valid GLB file (it does not start with 'glTF')"
@@ -618,6 +620,32 @@ def _header_problem(p: Path) -> str | None:
             return (f"not a valid STL file (its header declares {count:,} triangles, "
                     f"{84 + 50 * count:,} bytes; the file holds {size:,}; truncated file?)")
     return None
+
+
+#: The first bytes of each scene format's encodings: binary FBX, USD crate, usdz (zip).
+_FBX_BINARY, _USDC, _USDZ = b"Kaydara FBX Binary  \x00", b"PXR-USDC", b"PK\x03\x04"
+
+
+def _scene_magic_problem(ext: str, head: bytes) -> str | None:
+    """Why a file named .fbx or .usd* cannot be one, from its first bytes: binary FBX or
+    text (ASCII FBX); a USD crate (.usdc), ``#usda`` text (.usda), a zip (.usdz), or
+    any of the first two (.usd)."""
+    def text(data: bytes) -> bool:
+        return b"\0" not in data[:4096]
+
+    if ext == ".fbx":
+        if head.startswith(_FBX_BINARY) or text(head):
+            return None
+        return ("not an FBX file (it starts with neither the binary FBX signature nor "
+                "text)")
+    usda = head.lstrip().startswith(b"#usda")
+    ok = {".usdc": head.startswith(_USDC), ".usda": usda, ".usdz": head.startswith(_USDZ),
+          ".usd": head.startswith(_USDC) or usda}[ext]
+    if ok:
+        return None
+    wanted = {".usdc": "the USD crate signature 'PXR-USDC'", ".usda": "'#usda'",
+              ".usdz": "a zip signature", ".usd": "'PXR-USDC' or '#usda'"}[ext]
+    return f"not a {ext[1:].upper()} file (it does not start with {wanted})"
 
 
 def _ply_header_problem(head: bytes, size: int) -> str | None:

@@ -6,19 +6,21 @@ variants, native instancing), reads all three encodings and usdz packages, and r
 its arrays as buffers numpy takes without a copy. No other package in the lists reads
 USD composition.
 
-What a part is: each ``Mesh`` prim of the composed stage at the default time (instance
-proxies included: an instanced prim gives one part per instance), named after the prim
-(its path in the message when names repeat); positions through its local-to-world
-transform, normals through the inverse transpose. The stage is converted on load to
-bakecli's convention for scene formats: right-handed, +Y up, metres (a Z-up stage is
-turned -90 degrees about X, as Blender's and most DCCs' Y-up exports do; points are
-scaled by ``metersPerUnit``). A ``leftHanded`` mesh has its winding reversed. Normals:
-the ``primvars:normals`` primvar, else the ``normals`` attribute, at any interpolation;
-UVs: the ``texCoord2f`` primvar named ``st`` (the USD convention), else the first such
-primvar by name, or the one `uv_set` names; colours: ``displayColor`` (or the first
-``color3f``/``color4f`` primvar) when it varies over the mesh, with ``displayOpacity``
-as alpha; materials: the ``materialBind`` geometry subsets' bound materials, else the
-mesh's. Polygons are triangulated as fans (`polygons.py`).
+What a part is: each visible ``Mesh`` prim of the composed stage at the default time
+(instance proxies included: an instanced prim gives one part per instance), named after
+its object: the parent Xform when the mesh is its only child (Blender, Maya and Houdini
+write an object as an Xform holding its shape), else the prim itself; positions through
+its local-to-world transform, normals through the inverse transpose. The stage is
+converted on load to bakecli's convention for scene formats: right-handed, +Y up, metres
+(a Z-up stage is turned -90 degrees about X, as Blender's and most DCCs' Y-up exports
+do; points are scaled by ``metersPerUnit``). A ``leftHanded`` mesh has its winding
+reversed. Normals: the ``primvars:normals`` primvar, else the ``normals`` attribute, at
+any interpolation; UVs: the ``texCoord2f`` primvar named ``st`` (the USD convention),
+else the first such primvar by name, or the one `uv_set` names; colours:
+``displayColor`` (or the first ``color3f``/``color4f`` primvar) when it varies over the
+mesh, with ``displayOpacity`` as alpha; materials: the ``materialBind`` geometry
+subsets' bound materials, else the mesh's. Polygons are triangulated as fans
+(`polygons.py`).
 
 Refused before the stage is composed: a layer that names (as a sublayer, reference or
 payload) a file that is missing or outside the folder of the file given (an absolute
@@ -200,7 +202,7 @@ def _prim_mesh(prim, cache, up: np.ndarray, scale: float, uv_set: str | None,
     from pxr import UsdGeom
 
     mesh = UsdGeom.Mesh(prim)
-    name = prim.GetName()
+    name = _part_name(prim)
     points = mesh.GetPointsAttr().Get()
     counts = mesh.GetFaceVertexCountsAttr().Get()
     indices = mesh.GetFaceVertexIndicesAttr().Get()
@@ -237,6 +239,18 @@ def _prim_mesh(prim, cache, up: np.ndarray, scale: float, uv_set: str | None,
     left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
     return PolygonMesh(name, points, corner_point, counts, normals, uvs, colors,
                        face_material, material_names, (det < 0) != left, (a, t))
+
+
+def _part_name(prim) -> str:
+    """The name of a Mesh prim's part: its parent's when that is an Xform holding only
+    this prim (the object of a DCC's export: Blender writes /root/door_low/door_low_mesh,
+    Maya and Houdini alike), else its own."""
+    from pxr import UsdGeom
+
+    parent = prim.GetParent()
+    if parent and parent.IsA(UsdGeom.Xform) and len(parent.GetAllChildren()) == 1:
+        return parent.GetName()
+    return prim.GetName()
 
 
 def _stage_features(stage) -> list[str]:
