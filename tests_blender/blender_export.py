@@ -7,7 +7,9 @@ Run with the bpy venv's python:
         Y: the OBJ importer's default, asked of the PLY importer too), then exported as
         OUT/STEM.fbx (Blender's FBX exporter: Y up, its unit scale applied), OUT/STEM.usdc
         and OUT/STEM.usda (its USD exporter: a Z-up stage), each with the file's normals,
-        UVs and triangle order;
+        UVs and triangle order (a mesh without normals shaded smooth);
+    python blender_export.py convert-bench OUT FILE [FILE ...]
+        the same, written as FBX, USDC and glb (the load table of bench/load_bench.py);
     python blender_export.py multi OUT
         a multi-part asset built here, two parts with object transforms (rotated,
         scaled, moved): door_low / door_high (a box, and a bevelled, subdivided one) and
@@ -59,12 +61,15 @@ def _export(stem: Path, kinds: tuple[str, ...]) -> None:
                                      "export_s": time.perf_counter() - t}) + "\n")
 
 
-def convert(out: Path, files: list[Path]) -> None:
+def convert(out: Path, files: list[Path], kinds=("fbx", "usdc", "usda")) -> None:
     for path in files:
         _clear()
         _import(path)
+        for obj in bpy.context.scene.objects:
+            if obj.type == "MESH" and not obj.data.has_custom_normals:
+                obj.data.shade_smooth()  # a file without normals: smooth, as a sculpt
         bpy.ops.object.select_all(action="SELECT")
-        _export(out / path.stem, ("fbx", "usdc", "usda"))
+        _export(out / path.stem, kinds)
 
 
 def _object(name: str, mesh_op, location, rotation, scale, **kw):
@@ -120,6 +125,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     if command == "convert":
         convert(out, [Path(p) for p in sys.argv[3:]])
+    elif command == "convert-bench":  # the load table's files (bench/load_bench.py)
+        convert(out, [Path(p) for p in sys.argv[3:]], ("fbx", "usdc", "glb"))
     elif command == "multi":
         multi(out)
     else:

@@ -30,8 +30,8 @@ HERE = Path(__file__).resolve().parent
 #: Each library's sources (compiled in this order), headers (inputs of its key too),
 #: file stem and the macro that carries its key into `source_key`'s function.
 LIBRARIES = {
-    "mikktspace": (("mikktspace.c", "bakecli_mikk.c", "bakecli_obj.c"), ("mikktspace.h",),
-                   "_mikktspace", "BAKECLI_MIKK_KEY"),
+    "mikktspace": (("mikktspace.c", "bakecli_mikk.c", "bakecli_obj.c", "bakecli_weld.c"),
+                   ("mikktspace.h",), "_mikktspace", "BAKECLI_MIKK_KEY"),
     "fbx": (("ufbx/ufbx.c", "bakecli_fbx.c"), ("ufbx/ufbx.h",), "_fbx", "BAKECLI_FBX_KEY"),
 }
 #: Macros each library is compiled with (inputs of its key): ufbx keeps the stack of

@@ -3,7 +3,8 @@
 The library that ``pip install`` built beside these sources when its key (a hash of the
 sources and flags, `build.source_key`) is current; else one compiled now into the cache
 folder (a source tree on PYTHONPATH, or C sources edited since the install). It holds
-MikkTSpace (`bakecli.tangents`) and the OBJ reader's fast path (`bakecli.mesh.meshread`);
+MikkTSpace (`bakecli.tangents`), the OBJ reader's fast path (`bakecli.mesh.meshread`) and
+the corner welding of the scene formats (`bakecli.mesh.polygons`);
 a second library holds ufbx (`bakecli.mesh.fbx`), compiled apart because it takes
 ~15 s.
 """
@@ -83,7 +84,11 @@ def open_library(path: Path) -> ctypes.CDLL:
     lib.bakecli_mikk_tangents.argtypes = [ctypes.c_int, fptr, fptr, fptr, fptr, fptr,
                                           ctypes.c_int]
     lib.bakecli_mikk_tangents.restype = ctypes.c_int
-    if hasattr(lib, "bakecli_obj_scan"):  # an older build (another key) has none
+    if hasattr(lib, "bakecli_weld"):  # an older build (another key) has none
+        lib.bakecli_weld.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64,
+                                     ctypes.c_void_p, ctypes.c_void_p]
+        lib.bakecli_weld.restype = ctypes.c_int64
+    if hasattr(lib, "bakecli_obj_scan"):
         lib.bakecli_obj_scan.argtypes = [ctypes.c_char_p, ctypes.c_int64,
                                          ctypes.POINTER(ObjCounts),
                                          ctypes.POINTER(ObjArrays), ctypes.c_int]

@@ -82,42 +82,22 @@ def fan_triangles(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def weld(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(vertex of each row, first row of each vertex) for rows equal in every column's
-    bytes; vertices numbered in order of their first row. `columns`: (C, k) arrays.
+    bytes (-0.0 read as 0.0); vertices numbered in order of their first row. `columns`:
+    (C, k) arrays. One pass of a hash table in C (bakecli/_c/bakecli_weld.c): 0.05 s for
+    3.9M corners, where np.unique of the rows as bytes took 8.9 s."""
+    from .._c.library import library
 
-    Rows are sorted by a 64-bit hash of their bytes (np.unique of void rows took 8.9 s
-    for 3.9M corners, the hash 0.5 s); every row is then compared with its vertex's
-    first row, and a hash shared by different rows (never seen) falls back to the
-    exact sort."""
     rows = np.ascontiguousarray(np.concatenate(
         [np.asarray(c, dtype=np.float64).reshape(len(c), -1) for c in columns], axis=1))
-    if len(rows) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
     rows[rows == 0] = 0.0  # -0.0 and 0.0 are one value
-    words = rows.view(np.uint64)
-    key = np.zeros(len(rows), dtype=np.uint64)
-    with np.errstate(over="ignore"):
-        for j in range(words.shape[1]):
-            key = (key ^ words[:, j]) * np.uint64(0x100000001B3 + 2 * j)
-            key ^= key >> np.uint64(29)
-    first, inverse = _groups(key)
-    if not (rows[first[inverse]] == rows).all():  # a collision: the exact sort
-        key = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
-        _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
-        inverse = inverse.reshape(-1)
-    order = np.argsort(first)
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    return rank[inverse], first[order]
-
-
-def _groups(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(first index of each distinct key, in key order; the group of every index)."""
-    order = np.argsort(key)
-    ordered = key[order]
-    starts = np.r_[True, ordered[1:] != ordered[:-1]]
-    inverse = np.empty(len(key), dtype=np.int64)
-    inverse[order] = np.cumsum(starts) - 1
-    return np.minimum.reduceat(order, np.flatnonzero(starts)), inverse
+    n, k = rows.shape
+    vertex = np.empty(n, np.int64)
+    first = np.empty(n, np.int64)
+    count = library().bakecli_weld(rows.ctypes.data, n, k, vertex.ctypes.data,
+                                   first.ctypes.data) if n else 0
+    if count < 0:
+        raise MemoryError(f"no memory to weld {n} corners")
+    return vertex, first[:count].copy()
 
 
 def corner_part(mesh: PolygonMesh) -> TrianglePart:
