@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 BLENDER_VENV := .venv-blender
 BLENDER_STAMP := $(BLENDER_VENV)/.installed
 
-.PHONY: demo test test-blender bench bench-blender bench-ao skew lint venv clean
+.PHONY: demo test test-blender bench bench-blender bench-ao bench-load skew lint venv clean
 
 venv: $(STAMP)
 
@@ -59,6 +59,11 @@ bench-blender: $(STAMP) $(BLENDER_STAMP)
 AO_ARGS ?=
 bench-ao: $(STAMP) $(BLENDER_STAMP)
 	$(BIN)/python bench/ao_bench.py $(AO_ARGS)
+
+# The load table (issue 25): the bench high-poly as OBJ, PLY, FBX, USDC and glb, loaded by
+# bakecli and by Blender's importers, fresh processes alternating (bench/load_bench.py).
+bench-load: $(STAMP) $(BLENDER_STAMP)
+	$(BIN)/python bench/load_bench.py --bpy $(BLENDER_VENV)/bin/python
 
 lint: $(STAMP)
 	$(BIN)/ruff check bakecli tests tests_blender bench sample_assets

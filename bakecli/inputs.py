@@ -83,7 +83,8 @@ def load_inputs(low: MeshInput, high: MeshInput | list, settings: BakeSettings
                 ) -> tuple[MeshArrays, MeshArrays, MeshArrays | None]:
     """(low-poly, high-poly, cage or None), loaded (`meshio.load_mesh`) or taken as given;
     a mesh built in memory gets the checks a file gets on load."""
-    low_mesh = low if isinstance(low, MeshArrays) else load_mesh(low, role="low-poly")
+    low_mesh = low if isinstance(low, MeshArrays) else load_mesh(
+        low, role="low-poly", uv_set=settings.uv_set)
     if low_mesh.path:
         refuse_flat_low_poly(low_mesh)  # before the high-poly's long load
     high_mesh = _load_high(high)

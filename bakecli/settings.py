@@ -305,6 +305,7 @@ class BakeSettings:
     hit: str = "front"  # front: first front-facing hit; first: first hit; nearest (see docs/)
     ignore_backfaces: bool = False  # skip hits on high-poly faces facing away from the ray
     cage: str | None = None  # path of a cage mesh with the low-poly's topology
+    uv_set: str | None = None  # the low-poly's UV set by name (FBX, USD); None = the first
     max_miss: float | None = None  # fail (exit 1) when more than this fraction of rays miss
     height_range: tuple[float, float] | None = None  # PNG height range; None = data range
     ao_rays: int = 16  # secondary rays per sample (ao, bent normals, thickness)

@@ -12,7 +12,10 @@ process's peak RSS (which for Blender includes bpy's own ~0.5 GB). Runs alternat
 bakecli and Blender, format by format; the best of --runs is printed, with the median.
 
 Usage: python bench/load_bench.py [--runs N] [--bpy PYTHON] [--formats obj,ply,...]
-(PYTHON: the bpy venv's interpreter, default $BAKECLI_BPY_PYTHON or .venv-blender).
+                                 [--against TREE]
+(PYTHON: the bpy venv's interpreter, default $BAKECLI_BPY_PYTHON or .venv-blender;
+TREE: another checkout's root, whose load_mesh is timed too for the formats it reads,
+e.g. ``git archive 5649d9a bakecli | tar -x -C DIR``).
 """
 
 from __future__ import annotations
@@ -90,9 +93,9 @@ def make_files(bpy: str) -> dict[str, Path]:
     return files
 
 
-def _run(cmd: list[str]) -> dict:
+def _run(cmd: list[str], tree: Path = ROOT) -> dict:
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)), cwd=ROOT)
+                          env=dict(os.environ, PYTHONPATH=str(tree)), cwd=ROOT)
     if proc.returncode != 0:
         raise RuntimeError(f"{cmd[:3]} failed:\n{proc.stderr[-2000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -103,21 +106,27 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--bpy", default=None)
     parser.add_argument("--formats", default=",".join(FORMATS))
+    parser.add_argument("--against", type=Path, default=None)
     args = parser.parse_args()
     bpy = _bpy_python(args.bpy)
     files = make_files(bpy)
     formats = args.formats.split(",")
-    results: dict = {(f, who): [] for f in formats for who in ("bakecli", "blender")}
+    results: dict = {(f, who): [] for f in formats
+                     for who in ("bakecli", "blender", "before")}
     for _ in range(args.runs):
         for f in formats:
-            results[f, "bakecli"].append(_run([sys.executable, "-c", _BAKECLI,
+            results[f, "bakecli"].append(_run([sys.executable, "-P", "-c", _BAKECLI,
                                                str(files[f])]))
             results[f, "blender"].append(_run([bpy, "-c", _BLENDER, str(files[f])]))
+            if args.against and f in ("obj", "ply", "glb"):
+                results[f, "before"].append(_run([sys.executable, "-P", "-c", _BAKECLI,
+                                                  str(files[f])], args.against))
     print(f"bench high-poly: 1,310,720 triangles; best of {args.runs} runs (median), "
           "alternating; seconds of the load call, peak RSS of the process")
+    before = f" | {args.against.name} s | {args.against.name} peak RSS MB" if args.against else ""
     print("| format | file MB | bakecli s | Blender s | bakecli peak RSS MB | "
-          "Blender peak RSS MB |")
-    print("|---|---:|---:|---:|---:|---:|")
+          f"Blender peak RSS MB{before} |")
+    print("|---|---:|---:|---:|---:|---:|" + ("---:|---:|" if args.against else ""))
     for f in formats:
         ours, theirs = results[f, "bakecli"], results[f, "blender"]
 
@@ -126,8 +135,11 @@ def main() -> int:
             return f"{min(values):.{digits}f} ({statistics.median(values):.{digits}f})"
 
         size = files[f].stat().st_size / 1e6
+        old = results[f, "before"]
+        more = (f" | {fig(old, 's')} | {fig(old, 'rss', 2**20, 0)}" if old else
+                " | | " if args.against else "")
         print(f"| {f.upper()} | {size:.1f} | {fig(ours, 's')} | {fig(theirs, 's')} | "
-              f"{fig(ours, 'rss', 2**20, 0)} | {fig(theirs, 'rss', 2**20, 0)} |")
+              f"{fig(ours, 'rss', 2**20, 0)} | {fig(theirs, 'rss', 2**20, 0)}{more} |")
     return 0
 
 

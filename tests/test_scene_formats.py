@@ -81,6 +81,120 @@ def test_lows_equal_the_obj_corner_by_corner(name):
     assert len(scene.positions) == len(obj.positions)
 
 
+# ------------------------------------------------------------------ hand-written FBX
+
+ASCII_FBX = """; FBX 7.4.0 project file
+FBXHeaderExtension:  {{
+	FBXHeaderVersion: 1003
+	FBXVersion: 7400
+}}
+GlobalSettings:  {{
+	Version: 1000
+	Properties70:  {{
+		P: "UpAxis", "int", "Integer", "",{up}
+		P: "UpAxisSign", "int", "Integer", "",1
+		P: "FrontAxis", "int", "Integer", "",{front}
+		P: "FrontAxisSign", "int", "Integer", "",{front_sign}
+		P: "CoordAxis", "int", "Integer", "",0
+		P: "CoordAxisSign", "int", "Integer", "",1
+		P: "UnitScaleFactor", "double", "Number", "",{unit}
+	}}
+}}
+Objects:  {{
+	Geometry: 100, "Geometry::quad", "Mesh" {{
+		Vertices: *12 {{
+			a: 0,0,0,1,0,0,1,1,0,0,1,0
+		}}
+		PolygonVertexIndex: *4 {{
+			a: 0,1,2,-4
+		}}
+		LayerElementUV: 0 {{
+			Name: "UVMap"
+			MappingInformationType: "ByPolygonVertex"
+			ReferenceInformationType: "IndexToDirect"
+			UV: *8 {{
+				a: 0,0,1,0,1,1,0,1
+			}}
+			UVIndex: *4 {{
+				a: 0,1,2,3
+			}}
+		}}
+		LayerElementUV: 1 {{
+			Name: "Lightmap"
+			MappingInformationType: "ByPolygonVertex"
+			ReferenceInformationType: "IndexToDirect"
+			UV: *8 {{
+				a: 0.5,0.5,0.6,0.5,0.6,0.6,0.5,0.6
+			}}
+			UVIndex: *4 {{
+				a: 0,1,2,3
+			}}
+		}}
+		Layer: 0 {{
+			LayerElement:  {{
+				Type: "LayerElementUV"
+				TypedIndex: 0
+			}}
+		}}
+		Layer: 1 {{
+			LayerElement:  {{
+				Type: "LayerElementUV"
+				TypedIndex: 1
+			}}
+		}}
+	}}
+	Model: 200, "Model::plate_low", "Mesh" {{
+		Properties70:  {{
+			P: "Lcl Translation", "Lcl Translation", "", "A",10,20,30
+			P: "Lcl Scaling", "Lcl Scaling", "", "A",2,2,2
+		}}
+	}}
+}}
+Connections:  {{
+	C: "OO",100,200
+	C: "OO",200,0
+}}
+"""
+
+
+def test_ascii_fbx_units_axes_transform_and_uv_sets(tmp_path):
+    """ASCII FBX (which Blender cannot write): a Y-up file in centimetres (UnitScaleFactor
+    1) reads in metres after its node's translation and scale; a Z-up file (UpAxis 2,
+    FrontAxis -1) is turned to Y up; the quad is one fan; the second UV layer by name."""
+    quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    world = (quad * 2 + [10, 20, 30]) * 0.01
+    path = tmp_path / "plate.fbx"
+    path.write_text(ASCII_FBX.format(up=1, front=2, front_sign=1, unit=1))
+    mesh = load_mesh(path)
+    assert mesh.part_names == ["plate_low"]
+    np.testing.assert_allclose(mesh.positions[mesh.faces], world[[[0, 1, 2], [0, 2, 3]]],
+                               atol=1e-12)
+    np.testing.assert_allclose(mesh.uvs[mesh.faces[0]], [[0, 0], [1, 0], [1, 1]])
+    lightmap = load_mesh(path, uv_set="Lightmap")
+    np.testing.assert_allclose(lightmap.uvs.max(axis=0), [0.6, 0.6])
+    with pytest.raises(InputError, match="no UV set 'st'.*'UVMap', 'Lightmap'"):
+        load_mesh(path, uv_set="st")
+    path.write_text(ASCII_FBX.format(up=2, front=1, front_sign=-1, unit=100))
+    z_up = load_mesh(path)
+    expected = (quad * 2 + [10, 20, 30])[:, [0, 2, 1]] * [1, 1, -1]
+    np.testing.assert_allclose(z_up.positions[z_up.faces], expected[[[0, 1, 2], [0, 2, 3]]],
+                               atol=1e-9)
+
+
+def test_uv_set_through_the_command(tmp_path, capsys):
+    from clitools import run_main
+
+    path = tmp_path / "plate_low.fbx"
+    path.write_text(ASCII_FBX.format(up=1, front=2, front_sign=1, unit=100))
+    high = ASSETS / "crate_high.ply"
+    code, _, err = run_main(["bake", path, high, "-o", tmp_path / "out", "--size", "32",
+                             "--maps", "height", "--uv-set", "Lightmap", "--json"], capsys)
+    assert code in (0, 1), err  # the plate is far from the crate: misses are exit 1
+    code, _, err = run_main(["bake", path, high, "-o", tmp_path / "out2", "--size", "32",
+                             "--uv-set", "nope"], capsys)
+    assert code == 2 and "no UV set 'nope'" in err and len(err.strip().splitlines()) == 1
+
+
 # ------------------------------------------------------------------ hand-written USD
 
 def _usda(tmp_path: Path, body: str, name: str = "scene.usda", up: str = "Y",

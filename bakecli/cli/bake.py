@@ -63,6 +63,9 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
 @click.option("--cage", type=click.Path(), default=None,
               help="Cage mesh with the low-poly's topology: rays go from each cage point "
               "through the low-poly point and --rear beyond.")
+@click.option("--uv-set", default=None, metavar="NAME",
+              help="The low-poly's UV set to bake into, by name (FBX and USD files hold "
+              "several). Default: the first (USD: 'st').")
 @click.option("--padding", type=int, default=None, metavar="PX",
               help="Edge padding in texels around UV islands. Default: max(2, round(max(W, "
               "H) / 128)), 16 at 2048.")
@@ -142,8 +145,8 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
 @json_option
 @click.pass_context
 def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, rear, cage,
-            padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down, target,
-            bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, ao_rays,
+            uv_set, padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down,
+            target, bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, ao_rays,
             ao_distance, thickness_distance, ao_occluders, max_miss,
             height_range, no_groups, debug_rays, export_tangents, threads, udim, udim_tiles,
             udim_size, udim_straddle, depfile, as_json) -> None:
@@ -166,7 +169,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         y_down=bool(y_down), bitangent=bitangent or BakeSettings.bitangent,
         tangent_basis=tangent_basis or BakeSettings.tangent_basis,
         ray_normals=ray_normals, hit=hit,
-        ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss, ao_rays=ao_rays,
+        ignore_backfaces=ignore_backfaces, cage=cage, uv_set=uv_set, max_miss=max_miss,
+        ao_rays=ao_rays,
         ao_distance=ao_distance, thickness_distance=thickness_distance,
         ao_occluders=ao_occluders,
         height_range=height_range, threads=threads,
