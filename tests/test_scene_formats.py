@@ -309,3 +309,15 @@ def test_fans_and_welding():
     order = list(dict.fromkeys(keys))  # distinct rows in order of first use
     assert [order[v] for v in vertex] == keys
     assert [keys[i] for i in first] == order
+
+
+def test_the_install_built_the_current_fbx_library():
+    """`pip install -e .` compiled ufbx and its front end in place, from these sources
+    (a second library: bakecli/_c/build.py LIBRARIES)."""
+    from bakecli._c import build
+    from bakecli._c.library import open_fbx_library
+
+    libraries = build.installed_libraries("fbx")
+    assert libraries, f"no compiled ufbx library in {build.HERE}: run pip install -e ."
+    keys = {open_fbx_library(p).bakecli_fbx_key().decode() for p in libraries}
+    assert build.source_key("fbx") in keys, (keys, build.source_key("fbx"))
