@@ -218,12 +218,12 @@ def test_fifo_is_refused_not_read(cli, meshes, tmp_path):
     assert_clean_failure(proc, 2, "pipe.obj", "not a regular file", out=tmp_path / "out")
 
 
-@pytest.mark.parametrize("name", ["high.fbx", "high.txt", "high"])
+@pytest.mark.parametrize("name", ["high.3ds", "high.txt", "high"])
 def test_unknown_extension(cli, meshes, tmp_path, name):
     low, _ = meshes
     write(tmp_path / name, HIGH_OBJ)  # valid OBJ text: the extension alone decides
     proc = cli(low, tmp_path / name, "-o", tmp_path / "out", *SMALL,
-               process=name == "high.fbx")
+               process=name == "high.3ds")
     assert_clean_failure(proc, 2, name, "unknown mesh format", "obj, ply",
                          out=tmp_path / "out")
 

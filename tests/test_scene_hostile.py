@@ -83,8 +83,11 @@ def _cases(folder: Path) -> dict[str, tuple[str, bytes | str, list[str]]]:
                              ["not a valid FBX file", "more memory"]),
         "fbx_index_past_vertices": ("index_high.fbx", ASCII_FBX.replace("0,1,2,-4", "0,1,2,-9"),
                                     ["a polygon index outside the vertices"]),
+        # ufbx reads OBJ too: a file named .fbx is read as FBX only (the extension decides)
+        "fbx_holding_obj_text": ("obj_high.fbx", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+                                 ["not a valid FBX file"]),
         "fbx_ascii_without_meshes": ("empty_high.fbx", "; FBX 7.4.0 project file\n",
-                                     ["not a valid FBX file", "Unsupported version"]),
+                                     ["not a valid FBX file", "truncated file"]),
         # 2 GiB: refused before reading, by the memory it would take (8 bytes a byte)
         "fbx_huge_sparse": ("sparse_high.fbx", high_fbx[:27], ["needs about 16.0 GiB"]),
         # 256 MiB of zeros after the signature: read by ufbx, in bounded time and memory
@@ -115,11 +118,12 @@ def _cases(folder: Path) -> dict[str, tuple[str, bytes | str, list[str]]]:
 
 
 @pytest.mark.parametrize("name", [
-    "fbx_truncated", "fbx_wrong_signature", "fbx_absurd_count", "fbx_index_past_vertices",
-    "fbx_ascii_without_meshes", "fbx_huge_sparse", "fbx_sparse_256m", "usdc_truncated",
-    "usdc_wrong_signature", "usdc_huge_sparse", "usda_syntax", "usda_missing_reference",
-    "usda_absolute_reference", "usda_parent_reference", "usda_absurd_counts",
-    "usda_index_past_points"])
+    "fbx_truncated", "fbx_wrong_signature", "fbx_absurd_count",
+    "fbx_index_past_vertices", "fbx_holding_obj_text", "fbx_ascii_without_meshes",
+    "fbx_huge_sparse", "fbx_sparse_256m", "usdc_truncated",
+    "usdc_wrong_signature", "usdc_huge_sparse", "usda_syntax",
+    "usda_missing_reference", "usda_absolute_reference", "usda_parent_reference",
+    "usda_absurd_counts", "usda_index_past_points"])
 def test_bad_scene_file(tmp_path, name):
     folder = tmp_path / "asset"
     folder.mkdir()

@@ -48,6 +48,9 @@ void *bakecli_fbx_load(const char *path, int64_t memory_limit, char *error, int6
 	opts.target_unit_meters = 1.0;
 	opts.space_conversion = UFBX_SPACE_CONVERSION_TRANSFORM_ROOT;
 	opts.index_error_handling = UFBX_INDEX_ERROR_HANDLING_ABORT_LOADING;
+	opts.file_format = UFBX_FILE_FORMAT_FBX;  /* an OBJ or MTL named .fbx is not read as one */
+	opts.no_format_from_content = true;
+	opts.no_format_from_extension = true;
 	opts.temp_allocator.memory_limit = (size_t) memory_limit;
 	opts.result_allocator.memory_limit = (size_t) memory_limit;
 	scene = ufbx_load_file(path, &opts, &err);

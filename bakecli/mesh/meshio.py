@@ -6,13 +6,17 @@ normals the engine will use. PLY and OBJ are read by `meshread` with numpy alone
 arrays trimesh gave, bit for bit, without the ~0.6 s import of trimesh); the files it
 declines and the other formats are loaded by trimesh (`_load_with_trimesh`).
 
-Scenes (glTF, OBJ with several ``usemtl`` materials) are flattened with their node
-transforms applied; each node becomes a *part* whose name is kept for bake groups.
+Scenes (glTF, FBX, USD, OBJ with several ``usemtl`` materials) are flattened with their
+node transforms applied; each node becomes a *part* whose name is kept for bake groups.
 A file with a single mesh is one part named after the file stem (see
-`_single_part_name`).
+`_single_part_name`). FBX and USD are read by their own libraries (`fbx.py`, ufbx;
+`usd.py`, usd-core), their polygons triangulated and corners welded by `polygons.py`.
 
-Coordinates are the file's object space, unchanged (no axis conversion): whatever is up
-in the file is up in the maps.
+Coordinates are the file's object space, unchanged (no axis conversion) for OBJ, PLY,
+STL, OFF and glTF: whatever is up in the file is up in the maps. FBX and USD files
+declare their axes and units, which DCCs set differently (Blender's FBX: Y up in
+centimetres; its USD: Z up in metres): they are converted to right-handed +Y up metres
+(docs/conventions/mesh-formats.md).
 
 What is refused and what is tolerated (a build farm is fed whatever artists export):
 

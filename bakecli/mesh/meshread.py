@@ -771,7 +771,7 @@ def _read_obj_compiled(p: Path, data: bytes, scan: ObjScan | None = None
     geometry: dict[str, ReadPart] = {}
     groups = _obj_scan_groups(scan, data)
     while groups:  # trimesh pops its groups from the end
-        obj, lines = groups.pop()
+        _material, obj, lines = groups.pop()
         faces = _obj_scan_faces(scan, lines, per, starts)
         if faces is None:
             return None
@@ -783,9 +783,11 @@ def _read_obj_compiled(p: Path, data: bytes, scan: ObjScan | None = None
     return parts
 
 
-def _obj_scan_groups(scan: ObjScan, data: bytes) -> list[tuple[str | None, np.ndarray]]:
-    """`_obj_face_chunks` and `_obj_group_by_material` of a scanned file: (object name,
-    face line numbers) per material, in order of each material's first piece. The face
+def _obj_scan_groups(scan: ObjScan, data: bytes
+                     ) -> list[tuple[str | None, str | None, np.ndarray]]:
+    """`_obj_face_chunks` and `_obj_group_by_material` of a scanned file: (material,
+    object name, face line numbers) per material, in order of each material's first
+    piece. The face
     region is cut before every usemtl line inside it; its first piece is named by its
     first line when that is an ``o`` line (a ``g`` line there names a group, which names
     nothing), each later piece by its usemtl; the object name in force is the first
@@ -807,7 +809,7 @@ def _obj_scan_groups(scan: ObjScan, data: bytes) -> list[tuple[str | None, np.nd
     for material, lo, hi in zip(materials, bounds[:-1], bounds[1:], strict=True):
         if hi > lo:
             grouped.setdefault(material, []).append(np.arange(lo, hi))
-    return [(obj, np.concatenate(pieces)) for pieces in grouped.values()]
+    return [(material, obj, np.concatenate(pieces)) for material, pieces in grouped.items()]
 
 
 def _obj_scan_faces(scan: ObjScan, lines: np.ndarray, per: np.ndarray,
