@@ -294,6 +294,20 @@ def Scope "Looks" {
     assert parts[0].face_material.tolist() == [0, 0, 1]
 
 
+def test_usdz_package(tmp_path):
+    """A usdz (usd-core's own packager, of Blender's crate USDA) reads as the USDA."""
+    import shutil
+
+    from pxr import UsdUtils
+
+    shutil.copy(SCENES / "crate_low.usda", tmp_path / "crate_low.usda")
+    assert UsdUtils.CreateNewUsdzPackage(str(tmp_path / "crate_low.usda"),
+                                         str(tmp_path / "crate_low.usdz"))
+    packed, plain = load_mesh(tmp_path / "crate_low.usdz"), load_mesh(SCENES / "crate_low.usda")
+    for what in ("positions", "faces", "normals", "uvs"):
+        np.testing.assert_array_equal(getattr(packed, what), getattr(plain, what))
+
+
 # ------------------------------------------------------------------ the shared parts
 
 def test_fans_and_welding():

@@ -24,9 +24,10 @@ subsets' bound materials, else the mesh's. Polygons are triangulated as fans
 
 Refused before the stage is composed: a layer that names (as a sublayer, reference or
 payload) a file that is missing or outside the folder of the file given (an absolute
-path elsewhere, ``..``), each one named. Warned about, never baked: animation (the
-default time is read), skinning and blend shapes, subdivision surfaces (the control mesh
-is read, not subdivided), NURBS and curves, point instancers.
+path elsewhere, ``..``), each one named; in a usdz package, a name that is not inside
+the package. Warned about, never baked: animation (the default time is read), skinning
+and blend shapes, subdivision surfaces (the control mesh is read, not subdivided), NURBS
+and curves, point instancers.
 """
 
 from __future__ import annotations
@@ -92,6 +93,31 @@ def _layer_problem(path: Path) -> str | None:
                 return f"it refers to {asset!r}, which does not exist"
             if target.suffix.lower() in (".usd", ".usda", ".usdc"):
                 todo.append(target)
+    return None
+
+
+def _package_problem(path: Path) -> str | None:
+    """`_layer_problem` for a usdz package: its layers may name files inside it only
+    (relative names, anchored in the package); an absolute name or one that climbs out
+    (``..``) is refused. Layers inside the package are judged before they are opened."""
+    from pxr import Sdf
+
+    seen, todo = set(), [str(path.resolve())]
+    while todo:
+        current = todo.pop()
+        if current in seen:
+            continue
+        seen.add(current)
+        layer = Sdf.Layer.FindOrOpen(current)
+        if layer is None:
+            return f"its layer {current.rsplit('[', 1)[-1].rstrip(']')} cannot be read"
+        for asset in layer.GetCompositionAssetDependencies():
+            if not asset:
+                continue
+            if os.path.isabs(asset) or ".." in Path(asset).parts or "://" in asset:
+                return (f"it refers to {asset!r}, outside its package (a usdz may name "
+                        "the files it holds only)")
+            todo.append(layer.ComputeAbsolutePath(asset))
     return None
 
 
@@ -300,7 +326,8 @@ def read_usd(path: Path, role: str = "mesh", uv_set: str | None = None
     path = Path(path)
     try:
         with _quiet_stderr():
-            problem = _layer_problem(path) if path.suffix.lower() != ".usdz" else None
+            problem = (_layer_problem(path) if path.suffix.lower() != ".usdz"
+                       else _package_problem(path))
             stage = None if problem else Usd.Stage.Open(str(path))
     except Tf.ErrorException as exc:
         lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
