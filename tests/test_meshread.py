@@ -494,7 +494,13 @@ def declined_cases(folder: Path) -> dict[str, Path]:
     return out
 
 
-@pytest.mark.parametrize("name", ["mtllib.obj", "vt_one_value.obj", "ragged_forms.obj",
+def test_an_obj_with_its_material_library_equals_trimesh(tmp_path):
+    """An OBJ whose mtllib exists is read here too (its parts named after the
+    materials when the library holds several, as trimesh names them)."""
+    assert_same_parts(declined_cases(tmp_path)["mtllib.obj"])
+
+
+@pytest.mark.parametrize("name", ["vt_one_value.obj", "ragged_forms.obj",
                                   "comment_after_face.obj", "texcoord.ply", "two_lists.ply"])
 def test_declined_files_load_as_before(tmp_path, name):
     path = declined_cases(tmp_path)[name]

@@ -14,6 +14,12 @@ A file with a single mesh is one part named after the file stem (see
 Coordinates are the file's object space, unchanged (no axis conversion): whatever is up
 in the file is up in the maps.
 
+Besides the geometry a mesh keeps what the colour and texture map kinds read from the
+high-poly: vertex colours (PLY ``red green blue [alpha]``, OBJ ``v x y z r g b``, glTF
+COLOR_0), each face's material (OBJ ``usemtl``, glTF materials by name) and where each
+material's textures are (`textures.py`: glTF ``baseColorTexture`` / ``normalTexture``,
+the MTL's ``map_Kd`` / ``map_Bump``; never read here).
+
 What is refused and what is tolerated (a build farm is fed whatever artists export):
 
 - refused with `InputError` naming the file: a missing file, a directory or other
@@ -43,6 +49,7 @@ import numpy as np
 from ..errors import InputError
 from ..errors import one_line as _one_line
 from .meshread import ply_header, strips_to_triangles
+from .textures import MaterialTextures
 
 log = logging.getLogger("bakecli")
 
@@ -63,6 +70,14 @@ class MeshArrays:
     face_part : (F,) int32, index into `part_names` of the part each face came from.
     part_names : names of the parts (scene nodes or objects), in file order.
     path : the file it came from ("" when built in memory).
+    colors : (V, 4) float64 RGBA vertex colours, the file's values scaled to [0, 1]
+        (8/16-bit codes over their maximum, floats as stored; alpha 1 where the file
+        has none), or None when the file has none.
+    face_material : (F,) int32, index into `material_names` of each face's material.
+    material_names : the materials' names ("" for faces without a material); one entry
+        per name, so equal names are one material.
+    material_textures : the textures the file names for each material (by name): see
+        `textures.MaterialTextures`; found on load, read only by a bake that needs them.
     """
 
     positions: np.ndarray
@@ -72,16 +87,25 @@ class MeshArrays:
     face_part: np.ndarray = field(default=None)  # type: ignore[assignment]
     part_names: list[str] = field(default_factory=lambda: ["mesh"])
     path: str = ""
+    colors: np.ndarray | None = None
+    face_material: np.ndarray = field(default=None)  # type: ignore[assignment]
+    material_names: list[str] = field(default_factory=lambda: [""])
+    material_textures: dict[str, MaterialTextures] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
         self.faces = np.ascontiguousarray(self.faces, dtype=np.int64)
         if self.face_part is None:
             self.face_part = np.zeros(len(self.faces), dtype=np.int32)
+        if self.face_material is None:
+            self.face_material = np.zeros(len(self.faces), dtype=np.int32)
+        self.face_material = np.ascontiguousarray(self.face_material, dtype=np.int32)
         if self.normals is not None:
             self.normals = np.ascontiguousarray(self.normals, dtype=np.float64)
         if self.uvs is not None:
             self.uvs = np.ascontiguousarray(self.uvs, dtype=np.float64)
+        if self.colors is not None:
+            self.colors = np.ascontiguousarray(self.colors, dtype=np.float64)
 
     @property
     def name(self) -> str:
@@ -92,7 +116,9 @@ class MeshArrays:
         """The faces selected by `face_mask`, keeping every vertex (indices unchanged)."""
         return MeshArrays(
             self.positions, self.faces[face_mask], self.normals, self.uvs,
-            self.face_part[face_mask], list(self.part_names), self.path,
+            self.face_part[face_mask], list(self.part_names), self.path, self.colors,
+            self.face_material[face_mask], list(self.material_names),
+            dict(self.material_textures),
         )
 
 
@@ -146,8 +172,28 @@ def _read_direct(p: Path, role: str = "mesh", strict: bool = False
             raise
         log.debug("%s: read by trimesh (%s: %s)", p, type(exc).__name__, exc)
         return None
+    textures = _obj_textures(p) if p.suffix.lower() == ".obj" else {}
     return [(part.name, MeshArrays(part.positions, part.faces, part.normals, part.uvs,
-                                   None, [part.name], str(p))) for part in parts]
+                                   None, [part.name], str(p), part.colors, None,
+                                   [part.material], _textures_of(textures, part.material)))
+            for part in parts]
+
+
+def _obj_textures(p: Path) -> dict[str, MaterialTextures]:
+    """The textures of an OBJ's materials, from the material library its ``mtllib``
+    names inside its folder ({} without one)."""
+    from .textures import mtl_path, mtl_textures
+
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 20).decode("utf-8", "replace")  # mtllib comes first
+    mtl = mtl_path(head, p)
+    return mtl_textures(mtl) if mtl is not None else {}
+
+
+def _textures_of(textures: dict[str, MaterialTextures], material: str
+                 ) -> dict[str, MaterialTextures]:
+    """{material: its textures} when `textures` has any for it, else {}."""
+    return {material: textures[material]} if material in textures else {}
 
 
 def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
@@ -161,7 +207,7 @@ def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
         if gltf is None:
             loaded = trimesh.load(str(p), process=False, force=None)
         else:
-            loaded = trimesh.load(gltf, file_type=p.suffix.lower()[1:], process=False,
+            loaded = trimesh.load(gltf.file, file_type=p.suffix.lower()[1:], process=False,
                                   force=None,
                                   resolver=trimesh.resolvers.FilePathResolver(str(p)))
     except InputError:
@@ -171,9 +217,15 @@ def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
     parts = _flatten(loaded, p, role)
     if not parts and p.suffix.lower() == ".ply":
         parts = _ply_tristrips(p, role)
-    return [(name, MeshArrays(np.asarray(tm.vertices), np.asarray(tm.faces),
-                              _file_normals(tm), _file_uvs(tm), None, [name], str(p)))
-            for name, tm in parts]
+    materials = gltf.materials if gltf is not None else GltfMaterials([], [])
+    out = []
+    for name, tm in parts:
+        material = materials.name_of(tm)
+        textures = dict(materials.textures_of(material))
+        out.append((name, MeshArrays(np.asarray(tm.vertices), np.asarray(tm.faces),
+                                     _file_normals(tm), _file_uvs(tm), None, [name], str(p),
+                                     _file_colors(tm), None, [material], textures)))
+    return out
 
 
 def _ply_tristrips(p: Path, role: str) -> list:
@@ -223,7 +275,8 @@ def _strip_lists(data) -> list[np.ndarray]:
 
 
 #: glTF extensions a file may require that change nothing bakecli reads (materials,
-#: textures, lights: the bake reads positions, normals, UVs and indices). Any other
+#: textures, lights: the bake reads positions, normals, UVs, colours, indices and the
+#: core material textures). Any other
 #: required extension is refused by name (the glTF rule for a loader that lacks one):
 #: trimesh reads no Draco or meshopt compression and no quantized attributes, and baked
 #: on with what it could not decode.
@@ -234,7 +287,7 @@ _GLTF_COMPRESSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression",
                       "KHR_meshopt_compression")
 
 
-def _gltf_source(p: Path, role: str):
+def _gltf_source(p: Path, role: str) -> GltfSource:
     """The file object trimesh loads glTF/GLB `p` from, after the checks trimesh does
     not make; `InputError` naming the file for what it would read wrong or word badly.
 
@@ -244,9 +297,8 @@ def _gltf_source(p: Path, role: str):
       (Draco, meshopt) is refused by name (trimesh baked the undecoded data);
     - a sparse accessor a primitive reads (its attributes or indices) is refused:
       trimesh ignores the substitution and baked the base values;
-    - every primitive with TEXCOORD_0 gets a material: trimesh keeps a primitive's UVs
-      only when it has one, and a glTF without materials is valid; the missing ones are
-      added as one default material ({}), the geometry untouched.
+    - the materials tagged, and primitives given one (`_tag_gltf_materials`).
+    Returns a `GltfSource`: the bytes trimesh loads, and the file's materials.
     """
     import io
     import json
@@ -274,24 +326,106 @@ def _gltf_source(p: Path, role: str):
     problem = _gltf_problem(doc)
     if problem:
         raise InputError(f"cannot read {role}: {problem}", p)
-    try:
-        prims = [prim for mesh in doc.get("meshes", []) for prim in mesh.get("primitives", [])
-                 if "TEXCOORD_0" in prim.get("attributes", {}) and "material" not in prim]
-        if prims:
-            doc.setdefault("materials", []).append({"name": "bakecli-default"})
-    except (AttributeError, TypeError):
-        prims = []  # trimesh reports what is wrong with the file
-    if not prims:
-        return io.BytesIO(data)
-    for prim in prims:
-        prim["material"] = len(doc["materials"]) - 1
+    glb_bin = _glb_binary_chunk(data, 20 + length) if glb else None
+    materials = _tag_gltf_materials(doc, p, glb_bin)
+    if materials is None:
+        return GltfSource(io.BytesIO(data), GltfMaterials([], []))
     text = json.dumps(doc).encode()
     if not glb:
-        return io.BytesIO(text)
+        return GltfSource(io.BytesIO(text), materials)
     text += b" " * (-len(text) % 4)  # chunks are 4-byte aligned, JSON padded with spaces
     rest = data[20 + length:]
     head = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + len(rest))
-    return io.BytesIO(head + struct.pack("<I4s", len(text), b"JSON") + text + rest)
+    return GltfSource(io.BytesIO(head + struct.pack("<I4s", len(text), b"JSON") + text
+                                 + rest), materials)
+
+
+@dataclass(frozen=True)
+class GltfMaterials:
+    """A glTF file's materials as the load keeps them: `names` by index (the file's, or
+    "material_<i>" for an unnamed one) and their `textures` (`textures.MaterialTextures`).
+    trimesh loads each material under a tag naming its index (`_tag_gltf_materials`),
+    which `name_of` reads back from a loaded primitive."""
+
+    names: list[str]
+    textures: list[MaterialTextures]
+
+    def name_of(self, tm) -> str:
+        """The material name of a primitive trimesh loaded, "" for none."""
+        material = getattr(getattr(tm, "visual", None), "material", None)
+        tag = str(getattr(material, "name", "") or "")
+        if tag.startswith(_MATERIAL_TAG) and tag[len(_MATERIAL_TAG):].isdigit():
+            index = int(tag[len(_MATERIAL_TAG):])
+            if index < len(self.names):
+                return self.names[index]
+        return ""
+
+    def textures_of(self, name: str) -> dict[str, MaterialTextures]:
+        """{name: its textures} for a material of the file with any, else {}."""
+        for n, tex in zip(self.names, self.textures, strict=True):
+            if n == name and (tex.base_color or tex.normal):
+                return {name: tex}
+        return {}
+
+
+@dataclass(frozen=True)
+class GltfSource:
+    """What trimesh loads a glTF/GLB from (`file`), and the file's `materials`."""
+
+    file: object
+    materials: GltfMaterials
+
+
+#: The name a glTF material is loaded under: this and its index (`GltfMaterials`).
+_MATERIAL_TAG = "bakecli-material-"
+
+
+def _glb_binary_chunk(data: bytes, at: int) -> bytes | None:
+    """The BIN chunk of GLB `data` whose second chunk starts at byte `at`, or None."""
+    import struct
+
+    if len(data) < at + 8:
+        return None
+    size, kind = struct.unpack_from("<I4s", data, at)
+    return data[at + 8: at + 8 + size] if kind == b"BIN\0" else None
+
+
+def _tag_gltf_materials(doc: dict, p: Path, glb_bin: bytes | None) -> GltfMaterials | None:
+    """Prepare glTF document `doc` (in place) for trimesh so that what bakecli reads
+    survives its load, and return its materials; None when nothing needed changing.
+
+    - every primitive with TEXCOORD_0 or COLOR_0 gets a material: trimesh keeps a
+      primitive's UVs only when it has one (a glTF without materials is valid), and
+      keeps COLOR_0 as stored (not cut to 8 bits) only beside one; the missing ones are
+      one default material ({"name": "bakecli-default"}), the geometry untouched;
+    - each material is renamed `_MATERIAL_TAG` + its index, so a loaded primitive's
+      material names the file's material even where names repeat or are missing.
+    """
+    from .textures import gltf_material_textures
+
+    try:
+        materials = doc.get("materials", [])
+        if not isinstance(materials, list) or not all(isinstance(m, dict)
+                                                      for m in materials):
+            return None  # trimesh reports what is wrong with the file
+        names = [m["name"] if isinstance(m.get("name"), str) and m["name"] else
+                 f"material_{i}" for i, m in enumerate(materials)]
+        textures = gltf_material_textures(doc, p, glb_bin)
+        prims = [prim for mesh in doc.get("meshes", []) for prim in mesh.get("primitives", [])
+                 if {"TEXCOORD_0", "COLOR_0"} & set(prim.get("attributes", {}))
+                 and "material" not in prim]
+    except (AttributeError, TypeError):
+        return None
+    if not prims and not materials:
+        return None
+    for i, m in enumerate(materials):
+        m["name"] = f"{_MATERIAL_TAG}{i}"
+    if prims:
+        materials.append({"name": "bakecli-default"})
+        doc["materials"] = materials
+        for prim in prims:
+            prim["material"] = len(materials) - 1
+    return GltfMaterials(names, textures)
 
 
 def _gltf_problem(doc: dict) -> str | None:
@@ -434,7 +568,10 @@ def _obj_uv_problem(data: bytes) -> str | None:
 
 
 def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
-    """Concatenate meshes; normals/UVs survive only if every mesh has them."""
+    """Concatenate meshes; normals/UVs survive only if every mesh has them. Vertex
+    colours survive if any mesh has them, the others' vertices white and opaque (what
+    a renderer multiplies by where a mesh has no colours: glTF's rule). Materials of
+    one name are one material (the first one's textures kept)."""
     offsets = np.cumsum([0] + [len(m.positions) for m in meshes])
     part_offsets = np.cumsum([0] + [len(m.part_names) for m in meshes])
     faces = np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=False)])
@@ -451,7 +588,21 @@ def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
         if all(m.uvs is not None for m in meshes) else None
     )
     positions = np.concatenate([m.positions for m in meshes])
-    return MeshArrays(positions, faces, normals, uvs, face_part, names, path)
+    colors = (
+        np.concatenate([m.colors if m.colors is not None else np.ones((len(m.positions), 4))
+                        for m in meshes])
+        if any(m.colors is not None for m in meshes) else None
+    )
+    materials: dict[str, int] = {}
+    face_material = np.concatenate(
+        [np.array([materials.setdefault(n, len(materials)) for n in m.material_names],
+                  np.int32)[m.face_material] for m in meshes]).astype(np.int32)
+    textures: dict[str, MaterialTextures] = {}
+    for m in meshes:
+        for name, tex in m.material_textures.items():
+            textures.setdefault(name, tex)
+    return MeshArrays(positions, faces, normals, uvs, face_part, names, path, colors,
+                      face_material, list(materials), textures)
 
 
 #: Largest coordinate magnitude accepted, object units. Rays, BVHs and xatlas work in
@@ -477,8 +628,16 @@ def validate_mesh(mesh: MeshArrays, role: str = "mesh") -> None:
         raise InputError(f"{role} has no triangles", where)
     if mesh.faces.size and (mesh.faces.min() < 0 or mesh.faces.max() >= n):
         raise InputError(f"{role} has face indices outside its {n} vertices", where)
+    if len(mesh.face_material) != len(mesh.faces) or (
+            mesh.face_material.size and (mesh.face_material.min() < 0 or
+                                         mesh.face_material.max() >= len(mesh.material_names))):
+        raise InputError(f"{role} has face materials outside its "
+                         f"{len(mesh.material_names)} materials", where)
+    if mesh.colors is not None and mesh.colors.shape != (n, 4):
+        raise InputError(f"{role} has {len(mesh.colors)} vertex colours for {n} vertices",
+                         where)
     for label, arr in (("positions", mesh.positions), ("normals", mesh.normals),
-                       ("UVs", mesh.uvs)):
+                       ("UVs", mesh.uvs), ("vertex colours", mesh.colors)):
         if arr is not None and not np.isfinite(arr).all():
             bad = int((~np.isfinite(arr)).any(axis=1).sum())
             raise InputError(
@@ -755,9 +914,12 @@ def _flatten(loaded, path: Path | None = None, role: str = "mesh"
                 raise InputError(f"{role}: node {str(node)!r} has a singular transform "
                                  "(a scale of 0 flattens it)", path)
             normals = _file_normals(geom)
+            colors = _file_colors(geom)
             geom = geom.copy()
             if normals is not None:
                 geom.vertex_normals = normals
+            if colors is not None:  # the copy drops a texture visual's colours
+                geom.metadata[_COLORS_KEY] = colors
             geom.apply_transform(transform)
             parts.append((str(node if node != loaded.graph.base_frame else geom_name), geom))
         return parts
@@ -798,8 +960,37 @@ def _file_uvs(tm) -> np.ndarray | None:
 def _concatenate(parts: list[tuple[str, MeshArrays]], path: str) -> MeshArrays:
     meshes = []
     for name, m in parts:
-        meshes.append(MeshArrays(m.positions, m.faces, m.normals, m.uvs, None, [name], path))
+        meshes.append(MeshArrays(m.positions, m.faces, m.normals, m.uvs, None, [name], path,
+                                 m.colors, m.face_material, m.material_names,
+                                 m.material_textures))
     return meshes[0] if len(meshes) == 1 else combine(meshes, path)
+
+
+#: Where `_flatten` keeps a scene node's colours on its copy (`_file_colors`).
+_COLORS_KEY = "bakecli:colors"
+
+
+def _file_colors(tm) -> np.ndarray | None:
+    """(V, 4) float64 RGBA vertex colours of a loaded trimesh in [0, 1], or None: a
+    glTF COLOR_0 as stored (kept raw by trimesh beside a material: normalized 8/16-bit
+    codes over their maximum, floats as they are, RGB given alpha 1), else trimesh's
+    8-bit vertex colours (PLY, OFF) over 255."""
+    if _COLORS_KEY in tm.metadata:
+        return tm.metadata[_COLORS_KEY]
+    visual = tm.visual
+    raw = getattr(visual, "vertex_attributes", {}).get("color") if hasattr(
+        visual, "vertex_attributes") else None
+    if raw is None and getattr(visual, "kind", None) == "vertex":
+        raw = visual.vertex_colors
+    if raw is None:
+        return None
+    raw = np.asarray(raw)
+    if raw.ndim != 2 or len(raw) != len(tm.vertices) or raw.shape[1] not in (3, 4):
+        return None
+    scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(raw.dtype, 1.0)
+    out = np.ones((len(raw), 4), np.float64)
+    out[:, : raw.shape[1]] = raw.astype(np.float64) / scale
+    return out
 
 
 def write_mesh(mesh: MeshArrays, path: str | os.PathLike) -> Path:

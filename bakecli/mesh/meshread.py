@@ -6,7 +6,9 @@ out again. This module reads the two formats bakes use most and returns exactly 
 arrays `meshio.load_mesh` got from ``trimesh.load(path, process=False)`` (trimesh 5.2.5):
 the same vertices in the same order, the same triangles, normals, UVs, dtypes and part
 names, quirks included, so the maps stay bit for bit the same. The rules reproduced are
-written beside the code that reproduces them ("trimesh: ...").
+written beside the code that reproduces them ("trimesh: ..."). Besides those it reads
+what trimesh does not give: vertex colours (PLY ``red green blue [alpha]``, OBJ
+``v x y z r g b``) and each OBJ part's ``usemtl`` material.
 
 It also holds the one reading of PLY headers (`ply_header`): the header checks of
 `meshio` (sizes against the file, declared counts, encoding, tristrips) read through it
@@ -25,7 +27,7 @@ was. Declined on purpose (rare in bakes, or where trimesh's answer is an error m
   no tristrips). Refused (`Invalid`, with what is wrong): a face list shorter than 3,
   an index outside the vertices (trimesh read -1 as the last vertex);
 - OBJ: text that is not UTF-8 or whose face lines are not plain ASCII, an ``mtllib``
-  whose file exists (its materials would name parts), vertex lines of uneven length or
+  file that is not UTF-8 (its materials name parts), vertex lines of uneven length or
   with text in a number, ``vt`` with one value, ``vn`` without exactly three, face
   corners other than ``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, faces of mixed corner
   forms or lengths below 3 in a file whose face lines differ in length, indices outside
@@ -58,6 +60,10 @@ class ReadPart:
 
     positions : (V, 3) float64, object units; faces : (F, 3) int64, indices into
     positions; normals : (V, 3) float64 or None; uvs : (V, 2) float64, v up, or None.
+    colors : (V, 4) float64 RGBA vertex colours as the file's values scale them (PLY
+    integer codes over their maximum, OBJ's floats as written), or None; material : the
+    part's material name (OBJ ``usemtl``), "" for none. trimesh builds no such arrays
+    (it drops OBJ colours beside UVs): these are read here alone.
     """
 
     name: str
@@ -65,6 +71,8 @@ class ReadPart:
     faces: np.ndarray
     normals: np.ndarray | None
     uvs: np.ndarray | None
+    colors: np.ndarray | None = None
+    material: str = ""
 
 
 # ------------------------------------------------------------------ trimesh's helpers
@@ -485,9 +493,10 @@ def read_ply(path: str | Path) -> list[ReadPart]:
     positions = np.column_stack([_column(vertex, k) for k in "xyz"])
     normals = (np.column_stack([_column(vertex, k) for k in ("nx", "ny", "nz")])
                if {"nx", "ny", "nz"} <= vnames else None)
+    colors = _ply_colors(vertex, vnames)
     face = by_name.get("face")
     if face is None or face.length == 0:
-        return _ply_strips(by_name, positions, normals, Path(path).stem)
+        return _ply_strips(by_name, positions, normals, Path(path).stem, colors)
     faces, ragged = _ply_faces(face, ascii_)
     problem = _ply_face_problem(faces, ragged, len(positions))
     if problem:
@@ -511,6 +520,7 @@ def read_ply(path: str | Path) -> list[ReadPart]:
             unique, inverse = _unique_rows(uv_all)
             faces, mask_v, mask_vt = _unmerge_faces(faces, inverse.reshape(faces.shape))
             positions = positions[mask_v]
+            colors = None if colors is None else colors[mask_v]
             uvs = uv_all[unique][mask_vt].astype(np.float64)
             break
     positions = np.asarray(positions, dtype=np.float64)
@@ -520,7 +530,28 @@ def read_ply(path: str | Path) -> list[ReadPart]:
         normals = None
     faces = _triangulate(faces)
     return [ReadPart("mesh", positions, faces,
-                     None if normals is None else np.asarray(normals, np.float64), uvs)]
+                     None if normals is None else np.asarray(normals, np.float64), uvs,
+                     colors)]
+
+
+#: The full scale of each PLY colour type: integer codes are divided by it, floats kept.
+_PLY_COLOR_SCALE = {"u1": 255.0, "u2": 65535.0, "i1": 127.0, "i2": 32767.0,
+                    "u4": 4294967295.0, "i4": 2147483647.0}
+
+
+def _ply_colors(vertex: _Element, names: set) -> np.ndarray | None:
+    """(V, 4) float64 RGBA of a PLY's ``red green blue [alpha]`` vertex properties
+    (uchar codes / 255, ushort / 65535, floats as stored), alpha 1 when absent; None
+    when the vertices have no colour."""
+    if not {"red", "green", "blue"} <= names:
+        return None
+    codes = dict(vertex.props)
+    channels = ["red", "green", "blue"] + (["alpha"] if "alpha" in names else [])
+    out = np.ones((vertex.length, 4), np.float64)
+    for c, name in enumerate(channels):
+        value = np.asarray(_column(vertex, name), np.float64).reshape(-1)
+        out[:, c] = value / _PLY_COLOR_SCALE.get(str(codes[name]), 1.0)
+    return out
 
 
 def _ply_face_problem(faces, ragged: bool, n_vertices: int) -> str | None:
@@ -583,7 +614,8 @@ def _ply_faces(face: _Element, ascii_: bool):
     return face.data[name]["f1"], False
 
 
-def _ply_strips(by_name: dict, positions, normals, stem: str) -> list[ReadPart]:
+def _ply_strips(by_name: dict, positions, normals, stem: str, colors=None
+                ) -> list[ReadPart]:
     """A PLY without faces whose triangles are an ``element tristrips``, read as
     `meshio` reads it (no UVs; the strips' ``vertex_indices``, -1 restarting)."""
     strips = by_name.get("tristrips")
@@ -608,7 +640,8 @@ def _ply_strips(by_name: dict, positions, normals, stem: str) -> list[ReadPart]:
         raise Unsupported("strip indices outside the vertices")  # meshio says so
     positions = np.asarray(positions, dtype=np.float64)
     return [ReadPart(stem, positions, faces,
-                     None if normals is None else np.asarray(normals, np.float64), None)]
+                     None if normals is None else np.asarray(normals, np.float64), None,
+                     colors)]
 
 
 # ------------------------------------------------------------------------------- OBJ
@@ -625,32 +658,72 @@ def read_obj(path: str | Path) -> list[ReadPart]:
         raise Unsupported("not UTF-8") from None
     # trimesh: one leading and trailing newline, CRLF as LF, backslash continuations
     text = "\n{}\n".format(text.strip().replace("\r\n", "\n")).replace("\\\n", "")
-    at = text.find("mtllib")
-    if at >= 0:
-        name = text[at + 6: text.find("\n", at)].strip()
-        if any((p.parent / c).is_file() for c in (name, name.lstrip("/"),
-                                                     name.replace("\\", "/").split("/")[-1])):
-            raise Unsupported("mtllib with a material file")
+    named_by_material = _obj_names_parts_by_material(text, p)
     v, vt, vn = _obj_vertices(text)
+    colors = _obj_colors(v)
+    v = None if v is None else v[:, :3]
     groups = _obj_group_by_material(_obj_face_chunks(text))
     if not groups or v is None:
         raise Unsupported("no faces")
     geometry: dict[str, ReadPart] = {}
     while groups:  # trimesh pops its chunks from the end
-        _material, obj, _group, chunk = groups.pop()
+        material, obj, _group, chunk = groups.pop()
         faces, faces_tex, faces_norm = _obj_chunk_faces(chunk)
-        name = _unique_name(obj if obj is not None else p.name, geometry)
-        geometry[name] = _obj_part(name, v, vt, vn, faces, faces_tex, faces_norm)
+        # trimesh: a part is named after its material when the library holds several
+        start = (material if named_by_material and material is not None
+                 else obj if obj is not None else p.name)
+        name = _unique_name(start, geometry)
+        geometry[name] = _obj_part(name, v, vt, vn, faces, faces_tex, faces_norm, colors)
+        geometry[name].material = material or ""
     parts = list(geometry.values())
     if len(parts) == 1:  # trimesh returns the Trimesh itself: its metadata has no name
         parts[0].name = "mesh"
     return parts
 
 
+def _obj_names_parts_by_material(text: str, p: Path) -> bool:
+    """Whether trimesh names an OBJ's parts after their materials: its ``mtllib`` names
+    a file it finds (by the name, the name without a leading slash, or its last part,
+    in the OBJ's folder) holding more than one material (``newmtl`` names). Names that
+    file reading cannot settle are Unsupported (trimesh loads the file)."""
+    at = text.find("mtllib")
+    if at < 0:
+        return False
+    name = text[at + 6: text.find("\n", at)].strip()
+    found = [p.parent / c for c in (name, name.lstrip("/"),
+                                    name.replace("\\", "/").split("/")[-1])
+             if c and (p.parent / c).is_file()]
+    if not found:
+        return False
+    try:
+        text = found[0].read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError):
+        raise Unsupported("a material library that is not UTF-8 text") from None
+    # trimesh's parse_mtl: a line's words, "newmtl" in any case, the name the rest
+    names = {" ".join(words[1:]) for words in (line.strip().split()
+                                               for line in text.strip().splitlines())
+             if len(words) > 1 and words[0].lower() == "newmtl"}
+    return len(names) > 1
+
+
+def _obj_colors(v: np.ndarray | None) -> np.ndarray | None:
+    """(V, 4) float64 RGBA of the ``v x y z r g b`` lines' full rows (`_obj_vertices`'
+    (V, k) array; a seventh value is alpha), the file's values, alpha 1 when absent;
+    None without colours (3 or 4 values a line)."""
+    if v is None or v.shape[1] < 6:
+        return None
+    out = np.ones((len(v), 4), np.float64)
+    out[:, :3] = v[:, 3:6]
+    if v.shape[1] >= 7:
+        out[:, 3] = v[:, 6]
+    return out
+
+
 def _obj_vertices(text: str):
     """(v, vt, vn) arrays, or None each, as trimesh's _parse_vertices reads them: the
     lines starting with "v ", "vt ", "vn " exactly, each kind as one (n, k) block whose
-    width is its first line's; v keeps 3 columns (colours dropped), vt 2."""
+    width is its first line's; v keeps its columns (x y z, then w or r g b [a]: the
+    caller takes 3, `_obj_colors` the colours), vt 2."""
     starts = {k: text.find(f"\n{k} ") for k in ("v", "vt", "vn")}
     if not any(s >= 0 for s in starts.values()):
         return None, None, None
@@ -672,10 +745,8 @@ def _obj_vertices(text: str):
             raise Unsupported(f"{k} lines of differing lengths")
         result[k] = array.reshape(n, per_row)
     v, vt, vn = result["v"], result["vt"], result["vn"]
-    if v is not None:
-        if v.shape[1] < 3:
-            raise Unsupported("v with fewer than 3 values")
-        v = v[:, :3]
+    if v is not None and v.shape[1] < 3:
+        raise Unsupported("v with fewer than 3 values")
     if vt is not None:
         if vt.shape[1] < 2:
             raise Unsupported("vt with one value")
@@ -841,7 +912,7 @@ def _obj_faces_flat(array: np.ndarray, columns: int, sample_line: str):
     return faces, faces_tex, faces_norm
 
 
-def _obj_part(name, v, vt, vn, faces, faces_tex, faces_norm) -> ReadPart:
+def _obj_part(name, v, vt, vn, faces, faces_tex, faces_norm, colors=None) -> ReadPart:
     """One part as trimesh's load_obj builds it: with vt, one vertex per distinct
     (v, vt[, vn]) corner (`_unmerge_faces`); with vn only, one per (v, vn); else the
     referenced vertices in file order. Indices outside the lists are Unsupported
@@ -877,7 +948,7 @@ def _obj_part(name, v, vt, vn, faces, faces_tex, faces_norm) -> ReadPart:
     except IndexError:
         raise Unsupported("an index outside its list") from None
     return ReadPart(name, np.ascontiguousarray(positions), _triangulate(new_faces),
-                    normals, uv)
+                    normals, uv, None if colors is None else colors[mask_v])
 
 
 def strips_to_triangles(strips: list[np.ndarray]) -> np.ndarray:

@@ -1,0 +1,272 @@
+"""textures.py: where a mesh file's material textures are (glTF, OBJ's MTL), found on load.
+
+A mesh file names the textures of its materials; the bake reads the high-poly's base
+colour texture (``texture`` map kind) and its tangent-space normal map (normal-map
+transfer). This module only finds them, when the mesh loads: a `TextureRef` says where a
+texture's bytes are (a file beside the mesh, or bytes embedded in it) and never reads
+pixels. The pixels are read when a bake needs them, through `imagefile`'s checked
+reader (header first, decoded size against the memory left), so an image bomb named by
+a mesh is refused as one named on the command line is.
+
+Textures are hostile input too: a reference that leaves the mesh's own folder
+(``../../etc/passwd``, an absolute path, a ``file://`` URI), or that names a file that
+does not exist, gets a `TextureRef` whose ``problem`` says so. Loading the mesh never
+fails for it (a bake of normals does not read textures); a bake that needs the texture
+is refused with that line (`TextureRef.require`).
+
+Conventions: glTF ``baseColorTexture`` is sRGB-encoded colour, ``normalTexture`` a
+tangent-space normal map in linear rgb = n * 0.5 + 0.5 with +Y up (glTF 2.0); OBJ's
+``map_Kd`` is sRGB colour, ``map_Bump`` / ``bump`` / ``norm`` are taken as tangent-space
+normal maps (what exporters that write them as normal maps, Blender's included, mean)
+with ``-bm`` as the normal scale.
+"""
+
+from __future__ import annotations
+
+import base64
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from urllib.parse import unquote
+
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class TextureRef:
+    """One texture a mesh file names.
+
+    mesh : the mesh file that names it (messages name it); reference : the name as the
+    file gives it (a URI, an MTL file name, "image 2 (embedded)").
+    path : the texture file, inside the mesh's folder, or None (embedded, or a problem).
+    data : the texture's bytes, for a texture embedded in the mesh file (a GLB buffer
+    view, a data: URI), or None. offset, length : with `path`, the texture's bytes
+    within that file (a glTF image in a buffer view of an external buffer), else 0, -1.
+    problem : why it cannot be read (outside the mesh's folder, missing), or None.
+    tex_coord : the UV set it is mapped with (glTF ``texCoord``; bakecli reads set 0).
+    scale : a normal map's scale (glTF ``normalTexture.scale``, MTL ``-bm``), else 1.
+    """
+
+    mesh: str
+    reference: str
+    path: str | None = None
+    data: bytes | None = field(default=None, repr=False)
+    offset: int = 0
+    length: int = -1
+    problem: str | None = None
+    tex_coord: int = 0
+    scale: float = 1.0
+
+    def require(self, what: str) -> None:
+        """Raise `InputError` naming the mesh file when this texture cannot be read, or
+        is mapped with a UV set other than the first; `what` ("base colour texture")
+        words it."""
+        if self.problem:
+            raise InputError(f"its {what} {self.reference!r} cannot be used: "
+                             f"{self.problem}", self.mesh)
+        if self.tex_coord != 0:
+            raise InputError(f"its {what} {self.reference!r} is mapped with UV set "
+                             f"{self.tex_coord}; bakecli reads the first (TEXCOORD_0)",
+                             self.mesh)
+
+    @property
+    def suffix(self) -> str:
+        """The image file's extension (".png", ".jpg"), for a temp file of embedded
+        bytes: from the MIME type or the reference."""
+        ref = self.reference.lower()
+        for mime, ext in (("image/png", ".png"), ("image/jpeg", ".jpg")):
+            if mime in ref:
+                return ext
+        return Path(self.path or ref.split("(")[0].strip()).suffix or ".png"
+
+
+@dataclass(frozen=True)
+class MaterialTextures:
+    """The textures of one material that the bake reads: its base colour (sRGB) and its
+    tangent-space normal map, each a `TextureRef` or None."""
+
+    base_color: TextureRef | None = None
+    normal: TextureRef | None = None
+
+
+def inside_folder(folder: Path, name: str) -> tuple[str | None, str | None]:
+    """(path, None) for a file `name` relative to `folder` that exists and stays inside
+    it (symbolic links resolved), else (None, why not)."""
+    if not name:
+        return None, "it names no file"
+    if name.startswith("file:") or os.path.isabs(name) or re.match(r"^[A-Za-z]:[\\/]", name):
+        return None, "an absolute path (a texture must lie in the mesh's folder)"
+    base = folder.resolve()
+    target = (base / name.replace("\\", "/")).resolve()
+    if target != base and base not in target.parents:
+        return None, "a path outside the mesh's folder"
+    if not target.is_file():
+        return None, "no such file beside the mesh"
+    return str(target), None
+
+
+# ------------------------------------------------------------------------------- glTF
+
+def gltf_material_textures(doc: dict, mesh_path: Path, glb_bin: bytes | None
+                           ) -> list[MaterialTextures]:
+    """The textures of each material of glTF document `doc` (index order): its
+    ``pbrMetallicRoughness.baseColorTexture`` and ``normalTexture`` as `TextureRef`s.
+    `glb_bin` is a GLB's BIN chunk (buffer 0 without a URI), or None. Malformed
+    entries give a `TextureRef` with a problem, never an exception."""
+    out = []
+    materials = doc.get("materials", [])
+    for mat in materials if isinstance(materials, list) else []:
+        if not isinstance(mat, dict):
+            out.append(MaterialTextures())
+            continue
+        pbr = mat.get("pbrMetallicRoughness", {})
+        base = pbr.get("baseColorTexture") if isinstance(pbr, dict) else None
+        out.append(MaterialTextures(
+            _gltf_texture(doc, base, mesh_path, glb_bin),
+            _gltf_texture(doc, mat.get("normalTexture"), mesh_path, glb_bin)))
+    return out
+
+
+def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
+                  ) -> TextureRef | None:
+    """A glTF textureInfo (``{"index": i, "texCoord": k, "scale": s}``) as a
+    `TextureRef`, or None when there is none."""
+    if not isinstance(info, dict) or "index" not in info:
+        return None
+    mesh = str(mesh_path)
+    tex_coord = info.get("texCoord", 0)
+    scale = info.get("scale", 1.0)
+    tex_coord = tex_coord if isinstance(tex_coord, int) else -1
+    scale = float(scale) if isinstance(scale, (int, float)) else 1.0
+    ref = f"texture {info['index']}"
+    try:
+        texture = doc["textures"][info["index"]]
+        source = texture["source"]
+        image = doc["images"][source]
+    except (KeyError, IndexError, TypeError):
+        return TextureRef(mesh, ref, problem="the file's textures or images do not hold it",
+                          tex_coord=tex_coord, scale=scale)
+    if not isinstance(image, dict):
+        return TextureRef(mesh, ref, problem="its image is not an object",
+                          tex_coord=tex_coord, scale=scale)
+    mime = image.get("mimeType", "")
+    if "uri" in image and isinstance(image["uri"], str):
+        uri = image["uri"]
+        if uri.startswith("data:"):
+            head, _, payload = uri.partition(",")
+            try:
+                data = (base64.b64decode(payload, validate=False) if ";base64" in head
+                        else unquote(payload).encode("latin-1"))
+            except (ValueError, UnicodeEncodeError):
+                return TextureRef(mesh, f"image {source} (data URI)",
+                                  problem="its data URI does not decode",
+                                  tex_coord=tex_coord, scale=scale)
+            return TextureRef(mesh, f"image {source} ({head[5:].split(';')[0]}, embedded)",
+                              data=data, tex_coord=tex_coord, scale=scale)
+        path, problem = inside_folder(mesh_path.parent, unquote(uri))
+        return TextureRef(mesh, uri, path=path, problem=problem, tex_coord=tex_coord,
+                          scale=scale)
+    view = image.get("bufferView")
+    try:
+        bv = doc["bufferViews"][view]
+        start, length = int(bv.get("byteOffset", 0)), int(bv["byteLength"])
+        buffer = doc["buffers"][bv["buffer"]]
+    except (KeyError, IndexError, TypeError, ValueError):
+        return TextureRef(mesh, f"image {source}", problem="it names no image data",
+                          tex_coord=tex_coord, scale=scale)
+    ref = f"image {source} ({mime or 'image'}, embedded)"
+    uri = buffer.get("uri") if isinstance(buffer, dict) else None
+    if uri is None:
+        if glb_bin is None or start + length > len(glb_bin):
+            return TextureRef(mesh, ref, problem="its buffer view lies outside the "
+                              "file's binary chunk", tex_coord=tex_coord, scale=scale)
+        return TextureRef(mesh, ref, data=glb_bin[start: start + length],
+                          tex_coord=tex_coord, scale=scale)
+    if not isinstance(uri, str) or uri.startswith("data:"):
+        return TextureRef(mesh, ref, problem="an image in a data-URI buffer, which "
+                          "bakecli does not read", tex_coord=tex_coord, scale=scale)
+    path, problem = inside_folder(mesh_path.parent, unquote(uri))
+    return TextureRef(mesh, ref, path=path, offset=start, length=length, problem=problem,
+                      tex_coord=tex_coord, scale=scale)
+
+
+# -------------------------------------------------------------------------------- MTL
+
+#: MTL statements naming the maps bakecli reads: the diffuse colour, and the normal map.
+_MTL_COLOR = ("map_kd",)
+_MTL_NORMAL = ("norm", "map_bump", "bump", "map_normal")
+
+
+def mtl_path(obj_text: str, obj_path: Path) -> Path | None:
+    """The material library an OBJ's ``mtllib`` line names, when it is a file inside the
+    OBJ's folder (else None: no library, or one bakecli does not read)."""
+    m = re.search(r"^[ \t]*mtllib[ \t]+([^\r\n]+)", obj_text, re.M)
+    if m is None:
+        return None
+    path, _ = inside_folder(obj_path.parent, m.group(1).strip())
+    return Path(path) if path else None
+
+
+def mtl_material_names(mtl: Path) -> list[str]:
+    """The distinct material names of an MTL file's ``newmtl`` lines, in file order."""
+    names: dict[str, None] = {}
+    for line in _mtl_lines(mtl):
+        words = line.split(None, 1)
+        if len(words) == 2 and words[0].lower() == "newmtl":
+            names.setdefault(words[1].strip(), None)
+    return list(names)
+
+
+def mtl_textures(mtl: Path) -> dict[str, MaterialTextures]:
+    """The textures of each material of an MTL file: ``map_Kd`` (sRGB colour) and the
+    normal map (``norm``, ``map_Bump``, ``bump``; ``-bm`` its scale), each a file
+    inside the MTL's folder (a `TextureRef` with a problem when it is not)."""
+    out: dict[str, dict] = {}
+    current = None
+    for line in _mtl_lines(mtl):
+        words = line.split()
+        if not words:
+            continue
+        key = words[0].lower()
+        if key == "newmtl":
+            current = out.setdefault(" ".join(words[1:]), {})
+        elif current is not None and key in _MTL_COLOR + _MTL_NORMAL and len(words) > 1:
+            name, scale = _mtl_map_file(words[1:])
+            path, problem = inside_folder(mtl.parent, name)
+            ref = TextureRef(str(mtl), name, path=path, problem=problem, scale=scale)
+            slot = "base_color" if key in _MTL_COLOR else "normal"
+            current.setdefault(slot, ref)
+    return {name: MaterialTextures(**slots) for name, slots in out.items()}
+
+
+#: MTL map options and how many values follow each (the file name comes after them).
+_MTL_OPTIONS = {"-blendu": 1, "-blendv": 1, "-boost": 1, "-mm": 2, "-o": 3, "-s": 3,
+                "-t": 3, "-texres": 1, "-clamp": 1, "-bm": 1, "-imfchan": 1, "-type": 1,
+                "-cc": 1}
+
+
+def _mtl_map_file(words: list[str]) -> tuple[str, float]:
+    """(file name, -bm scale) of a map statement's words after its keyword: options
+    skipped, the rest joined (names with spaces)."""
+    scale, i = 1.0, 0
+    while i < len(words) and words[i].lower() in _MTL_OPTIONS:
+        n = _MTL_OPTIONS[words[i].lower()]
+        if words[i].lower() == "-bm" and i + 1 < len(words):
+            try:
+                scale = float(words[i + 1])
+            except ValueError:
+                pass
+        i += 1 + n
+    return " ".join(words[i:]), scale
+
+
+def _mtl_lines(mtl: Path) -> list[str]:
+    """The lines of an MTL file (at most 16 MiB: it is text a tool writes), decoded
+    leniently; [] when it cannot be read."""
+    try:
+        with open(mtl, "rb") as fh:
+            data = fh.read(16 * 2**20)
+    except OSError:
+        return []
+    return data.decode("utf-8", "replace").splitlines()
