@@ -79,7 +79,7 @@ def gltf_occlusion_texture(result: BakeResult) -> tuple[bytes | None, dict]:
     settings.update({"format": "png", "bit_depth": depth, "exr_compression": "zip"})
     pixels, meta = encode_map(
         "ao", result.maps["ao"], fmt="png", bit_depth=depth,
-        extra=map_extras(result.plan)["ao"],
+        extra=map_extras(result.plan, result.recorded)["ao"],
         settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")))
     return png_bytes(pixels, meta), {"occlusion_texture": {"map": "ao", "bit_depth": depth}}
 
@@ -145,11 +145,13 @@ def png_height_range(result: BakeResult) -> tuple[float, float] | None:
     return height_range(result)
 
 
-def map_extras(plan: BakePlan) -> dict[str, dict]:
+def map_extras(plan: BakePlan, measured: dict[str, dict] | None = None
+               ) -> dict[str, dict]:
     """Map name -> the ``bakecli:`` attributes its file carries besides the settings and
     its codec's own (`MapKind.records`: the tangent-space conventions, the reach, the
     secondary rays' count per sample, distance and occluders, all from the plan;
-    `MapKind.units`, `MapKind.definition`)."""
+    `MapKind.units`, `MapKind.definition`; and what a kind measured over the whole
+    asset, `measured`: `BakeResult.recorded`)."""
     fr, reach, sec = plan.frame, plan.reach, plan.secondary
     recorded = {
         "conventions": conventions_metadata(fr.y_down, fr.bitangent, fr.tangent_basis),
@@ -167,15 +169,18 @@ def map_extras(plan: BakePlan) -> dict[str, dict]:
             extras[kind.name]["units"] = kind.units
         if kind.definition is not None:
             extras[kind.name]["definition"] = kind.definition
+        extras[kind.name].update((measured or {}).get(kind.name, {}))
     return extras
 
 
-def map_encoder(plan: BakePlan, png_range: tuple[float, float] | None = None):
+def map_encoder(plan: BakePlan, png_range: tuple[float, float] | None = None,
+                recorded: dict[str, dict] | None = None):
     """encode(map name, rows) -> (stored pixels, metadata) as `write_outputs` writes the
     maps: for a streaming bake (mapstream.MapStream), which encodes row bands. A PNG
-    height map needs `png_range` (the data range is known only after the bake)."""
+    height map needs `png_range` (the data range is known only after the bake);
+    `recorded` is `BakeResult.recorded` (known before the tiles)."""
     enc = plan.encoding
-    extras = map_extras(plan)
+    extras = map_extras(plan, recorded)
 
     def encode(name: str, rows: np.ndarray) -> tuple[np.ndarray, dict[str, str]]:
         return encode_map(name, rows, fmt=enc.format, bit_depth=enc.bit_depth,
@@ -191,7 +196,7 @@ def write_outputs(result: BakeResult, out_dir: Path, unwrapped: bool,
     `streamed`: maps a streaming bake has written already (name -> path), listed in
     the paths in their place but not written again."""
     st = result.settings
-    extras = map_extras(result.plan)
+    extras = map_extras(result.plan, result.recorded)
     streamed = streamed or {}
     jobs: list[tuple[Path, str, dict]] = []
     png_range = png_height_range(result)
@@ -269,11 +274,13 @@ def write_debug_maps(result: BakeResult, out_dir: Path) -> list[str]:
 
 
 def open_stream(files: contextlib.ExitStack, acc: Accumulator, low: MeshArrays,
-                out_dir: str | os.PathLike | None, plan: BakePlan) -> MapStream | None:
+                out_dir: str | os.PathLike | None, plan: BakePlan,
+                recorded: dict[str, dict] | None = None) -> MapStream | None:
     """The `mapstream.MapStream` of a streaming bake, inside an atomic batch entered on
     `files` (so its maps and the bake's other files are renamed into place together),
     or None when the bake streams no map: the accumulator's `RowStore`s, each padded
-    from its kind's sources (`Accumulator.padding_sources`)."""
+    from its kind's sources (`Accumulator.padding_sources`); `recorded` as
+    `BakeResult.recorded`."""
     stores = acc.stores
     if not stores or out_dir is None:
         return None
@@ -286,7 +293,8 @@ def open_stream(files: contextlib.ExitStack, acc: Accumulator, low: MeshArrays,
              for name in stores}
     return files.enter_context(MapStream(
         stores, acc.padding_sources(list(stores)), plan.padding, paths,
-        map_encoder(plan, plan.encoding.height_range), plan.encoding.compression))
+        map_encoder(plan, plan.encoding.height_range, recorded),
+        plan.encoding.compression))
 
 
 @contextlib.contextmanager

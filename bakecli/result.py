@@ -35,6 +35,9 @@ class BakeResult:
         "rays" (H, W) uint8 per-texel codes (`raydebug.DEBUG_CODES`) and "ray-length"
         (H, W) float32, the mean reach of the texel's rays in object units (front + rear,
         or cage distance + rear); 0 where no UV covers the texel.
+    recorded : map name -> what its kind measured over the whole asset before the tiles
+        and its file records (`hitattrs.CornerValues.records`: decode terms, a box, a
+        scale), for the kinds that interpolate the high-poly's attributes.
     """
 
     maps: dict[str, np.ndarray]
@@ -47,3 +50,4 @@ class BakeResult:
     debug: dict[str, np.ndarray] = field(default_factory=dict)
     frames: LowFrames | None = None
     plan: BakePlan | None = None
+    recorded: dict[str, dict[str, Any]] = field(default_factory=dict)

@@ -11,6 +11,8 @@ Conventions
   with ``det = T . cross(B, N)``. The y component is negated for DirectX (`y_down`).
 - Height: signed distance from the low-poly surface to the hit along the ray, object
   units, positive outward (the hit lies outside the low-poly).
+- Hit attributes: the high-poly's per-corner table (hitattrs.py) at Embree's (u, v) on
+  the hit triangle, every channel (`add_hit_attributes`).
 """
 
 from __future__ import annotations
@@ -129,6 +131,7 @@ def accumulate_samples(
     frame_n: np.ndarray, frame_t: np.ndarray | None, frame_s: np.ndarray | None,
     frame_b: np.ndarray | None, sums: dict[str, np.ndarray], count: np.ndarray, *,
     per_vertex_bitangent: bool = False, y_down: bool = False,
+    attr_table: np.ndarray | None = None, attr_sums: np.ndarray | None = None,
 ) -> None:
     """Shade the hit samples and add them into per-texel sums (compiled; in place).
 
@@ -139,20 +142,25 @@ def accumulate_samples(
     what a sample contributes (`maps.kind.OBJECT_NORMAL`, `TANGENT_NORMAL`: (n_tex, 3)
     float32; `HEIGHT`: (n_tex,) float32) to the arrays it is added into; count (n_tex,)
     counts the hit samples per texel. The normals added are unit vectors (the caller
-    renormalises the sums), exactly `object_to_tangent`'s.
+    renormalises the sums), exactly `object_to_tangent`'s. attr_table (Fh, 3, C) float32
+    and attr_sums (n_tex, C) float32: the hit attributes' table and the tile's scratch
+    sums (`hitattrs.HitAttributes`; None: none interpolated).
     """
     _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, *shade_arguments(
         high_normals, frame_n, frame_t, frame_s, frame_b, sums, count,
-        per_vertex_bitangent, y_down))
+        per_vertex_bitangent, y_down, attr_table, attr_sums))
 
 
 def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
                     frame_t: np.ndarray | None, frame_s: np.ndarray | None,
                     frame_b: np.ndarray | None, sums: dict[str, np.ndarray],
-                    count: np.ndarray, per_vertex_bitangent: bool, y_down: bool) -> tuple:
+                    count: np.ndarray, per_vertex_bitangent: bool, y_down: bool,
+                    attr_table: np.ndarray | None = None,
+                    attr_sums: np.ndarray | None = None) -> tuple:
     """The trailing arguments of the shading kernels (`_shade_kernel`, the fused tile
     pass), in order: the frames and sums the requested maps need, stand-ins for the
-    others."""
+    others; last the hit attributes' (F, 3, C) table, whether any is wanted and the
+    tile's (n_tex, C) scratch sums (hitattrs.py), stand-ins when `attr_sums` is None."""
     dummy3 = np.zeros((1, 3), np.float32)
     dummy1 = np.zeros(1, np.float32)
     want_obj = OBJECT_NORMAL in sums
@@ -167,13 +175,21 @@ def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
             frame_b if want_tan else frame_n,
             want_obj, want_tan, want_h, per_vertex_bitangent, y_down,
             sums.get(OBJECT_NORMAL, dummy3), sums.get(TANGENT_NORMAL, dummy3),
-            sums.get(HEIGHT, dummy1), count)
+            sums.get(HEIGHT, dummy1), count,
+            *(_NO_ATTRIBUTE if attr_sums is None or attr_table is None
+              else (attr_table, True, attr_sums)))
+
+
+#: The stand-ins of the hit attributes' arguments: the (1, 3, 1) table, not wanted,
+#: (1, 1) sums; the same types as real ones, so one compiled kernel serves every bake.
+_NO_ATTRIBUTE = (np.zeros((1, 3, 1), np.float32), False, np.zeros((1, 1), np.float32))
 
 
 @njit(cache=True, nogil=True)
 def _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, high_normals,
                   frame_n, frame_t, frame_s, frame_b, want_obj, want_tan, want_h,
-                  per_vertex_b, y_down, sum_obj, sum_tan, sum_h, count):  # pragma: no cover
+                  per_vertex_b, y_down, sum_obj, sum_tan, sum_h, count, attr_table,
+                  want_attr, sum_attr):  # pragma: no cover
     for i in range(face.shape[0]):
         hf = hit_face[i]
         if hf < 0:
@@ -182,6 +198,8 @@ def _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, high_normal
         count[k] += 1
         if want_h:
             sum_h[k] += height[i]
+        if want_attr:
+            add_hit_attributes(sum_attr, k, attr_table, hf, hit_u[i], hit_v[i])
         if not (want_obj or want_tan):
             continue
         n0, n1, n2, t0, t1, t2 = sample_normals(
@@ -195,6 +213,16 @@ def _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, high_normal
             sum_tan[k, 0] += t0
             sum_tan[k, 1] += t1
             sum_tan[k, 2] += t2
+
+
+@device
+def add_hit_attributes(sum_attr, k, table, hf, u, v):  # pragma: no cover
+    """Add the per-corner `table` (F, 3, C) at Embree's (u, v) of high-poly face hf,
+    weights (1 - u - v, u, v) of corners 0, 1, 2, into row k of `sum_attr` (n, C): every
+    channel (hitattrs.py). The one expression of both paths, so they agree bit for bit."""
+    w0 = 1.0 - u - v
+    for c in range(table.shape[2]):
+        sum_attr[k, c] += w0 * table[hf, 0, c] + u * table[hf, 1, c] + v * table[hf, 2, c]
 
 
 @device

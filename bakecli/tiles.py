@@ -26,6 +26,7 @@ import numpy as np
 
 from .accumulate import Accumulator, settle_cancelled
 from .frames import LowFrames
+from .hitattrs import NO_ATTRIBUTES, HitAttributes
 from .maps.kind import COUNTS
 from .plan import BakePlan, Frame, Reach, Secondary, Tracing
 from .rasterize import TriangleIndex, rasterize_tile, ray_order
@@ -101,7 +102,9 @@ class Tracer:
     per-corner high-poly normals (any (F, 3, 3) float32 array when nothing is shaded).
     secondary : the secondary rays (`plan.Secondary`, or None: none cast); occluders,
     face_normals : with them, the scene that occludes each bake group's samples and the
-    high-poly's (F, 3) geometric normals (`scenes.HighPoly`).
+    high-poly's (F, 3) geometric normals (`scenes.HighPoly`). attributes : the
+    high-poly's per-corner attributes interpolated at the hits (`hitattrs.HitAttributes`),
+    summed into the `sums` of their kinds' `MapKind.sample_key`s.
     """
 
     frames: LowFrames
@@ -115,6 +118,7 @@ class Tracer:
     secondary: Secondary | None = None
     occluders: list | None = None
     face_normals: np.ndarray | None = None
+    attributes: HitAttributes = NO_ATTRIBUTES
 
     def trace(self, face_img: np.ndarray, bary_img: np.ndarray,
               sums: dict[str, np.ndarray], count: np.ndarray, covered: np.ndarray,
@@ -131,11 +135,19 @@ class Tracer:
         (stage -> seconds in this thread), "debug" ((rows * W,) uint8 --debug-rays codes
         or None), "reach" ((rows * W,) float32 mean ray reach of the covered texels, or
         None): the last two with --debug-rays only}."""
+        attrs = self.attributes
+        scratch = (attrs.tile_sums(len(count)) if any(key in sums for key in attrs.slices)
+                   else None)
         if self.fused:
-            return self._trace_fused(face_img, bary_img, sums, count, covered)
-        return self._trace_staged(face_img, bary_img, sums, count, covered, texel_base)
+            res = self._trace_fused(face_img, bary_img, sums, count, covered, scratch)
+        else:
+            res = self._trace_staged(face_img, bary_img, sums, count, covered, texel_base,
+                                     scratch)
+        if scratch is not None:
+            attrs.split_sums(scratch, sums)
+        return res
 
-    def _trace_fused(self, face_img, bary_img, sums, count, covered) -> dict:
+    def _trace_fused(self, face_img, bary_img, sums, count, covered, scratch) -> dict:
         """Ray, trace and shade in one compiled pass (tilepass.py)."""
         from .tilepass import bake_tile
 
@@ -143,7 +155,8 @@ class Tracer:
         res = bake_tile(face_img, bary_img, self.scenes[0], self.frames, self.reach.front,
                         self.reach.rear, self.high_normals, sums, count, covered,
                         per_vertex_bitangent=self.frame.bitangent == "per-vertex",
-                        y_down=self.frame.y_down, rule=RULES[self.tracing.hit])
+                        y_down=self.frame.y_down, rule=RULES[self.tracing.hit],
+                        attr_table=self.attributes.table, attr_sums=scratch)
         elapsed = time.perf_counter() - t0
         ray_s = res.pop("ray_seconds")
         # shading includes making the rays
@@ -151,7 +164,7 @@ class Tracer:
                 "debug": None, "reach": None}
 
     def _trace_staged(self, face_img, bary_img, sums, count, covered,
-                      texel_base: int = 0) -> dict:
+                      texel_base: int = 0, scratch: np.ndarray | None = None) -> dict:
         """Each stage over the whole tile's arrays (every hit rule and bake group), then
         the secondary rays from the hits where a map kind needs them."""
         from .raygen import make_rays
@@ -208,7 +221,7 @@ class Tracer:
             texel, face, bary, hit_face, hit_u, hit_v, height, self.high_normals,
             fr.normal, fr.tangent, fr.sign, fr.bitangent, sums, count,
             per_vertex_bitangent=self.frame.bitangent == "per-vertex",
-            y_down=self.frame.y_down)
+            y_down=self.frame.y_down, attr_table=self.attributes.table, attr_sums=scratch)
         covered[texel] = True
         ok = hit_face >= 0
         if self.secondary is not None and self.secondary.wanted:
@@ -264,13 +277,14 @@ def make_tracer(frames: LowFrames, scenes: list, face_scene: np.ndarray,
                 high_normals: np.ndarray, reach: Reach, tracing: Tracing,
                 frame: Frame, secondary: Secondary | None = None,
                 occluders: list | None = None,
-                face_normals: np.ndarray | None = None) -> Tracer:
+                face_normals: np.ndarray | None = None,
+                attributes: HitAttributes = NO_ATTRIBUTES) -> Tracer:
     """The `Tracer` of a bake: the fused pass where it applies (and `FUSED_PASS`); with
     `secondary` rays wanted, the staged path, which casts them from its hit arrays."""
     wanted = secondary is not None and secondary.wanted
     return Tracer(frames, scenes, face_scene, high_normals, reach, tracing, frame,
                   FUSED_PASS and not wanted and fused_pass_applies(scenes, tracing),
-                  secondary, occluders, face_normals)
+                  secondary, occluders, face_normals, attributes)
 
 
 def mean_reach(texel: np.ndarray, tmax: np.ndarray, n_tex: int) -> np.ndarray:
@@ -302,9 +316,9 @@ class TileBaker:
         first = {}
         for k in plan.kinds:
             if k.sample != COUNTS:
-                first.setdefault(k.sample, k.name)
+                first.setdefault(k.sample_key, k.name)
         self.sharing = [k.name for k in plan.kinds
-                        if k.sample != COUNTS and first[k.sample] != k.name]
+                        if k.sample != COUNTS and first[k.sample_key] != k.name]
         self.acc = acc
         self.repaired = acc.cancel_repaired()
         self.timings: dict[str, float] = {}
@@ -360,7 +374,7 @@ class TileBaker:
 
     def _tile_sums(self, rows: slice, n_tex: int) -> dict[str, np.ndarray]:
         """The tile's rows of the sums the shading kernels add samples into, by what each
-        sample contributes (`MapKind.sample`), flat: (n_tex, 3) vectors or (n_tex,)
+        sample contributes (`MapKind.sample_key`), flat: (n_tex, 3) vectors or (n_tex,)
         values; every map's rows are written with zeros first (`_touch`). A kind whose
         sample another kind of the bake takes already is filled from that one's sums
         after tracing (`_share_sums`)."""
@@ -369,18 +383,18 @@ class TileBaker:
             block = s[rows]
             _touch(block)
             kind = self.acc.kinds[name]
-            if kind.sample != COUNTS and kind.sample not in sums:
-                sums[kind.sample] = (block.reshape(n_tex) if kind.channels == 1
-                                     else block.reshape(n_tex, -1))
+            if kind.sample != COUNTS and kind.sample_key not in sums:
+                sums[kind.sample_key] = (block.reshape(n_tex) if kind.channels == 1
+                                         else block.reshape(n_tex, -1))
         return sums
 
     def _share_sums(self, rows: slice, sums: dict[str, np.ndarray]) -> None:
         """Copy the traced sums of a sample into the rows of every further kind that
         takes the same sample (the kernels sum each sample once)."""
         for name in self.sharing:
+            key = self.acc.kinds[name].sample_key
             block = self.acc.sums[name][rows]
-            block.reshape(sums[self.acc.kinds[name].sample].shape)[:] = sums[
-                self.acc.kinds[name].sample]
+            block.reshape(sums[key].shape)[:] = sums[key]
 
     def _fill_counted(self, rows: slice, count: np.ndarray, face_img: np.ndarray) -> None:
         """Write the tile's rows of the maps made from counts (`MapKind.from_counts`):

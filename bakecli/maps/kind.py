@@ -10,16 +10,18 @@ What a sample contributes (`MapKind.sample`) is one of the values the tile pass
 computes at each primary hit (`SAMPLES`): the high-poly's object-space normal, the same
 in the low-poly's MikkTSpace frame, the height along the ray; a value of the secondary
 rays cast from that hit (`SECONDARY`: occlusion, bent normals, thickness; secondary.py);
-or, for kinds made from the texel's counts alone, nothing per sample (`COUNTS`: the tile
-hands the kind the number of its samples that hit and the number it cast,
-`MapKind.from_counts`).
+a per-corner attribute of the high-poly interpolated at the hit with Embree's
+barycentrics on the hit triangle (`HIT_ATTRIBUTE`: the kind's `MapKind.corner_values`
+makes the attribute; hitattrs.py); or, for kinds made from the texel's counts alone,
+nothing per sample (`COUNTS`: the tile hands the kind the number of its samples that hit
+and the number it cast, `MapKind.from_counts`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from .codecs import Codec
 
@@ -42,7 +44,11 @@ BENT_OBJECT = "bent-object"
 BENT_TANGENT = "bent-tangent"
 THICKNESS = "thickness"
 SECONDARY = (AO, BENT_OBJECT, BENT_TANGENT, THICKNESS)
-SAMPLES = (OBJECT_NORMAL, TANGENT_NORMAL, HEIGHT, COUNTS, *SECONDARY)
+#: A per-corner attribute of the high-poly (`MapKind.corner_values`) interpolated at the
+#: primary hit with Embree's (u, v) on the hit triangle (hitattrs.py): position,
+#: curvature, vertex colours. Its sums are keyed by `MapKind.sample_key`.
+HIT_ATTRIBUTE = "hit-attribute"
+SAMPLES = (OBJECT_NORMAL, TANGENT_NORMAL, HEIGHT, COUNTS, *SECONDARY, HIT_ATTRIBUTE)
 
 #: How a texel's samples combine: the renormalised sum (a mean direction), the mean, or
 #: nothing (the value is final when the tile writes it: `COUNTS` kinds).
@@ -64,6 +70,21 @@ RECORDS = ("conventions", "reach", "occlusion", "thickness")
 
 
 @dataclass(frozen=True)
+class CornerValues:
+    """What a `HIT_ATTRIBUTE` kind's `MapKind.corner_values` returns (hitattrs.py).
+
+    values : (F, 3, C) float32 per-corner values over the high-poly's faces as baked, C
+        the kind's channels: what a hit interpolates, in the map's stored units.
+    records : the ``bakecli:`` attributes (keys without the prefix) the kind's file
+        records besides its settings: the decode terms (`hitattrs.decode_records`) and
+        whatever the kind measured over the whole asset (a box, a scale).
+    """
+
+    values: Any
+    records: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class MapKind:
     """One map kind.
 
@@ -82,6 +103,13 @@ class MapKind:
     combine : how a texel's samples combine (`COMBINES`).
     from_counts : for `COUNTS` kinds, (hits, samples) per texel -> the texel's values;
         called with int arrays of the tile's texels, samples > 0 where covered.
+    corner_values : for `HIT_ATTRIBUTE` kinds, (the high-poly as baked, a
+        `mesh.meshio.MeshArrays`; the bake's `settings.BakeSettings`) -> `CornerValues`:
+        the (F, 3, channels) float32 per-corner values a hit interpolates (in the map's
+        stored units) and what the file records about them; called once per bake,
+        before the tiles. (Typed loosely: this module may not import either.)
+    attribute : for `HIT_ATTRIBUTE` kinds, the attribute's name ("position"): kinds
+        with one attribute share its sums (`sample_key`).
     padding_from : `FROM_HIT` or `FROM_COVERED`.
     records : what the file records besides the settings (of `RECORDS`; by default the
         conventions and the reach).
@@ -106,6 +134,8 @@ class MapKind:
     sample: str
     combine: str
     from_counts: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    corner_values: Callable[[Any, Any], CornerValues] | None = None
+    attribute: str | None = None
     padding_from: str = FROM_HIT
     records: tuple[str, ...] = ("conventions", "reach")
     units: str | None = None
@@ -122,6 +152,10 @@ class MapKind:
             raise ValueError(f"{self.name}: combine {self.combine!r} is not one of {COMBINES}")
         if (self.sample == COUNTS) != (self.from_counts is not None):
             raise ValueError(f"{self.name}: from_counts goes with sample {COUNTS!r}")
+        if (self.sample == HIT_ATTRIBUTE) != (self.corner_values is not None) or (
+                self.sample == HIT_ATTRIBUTE) != (self.attribute is not None):
+            raise ValueError(f"{self.name}: corner_values and attribute go with sample "
+                             f"{HIT_ATTRIBUTE!r}")
         if (self.sample == COUNTS) != (self.combine == FINAL):
             raise ValueError(f"{self.name}: combine {FINAL!r} goes with sample {COUNTS!r} "
                              "(the tile writes the value; other kinds combine samples)")
@@ -138,6 +172,14 @@ class MapKind:
         """The (H, W) or (H, W, C) shape of this kind's map of `size` (width, height)."""
         w, h = size
         return (h, w) if self.channels == 1 else (h, w, self.channels)
+
+    @property
+    def sample_key(self) -> str:
+        """The key of the tile's sums this kind's samples are added into: its `sample`,
+        or ``hit-attribute:<attribute>`` for a `HIT_ATTRIBUTE` kind."""
+        if self.sample == HIT_ATTRIBUTE:
+            return f"{HIT_ATTRIBUTE}:{self.attribute}"
+        return self.sample
 
     @property
     def secondary(self) -> bool:
