@@ -115,7 +115,7 @@ COMPARE_BYTES_PER_TEXEL = 24
 def nonfinite_texels(m: MapFile) -> np.ndarray:
     """(H, W) bool: texels of `m` holding a NaN or an infinity (in any component)."""
     bad = ~np.isfinite(m.values)
-    return bad.any(axis=-1) if m.kind == "normal" else bad
+    return bad.any(axis=-1) if bad.ndim == 3 else bad
 
 
 def mesh_mask(mesh_path: str | os.PathLike, size: tuple[int, int]) -> np.ndarray:
@@ -172,6 +172,10 @@ def compare_maps(
     if baked.kind == "normal":
         err = angle_error(baked.values, reference.values)
         units = "degrees"
+    elif baked.kind == "color":  # the largest channel difference, linear RGB
+        with np.errstate(invalid="ignore", over="ignore"):
+            err = np.abs(baked.values - reference.values).max(axis=-1).astype(np.float32)
+        units = "linear RGB"
     else:  # heights (object units) and unit maps (values in [0, 1])
         with np.errstate(invalid="ignore", over="ignore"):
             err = np.abs(baked.values - reference.values).astype(np.float32)

@@ -33,7 +33,8 @@ from .normals import normalize, vertex_normals
 from .normals import ray_normals as ray_normals_of
 from .shading import bitangents, interpolate
 
-__all__ = ["LowFrames", "low_frames", "shading_normals", "vertex_tangents", "with_normals"]
+__all__ = ["LowFrames", "corner_frames", "low_frames", "shading_normals", "vertex_tangents",
+           "with_normals"]
 
 
 @dataclass
@@ -127,14 +128,17 @@ def low_frames(mesh: MeshArrays, *, cage: MeshArrays | None = None,
                 f"vertices and {len(cage.faces)} faces", cage.path or None)
         frames.cage = cage.positions[f].astype(np.float32)
     if tangents:
-        frames.tangent, frames.sign, frames.bitangent = _corner_frames(mesh, frames.normal,
+        frames.tangent, frames.sign, frames.bitangent = corner_frames(mesh, frames.normal,
                                                                        basis)
     return frames
 
 
-def _corner_frames(mesh: MeshArrays, n: np.ndarray, basis: str
+def corner_frames(mesh: MeshArrays, n: np.ndarray, basis: str
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(tangent, sign, bitangent) of every corner, for (F, 3, 3) float32 normals `n`."""
+    """(tangent, sign, bitangent) of every corner of `mesh`, for its (F, 3, 3) float32
+    corner normals `n`: MikkTSpace tangents (`tangents.corner_tangents`) with sliver
+    triangles repaired (`_repair_tangents`); the low-poly's frames, and the high-poly's
+    for its normal map (hightextures.py)."""
     if mesh.uvs is None:
         raise InputError("low-poly has no UVs: a tangent frame needs them",
                          mesh.path or None)

@@ -124,11 +124,14 @@ def describe_map(path: str | os.PathLike) -> dict[str, Any]:
         if decoded.kind == "height" and decoded.units != "object":
             log.warning("%s: no bakecli:height_range metadata; heights read as codes in "
                         "[0, 1]", path)
-        v = decoded.values.reshape(-1, 3 if decoded.kind == "normal" else 1)
+        v = decoded.values.reshape(-1, 3 if decoded.values.ndim == 3 else 1)
         info["kind"] = decoded.kind
         if decoded.kind == "normal":
             info["normal_encoding"] = decoded.encoding
             info["decoded_ranges"] = {a: finite_range(v[:, i]) for i, a in enumerate("xyz")}
+        elif decoded.kind == "color":  # linear RGB
+            info["colorspace"] = meta.get("bakecli:colorspace", "")
+            info["decoded_ranges"] = {a: finite_range(v[:, i]) for i, a in enumerate("rgb")}
         else:
             # one channel: a height (object units) or a unit map's value in [0, 1]
             label = "height" if decoded.kind == "height" else "value"

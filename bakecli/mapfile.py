@@ -61,6 +61,7 @@ from .maps import KINDS, kind_of
 from .maps.codecs import (
     NORMAL_ENCODING_KEY,
     NORMAL_ENCODING_TAGS,
+    decode_color,
     decode_normals,
     decode_unit,
     encode_normals,
@@ -176,9 +177,10 @@ class MapFile:
     values : (H, W, 3) float32 normal vectors (not renormalised, the file's green
         direction), (H, W) float32 heights: object units, or codes in [0, 1] for an
         8/16-bit map without ``bakecli:height_range`` (`units` "normalised"), or (H, W)
-        float32 values in [0, 1] of a "unit" map (`units` the kind's).
-    kind : the codec family the map decodes as (`maps.codecs`): "normal", "height" or
-        "unit".
+        float32 values in [0, 1] of a "unit" map (`units` the kind's), or (H, W, 3)
+        float32 linear RGB of a "color" map (`units` its stored colour space).
+    kind : the codec family the map decodes as (`maps.codecs`): "normal", "height",
+        "unit" or "color".
     map_name : ``bakecli:map`` ("normal-tangent", "normal-object", "height", ...), or "".
     meta : every attribute of the file, as strings; `settings` the parsed bake settings.
     is_float : float pixels (EXR); `bits` the integer bit depth (8, 16), 0 for float.
@@ -219,6 +221,8 @@ class MapFile:
         """The values a texel no UV triangle covers decodes to in this file (`BACKGROUNDS`
         after the file's quantisation): one per map this file can be, (3,) or () float32
         each (a normal map without ``bakecli:map`` may be either space)."""
+        if self.kind == "color":
+            return [self.stored(np.float32(kind_of(self.map_name).background))]
         if self.kind != "normal":
             kind = kind_of(self.map_name)
             return [self.stored(kind.background[0] if kind else 0.0)]
@@ -231,12 +235,17 @@ class MapFile:
         fg = np.ones(self.values.shape[:2], bool)
         for bg in self.backgrounds():
             same = self.values == bg
-            fg &= ~(same.all(axis=-1) if self.kind == "normal" else same)
+            fg &= ~(same.all(axis=-1) if self.values.ndim == 3 else same)
         return fg
 
     def stored(self, value: np.ndarray | float) -> np.ndarray:
         """`value` (a vector, a height or a unit value) as this file would store and
         decode it: the bake's background after the file's quantisation, for instance."""
+        if self.kind == "color":  # the kind's background after this file's encoding
+            kind = kind_of(self.map_name)
+            px = kind.codec.encode(np.asarray(value, np.float32)[None, None],
+                                   "exr" if self.is_float else "png", self.bits or 32)[0]
+            return decode_color(px, self.is_float, self.meta.get("bakecli:colorspace"))[0, 0]
         if self.kind == "normal":
             px = encode_normals(np.asarray(value, np.float32)[None, None],
                                 "exr" if self.is_float else "png", self.bits or 32,
@@ -318,6 +327,14 @@ def decode_map(path: str | os.PathLike, pixels: np.ndarray, meta: dict[str, str]
             y_down=bool(recorded.y_down), bitangent=recorded.bitangent or "per-pixel",
             tangent_basis=recorded.tangent_basis or "mikktspace", settings=settings,
             recorded=recorded)
+    if found == "color":
+        if channels < 3:
+            raise InputError(f"a colour map needs 3 channels, this one has {channels}", path)
+        return MapFile(decode_color(pixels, is_float, meta.get("bakecli:colorspace")),
+                       "color", map_name, meta, str(path), is_float, bits,
+                       units=meta.get("bakecli:colorspace", "sRGB" if not is_float
+                                      else "linear") + " (decoded to linear RGB)",
+                       settings=settings)
     plane = pixels[..., 0]
     if found == "unit":
         return MapFile(decode_unit(plane, is_float), "unit", map_name, meta, str(path),

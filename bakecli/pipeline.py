@@ -9,8 +9,9 @@
     low-poly's per-corner frames (positions, shading and ray
     normals, cage, MikkTSpace tangents)
  5. the high-poly's scenes, one per bake group, winding checked;    scenes, winding,
-    its per-corner attributes that hits interpolate (position,      hitattrs
-    curvature, ...)
+    its per-corner attributes that hits interpolate (position,      hitattrs,
+    curvature, ...) and its textures read at the hits (colour,      hightextures
+    normal map)
  6. the tiles of texel rows on a thread pool: rasterise the UV      tiles (rasterize,
     samples, make rays, cast them, shade the hits, sum them into    raygen, raycast,
     the texels and combine them (repairing cancelled normals);      shading, tilepass),
@@ -36,6 +37,7 @@ from .accumulate import Accumulator
 from .atomic import atomic_batch, check_output_folder
 from .errors import BakeFailed
 from .frames import low_frames, with_normals
+from .hightextures import high_textures
 from .hitattrs import hit_attributes
 from .inputs import check_memory, load_inputs
 from .mesh.meshio import MeshArrays
@@ -116,7 +118,9 @@ def bake(
     high_side = prepare_high(low_mesh, high_mesh, frames, plan)
     t0 = lap("bvh", t0)
     attributes = hit_attributes(high_side.mesh, plan.kinds, settings)
-    if attributes.channels:
+    textures = high_textures(high_side.mesh, high_side.normals, plan.kinds, settings)
+    recorded = {**attributes.records, **textures.records}
+    if attributes.channels or textures.records:
         t0 = lap("attributes", t0)
 
     # 6. the tiles
@@ -125,11 +129,12 @@ def bake(
     acc = Accumulator(plan.size, plan.kinds, plan.streamed, plan.tracing.debug_rays)
     tracer = make_tracer(frames, high_side.scenes, high_side.face_scene, high_side.normals,
                          plan.reach, plan.tracing, plan.frame, plan.secondary,
-                         high_side.occluders, high_side.face_normals, attributes)
+                         high_side.occluders, high_side.face_normals, attributes,
+                         textures)
     tile_fn = TileBaker(index, offsets, tracer, plan, acc)
     threads = plan.threads
     with contextlib.ExitStack() as files:
-        stream = open_stream(files, acc, low_mesh, out_dir, plan, attributes.records)
+        stream = open_stream(files, acc, low_mesh, out_dir, plan, recorded)
 
         def tile_done(tile: tuple[int, int], _repaired: int) -> None:
             # in row order, in this thread: pad and write what is complete
@@ -157,7 +162,7 @@ def bake(
         # 8. figures, debug maps, the miss check
         stats = bake_stats(plan, acc, uv_report, unwrapped, high_side.winding_reversed)
         result = BakeResult(maps, acc.covered, acc.hit, stats, settings, low_mesh,
-                            frames=frames, plan=plan, recorded=attributes.records)
+                            frames=frames, plan=plan, recorded=recorded)
         if plan.tracing.debug_rays:
             result.debug = {"rays": acc.debug, "ray-length": acc.reach}
         try:

@@ -43,6 +43,12 @@ BITANGENT_MODES = ("per-pixel", "per-vertex")
 #: Which high-poly geometry occludes the secondary rays (ao, bent normals, thickness) of a
 #: sample: its own bake group's (the parts its normals are baked from), or all of it.
 AO_OCCLUDERS = ("group", "all")
+#: Where an id map's colours come from (--id-from): each high-poly part's name (a mesh,
+#: object or scene node), each face's material name, or the high-poly's vertex colours.
+ID_SOURCES = ("name", "material", "vertex-color")
+#: --high-normal-map's words beside a file name: the high-poly's own normal texture
+#: (glTF normalTexture, OBJ map_Bump / norm) where it has one, or none at all.
+HIGH_NORMAL_MAP_WORDS = ("auto", "off")
 #: --ao-rays: secondary rays per sample, at most this many.
 MAX_AO_RAYS = 4096
 #: The settings only secondary rays read (see `BakeSettings.to_json`).
@@ -304,6 +310,10 @@ class BakeSettings:
     ao_distance: Distance = None  # occlusion reach; None = 10% of the bbox diagonal
     thickness_distance: Distance = None  # thickness cap; None = 60% of the bbox diagonal
     ao_occluders: str = "group"  # AO_OCCLUDERS: the sample's bake group, or all
+    id_from: str = "name"  # ID_SOURCES: the id map's colours from part names, materials, ...
+    texture: str | None = None  # the texture map's source; None = the materials' base colour
+    high_normal_map: str = "auto"  # the high-poly's normal map: auto (its own), off, a file
+    high_normal_y_down: bool = False  # that normal map's green points down (DirectX)
     threads: int | None = None  # worker threads; None = all cores
     groups: bool = True  # match *_low / *_high parts by name (bake groups)
     debug_rays: bool = False  # also write a map of hit / miss / backface per texel
@@ -322,6 +332,16 @@ class BakeSettings:
         _check_choice(self.ray_normals, RAY_NORMALS, "--ray-normals")
         _check_choice(self.hit, HIT_MODES, "--hit")
         _check_choice(self.ao_occluders, AO_OCCLUDERS, "--ao-occluders")
+        _check_choice(self.id_from, ID_SOURCES, "--id-from")
+        if self.high_normal_map is None:
+            object.__setattr__(self, "high_normal_map", "auto")
+        for name in ("texture", "high_normal_map"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, (str, os.PathLike))
+                                      or not str(value)):
+                raise InputError(f"--{name.replace('_', '-')} {value!r} must name a file")
+            if isinstance(value, os.PathLike):
+                object.__setattr__(self, name, os.fspath(value))
         if isinstance(self.ao_rays, bool) or not isinstance(self.ao_rays, int) or not (
                 1 <= self.ao_rays <= MAX_AO_RAYS):
             raise InputError(f"--ao-rays {self.ao_rays!r} must be a whole number of rays "

@@ -23,7 +23,7 @@ import numpy as np
 
 from ._numba import device, njit
 from .barycentric import lerp3, unit3
-from .maps.kind import HEIGHT, OBJECT_NORMAL, TANGENT_NORMAL
+from .maps.kind import HEIGHT, OBJECT_NORMAL, TANGENT_NORMAL, TEXTURE
 from .normals import normalize as normalize_rows  # the one definition (normals.py)
 
 
@@ -132,6 +132,7 @@ def accumulate_samples(
     frame_b: np.ndarray | None, sums: dict[str, np.ndarray], count: np.ndarray, *,
     per_vertex_bitangent: bool = False, y_down: bool = False,
     attr_table: np.ndarray | None = None, attr_sums: np.ndarray | None = None,
+    textures=None,
 ) -> None:
     """Shade the hit samples and add them into per-texel sums (compiled; in place).
 
@@ -144,11 +145,13 @@ def accumulate_samples(
     counts the hit samples per texel. The normals added are unit vectors (the caller
     renormalises the sums), exactly `object_to_tangent`'s. attr_table (Fh, 3, C) float32
     and attr_sums (n_tex, C) float32: the hit attributes' table and the tile's scratch
-    sums (`hitattrs.HitAttributes`; None: none interpolated).
+    sums (`hitattrs.HitAttributes`; None: none interpolated). textures: the high-poly's
+    textures (`hightextures.HighTextures`: the texture map's colour at the hit's UV into
+    `sums[TEXTURE]`, its normal map applied to the normals; None: none).
     """
     _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, *shade_arguments(
         high_normals, frame_n, frame_t, frame_s, frame_b, sums, count,
-        per_vertex_bitangent, y_down, attr_table, attr_sums))
+        per_vertex_bitangent, y_down, attr_table, attr_sums, textures))
 
 
 def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
@@ -156,11 +159,14 @@ def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
                     frame_b: np.ndarray | None, sums: dict[str, np.ndarray],
                     count: np.ndarray, per_vertex_bitangent: bool, y_down: bool,
                     attr_table: np.ndarray | None = None,
-                    attr_sums: np.ndarray | None = None) -> tuple:
+                    attr_sums: np.ndarray | None = None, textures=None) -> tuple:
     """The trailing arguments of the shading kernels (`_shade_kernel`, the fused tile
     pass), in order: the frames and sums the requested maps need, stand-ins for the
-    others; last the hit attributes' (F, 3, C) table, whether any is wanted and the
-    tile's (n_tex, C) scratch sums (hitattrs.py), stand-ins when `attr_sums` is None."""
+    others; the hit attributes' (F, 3, C) table, whether any is wanted and the
+    tile's (n_tex, C) scratch sums (hitattrs.py), stand-ins when `attr_sums` is None;
+    last the high-poly's textures (`hightextures.HighTextures.kernel_arguments`: its
+    arrays, whether the texture map and the normal-map transfer are wanted, and the
+    texture map's (n_tex, 3) sums), stand-ins when `textures` is None."""
     dummy3 = np.zeros((1, 3), np.float32)
     dummy1 = np.zeros(1, np.float32)
     want_obj = OBJECT_NORMAL in sums
@@ -177,7 +183,28 @@ def shade_arguments(high_normals: np.ndarray, frame_n: np.ndarray,
             sums.get(OBJECT_NORMAL, dummy3), sums.get(TANGENT_NORMAL, dummy3),
             sums.get(HEIGHT, dummy1), count,
             *(_NO_ATTRIBUTE if attr_sums is None or attr_table is None
-              else (attr_table, True, attr_sums)))
+              else (attr_table, True, attr_sums)),
+            *_texture_arguments(textures, sums))
+
+
+def _texture_arguments(textures, sums: dict[str, np.ndarray]) -> tuple:
+    """(texture arrays, want_color, want_nmap, color sums) of the kernels: the high's
+    textures (`hightextures.HighTextures`) for a bake that reads them, else stand-ins
+    of the same types (`_NO_TEXTURE_ARRAYS`)."""
+    if textures is None:
+        return _NO_TEXTURE_ARRAYS, False, False, np.zeros((1, 3), np.float32)
+    want_color = textures.color_wanted and TEXTURE in sums
+    want_nmap = textures.normal_wanted and (OBJECT_NORMAL in sums or TANGENT_NORMAL in sums)
+    return (textures.arrays, want_color, want_nmap,
+            sums[TEXTURE] if want_color else np.zeros((1, 3), np.float32))
+
+
+#: The stand-ins of `hightextures.HighTextures.arrays` (its `NO_TEXTURES`' arrays): the
+#: same types, so one compiled kernel serves bakes with and without textures.
+_NO_TEXTURE_ARRAYS = (np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 4), np.float32),
+                      np.zeros((1, 3), np.float32), np.array([[0, 1, 1]], np.int64),
+                      np.full(1, -1, np.int32), np.zeros((1, 3), np.float32),
+                      np.array([[0, 1, 1]], np.int64), np.full(1, -1, np.int32))
 
 
 #: The stand-ins of the hit attributes' arguments: the (1, 3, 1) table, not wanted,
@@ -189,7 +216,8 @@ _NO_ATTRIBUTE = (np.zeros((1, 3, 1), np.float32), False, np.zeros((1, 1), np.flo
 def _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, high_normals,
                   frame_n, frame_t, frame_s, frame_b, want_obj, want_tan, want_h,
                   per_vertex_b, y_down, sum_obj, sum_tan, sum_h, count, attr_table,
-                  want_attr, sum_attr):  # pragma: no cover
+                  want_attr, sum_attr, tex, want_color, want_nmap,
+                  sum_color):  # pragma: no cover
     for i in range(face.shape[0]):
         hf = hit_face[i]
         if hf < 0:
@@ -200,11 +228,17 @@ def _shade_kernel(texel, face, bary, hit_face, hit_u, hit_v, height, high_normal
             sum_h[k] += height[i]
         if want_attr:
             add_hit_attributes(sum_attr, k, attr_table, hf, hit_u[i], hit_v[i])
+        if want_color:
+            add_texture_color(sum_color, k, tex, hf, hit_u[i], hit_v[i])
         if not (want_obj or want_tan):
             continue
         n0, n1, n2, t0, t1, t2 = sample_normals(
             face[i], bary[i, 0], bary[i, 1], hf, hit_u[i], hit_v[i], high_normals, frame_n,
             frame_t, frame_s, frame_b, per_vertex_b, y_down)
+        if want_nmap and tex[7][hf] >= 0:
+            n0, n1, n2 = mapped_normal(tex, hf, hit_u[i], hit_v[i], high_normals)
+            t0, t1, t2 = tangent_of(n0, n1, n2, face[i], bary[i, 0], bary[i, 1], frame_n,
+                                    frame_t, frame_s, frame_b, per_vertex_b, y_down)
         if want_obj:
             sum_obj[k, 0] += n0
             sum_obj[k, 1] += n1
@@ -237,10 +271,108 @@ def sample_normals(f, b1, b2, hf, u, v, high_normals, frame_n, frame_t, frame_s,
     this inlined function without reference-counting its arrays (see `sample_frame`)."""
     # the high-poly normal at the hit: Embree (u, v) weight corners 1 and 2
     n0, n1, n2 = unit3(lerp3(high_normals, hf, 1.0 - u - v, u, v))
+    t0, t1, t2 = tangent_of(n0, n1, n2, f, b1, b2, frame_n, frame_t, frame_s, frame_b,
+                            per_vertex_b, y_down)
+    return n0, n1, n2, t0, t1, t2
+
+
+@device
+def tangent_of(n0, n1, n2, f, b1, b2, frame_n, frame_t, frame_s, frame_b, per_vertex_b,
+               y_down):  # pragma: no cover
+    """Object-space unit vector (n0, n1, n2) in the low-poly's tangent frame at (b1, b2)
+    of face f (`sample_frame`, `encode_tangent`; green negated for `y_down`)."""
     N0, N1, N2, T0, T1, T2, B0, B1, B2 = sample_frame(
         frame_n, frame_t, frame_s, frame_b, f, 1.0 - b1 - b2, b1, b2, per_vertex_b)
     t0, t1, t2 = encode_tangent(n0, n1, n2, N0, N1, N2, T0, T1, T2, B0, B1, B2)
-    return n0, n1, n2, t0, -t1 if y_down else t1, t2
+    return t0, -t1 if y_down else t1, t2
+
+
+@device
+def hit_uv(uv, hf, u, v):  # pragma: no cover
+    """The high-poly's UV (s, t) at Embree's (u, v) of face hf; `uv` (F, 3, 2)."""
+    w0 = 1.0 - u - v
+    return (w0 * uv[hf, 0, 0] + u * uv[hf, 1, 0] + v * uv[hf, 2, 0],
+            w0 * uv[hf, 0, 1] + u * uv[hf, 1, 1] + v * uv[hf, 2, 1])
+
+
+@device
+def bilinear(texels, table, ti, s, t):  # pragma: no cover
+    """Texture `ti` of a texture set at UV (s, t), bilinear, repeating at the borders
+    (glTF's default sampler): `texels` (N, 3) float32 holds every texture's rows top
+    (v = 1) first, `table` (M, 3) int64 its first texel, width and height. Texel (i, j)
+    of a W x H texture is centred at u = (j + 0.5) / W, v = 1 - (i + 0.5) / H, so a UV
+    at a texel's centre reads that texel exactly."""
+    first = table[ti, 0]
+    w = table[ti, 1]
+    h = table[ti, 2]
+    x = s * w - 0.5
+    y = (1.0 - t) * h - 0.5
+    fx = math.floor(x)
+    fy = math.floor(y)
+    ax = x - fx
+    ay = y - fy
+    x0 = int(fx) % w
+    y0 = int(fy) % h
+    x0 = x0 + w if x0 < 0 else x0
+    y0 = y0 + h if y0 < 0 else y0
+    x1 = x0 + 1 if x0 + 1 < w else 0
+    y1 = y0 + 1 if y0 + 1 < h else 0
+    i00 = first + y0 * w + x0
+    i01 = first + y0 * w + x1
+    i10 = first + y1 * w + x0
+    i11 = first + y1 * w + x1
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w01 = ax * (1.0 - ay)
+    w10 = (1.0 - ax) * ay
+    w11 = ax * ay
+    return (w00 * texels[i00, 0] + w01 * texels[i01, 0] + w10 * texels[i10, 0]
+            + w11 * texels[i11, 0],
+            w00 * texels[i00, 1] + w01 * texels[i01, 1] + w10 * texels[i10, 1]
+            + w11 * texels[i11, 1],
+            w00 * texels[i00, 2] + w01 * texels[i01, 2] + w10 * texels[i10, 2]
+            + w11 * texels[i11, 2])
+
+
+@device
+def add_texture_color(sum_color, k, tex, hf, u, v):  # pragma: no cover
+    """Add the high-poly's colour texture (linear RGB) at the hit's UV into row k of
+    `sum_color`; a face whose material has no texture adds black. `tex` is
+    `hightextures.HighTextures.arrays`."""
+    s, t = hit_uv(tex[0], hf, u, v)
+    ti = tex[4][hf]
+    keep = 1.0 if ti >= 0 else 0.0
+    c0, c1, c2 = bilinear(tex[2], tex[3], ti if ti >= 0 else 0, s, t)
+    sum_color[k, 0] += keep * c0
+    sum_color[k, 1] += keep * c1
+    sum_color[k, 2] += keep * c2
+
+
+@device
+def mapped_normal(tex, hf, u, v, high_normals):  # pragma: no cover
+    """The high-poly's normal at the hit with its tangent-space normal map applied, in
+    object space: the map's vector t at the hit's UV, decoded in the high-poly's own
+    MikkTSpace frame as a shader decodes it, normalize(t.x T + t.y B + t.z N) with N
+    (the high's corner normals) and T interpolated, not renormalised, and B =
+    sign * cross(N, T) (per pixel). The face must have a normal map (tex[7][hf] >= 0).
+    A zero result (a degenerate frame) gives the unmapped normal."""
+    w0 = 1.0 - u - v
+    N0, N1, N2 = lerp3(high_normals, hf, w0, u, v)
+    tan = tex[1]
+    T0 = w0 * tan[hf, 0, 0] + u * tan[hf, 1, 0] + v * tan[hf, 2, 0]
+    T1 = w0 * tan[hf, 0, 1] + u * tan[hf, 1, 1] + v * tan[hf, 2, 1]
+    T2 = w0 * tan[hf, 0, 2] + u * tan[hf, 1, 2] + v * tan[hf, 2, 2]
+    sg = w0 * tan[hf, 0, 3] + u * tan[hf, 1, 3] + v * tan[hf, 2, 3]
+    sg = -1.0 if sg < 0.0 else 1.0
+    B0 = sg * (N1 * T2 - N2 * T1)
+    B1 = sg * (N2 * T0 - N0 * T2)
+    B2 = sg * (N0 * T1 - N1 * T0)
+    s, t = hit_uv(tex[0], hf, u, v)
+    x, y, z = bilinear(tex[5], tex[6], tex[7][hf], s, t)
+    m0, m1, m2 = unit3((x * T0 + y * B0 + z * N0, x * T1 + y * B1 + z * N1,
+                        x * T2 + y * B2 + z * N2))
+    if m0 == 0.0 and m1 == 0.0 and m2 == 0.0:
+        return unit3((N0, N1, N2))
+    return m0, m1, m2
 
 
 def finish_averages(sums: np.ndarray, count: np.ndarray, *, normalise: bool,

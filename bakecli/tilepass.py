@@ -31,14 +31,21 @@ from .embree import (
 )
 from .rasterize import RAY_BLOCK
 from .raygen import sample_ray
-from .shading import add_hit_attributes, sample_normals, shade_arguments
+from .shading import (
+    add_hit_attributes,
+    add_texture_color,
+    mapped_normal,
+    sample_normals,
+    shade_arguments,
+    tangent_of,
+)
 
 
 def bake_tile(face_img: np.ndarray, bary_img: np.ndarray, scene, frames, front: float,
               rear: float, high_normals: np.ndarray, sums: dict[str, np.ndarray],
               count: np.ndarray, covered: np.ndarray, *, per_vertex_bitangent: bool,
               y_down: bool, rule: int = 0, attr_table: np.ndarray | None = None,
-              attr_sums: np.ndarray | None = None) -> dict[str, float]:
+              attr_sums: np.ndarray | None = None, textures=None) -> dict[str, float]:
     """Ray, trace and shade every covered sample of one rasterised tile, in place.
 
     face_img (S, rows, W) int32 and bary_img (S, rows, W, 2) float32 as
@@ -47,7 +54,8 @@ def bake_tile(face_img: np.ndarray, bary_img: np.ndarray, scene, frames, front: 
     `sums`, `count` (rows * W,) int32 and `covered` (rows * W,) bool are filled as the
     staged path fills them; `rule` is embree.RULE_FIRST or RULE_FRONT; attr_table
     (Fh, 3, C) and attr_sums (rows * W, C) float32 the hit attributes' table and scratch
-    sums (hitattrs.py; None: none). Returns {"rays",
+    sums (hitattrs.py; None: none); textures the high-poly's (`hightextures.py`; None:
+    none). Returns {"rays",
     "misses", "height_min", "height_max", "ray_seconds", "backfaces", "started_inside"}:
     ray_seconds is the time spent inside Embree (this thread), backfaces the hits on
     back faces, started_inside the rays that met a back face first.
@@ -65,7 +73,7 @@ def bake_tile(face_img: np.ndarray, bary_img: np.ndarray, scene, frames, front: 
         *_lane_buffers(W),
         *shade_arguments(high_normals, frames.normal, frames.tangent, frames.sign,
                          frames.bitangent, sums, count, per_vertex_bitangent, y_down,
-                         attr_table, attr_sums))
+                         attr_table, attr_sums, textures))
     return {"rays": int(out[0]), "misses": int(out[1]), "height_min": float(out[2]),
             "height_max": float(out[3]), "ray_seconds": float(out[4]),
             "backfaces": int(out[5]), "started_inside": int(out[6])}
@@ -86,7 +94,8 @@ def _tile_kernel(face_img, bary_img, block, W, handle, rule, eps, face_ids, iden
                  lane_back, lane_texel, lane_face, lane_b1, lane_b2, lane_surface, clock,
                  high_normals, frame_n, frame_t, frame_s, frame_b, want_obj, want_tan,
                  want_h, per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
-                 count, attr_table, want_attr, sum_attr):  # pragma: no cover
+                 count, attr_table, want_attr, sum_attr, tex, want_color, want_nmap,
+                 sum_color):  # pragma: no cover
     """`bake_tile`'s loop; `stats` (its `out`) starts as rays 0, misses 0, height min
     +inf, max -inf, seconds 0, back faces 0, started inside 0 and is summed into."""
     n_s, n_r, n_c = face_img.shape
@@ -122,7 +131,8 @@ def _tile_kernel(face_img, bary_img, block, W, handle, rule, eps, face_ids, iden
                                 lane_b2, lane_surface, high_normals, frame_n, frame_t,
                                 frame_s, frame_b, want_obj, want_tan, want_h,
                                 per_vertex_b, y_down, sum_obj, sum_tan, sum_h, count,
-                                attr_table, want_attr, sum_attr)
+                                attr_table, want_attr, sum_attr, tex, want_color,
+                                want_nmap, sum_color)
                             j = 0
     if j > 0:  # j + 0: for j itself numba also compiles a copy of _trace_and_shade for
         # the literal type of `j = 0` (Literal[int](0)), +1.2-2.9 s of first compile
@@ -131,7 +141,8 @@ def _tile_kernel(face_img, bary_img, block, W, handle, rule, eps, face_ids, iden
                          identity, lane_texel, lane_face, lane_b1, lane_b2, lane_surface,
                          high_normals, frame_n, frame_t, frame_s, frame_b, want_obj,
                          want_tan, want_h, per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
-                         count, attr_table, want_attr, sum_attr)
+                         count, attr_table, want_attr, sum_attr, tex, want_color, want_nmap,
+                         sum_color)
 
 
 @subroutine
@@ -140,7 +151,8 @@ def _trace_and_shade(m, handle, W, rf, ru, valid, args, rule, eps, lane_tmax, ke
                      lane_texel, lane_face, lane_b1, lane_b2, lane_surface, high_normals,
                      frame_n, frame_t, frame_s, frame_b, want_obj, want_tan, want_h,
                      per_vertex_b, y_down, sum_obj, sum_tan, sum_h,
-                     count, attr_table, want_attr, sum_attr):  # pragma: no cover
+                     count, attr_table, want_attr, sum_attr, tex, want_color, want_nmap,
+                     sum_color):  # pragma: no cover
     """Trace the packet's first m lanes under the hit rule and shade their hits into the
     sums (the staged path's `shading._shade_kernel`, lane by lane), the hit attributes
     too (`shading.add_hit_attributes`)."""
@@ -166,11 +178,17 @@ def _trace_and_shade(m, handle, W, rf, ru, valid, args, rule, eps, lane_tmax, ke
             sum_h[k] += height
         if want_attr:
             add_hit_attributes(sum_attr, k, attr_table, hf, u, v)
+        if want_color:
+            add_texture_color(sum_color, k, tex, hf, u, v)
         if not (want_obj or want_tan):
             continue
         n0, n1, n2, t0, t1, t2 = sample_normals(
             lane_face[j], lane_b1[j], lane_b2[j], hf, u, v, high_normals, frame_n, frame_t,
             frame_s, frame_b, per_vertex_b, y_down)
+        if want_nmap and tex[7][hf] >= 0:
+            n0, n1, n2 = mapped_normal(tex, hf, u, v, high_normals)
+            t0, t1, t2 = tangent_of(n0, n1, n2, lane_face[j], lane_b1[j], lane_b2[j],
+                                    frame_n, frame_t, frame_s, frame_b, per_vertex_b, y_down)
         # the sums as shading._shade_kernel adds them, written out again on purpose: as a
         # device function (writes inside branches) numba reference-counted its arrays,
         # +6 ns a sample; calling _shade_kernel on each packet's lanes cost +40 ns a ray

@@ -26,6 +26,7 @@ import numpy as np
 
 from .accumulate import Accumulator, settle_cancelled
 from .frames import LowFrames
+from .hightextures import NO_TEXTURES, HighTextures
 from .hitattrs import NO_ATTRIBUTES, HitAttributes
 from .maps.kind import COUNTS
 from .plan import BakePlan, Frame, Reach, Secondary, Tracing
@@ -104,7 +105,9 @@ class Tracer:
     face_normals : with them, the scene that occludes each bake group's samples and the
     high-poly's (F, 3) geometric normals (`scenes.HighPoly`). attributes : the
     high-poly's per-corner attributes interpolated at the hits (`hitattrs.HitAttributes`),
-    summed into the `sums` of their kinds' `MapKind.sample_key`s.
+    summed into the `sums` of their kinds' `MapKind.sample_key`s. textures : the
+    high-poly's colour texture and normal map read at the hits
+    (`hightextures.HighTextures`).
     """
 
     frames: LowFrames
@@ -119,6 +122,7 @@ class Tracer:
     occluders: list | None = None
     face_normals: np.ndarray | None = None
     attributes: HitAttributes = NO_ATTRIBUTES
+    textures: HighTextures = NO_TEXTURES
 
     def trace(self, face_img: np.ndarray, bary_img: np.ndarray,
               sums: dict[str, np.ndarray], count: np.ndarray, covered: np.ndarray,
@@ -156,7 +160,8 @@ class Tracer:
                         self.reach.rear, self.high_normals, sums, count, covered,
                         per_vertex_bitangent=self.frame.bitangent == "per-vertex",
                         y_down=self.frame.y_down, rule=RULES[self.tracing.hit],
-                        attr_table=self.attributes.table, attr_sums=scratch)
+                        attr_table=self.attributes.table, attr_sums=scratch,
+                        textures=self.textures)
         elapsed = time.perf_counter() - t0
         ray_s = res.pop("ray_seconds")
         # shading includes making the rays
@@ -221,7 +226,8 @@ class Tracer:
             texel, face, bary, hit_face, hit_u, hit_v, height, self.high_normals,
             fr.normal, fr.tangent, fr.sign, fr.bitangent, sums, count,
             per_vertex_bitangent=self.frame.bitangent == "per-vertex",
-            y_down=self.frame.y_down, attr_table=self.attributes.table, attr_sums=scratch)
+            y_down=self.frame.y_down, attr_table=self.attributes.table, attr_sums=scratch,
+            textures=self.textures)
         covered[texel] = True
         ok = hit_face >= 0
         if self.secondary is not None and self.secondary.wanted:
@@ -278,13 +284,14 @@ def make_tracer(frames: LowFrames, scenes: list, face_scene: np.ndarray,
                 frame: Frame, secondary: Secondary | None = None,
                 occluders: list | None = None,
                 face_normals: np.ndarray | None = None,
-                attributes: HitAttributes = NO_ATTRIBUTES) -> Tracer:
+                attributes: HitAttributes = NO_ATTRIBUTES,
+                textures: HighTextures = NO_TEXTURES) -> Tracer:
     """The `Tracer` of a bake: the fused pass where it applies (and `FUSED_PASS`); with
     `secondary` rays wanted, the staged path, which casts them from its hit arrays."""
     wanted = secondary is not None and secondary.wanted
     return Tracer(frames, scenes, face_scene, high_normals, reach, tracing, frame,
                   FUSED_PASS and not wanted and fused_pass_applies(scenes, tracing),
-                  secondary, occluders, face_normals, attributes)
+                  secondary, occluders, face_normals, attributes, textures)
 
 
 def mean_reach(texel: np.ndarray, tmax: np.ndarray, n_tex: int) -> np.ndarray:

@@ -11,6 +11,7 @@ from ..maps import KINDS
 from ..settings import (
     AO_OCCLUDERS,
     HIT_MODES,
+    ID_SOURCES,
     RAY_NORMALS,
     SAMPLE_COUNTS,
     UNWRAP_MODES,
@@ -108,6 +109,23 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
               help="Geometry that occludes a sample's secondary rays: its own bake group's "
               "high-poly parts (as its normals are baked: an exploded asset need not be "
               "exploded by hand) or all of the high-poly.")
+@click.option("--id-from", type=click.Choice(ID_SOURCES), default=BakeSettings.id_from,
+              show_default=True,
+              help="The id map's colours: one per high-poly part name (mesh, object or "
+              "node), per material name, or the high-poly's vertex colours. A name's colour "
+              "is derived from the name alone: the same in every bake, file and machine.")
+@click.option("--texture", type=click.Path(dir_okay=False), default=None, metavar="FILE",
+              help="The texture map's source: a colour texture of the high-poly (sRGB "
+              "PNG/JPEG/TIFF, or a linear EXR), mapped with its UVs. Default: each "
+              "material's own (glTF baseColorTexture, OBJ map_Kd).")
+@click.option("--high-normal-map", default=BakeSettings.high_normal_map,
+              show_default=True, metavar="auto|off|FILE",
+              help="A tangent-space normal map of the high-poly (OpenGL +Y, decoded in the "
+              "high-poly's own MikkTSpace frame) whose detail the normal maps bake: auto "
+              "takes each material's own (glTF normalTexture, OBJ map_Bump / norm), off "
+              "none, or a file for the whole high-poly.")
+@click.option("--high-normal-y-down", is_flag=True, help="The high-poly's normal map has "
+              "green pointing down (DirectX).")
 @click.option("--max-miss", type=float, default=None, metavar="FRACTION",
               help="Exit 1 when more than this fraction of rays miss (e.g. 0.01).")
 @height_range_option("PNG height range in object units (default: the baked data's range).")
@@ -130,7 +148,8 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
 def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, rear, cage,
             padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down, target,
             bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, ao_rays,
-            ao_distance, thickness_distance, ao_occluders, max_miss,
+            ao_distance, thickness_distance, ao_occluders, id_from, texture,
+            high_normal_map, high_normal_y_down, max_miss,
             height_range, no_groups, debug_rays, export_tangents, threads, depfile,
             as_json) -> None:
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
@@ -154,7 +173,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         ray_normals=ray_normals, hit=hit,
         ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss, ao_rays=ao_rays,
         ao_distance=ao_distance, thickness_distance=thickness_distance,
-        ao_occluders=ao_occluders,
+        ao_occluders=ao_occluders, id_from=id_from, texture=texture,
+        high_normal_map=high_normal_map, high_normal_y_down=high_normal_y_down,
         height_range=height_range, threads=threads,
         groups=not no_groups, debug_rays=debug_rays,
         export_tangents=export_tangents,
@@ -165,7 +185,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     from ..errors import BakeFailed
 
     if depfile:
-        _check_depfile(Path(depfile), low, [*high, cage, ctx.meta.get("bakecli.config")],
+        _check_depfile(Path(depfile), low, [*high, cage, ctx.meta.get("bakecli.config"),
+                                            *_named_textures(settings)],
                        Path(out_dir), settings)
     try:
         result = bake(low, list(high), settings, out_dir=out_dir, progress=progress,
@@ -180,11 +201,22 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     if depfile:
         config = ctx.meta.get("bakecli.config")
         _write_depfile(Path(depfile), result.files,
-                       [low, *high] + ([cage] if cage else []) + ([config] if config else []))
+                       [low, *high] + ([cage] if cage else []) + ([config] if config else [])
+                       + _named_textures(settings))
     if as_json:
         echo_json({"ok": True, **result.stats})
     elif verbosity >= 0:
         _print_summary(result)
+
+
+def _named_textures(settings) -> list[str]:
+    """The texture files the options name (--texture, --high-normal-map FILE)."""
+    from ..settings import HIGH_NORMAL_MAP_WORDS
+
+    named = [settings.texture] if settings.texture else []
+    if settings.high_normal_map not in HIGH_NORMAL_MAP_WORDS:
+        named.append(settings.high_normal_map)
+    return named
 
 
 def _print_summary(result) -> None:

@@ -11,6 +11,11 @@ decodes by:
   --height-range gives one, so a PNG height map needs the whole bake before it encodes).
 - `UNIT` ("unit"): values in [0, 1] (fractions, masks). EXR raw; PNG linear codes
   value * (2^bits - 1).
+- `COLOR` ("color"): RGB colours, linear light in [0, 1] as the bake averages them. EXR
+  stores them linear (as every EXR reader takes it); PNG stores their sRGB encoding
+  (IEC 61966-2-1, as colour textures are stored and every viewer and engine shows an
+  untagged PNG), 8-bit codes by default. Recorded as ``bakecli:colorspace`` ("sRGB" or
+  "linear"), which `decode_color` reads back.
 
 Row 0 is the top of the texture (v = 1) in every array and file.
 """
@@ -39,7 +44,8 @@ _CHUNK_VALUES = 1 << 22
 class Codec:
     """How one family of map values is stored (see the module docstring).
 
-    family : "normal", "height" or "unit": what `mapfile.read_map` decodes the file as.
+    family : "normal", "height", "unit" or "color": what `mapfile.read_map` decodes the
+        file as.
     """
 
     family: str
@@ -60,6 +66,12 @@ class Codec:
                                  "output, and this writes PNG")
             return (encode_normals(data, fmt, bit_depth, normal_encoding),
                     {"normal_encoding": NORMAL_ENCODING_TAGS[normal_encoding]})
+        if self.family == "color":
+            space = "linear" if fmt == "exr" else "sRGB"
+            if fmt == "exr":
+                return data.astype(np.float16 if bit_depth == 16 else np.float32,
+                                   copy=False), {"colorspace": space}
+            return srgb_codes(data, bit_depth), {"colorspace": space}
         if fmt == "exr":
             return data.astype(np.float16 if bit_depth == 16 else np.float32, copy=False), {}
         if self.family == "unit":
@@ -79,6 +91,58 @@ class Codec:
 NORMALS = Codec("normal")
 HEIGHTS = Codec("height")
 UNIT = Codec("unit")
+COLOR = Codec("color")
+#: The metadata key naming a colour map's colour space (`COLOR`).
+COLORSPACE_KEY = "bakecli:colorspace"
+
+
+def srgb_to_linear(c):
+    """sRGB-encoded values in [0, 1] -> linear light (IEC 61966-2-1): c / 12.92 up to
+    0.04045, else ((c + 0.055) / 1.055) ^ 2.4. float64 in, float64 out (any shape)."""
+    import numpy as np
+
+    c = np.asarray(c, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((np.maximum(c, 0.04045) + 0.055) / 1.055)
+                    ** 2.4)
+
+
+def linear_to_srgb(x):
+    """Linear light in [0, 1] -> its sRGB encoding (the inverse of `srgb_to_linear`):
+    12.92 x up to 0.0031308, else 1.055 x ^ (1 / 2.4) - 0.055; values clipped to [0, 1]
+    first. Any shape; float64."""
+    import numpy as np
+
+    x = np.clip(np.asarray(x, np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x,
+                    1.055 * np.maximum(x, 0.0031308) ** (1 / 2.4) - 0.055)
+
+
+def srgb_codes(linear: np.ndarray, bit_depth: int) -> np.ndarray:
+    """(H, W, 3) linear RGB -> uint8/uint16 codes of its sRGB encoding, in row chunks
+    (bounded temporaries at 8K)."""
+    import numpy as np
+
+    from ..imagefile import quantize
+
+    out = np.empty(linear.shape, np.uint8 if bit_depth == 8 else np.uint16)
+    rows = max(1, _CHUNK_VALUES // max(1, linear[0].size)) if linear.ndim else 1
+    for r in range(0, max(1, len(linear)), rows):
+        out[r: r + rows] = quantize(linear_to_srgb(linear[r: r + rows]), bit_depth)
+    return out
+
+
+def decode_color(pixels: np.ndarray, is_float: bool, colorspace: str | None) -> np.ndarray:
+    """Stored pixels of a `COLOR` map -> (H, W, 3) float32 linear RGB: codes over
+    2^bits - 1, sRGB-decoded unless ``bakecli:colorspace`` says "linear"; floats as they
+    are unless it says "sRGB"."""
+    import numpy as np
+
+    rgb = pixels[..., :3]
+    if not is_float:
+        rgb = rgb.astype(np.float64) / float(np.iinfo(rgb.dtype).max)
+        return (rgb if colorspace == "linear" else srgb_to_linear(rgb)).astype(np.float32)
+    rgb = rgb.astype(np.float64)
+    return (srgb_to_linear(rgb) if colorspace == "sRGB" else rgb).astype(np.float32)
 
 
 def encode_normals(normals: np.ndarray, fmt: str, bit_depth: int,

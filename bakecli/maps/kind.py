@@ -48,7 +48,11 @@ SECONDARY = (AO, BENT_OBJECT, BENT_TANGENT, THICKNESS)
 #: primary hit with Embree's (u, v) on the hit triangle (hitattrs.py): position,
 #: curvature, vertex colours. Its sums are keyed by `MapKind.sample_key`.
 HIT_ATTRIBUTE = "hit-attribute"
-SAMPLES = (OBJECT_NORMAL, TANGENT_NORMAL, HEIGHT, COUNTS, *SECONDARY, HIT_ATTRIBUTE)
+#: The high-poly's colour texture (linear RGB) looked up, bilinear, at the hit's UV
+#: interpolated on the hit triangle (hightextures.py, `shading.add_texture_color`).
+TEXTURE = "texture"
+SAMPLES = (OBJECT_NORMAL, TANGENT_NORMAL, HEIGHT, COUNTS, *SECONDARY, HIT_ATTRIBUTE,
+           TEXTURE)
 
 #: How a texel's samples combine: the renormalised sum (a mean direction), the mean, or
 #: nothing (the value is final when the tile writes it: `COUNTS` kinds).

@@ -78,6 +78,8 @@ class MeshArrays:
         per name, so equal names are one material.
     material_textures : the textures the file names for each material (by name): see
         `textures.MaterialTextures`; found on load, read only by a bake that needs them.
+    color_space : what `colors` are: "sRGB" (encoded, as PLY and OBJ colours are by
+        convention) or "linear" (glTF COLOR_0, by its specification).
     """
 
     positions: np.ndarray
@@ -91,6 +93,7 @@ class MeshArrays:
     face_material: np.ndarray = field(default=None)  # type: ignore[assignment]
     material_names: list[str] = field(default_factory=lambda: [""])
     material_textures: dict[str, MaterialTextures] = field(default_factory=dict)
+    color_space: str = "sRGB"
 
     def __post_init__(self) -> None:
         self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
@@ -118,7 +121,7 @@ class MeshArrays:
             self.positions, self.faces[face_mask], self.normals, self.uvs,
             self.face_part[face_mask], list(self.part_names), self.path, self.colors,
             self.face_material[face_mask], list(self.material_names),
-            dict(self.material_textures),
+            dict(self.material_textures), self.color_space,
         )
 
 
@@ -224,7 +227,8 @@ def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
         textures = dict(materials.textures_of(material))
         out.append((name, MeshArrays(np.asarray(tm.vertices), np.asarray(tm.faces),
                                      _file_normals(tm), _file_uvs(tm), None, [name], str(p),
-                                     _file_colors(tm), None, [material], textures)))
+                                     _file_colors(tm), None, [material], textures,
+                                     "linear" if gltf is not None else "sRGB")))
     return out
 
 
@@ -588,9 +592,10 @@ def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
         if all(m.uvs is not None for m in meshes) else None
     )
     positions = np.concatenate([m.positions for m in meshes])
+    spaces = {m.color_space for m in meshes if m.colors is not None}
+    space = spaces.pop() if len(spaces) == 1 else "sRGB"
     colors = (
-        np.concatenate([m.colors if m.colors is not None else np.ones((len(m.positions), 4))
-                        for m in meshes])
+        np.concatenate([_colors_in(m, space) for m in meshes])
         if any(m.colors is not None for m in meshes) else None
     )
     materials: dict[str, int] = {}
@@ -602,7 +607,22 @@ def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
         for name, tex in m.material_textures.items():
             textures.setdefault(name, tex)
     return MeshArrays(positions, faces, normals, uvs, face_part, names, path, colors,
-                      face_material, list(materials), textures)
+                      face_material, list(materials), textures, space)
+
+
+def _colors_in(mesh: MeshArrays, space: str) -> np.ndarray:
+    """(V, 4) colours of `mesh` in colour space `space` (white where it has none; a
+    linear mesh's RGB sRGB-encoded for an "sRGB" whole, alpha as it is)."""
+    if mesh.colors is None:
+        return np.ones((len(mesh.positions), 4))
+    if mesh.color_space == space:
+        return mesh.colors
+    from ..maps.codecs import linear_to_srgb, srgb_to_linear
+
+    out = mesh.colors.copy()
+    convert = linear_to_srgb if space == "sRGB" else srgb_to_linear
+    out[:, :3] = convert(out[:, :3])
+    return out
 
 
 #: Largest coordinate magnitude accepted, object units. Rays, BVHs and xatlas work in
@@ -962,7 +982,7 @@ def _concatenate(parts: list[tuple[str, MeshArrays]], path: str) -> MeshArrays:
     for name, m in parts:
         meshes.append(MeshArrays(m.positions, m.faces, m.normals, m.uvs, None, [name], path,
                                  m.colors, m.face_material, m.material_names,
-                                 m.material_textures))
+                                 m.material_textures, m.color_space))
     return meshes[0] if len(meshes) == 1 else combine(meshes, path)
 
 

@@ -1,0 +1,324 @@
+"""hightextures.py: the high-poly's textures a bake reads at its hits.
+
+Two of them, each looked up at the hit's UV on the high-poly (its per-corner UVs
+interpolated with Embree's barycentrics on the hit triangle), bilinear, repeating at
+the borders (glTF's default sampler), by the shading kernels of both tile paths
+(`shading.add_texture_color`, `shading.mapped_normal`):
+
+- the colour texture of the ``texture`` map: each face's material's base colour texture
+  (glTF ``baseColorTexture``, OBJ ``map_Kd``), or ``--texture FILE`` for every face. An
+  8/16-bit texture is read as sRGB-encoded (what colour textures are) and decoded to
+  linear light on load, so bilinear filtering and the texel's mean are in linear light
+  as a renderer filters an sRGB texture; the map stores sRGB again in PNG (codecs.COLOR).
+  A float texture (EXR) is read as linear. Alpha is not baked. A face whose material has
+  no texture reads black (a warning says how many).
+- the tangent-space normal map of the high-poly (normal-map transfer): each material's
+  ``normalTexture`` (glTF, with its ``scale``) or ``map_Bump`` / ``norm`` (OBJ, ``-bm``),
+  or ``--high-normal-map FILE``; ``off`` bakes without. Codes are linear, rgb = n * 0.5
+  + 0.5, green up (``--high-normal-y-down``: down); the scale multiplies x and y, and
+  each texel is renormalised on load. The normal the normal maps bake is then the map's
+  vector decoded in the high-poly's own MikkTSpace frame: its corner normals (the
+  bake's, `scenes.high_corner_normals`) and MikkTSpace tangents from them and its UVs
+  (`tangents.corner_tangents`, sliver triangles repaired as the low-poly's,
+  `frames.corner_frames`), B = sign * cross(N, T) per pixel. A flat map (0, 0, 1)
+  decodes to the unmapped normal, so it bakes what the high-poly bakes without one.
+
+All the textures of one kind live in one texel array with a table of their offsets and
+sizes (`TextureSet`), and each high-poly face names its texture (-1: none), so a
+high-poly of many materials is one lookup. Texture files are read by `imagefile`'s
+checked reader (the header first; a decoded size the memory cannot hold is refused before
+a pixel is decoded): a texture named by a mesh is as hostile as one named on the
+command line. A reference that leaves the mesh's folder or names a missing file is
+refused, naming both, when the bake needs it (`textures.TextureRef.require`); a broken
+normal-map reference with ``--high-normal-map auto`` is a warning, and those faces bake
+their geometric detail only.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .maps.kind import OBJECT_NORMAL, TANGENT_NORMAL, TEXTURE
+from .mesh.meshio import MeshArrays
+from .mesh.textures import TextureRef
+
+log = logging.getLogger("bakecli")
+
+#: Bytes a texel of a texture costs while it is decoded and converted (its float32 RGB
+#: and the float64 temporaries of one conversion), counted before it is decoded.
+TEXTURE_BYTES_PER_TEXEL = 40
+
+
+@dataclass(frozen=True)
+class TextureSet:
+    """Textures of one kind, for the kernels: `texels` (N, 3) float32, every texture's
+    rows top (v = 1) first, back to back; `table` (M, 3) int64 each texture's first
+    texel, width and height; `face` (F,) int32 each high-poly face's texture, -1 for
+    none; `names` each texture's reference (for the records)."""
+
+    texels: np.ndarray
+    table: np.ndarray
+    face: np.ndarray
+    names: list[str] = field(default_factory=list)
+
+
+#: The set of a bake without such textures: one black texel, no face naming it.
+NO_SET = TextureSet(np.zeros((1, 3), np.float32), np.array([[0, 1, 1]], np.int64),
+                    np.full(1, -1, np.int32))
+
+
+@dataclass(frozen=True)
+class HighTextures:
+    """The high-poly's textures as the kernels read them (see the module docstring).
+
+    uv : (F, 3, 2) float32 the high-poly's UVs per face corner, v up.
+    tangent : (F, 3, 4) float32 its MikkTSpace tangent (xyz) and bitangent sign (w) per
+        corner, for the normal map; (1, 3, 4) zeros without one.
+    color, normal : the `TextureSet`s of the texture map and of the normal map.
+    color_wanted, normal_wanted : the bake reads them.
+    records : map name -> what its file records about the textures read.
+    """
+
+    uv: np.ndarray
+    tangent: np.ndarray
+    color: TextureSet
+    normal: TextureSet
+    color_wanted: bool
+    normal_wanted: bool
+    records: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def arrays(self) -> tuple:
+        """The arrays the kernels take, in their order: uv, tangent, the colour set's
+        texels, table, face, the normal set's texels, table, face."""
+        return (self.uv, self.tangent, self.color.texels, self.color.table,
+                self.color.face, self.normal.texels, self.normal.table, self.normal.face)
+
+
+NO_TEXTURES = HighTextures(np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 4), np.float32),
+                           NO_SET, NO_SET, False, False)
+
+
+def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
+                  ) -> HighTextures:
+    """The textures of `high` (the high-poly as baked) that the bake's `kinds` read:
+    the colour texture for a ``texture`` map, the normal map for the normal maps (unless
+    ``--high-normal-map off``, or no material has one). `high_normals` (F, 3, 3) are the
+    bake's corner normals of the high-poly. `InputError` naming the file for a texture
+    that cannot be read, or a high-poly without the UVs a texture needs."""
+    samples = {k.sample for k in kinds}
+    color = _color_set(high, settings) if TEXTURE in samples else None
+    normal = (_normal_set(high, settings)
+              if samples & {OBJECT_NORMAL, TANGENT_NORMAL} else None)
+    if color is None and normal is None:
+        return NO_TEXTURES
+    uv = np.ascontiguousarray(high.uvs[high.faces], np.float32)
+    tangent = np.zeros((1, 3, 4), np.float32)
+    if normal is not None:
+        tangent = _high_tangents(high, high_normals, settings.tangent_basis)
+    records: dict[str, dict[str, Any]] = {}
+    if color is not None:
+        records["texture"] = {"texture_source": color.names,
+                              "texture_filter": "bilinear, repeat, linear light"}
+    if normal is not None:
+        note = {"high_normal_map": normal.names,
+                "high_normal_map_convention": "tangent space, MikkTSpace of the "
+                "high-poly, per-pixel bitangent, green " + (
+                    "down" if settings.high_normal_y_down else "up")}
+        for kind in kinds:
+            if kind.sample in (OBJECT_NORMAL, TANGENT_NORMAL):
+                records[kind.name] = dict(note)
+    return HighTextures(uv, tangent, color or NO_SET, normal or NO_SET,
+                        color is not None, normal is not None, records)
+
+
+def _require_uvs(high: MeshArrays, what: str) -> None:
+    if high.uvs is None:
+        raise InputError(f"high-poly has no UVs, and its {what} is mapped with them",
+                         high.path or None)
+
+
+def _color_set(high: MeshArrays, settings) -> TextureSet:
+    """The colour textures of the texture map (`--texture`, else the materials')."""
+    if settings.texture:
+        _require_uvs(high, "texture (--texture)")
+        path = Path(settings.texture)
+        texels = load_color_texture(path, str(path))
+        return _one_texture_set(texels, len(high.faces), str(path))
+    refs = {name: tex.base_color for name, tex in high.material_textures.items()
+            if tex.base_color is not None}
+    if not refs:
+        raise InputError("the texture map needs a colour texture, and the high-poly's "
+                         "materials name none (glTF baseColorTexture, OBJ map_Kd); give "
+                         "--texture FILE", high.path or None)
+    _require_uvs(high, "base colour texture")
+    for ref in refs.values():
+        ref.require("base colour texture")
+    return _material_set(high, refs, lambda path, ref: load_color_texture(
+        path, ref.reference), "base colour texture")
+
+
+def _normal_set(high: MeshArrays, settings) -> TextureSet | None:
+    """The high-poly's normal maps (`--high-normal-map`), or None: none to apply."""
+    choice = settings.high_normal_map
+    if choice == "off":
+        return None
+
+    if choice != "auto":
+        _require_uvs(high, "normal map (--high-normal-map)")
+        texels = load_normal_texture(Path(choice), choice, 1.0, settings.high_normal_y_down)
+        return _one_texture_set(texels, len(high.faces), choice)
+    refs = {}
+    for name, tex in high.material_textures.items():
+        ref = tex.normal
+        if ref is None:
+            continue
+        try:
+            ref.require("normal map")
+        except InputError as exc:
+            log.warning("%s; baking without it (--high-normal-map off silences this)", exc)
+            continue
+        refs[name] = ref
+    if not refs:
+        return None
+    if high.uvs is None:
+        log.warning("%s: the high-poly's materials name normal maps, and it has no UVs to "
+                    "map them with; baking without them", high.path)
+        return None
+
+    return _material_set(high, refs, lambda path, ref: load_normal_texture(
+        path, ref.reference, ref.scale, settings.high_normal_y_down), "normal map")
+
+
+def _one_texture_set(texels: np.ndarray, n_faces: int, name: str) -> TextureSet:
+    h, w = texels.shape[:2]
+    return TextureSet(np.ascontiguousarray(texels.reshape(-1, 3), np.float32),
+                      np.array([[0, w, h]], np.int64), np.zeros(n_faces, np.int32), [name])
+
+
+def _material_set(high: MeshArrays, refs: dict[str, TextureRef], load, what: str
+                  ) -> TextureSet:
+    """One texture per distinct reference of the materials in `refs` (`load(path,
+    ref)` reads it), each face naming its material's (-1 for the others)."""
+    blocks, table, names, index_of = [], [], [], {}
+    material_texture = np.full(len(high.material_names), -1, np.int32)
+    first = 0
+    for m, name in enumerate(high.material_names):
+        ref = refs.get(name)
+        if ref is None:
+            continue
+        key = (ref.path, ref.offset, ref.length, id(ref.data) if ref.data else None,
+               ref.scale)
+        if key not in index_of:
+            with _texture_file(ref) as path:
+                texels = load(path, ref)
+            h, w = texels.shape[:2]
+            index_of[key] = len(table)
+            blocks.append(texels.reshape(-1, 3))
+            table.append([first, w, h])
+            names.append(ref.reference)
+            first += w * h
+        material_texture[m] = index_of[key]
+    face = material_texture[high.face_material]
+    missing = int((face < 0).sum())
+    if missing:
+        log.warning("%s: %d of the high-poly's %d faces have no %s (their materials name "
+                    "none): they read %s", high.path or "high-poly", missing, len(face),
+                    what, "black" if what.startswith("base") else "unmapped")
+    return TextureSet(np.ascontiguousarray(np.concatenate(blocks), np.float32),
+                      np.array(table, np.int64), np.ascontiguousarray(face, np.int32), names)
+
+
+class _texture_file:
+    """A path to a texture's bytes: its file, or (embedded bytes, a slice of a glTF
+    buffer) a temporary file holding them, removed afterwards."""
+
+    def __init__(self, ref: TextureRef) -> None:
+        self.ref = ref
+        self.tmp: str | None = None
+
+    def __enter__(self) -> Path:
+        ref = self.ref
+        if ref.data is None and ref.offset == 0 and ref.length < 0:
+            return Path(ref.path)
+        data = ref.data
+        if data is None:
+            with open(ref.path, "rb") as fh:
+                fh.seek(ref.offset)
+                data = fh.read(ref.length)
+        fd, self.tmp = tempfile.mkstemp(prefix="bakecli-texture-", suffix=ref.suffix)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        return Path(self.tmp)
+
+    def __exit__(self, *exc) -> None:
+        if self.tmp:
+            os.unlink(self.tmp)
+
+
+def _read_rgb(path: Path, name: str) -> tuple[np.ndarray, bool]:
+    """(pixels (H, W, 3) float64 in [0, 1] for codes, or as stored for floats,
+    is_float) of the image at `path`; grey images give three equal channels. Read by
+    `imagefile.read_image` (the header and the memory checked first); its errors name
+    `name`, the texture as the user or the mesh gave it."""
+    from .imagefile import read_image
+
+    try:
+        pixels, _meta, is_float = read_image(path, work_per_texel=TEXTURE_BYTES_PER_TEXEL)
+    except InputError as exc:
+        if str(path) == name:
+            raise
+        raise InputError(f"texture {name!r}: {str(exc).split(': ', 1)[-1]}") from None
+    c = pixels.shape[2]
+    rgb = pixels[..., :3] if c >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+    if is_float:
+        return rgb.astype(np.float64), True
+    return rgb.astype(np.float64) / float(np.iinfo(pixels.dtype).max), False
+
+
+def load_color_texture(path: Path, name: str) -> np.ndarray:
+    """A colour texture as (H, W, 3) float32 linear RGB: 8/16-bit codes sRGB-decoded,
+    float pixels as they are (clipped to [0, 1]). `InputError` naming it."""
+    from .maps.codecs import srgb_to_linear
+
+    rgb, is_float = _read_rgb(path, name)
+    out = np.clip(rgb, 0.0, 1.0) if is_float else srgb_to_linear(rgb)
+    if not np.isfinite(out).all():
+        raise InputError(f"texture {name!r} holds NaN or infinite values")
+    return out.astype(np.float32)
+
+
+def load_normal_texture(path: Path, name: str, scale: float, y_down: bool) -> np.ndarray:
+    """A tangent-space normal map as (H, W, 3) float32 unit vectors: codes c -> 2 c - 1
+    (floats likewise: rgb = n * 0.5 + 0.5), x and y times `scale` (glTF's), green
+    negated when `y_down`, renormalised; a zero vector becomes (0, 0, 1)."""
+    rgb, _ = _read_rgb(path, name)
+    n = rgb * 2.0 - 1.0
+    n[..., :2] *= scale
+    if y_down:
+        n[..., 1] = -n[..., 1]
+    length = np.sqrt((n * n).sum(axis=2, keepdims=True))
+    flat = ~(length > 1e-12)
+    n = np.divide(n, length, out=np.zeros_like(n), where=~flat)
+    n[flat[..., 0]] = (0.0, 0.0, 1.0)
+    if not np.isfinite(n).all():
+        raise InputError(f"normal map {name!r} holds NaN or infinite values")
+    return n.astype(np.float32)
+
+
+def _high_tangents(high: MeshArrays, high_normals: np.ndarray, basis: str) -> np.ndarray:
+    """(F, 3, 4) float32 the high-poly's MikkTSpace tangent and sign per corner, from
+    its UVs and the bake's corner normals `high_normals` (`frames.corner_frames`)."""
+    from .frames import corner_frames
+
+    tangent, sign, _ = corner_frames(high, np.ascontiguousarray(high_normals, np.float32),
+                                     basis)
+    return np.ascontiguousarray(np.concatenate([tangent, sign], axis=2), np.float32)

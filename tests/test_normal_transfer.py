@@ -1,0 +1,222 @@
+"""High-poly normal-map transfer: the normal baked is the high-poly's mapped normal.
+
+- A flat normal map (a float EXR of (0.5, 0.5, 1): exactly (0, 0, 1)) on the bumpy height
+  field bakes the same tangent and object maps as the high-poly without one, within
+  1e-4 (the map is decoded in the high's own MikkTSpace frame, whose N is the bake's).
+- A plane whose only detail is its normal map, n(x, y) of a height h = A sin(kx) sin(ky)
+  (the high plane's UVs are x, y, so its MikkTSpace frame is T = x, B = y, N = z and the
+  map's vectors are object normals), baked onto a low plane whose UVs are rotated a
+  quarter turn and scaled (so its tangent frame is another): each texel must hold the
+  closed-form normal of its point, expressed in the low's frame (T = its +u direction);
+  and with --high-normal-map off, flat (0, 0, 1).
+- The map reaches the bake from a glTF high-poly's own normalTexture (with its scale)
+  and from --high-normal-map; a broken reference is a warning, not a failed bake.
+- The fused pass and the staged path agree bit for bit with a normal map applied.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+from analytic import grid_mesh, heightfield_pair, unit_quad
+
+from bakecli import bake, tiles
+from bakecli.imagefile import write_image
+from bakecli.mesh.meshio import MeshArrays
+
+A, K = 0.02, 2 * np.pi * 2
+
+
+def analytic_normal(x, y):
+    """Unit normal of z = A sin(Kx) sin(Ky) at (x, y)."""
+    hx = A * K * np.cos(K * x) * np.sin(K * y)
+    hy = A * K * np.sin(K * x) * np.cos(K * y)
+    n = np.stack([-hx, -hy, np.ones_like(hx)], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def write_normal_map(path, size: int) -> None:
+    """The analytic normals as a float EXR (rgb = n * 0.5 + 0.5), texel centres at
+    u = (j + 0.5) / size, v = 1 - (i + 0.5) / size (row 0 the top)."""
+    c = (np.arange(size) + 0.5) / size
+    u, v = np.meshgrid(c, 1 - c)
+    write_image(path, (analytic_normal(u, v) * 0.5 + 0.5).astype(np.float32))
+
+
+def high_plane(n: int = 33) -> MeshArrays:
+    """A flat grid over [-0.1, 1.1]^2 at z = 0, normal +z, UVs = (x, y)."""
+    x, y, faces = grid_mesh(n, -0.1, 1.1)
+    pos = np.stack([x, y, np.zeros_like(x)], 1)
+    return MeshArrays(pos, faces, np.tile([0.0, 0.0, 1.0], (len(pos), 1)),
+                      np.stack([x, y], 1))
+
+
+def rotated_low() -> MeshArrays:
+    """The unit quad whose UV is (y, 1 - x) * 0.8 + 0.1: a quarter turn and a scale,
+    so its +u runs along object +y and +v along object -x."""
+    low = unit_quad()
+    p = low.positions
+    low.uvs = np.stack([p[:, 1], 1 - p[:, 0]], 1) * 0.8 + 0.1
+    return low
+
+
+def test_a_flat_normal_map_bakes_what_the_high_poly_bakes_without_one(tmp_path):
+    low, high, _, _ = heightfield_pair(n=201)
+    high.uvs = high.positions[:, :2].copy()
+    flat = tmp_path / "flat.exr"
+    write_image(flat, np.tile(np.float32([0.5, 0.5, 1.0]), (64, 64, 1)))
+    common = dict(size=96, samples=4, maps=("normal-tangent", "normal-object"))
+    plain = bake(low, high, **common)
+    mapped = bake(low, high, high_normal_map=str(flat), **common)
+    assert "high_normal_map" in mapped.recorded["normal-tangent"]
+    for name in ("normal-tangent", "normal-object"):
+        covered = plain.covered
+        diff = np.abs(mapped.maps[name] - plain.maps[name])[covered]
+        assert diff.max() < 1e-4, (name, diff.max())
+        # and the detail is there: the maps are not flat
+        assert np.abs(plain.maps[name][covered][:, :2]).max() > 0.1
+
+
+def expected_low_map(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(tangent-space normals (H, W, 3) of `rotated_low` at texel centres, covered mask):
+    the object point of UV (s, t) is x = 1 - (t - 0.1) / 0.8, y = (s - 0.1) / 0.8; the
+    low's T = +y, B = cross(N, T) = -x, N = +z."""
+    c = (np.arange(size) + 0.5) / size
+    s, t = np.meshgrid(c, 1 - c)
+    x = 1 - (t - 0.1) / 0.8
+    y = (s - 0.1) / 0.8
+    n = analytic_normal(x, y)
+    expected = np.stack([n[..., 1], -n[..., 0], n[..., 2]], axis=-1)
+    inside = (x > 0) & (x < 1) & (y > 0) & (y < 1)
+    return expected, inside
+
+
+def test_a_known_normal_map_bakes_onto_a_low_poly_with_other_uvs(tmp_path):
+    nmap = tmp_path / "detail.exr"
+    write_normal_map(nmap, 512)
+    size = 128
+    res = bake(rotated_low(), high_plane(), size=size, samples=1, padding=0,
+               maps=("normal-tangent", "normal-object"), high_normal_map=str(nmap))
+    expected, inside = expected_low_map(size)
+    # texels well inside the low's UV square (their footprint all on it)
+    inner = inside & res.covered
+    got = res.maps["normal-tangent"][inner]
+    want = expected[inner]
+    cos = np.clip((got * want).sum(-1) / np.linalg.norm(got, axis=-1), -1, 1)
+    angle = np.degrees(np.arccos(cos))
+    assert inner.sum() > 0.5 * size * size
+    assert angle.mean() < 0.05 and np.percentile(angle, 99) < 0.15, (
+        angle.mean(), np.percentile(angle, 99))
+    # the detail is real: the unmapped plane bakes flat, far from the closed form
+    assert np.degrees(np.arccos(want[:, 2])).max() > 10
+    off = bake(rotated_low(), high_plane(), size=size, samples=1, padding=0,
+               maps=("normal-tangent",), high_normal_map="off")
+    assert np.abs(off.maps["normal-tangent"][inner] - [0, 0, 1]).max() < 1e-6
+    # object space: the closed form itself (the high's frame is x, y, z)
+    c = (np.arange(size) + 0.5) / size
+    s, t = np.meshgrid(c, 1 - c)
+    obj = analytic_normal(1 - (t - 0.1) / 0.8, (s - 0.1) / 0.8)
+    err = np.degrees(np.arccos(np.clip((res.maps["normal-object"][inner] * obj[inner])
+                                       .sum(-1), -1, 1)))
+    assert err.mean() < 0.05
+
+
+def test_a_high_normal_map_in_y_down_is_flipped(tmp_path):
+    nmap = tmp_path / "detail.exr"
+    write_normal_map(nmap, 256)
+    dx = tmp_path / "detail_dx.exr"
+    from bakecli.imagefile import read_image
+
+    px = read_image(nmap)[0].copy()
+    px[..., 1] = 1 - px[..., 1]  # green down: DirectX
+    write_image(dx, px)
+    gl = bake(rotated_low(), high_plane(), size=64, samples=1, maps=("normal-object",),
+              high_normal_map=str(nmap))
+    d3d = bake(rotated_low(), high_plane(), size=64, samples=1, maps=("normal-object",),
+               high_normal_map=str(dx), high_normal_y_down=True)
+    np.testing.assert_allclose(d3d.maps["normal-object"], gl.maps["normal-object"],
+                               atol=1e-5)
+
+
+def test_the_gltf_normal_texture_is_applied_with_its_scale(tmp_path, caplog):
+    """A GLB high plane whose material's normalTexture (scale 0.5) is a PNG beside it:
+    the bake applies it, x and y halved; a reference to a missing file warns and bakes
+    the geometry."""
+    from test_gltf_reader import glb_bytes
+
+    size = 32
+    c = (np.arange(size) + 0.5) / size
+    u, v = np.meshgrid(c, 1 - c)
+    n = analytic_normal(u, v)
+    codes = np.rint((n * 0.5 + 0.5) * 65535).astype(np.uint16)
+    write_image(tmp_path / "n.png", codes)
+    plane = high_plane(9)
+    doc, data = _plane_glb(plane, "n.png", 0.5)
+    (tmp_path / "high.glb").write_bytes(glb_bytes(doc, data))
+    res = bake(unit_quad(), str(tmp_path / "high.glb"), size=size, samples=1, padding=0,
+               maps=("normal-object",))
+    assert res.recorded["normal-object"]["high_normal_map"] == ["n.png"]
+    scaled = n.copy()
+    scaled[..., :2] *= 0.5
+    scaled /= np.linalg.norm(scaled, axis=-1, keepdims=True)
+    inner = res.covered
+    err = np.degrees(np.arccos(np.clip((res.maps["normal-object"] * scaled).sum(-1), -1,
+                                       1)))[inner]
+    assert np.median(err) < 0.05 and err.max() < 1.0, (np.median(err), err.max())
+    doc, data = _plane_glb(plane, "missing.png", 1.0)
+    (tmp_path / "high2.glb").write_bytes(glb_bytes(doc, data))
+    with caplog.at_level(logging.WARNING, logger="bakecli"):
+        res = bake(unit_quad(), str(tmp_path / "high2.glb"), size=size, samples=1,
+                   maps=("normal-object",))
+    assert "missing.png" in caplog.text and "no such file" in caplog.text
+    assert np.abs(res.maps["normal-object"][res.covered] - [0, 0, 1]).max() < 1e-6
+
+
+def _plane_glb(plane: MeshArrays, uri: str, scale: float) -> tuple[dict, bytes]:
+    """A glTF document of `plane` (positions, normals, UVs, indices) whose material has
+    a normalTexture at `uri` with `scale`."""
+    pos = plane.positions.astype(np.float32)
+    nrm = plane.normals.astype(np.float32)
+    uv = np.c_[plane.uvs[:, 0], 1 - plane.uvs[:, 1]].astype(np.float32)  # glTF v down
+    idx = plane.faces.astype(np.uint32).ravel()
+    views, data = [], b""
+    for chunk in (pos.tobytes(), nrm.tobytes(), uv.tobytes(), idx.tobytes()):
+        views.append({"buffer": 0, "byteOffset": len(data), "byteLength": len(chunk)})
+        data += chunk + b"\0" * (-len(chunk) % 4)
+    doc = {
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": "plane"}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1,
+                                                   "TEXCOORD_0": 2},
+                                    "indices": 3, "material": 0}]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": len(pos), "type": "VEC3",
+             "min": pos.min(0).tolist(), "max": pos.max(0).tolist()},
+            {"bufferView": 1, "componentType": 5126, "count": len(pos), "type": "VEC3"},
+            {"bufferView": 2, "componentType": 5126, "count": len(pos), "type": "VEC2"},
+            {"bufferView": 3, "componentType": 5125, "count": len(idx), "type": "SCALAR"}],
+        "bufferViews": views, "buffers": [{"byteLength": len(data)}],
+        "images": [{"uri": uri}], "textures": [{"source": 0}],
+        "materials": [{"name": "plane", "normalTexture": {"index": 0, "scale": scale}}],
+    }
+    return doc, data
+
+
+@pytest.mark.parametrize("maps", [("normal-tangent", "normal-object"), ("texture",)])
+def test_fused_and_staged_agree_with_textures(tmp_path, monkeypatch, maps):
+    nmap = tmp_path / "detail.exr"
+    write_normal_map(nmap, 128)
+    rng = np.random.default_rng(3)
+    tex = tmp_path / "t.png"
+    write_image(tex, rng.integers(0, 256, (40, 56, 3), dtype=np.uint8))
+    low, high, _, _ = heightfield_pair(n=101)
+    high.uvs = high.positions[:, :2] * 1.7  # the texture repeats
+    kwargs = dict(size=64, samples=4, maps=maps, high_normal_map=str(nmap),
+                  texture=str(tex))
+    fused = bake(low, high, **kwargs)
+    monkeypatch.setattr(tiles, "FUSED_PASS", False)
+    staged = bake(low, high, **kwargs)
+    for name in maps:
+        assert fused.maps[name].tobytes() == staged.maps[name].tobytes(), name
