@@ -1,0 +1,265 @@
+"""The texture and vertex-color maps: the high-poly's colours re-projected onto the low.
+
+- low = high (the bumpy height field as both, the same UVs): the texture map gives the
+  high's own texture back (smooth 256x256 sRGB texture, 4 samples: PSNR >= 40 dB over
+  the covered texels; 1 sample, every texel at its centre: within 1 code), and the
+  vertex-color map gives the high's own vertex colours back, against a slow reference
+  that rasterises them over the UVs (barycentric in linear light at the texel centres).
+- A low-poly plane with other UVs (a quarter turn and a scale) over a high plane with
+  UVs = xy: each texel is the texture at its point, against a numpy bilinear reference.
+- The texture is found in the mesh: a GLB's embedded baseColorTexture and an OBJ's
+  map_Kd bake what --texture of the same image bakes; two materials with two textures
+  each give their own; sRGB in, sRGB out (an 8-bit PNG code comes back as itself, the
+  EXR holds its linear value).
+- Hostile textures: a reference outside the mesh's folder, a missing --texture, an image
+  that declares 16384^2 pixels (run under an address-space limit): exit 2, one line.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from analytic import grid_mesh, heightfield_pair, unit_quad
+from test_bad_input import assert_clean_failure
+
+from bakecli import bake
+from bakecli.imagefile import read_image, write_image
+from bakecli.maps.codecs import linear_to_srgb, srgb_to_linear
+from bakecli.mesh.meshio import MeshArrays, write_mesh
+
+
+def psnr(a: np.ndarray, b: np.ndarray, top: float = 255.0) -> float:
+    mse = float(((a.astype(np.float64) - b.astype(np.float64)) ** 2).mean())
+    return 10 * np.log10(top * top / max(mse, 1e-20))
+
+
+def smooth_texture(size: int, seed: int = 0) -> np.ndarray:
+    """(size, size, 3) uint8: a few random low-frequency waves per channel, sRGB codes."""
+    rng = np.random.default_rng(seed)
+    c = (np.arange(size) + 0.5) / size
+    u, v = np.meshgrid(c, 1 - c)
+    out = np.zeros((size, size, 3))
+    for ch in range(3):
+        for _ in range(4):
+            fx, fy = rng.integers(1, 4, 2)
+            ph = rng.uniform(0, 2 * np.pi, 2)
+            out[..., ch] += np.sin(2 * np.pi * fx * u + ph[0]) * np.cos(2 * np.pi * fy * v
+                                                                      + ph[1])
+    out = (out - out.min()) / (out.max() - out.min())
+    return np.rint(out * 255).astype(np.uint8)
+
+
+def same_pair(n: int = 81) -> tuple[MeshArrays, MeshArrays]:
+    """The bumpy height field as both low and high, UVs = (x, y) mapped to [0, 1]."""
+    _, high, _, _ = heightfield_pair(n=n)
+    high.uvs = (high.positions[:, :2] + 0.1) / 1.2
+    low = MeshArrays(high.positions, high.faces, high.normals, high.uvs)
+    return low, high
+
+
+@pytest.fixture
+def texture(tmp_path) -> tuple[Path, np.ndarray]:
+    tex = smooth_texture(256)
+    path = tmp_path / "albedo.png"
+    write_image(path, tex)
+    return path, tex
+
+
+def bake_png(low, high, tmp_path, name, size, samples, **kw) -> np.ndarray:
+    res = bake(low, high, size=size, samples=samples, format="png", bit_depth=8,
+               out_dir=tmp_path / name, padding=0, **kw)
+    return read_image(res.files[0])[0], res
+
+
+def test_low_equal_to_high_gives_the_texture_back(tmp_path, texture):
+    path, tex = texture
+    low, high = same_pair()
+    got, res = bake_png(low, high, tmp_path, "t4", 256, 4, maps=("texture",),
+                        texture=str(path))
+    cov = res.covered
+    value = psnr(got[cov], tex[cov])
+    assert value >= 40, value
+    got1, res1 = bake_png(low, high, tmp_path, "t1", 256, 1, maps=("texture",),
+                          texture=str(path))
+    diff = np.abs(got1.astype(int) - tex)[res1.covered]
+    assert diff.max() <= 1, diff.max()
+    meta = read_image(res.files[0])[1]
+    assert meta["bakecli:colorspace"] == "sRGB" and "albedo.png" in meta[
+        "bakecli:texture_source"]
+
+
+def rasterised_vertex_colors(mesh: MeshArrays, size: int, offset=(0.5, 0.5)
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Slow reference: (linear RGB (H, W, 3), covered) of the mesh's sRGB vertex colours
+    at one point of each texel (`offset` (x, y) in it, x along the row, y down the
+    column: the bake's sample convention), barycentric over each UV triangle, in
+    linear light."""
+    j = np.arange(size)
+    s, t = np.meshgrid((j + offset[0]) / size, 1 - (j + offset[1]) / size)
+    pts = np.stack([s.ravel(), t.ravel()], 1)
+    out = np.zeros((len(pts), 3))
+    done = np.zeros(len(pts), bool)
+    lin = srgb_to_linear(mesh.colors[:, :3])
+    for f in mesh.faces:
+        a, b, cc = mesh.uvs[f]
+        m = np.array([b - a, cc - a]).T
+        w = np.linalg.solve(m, (pts - a).T).T
+        inside = (w >= -1e-9).all(1) & (w.sum(1) <= 1 + 1e-9) & ~done
+        w0 = 1 - w[inside].sum(1)
+        out[inside] = (w0[:, None] * lin[f[0]] + w[inside, :1] * lin[f[1]]
+                       + w[inside, 1:] * lin[f[2]])
+        done |= inside
+    return out.reshape(size, size, 3), done.reshape(size, size)
+
+
+def test_low_equal_to_high_gives_the_vertex_colours_back(tmp_path):
+    low, high = same_pair(n=21)
+    rng = np.random.default_rng(5)
+    high.colors = np.c_[rng.uniform(0, 1, (len(high.positions), 3)),
+                        np.ones(len(high.positions))]
+    from bakecli.rasterize import sample_offsets
+
+    size = 96
+    got, res = bake_png(low, high, tmp_path, "vc", size, 4, maps=("vertex-color",))
+    # the texel's value is the mean of its 4 samples' colours (in linear light)
+    parts = [rasterised_vertex_colors(high, size, o) for o in sample_offsets(4)]
+    want = np.mean([p[0] for p in parts], axis=0)
+    covered = np.logical_and.reduce([p[1] for p in parts])
+    want_codes = np.rint(linear_to_srgb(want) * 255)
+    cov = covered & res.covered
+    value = psnr(got[cov], want_codes[cov])
+    assert value >= 40, value
+    centre, covered1 = rasterised_vertex_colors(high, size)
+    got1, _ = bake_png(low, high, tmp_path, "vc1", size, 1, maps=("vertex-color",))
+    cov1 = covered1 & res.covered
+    centre_codes = np.rint(linear_to_srgb(centre) * 255)
+    assert np.abs(got1[cov1].astype(int) - centre_codes[cov1]).max() <= 1
+
+
+def bilinear_reference(tex_linear: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """numpy bilinear lookup, repeat wrap, texel centres at (j + 0.5) / W."""
+    h, w = tex_linear.shape[:2]
+    x = s * w - 0.5
+    y = (1 - t) * h - 0.5
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    ax, ay = (x - x0)[..., None], (y - y0)[..., None]
+    x0, y0 = x0 % w, y0 % h
+    x1, y1 = (x0 + 1) % w, (y0 + 1) % h
+    return ((1 - ax) * (1 - ay) * tex_linear[y0, x0] + ax * (1 - ay) * tex_linear[y0, x1]
+            + (1 - ax) * ay * tex_linear[y1, x0] + ax * ay * tex_linear[y1, x1])
+
+
+def test_a_low_poly_with_other_uvs_gets_the_texture_at_its_points(tmp_path, texture):
+    from test_normal_transfer import high_plane, rotated_low
+
+    path, tex = texture
+    size = 128
+    got, res = bake_png(rotated_low(), high_plane(), tmp_path, "rot", size, 1,
+                        maps=("texture",), texture=str(path))
+    c = (np.arange(size) + 0.5) / size
+    s, t = np.meshgrid(c, 1 - c)
+    x, y = 1 - (t - 0.1) / 0.8, (s - 0.1) / 0.8  # the low's point of each texel
+    want = np.rint(linear_to_srgb(bilinear_reference(srgb_to_linear(tex / 255), x, y))
+                   * 255)
+    inner = res.covered & (x > 0.01) & (x < 0.99) & (y > 0.01) & (y < 0.99)
+    assert np.abs(got[inner].astype(int) - want[inner]).max() <= 1
+    assert psnr(got[inner], want[inner]) > 50
+
+
+def test_the_mesh_names_its_textures(tmp_path, texture):
+    """A GLB with the texture embedded and an OBJ whose MTL names it bake what
+    --texture bakes; two materials, two textures."""
+    from test_gltf_reader import glb_bytes
+    from test_normal_transfer import _plane_glb, high_plane
+
+    path, tex = texture
+    plane = high_plane(9)
+    doc, data = _plane_glb(plane, "unused.png", 1.0)
+    png = path.read_bytes()
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(data), "byteLength": len(png)})
+    data += png
+    doc["buffers"][0]["byteLength"] = len(data)
+    doc["images"] = [{"bufferView": len(doc["bufferViews"]) - 1, "mimeType": "image/png"}]
+    doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {
+        "baseColorTexture": {"index": 0}}}]
+    glb = tmp_path / "high.glb"
+    glb.write_bytes(glb_bytes(doc, data))
+    reference, _ = bake_png(unit_quad(), plane, tmp_path, "ref", 64, 4, maps=("texture",),
+                            texture=str(path))
+    from_glb, _ = bake_png(unit_quad(), str(glb), tmp_path, "glb", 64, 4, maps=("texture",))
+    assert np.array_equal(from_glb, reference)
+    obj = write_mesh(plane, tmp_path / "high.obj")
+    obj.write_text("mtllib high.mtl\nusemtl m\n" + obj.read_text())
+    (tmp_path / "high.mtl").write_text("newmtl m\nmap_Kd albedo.png\n")
+    from_obj, _ = bake_png(unit_quad(), str(obj), tmp_path, "obj", 64, 4, maps=("texture",))
+    assert np.array_equal(from_obj, reference)
+    # two materials: the left half red, the right half blue (solid 4x4 textures)
+    write_image(tmp_path / "red.png", np.tile(np.uint8([200, 30, 40]), (4, 4, 1)))
+    write_image(tmp_path / "blue.png", np.tile(np.uint8([20, 60, 210]), (4, 4, 1)))
+    x = plane.positions[plane.faces][:, :, 0].mean(1)
+    lines = [ln for ln in obj.read_text().splitlines() if not ln.startswith(("f ", "usemtl"))]
+    faces = [f"f {a}/{a}/{a} {b}/{b}/{b} {c}/{c}/{c}" for a, b, c in plane.faces + 1]
+    lines += ["usemtl left"] + [f for f, xx in zip(faces, x, strict=True) if xx < 0.5]
+    lines += ["usemtl right"] + [f for f, xx in zip(faces, x, strict=True) if xx >= 0.5]
+    obj.write_text("\n".join(lines) + "\n")
+    (tmp_path / "high.mtl").write_text("newmtl left\nmap_Kd red.png\nnewmtl right\n"
+                                       "map_Kd blue.png\n")
+    two, res = bake_png(unit_quad(), str(obj), tmp_path, "two", 32, 1, maps=("texture",))
+    c = (np.arange(32) + 0.5) / 32
+    tx = np.meshgrid(c, c)[0]
+    assert (two[tx < 0.45] == [200, 30, 40]).all()
+    assert (two[tx > 0.55] == [20, 60, 210]).all()
+
+
+def test_srgb_in_srgb_out(tmp_path):
+    code = np.uint8([10, 128, 240])
+    tex = tmp_path / "c.png"
+    write_image(tex, np.tile(code, (8, 8, 1)))
+    low, high = unit_quad(), unit_quad()
+    png, _ = bake_png(low, high, tmp_path, "png", 16, 4, maps=("texture",), texture=str(tex))
+    assert (png == code).all()
+    res = bake(low, high, size=16, samples=4, maps=("texture",), texture=str(tex),
+               out_dir=tmp_path / "exr")
+    exr, meta, _ = read_image(res.files[0])
+    assert meta["bakecli:colorspace"] == "linear"
+    np.testing.assert_allclose(exr[4, 4], srgb_to_linear(code / 255), rtol=1e-5)
+    from bakecli.mapfile import read_map
+
+    np.testing.assert_allclose(read_map(res.files[0]).values[4, 4],
+                               read_map(tmp_path / "png" / "mesh_texture.png").values[4, 4],
+                               atol=2e-3)
+
+
+def test_hostile_textures_are_refused(tmp_path):
+    from test_hostile_images import png_bomb, run_limited
+
+    low = write_mesh(unit_quad(), tmp_path / "low.obj")
+    x, y, faces = grid_mesh(5, -0.1, 1.1)
+    high = MeshArrays(np.stack([x, y, np.zeros_like(x)], 1), faces,
+                      uvs=np.stack([x, y], 1))
+    sub = tmp_path / "asset"
+    obj = write_mesh(high, sub / "high.obj") if sub.mkdir() is None else None
+    obj.write_text("mtllib high.mtl\nusemtl m\n" + obj.read_text())
+    (tmp_path / "secret.png").write_bytes(b"\x89PNG")
+    (sub / "high.mtl").write_text("newmtl m\nmap_Kd ../secret.png\n")
+    out = tmp_path / "out"
+    base = ["bake", low, obj, "-o", out, "--size", "16", "--samples", "1", "--maps",
+            "texture"]
+    code, _, err, *_ = run_limited(*base)
+    proc = _completed(code, err)
+    assert_clean_failure(proc, 2, "outside the mesh's folder", "high.mtl")
+    code, _, err, *_ = run_limited(*base, "--texture", tmp_path / "none.png")
+    assert_clean_failure(_completed(code, err), 2, "none.png")
+    bomb = tmp_path / "bomb.png"
+    bomb.write_bytes(png_bomb())
+    code, _, err, *_ = run_limited(*base, "--texture", bomb)
+    assert_clean_failure(_completed(code, err), 2, "bomb.png", "memory")
+    assert not out.exists() or not any(out.iterdir())
+
+
+def _completed(code: int, err: str):
+    import subprocess
+
+    return subprocess.CompletedProcess([], code, "", err)
