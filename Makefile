@@ -36,7 +36,7 @@ $(BLENDER_STAMP): tests_blender/requirements.txt
 
 test-blender: $(STAMP) $(BLENDER_STAMP)
 	BAKECLI_BPY_PYTHON=$(BLENDER_VENV)/bin/python $(BIN)/python -m pytest -q tests_blender
-	@cat out/test-blender/psnr.md
+	@cat out/test-blender/psnr.md out/test-blender/texture_psnr.md
 
 # The --ray-normals choices measured on hard-edged pairs (docs/conventions/rays-and-hits.md:
 # Ray directions at hard edges); rewrites docs/skew.png.

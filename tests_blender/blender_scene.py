@@ -6,6 +6,7 @@ what to do; results go to files in the job's `out` folder, read by test_blender.
 
     python blender_scene.py tangents JOB.json   # Mesh.calc_tangents() -> tangents.npz
     python blender_scene.py render JOB.json     # Blender's bake + renders -> PNGs
+    python blender_scene.py texture JOB.json    # Blender's EMIT bake + unlit renders
 
 Meshes are imported with Blender's own importers, axes kept as in the file (forward +Y,
 up +Z: no rotation, so the tangents are computed on the very numbers bakecli read), the
@@ -260,22 +261,9 @@ def _clear_views(scene) -> None:
             bpy.data.objects.remove(obj, do_unlink=True)
 
 
-def render(job: dict) -> None:
-    """Blender's bake of the pair, then per view the high-poly and the low-poly with
-    each normal map: `out/<name>_view<i>.png` for name in high, flat, blender_bake and
-    the job's `maps` keys. Writes `out/render.json` with the file names."""
-    reset_scene()
-    scene = bpy.context.scene
-    _setup_render(scene, job)
-    low = import_mesh(job["low"])
-    high = import_mesh(job["high"])
-    uv_name = low.data.uv_layers.active.name
-    high.data.materials.append(_material("high", None, uv_name))
-    bake_image = _blender_bake(scene, low, high, job)
-    materials = {"flat": _material("flat", None, uv_name),
-                 "blender_bake": _material("blender_bake", bake_image, uv_name)}
-    for name, path in job["maps"].items():
-        materials[name] = _material(name, _load_map(path), uv_name)
+def _render_views(scene, low, high, materials: dict, job: dict) -> None:
+    """Per view of the job, the high-poly and the low-poly with each of `materials`:
+    `out/<name>_view<i>.png`, their names in `out/render.json`."""
     lo = np.array([min(v.co[i] for v in low.data.vertices) for i in range(3)])
     hi = np.array([max(v.co[i] for v in low.data.vertices) for i in range(3)])
     center, radius = (lo + hi) / 2, float(np.linalg.norm(hi - lo) / 2)
@@ -296,7 +284,87 @@ def render(job: dict) -> None:
     (Path(job["out"]) / "render.json").write_text(json.dumps(written, indent=1))
 
 
+def render(job: dict) -> None:
+    """Blender's bake of the pair, then per view the high-poly and the low-poly with
+    each normal map: `out/<name>_view<i>.png` for name in high, flat, blender_bake and
+    the job's `maps` keys. Writes `out/render.json` with the file names."""
+    reset_scene()
+    scene = bpy.context.scene
+    _setup_render(scene, job)
+    low = import_mesh(job["low"])
+    high = import_mesh(job["high"])
+    uv_name = low.data.uv_layers.active.name
+    high.data.materials.append(_material("high", None, uv_name))
+    bake_image = _blender_bake(scene, low, high, job)
+    materials = {"flat": _material("flat", None, uv_name),
+                 "blender_bake": _material("blender_bake", bake_image, uv_name)}
+    for name, path in job["maps"].items():
+        materials[name] = _material(name, _load_map(path), uv_name)
+    _render_views(scene, low, high, materials, job)
+
+
+def _emission_material(name: str, image: bpy.types.Image | None, uv_name: str,
+                       grey: float = 0.5) -> bpy.types.Material:
+    """An unlit material whose colour is `image` (sampled Linear, with the UV map
+    `uv_name`) or a flat `grey`: what a render shows is the texture alone, no shading.
+    The image node is the active one (a bake writes into it)."""
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    nodes.clear()
+    out = nodes.new("ShaderNodeOutputMaterial")
+    emit = nodes.new("ShaderNodeEmission")
+    emit.inputs["Strength"].default_value = 1.0
+    emit.inputs["Color"].default_value = (grey, grey, grey, 1.0)
+    links.new(emit.outputs["Emission"], out.inputs["Surface"])
+    if image is not None:
+        tex = nodes.new("ShaderNodeTexImage")
+        tex.image = image
+        tex.interpolation = "Linear"
+        uv = nodes.new("ShaderNodeUVMap")
+        uv.uv_map = uv_name
+        links.new(uv.outputs["UV"], tex.inputs["Vector"])
+        links.new(tex.outputs["Color"], emit.inputs["Color"])
+        nodes.active = tex
+    return mat
+
+
+def texture(job: dict) -> None:
+    """The texture transfer as a Blender user checks it: the high-poly with its texture
+    (an sRGB image, unlit), Blender's own transfer of it onto the low-poly (an EMIT bake,
+    selected to active, with the bake's ray reach, samples and padding, into an 8-bit
+    sRGB image: `out/blender_emit.png`), and the low-poly with bakecli's texture map
+    (job `map`, loaded as sRGB) and with flat grey; rendered from each view:
+    `out/<name>_view<i>.png`, names in `out/render.json`."""
+    reset_scene()
+    scene = bpy.context.scene
+    _setup_render(scene, job)
+    low = import_mesh(job["low"])
+    high = import_mesh(job["high"])
+    uv_low = low.data.uv_layers.active.name
+    high.data.materials.append(_emission_material(
+        "high", bpy.data.images.load(job["texture"], check_existing=False),
+        high.data.uv_layers.active.name))
+    width, height = job["bake_size"]
+    baked = bpy.data.images.new("blender_emit", width, height, alpha=False)
+    low.data.materials.clear()
+    low.data.materials.append(_emission_material("blender_emit", baked, uv_low))
+    scene.cycles.samples = int(job.get("bake_samples", 4))
+    bake_selected_to_active(scene, low, high, "EMIT", front=float(job["front"]),
+                            rear=float(job["rear"]), margin=int(job["padding"]))
+    baked.filepath_raw = str(Path(job["out"]) / "blender_emit.png")
+    baked.file_format = "PNG"
+    baked.save()
+    scene.cycles.samples = int(job.get("samples", 16))
+    materials = {"blender_emit": _emission_material("blender_emit_render", baked, uv_low),
+                 "bakecli": _emission_material("bakecli", bpy.data.images.load(
+                     job["map"], check_existing=False), uv_low),
+                 "grey": _emission_material("grey", None, uv_low)}
+    _render_views(scene, low, high, materials, job)
+
+
 if __name__ == "__main__":
     argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
     command, job_path = argv
-    {"tangents": tangents, "render": render}[command](json.loads(Path(job_path).read_text()))
+    {"tangents": tangents, "render": render, "texture": texture}[command](
+        json.loads(Path(job_path).read_text()))

@@ -299,3 +299,94 @@ def test_blender_pairs_the_edge_mikktspace_c_leaves_unpaired(tmp_path):
     assert report["sign_mismatches"] == 0, report
     assert report["tangent_max_deg"] <= TANGENT_TOLERANCE_DEG, report
     assert report["blender_vs_mikktspace_c_max_deg"] > 1.0, report
+
+
+# ------------------------------------------------------------------------------------------
+# Texture transfer: the high-poly's texture on the low-poly, rendered against the high-poly
+# ------------------------------------------------------------------------------------------
+
+#: The texture pair's size: a UV sphere high-poly (lat-long UVs) and an icosphere
+#: low-poly that bakecli unwraps (other UVs, other triangles).
+TEXTURE_SIZE = 512
+
+
+def _uv_sphere(rows: int, cols: int):
+    """A unit UV sphere, `rows` x `cols` quads, lat-long UVs (u around, v up), the seam
+    and the poles split so the UVs are continuous on every face."""
+    from bakecli.mesh.meshio import MeshArrays
+
+    th = np.linspace(0, np.pi, rows + 1)
+    ph = np.linspace(0, 2 * np.pi, cols + 1)
+    t, p = np.meshgrid(th, ph, indexing="ij")
+    pos = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1)
+    uv = np.stack([p / (2 * np.pi), 1 - t / np.pi], -1)
+    idx = np.arange((rows + 1) * (cols + 1)).reshape(rows + 1, cols + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    pos, uv = pos.reshape(-1, 3), uv.reshape(-1, 2)
+    area = np.linalg.norm(np.cross(pos[faces[:, 1]] - pos[faces[:, 0]],
+                                   pos[faces[:, 2]] - pos[faces[:, 0]]), axis=1)
+    return MeshArrays(pos, faces[area > 1e-12], pos.copy(), uv)
+
+
+def _texture_image(size: int) -> np.ndarray:
+    """(size, size, 3) uint8 sRGB: a coloured checker of 8 x 4 cells (sharp edges) over
+    smooth waves, so both filtering and placement show in a render."""
+    c = (np.arange(size) + 0.5) / size
+    u, v = np.meshgrid(c, 1 - c)
+    checker = ((np.floor(u * 8) + np.floor(v * 4)) % 2)[..., None]
+    waves = 0.5 + 0.5 * np.stack([np.sin(2 * np.pi * 3 * u), np.cos(2 * np.pi * 2 * v),
+                                  np.sin(2 * np.pi * (u + v))], -1)
+    rgb = 0.25 + 0.5 * (0.6 * checker * np.array([1.0, 0.6, 0.2]) + 0.4 * waves)
+    return np.rint(np.clip(rgb, 0, 1) * 255).astype(np.uint8)
+
+
+def test_texture_transfer_renders_as_close_as_blenders_bake(tmp_path):
+    """bakecli's texture map of a textured UV sphere onto an unwrapped icosphere renders
+    (Cycles, unlit, 3 views) as close to the high-poly as Blender's own EMIT bake of the
+    same transfer does (PSNR within 0.5 dB per view), and the texture matters (Blender's
+    bake is clearly closer than flat grey). The table: out/test-blender/texture_psnr.md."""
+    import trimesh
+
+    from bakecli.imagefile import write_image
+    from bakecli.mesh.meshio import MeshArrays, write_mesh
+
+    high = write_mesh(_uv_sphere(96, 192), tmp_path / "ball_high.obj")
+    ico = trimesh.creation.icosphere(3)
+    low = write_mesh(MeshArrays(np.asarray(ico.vertices), np.asarray(ico.faces),
+                                np.asarray(ico.vertex_normals)), tmp_path / "ball_low.obj")
+    texture = tmp_path / "albedo.png"
+    write_image(texture, _texture_image(1024))
+    out = tmp_path / "maps"
+    cmd = [BAKECLI, "-q", "bake", str(low), str(high), "-o", str(out), "--size",
+           str(TEXTURE_SIZE), "--samples", str(BAKE_SAMPLES), "--maps", "texture",
+           "--texture", str(texture), "--format", "png", "--bit-depth", "8", "--json"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert report["unwrapped"]
+    job = {"low": str(out / "ball_low_unwrapped.obj"), "high": str(high),
+           "texture": str(texture), "map": str(out / "ball_low_texture.png"),
+           "bake_size": [TEXTURE_SIZE, TEXTURE_SIZE], "front": report["front"],
+           "rear": report["rear"], "padding": TEXTURE_SIZE // 128,
+           "bake_samples": BAKE_SAMPLES, "samples": 16, "render_size": 256,
+           "views": VIEWS}
+    render = tmp_path / "render"
+    render.mkdir()
+    _blender("texture", job, render)
+    written = json.loads((render / "render.json").read_text())
+    reference = [_read_rgba8(p) for p in written["high"]]
+    rows = {name: [psnr(_read_rgba8(p), h) for p, h in zip(paths, reference, strict=True)]
+            for name, paths in written.items() if name != "high"}
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    lines = ["| texture transfer, low-poly shows | " + " | ".join(
+        f"view {i}" for i in range(len(VIEWS))) + " |", "|---|" + "---:|" * len(VIEWS)]
+    lines += [f"| {name} | " + " | ".join(f"{v:.2f}" for v in values) + " |"
+              for name, values in rows.items()]
+    (RESULTS / "texture_psnr.md").write_text("\n".join(lines) + "\n")
+    for view, (ours, blender, grey) in enumerate(zip(rows["bakecli"], rows["blender_emit"],
+                                                     rows["grey"], strict=True)):
+        assert blender > grey + 1.0, (view, blender, grey)
+        assert ours >= blender - PSNR_MARGIN_DB, (
+            f"texture view {view}: {ours:.2f} dB against Blender's bake {blender:.2f} dB")
