@@ -140,6 +140,29 @@ def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
                         color is not None, normal is not None, records)
 
 
+def check_texture_inputs(high: MeshArrays, kinds, settings) -> None:
+    """The cheap checks of the textures a bake will read, before its long stages (the
+    BVH): each named file's header (`imagefile.read_header`: missing, not an image, or
+    declaring more pixels than the memory holds) and the references the texture map
+    needs. `InputError` naming the file; the pixels are read by `high_textures`."""
+    from .imagefile import check_decode_memory, read_header
+
+    named = []
+    samples = {k.sample for k in kinds}
+    if TEXTURE in samples:
+        if settings.texture:
+            named.append(Path(settings.texture))
+        else:
+            for tex in high.material_textures.values():
+                if tex.base_color is not None:
+                    tex.base_color.require("base colour texture")
+    if (samples & {OBJECT_NORMAL, TANGENT_NORMAL}
+            and settings.high_normal_map not in ("auto", "off")):
+        named.append(Path(settings.high_normal_map))
+    for path in named:
+        check_decode_memory(read_header(path), TEXTURE_BYTES_PER_TEXEL)
+
+
 def _require_uvs(high: MeshArrays, what: str) -> None:
     if high.uvs is None:
         raise InputError(f"high-poly has no UVs, and its {what} is mapped with them",

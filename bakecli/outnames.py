@@ -80,6 +80,12 @@ def refuse_overwriting_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArray
     from .samefile import same_file
 
     inputs = [m.path for m in (low, high, cage) if m is not None and m.path]
+    # the textures the bake may read: the options' files and those the high's materials
+    # name (a texture map written over its own source would be lost)
+    inputs += [p for p in (settings.texture, settings.high_normal_map) if p and p not in (
+        "auto", "off")]
+    inputs += [ref.path for tex in high.material_textures.values()
+               for ref in (tex.base_color, tex.normal) if ref is not None and ref.path]
     planned = planned_outputs(low, Path(out_dir), settings)
     check_name_lengths(planned)
     for path in planned:

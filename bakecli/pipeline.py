@@ -37,9 +37,10 @@ from .accumulate import Accumulator
 from .atomic import atomic_batch, check_output_folder
 from .errors import BakeFailed
 from .frames import low_frames, with_normals
-from .hightextures import high_textures
+from .hightextures import check_texture_inputs, high_textures
 from .hitattrs import hit_attributes
 from .inputs import check_memory, load_inputs
+from .maps import KINDS
 from .mesh.meshio import MeshArrays
 from .outnames import refuse_overwriting_inputs
 from .output import open_stream, png_height_range, write_debug_maps, write_outputs
@@ -99,6 +100,7 @@ def bake(
     low_mesh, high_mesh, cage_mesh = load_inputs(low, high, settings)
     if out_dir is not None:
         refuse_overwriting_inputs(low_mesh, high_mesh, cage_mesh, out_dir, settings)
+    check_texture_inputs(high_mesh, [KINDS[name] for name in settings.maps], settings)
     t0 = lap("load", t0)
 
     # 3. UVs

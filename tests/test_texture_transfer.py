@@ -263,3 +263,33 @@ def _completed(code: int, err: str):
     import subprocess
 
     return subprocess.CompletedProcess([], code, "", err)
+
+
+def test_preview_takes_its_albedo_from_a_colour_map(tmp_path):
+    """`bakecli preview --color-map` on a baked texture map of one solid colour: the
+    object's pixels take that colour's hue (red over green and blue), where the plain
+    preview is grey."""
+    import subprocess
+    import sys
+
+    tex = tmp_path / "red.png"
+    write_image(tex, np.tile(np.uint8([230, 20, 20]), (8, 8, 1)))
+    low = write_mesh(unit_quad(), tmp_path / "low.obj")
+    res = bake(str(low), str(low), size=32, samples=1, maps=("texture", "normal-tangent"),
+               texture=str(tex), out_dir=tmp_path / "maps")
+    texture_map, normal_map = res.files
+    images = {}
+    for name, extra in (("plain", []), ("color", ["--color-map", texture_map])):
+        out = tmp_path / f"{name}.png"
+        subprocess.run([sys.executable, "-m", "bakecli.cli.main", "preview", str(low),
+                        "--normal-map", normal_map, "--mode", "normal", "-o", str(out),
+                        "--size", "64", *extra], check=True, capture_output=True)
+        images[name] = read_image(out)[0][..., :3].astype(float)
+    plain = images["plain"]
+    obj = np.abs(plain - plain[0, 0]).sum(axis=2) > 30  # not the background
+    assert obj.sum() > 200
+    pictures = {name: px[obj].mean(axis=0) for name, px in images.items()}
+    r, g, b = pictures["color"]
+    assert r > 3 * g and r > 3 * b, pictures
+    pr, pg, pb = pictures["plain"]
+    assert abs(pr - pg) < 10 and abs(pg - pb) < 10, pictures

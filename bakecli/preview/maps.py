@@ -24,6 +24,8 @@ class PreviewMaps:
     ray_normals : a `--ray-normals` choice: the direction the heights were measured along.
     tangent_basis : "mikktspace" or "mikktspace-blender", as baked (`tangents`).
     ao : (H, W) float32 ambient occlusion, 1 = open, or None.
+    color : (H, W, 3) float32 linear RGB albedo (a colour map: texture, vertex-color,
+        id), or None.
     """
 
     normal: np.ndarray | None = None
@@ -34,13 +36,15 @@ class PreviewMaps:
     ray_normals: str = BakeSettings.ray_normals
     tangent_basis: str = "mikktspace"
     ao: np.ndarray | None = None
+    color: np.ndarray | None = None
 
 
 def read_maps(normal_path: str | os.PathLike | None,
               height_path: str | os.PathLike | None = None, *,
               space: str | None = None, y_down: bool | None = None,
               height_range: tuple[float, float] | None = None,
-              ao_path: str | os.PathLike | None = None) -> PreviewMaps:
+              ao_path: str | os.PathLike | None = None,
+              color_path: str | os.PathLike | None = None) -> PreviewMaps:
     """Read a normal map, a height map and/or an ao map with what their metadata says
     about them.
 
@@ -52,9 +56,10 @@ def read_maps(normal_path: str | os.PathLike | None,
         ``bakecli:height_range``; otherwise such a map is refused (its units are unknown).
 
     ao_path : an ao map (`maps.kinds.ao`: read as a unit map, values in [0, 1]).
+    color_path : a colour map (`maps.codecs.COLOR`: read as linear RGB).
 
-    Raises `InputError` naming the file for a map that cannot be read, or a height or ao
-    map of another size than the normal map.
+    Raises `InputError` naming the file for a map that cannot be read, or a height, ao
+    or colour map of another size than the normal map.
     """
     from ..heightmap import read_height_map
     from ..mapfile import read_map
@@ -92,6 +97,14 @@ def read_maps(normal_path: str | os.PathLike | None,
                                  f"{shape[1]}x{shape[0]}: a preview applies maps of one size",
                                  ao_path)
         maps.ao = ao
+    if color_path is not None:
+        color = read_map(color_path, kind="color").values
+        for other, m in ((normal_path, maps.normal), (height_path, maps.height)):
+            if m is not None and color.shape[:2] != m.shape[:2]:
+                raise InputError(f"colour map is {color.shape[1]}x{color.shape[0]}, the map "
+                                 f"{other} is {m.shape[1]}x{m.shape[0]}: a preview applies "
+                                 "maps of one size", color_path)
+        maps.color = color
     return maps
 
 
