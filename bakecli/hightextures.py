@@ -287,9 +287,11 @@ class _texture_file:
             os.unlink(self.tmp)
 
 
-def _read_rgb(path: Path, name: str) -> tuple[np.ndarray, bool]:
-    """(pixels (H, W, 3) float64 in [0, 1] for codes, or as stored for floats,
-    is_float) of the image at `path`; grey images give three equal channels. Read by
+def _read_rgb(path: Path, name: str, decode) -> np.ndarray:
+    """(H, W, 3) float32 of the image at `path`, each stored value turned into what it
+    means by `decode` (values in [0, 1] for codes: code / max; floats as stored -> float64
+    array of them), through a lookup table of every code for 8/16-bit images (fast, and
+    no float64 copy of the image); grey images give three equal channels. Read by
     `imagefile.read_image` (the header and the memory checked first); its errors name
     `name`, the texture as the user or the mesh gave it."""
     from .imagefile import read_image
@@ -303,8 +305,10 @@ def _read_rgb(path: Path, name: str) -> tuple[np.ndarray, bool]:
     c = pixels.shape[2]
     rgb = pixels[..., :3] if c >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
     if is_float:
-        return rgb.astype(np.float64), True
-    return rgb.astype(np.float64) / float(np.iinfo(pixels.dtype).max), False
+        return decode(rgb.astype(np.float64), True).astype(np.float32)
+    top = np.iinfo(pixels.dtype).max
+    lut = decode(np.arange(top + 1, dtype=np.float64) / top, False).astype(np.float32)
+    return lut[rgb]
 
 
 def load_color_texture(path: Path, name: str) -> np.ndarray:
@@ -312,29 +316,29 @@ def load_color_texture(path: Path, name: str) -> np.ndarray:
     float pixels as they are (clipped to [0, 1]). `InputError` naming it."""
     from .maps.codecs import srgb_to_linear
 
-    rgb, is_float = _read_rgb(path, name)
-    out = np.clip(rgb, 0.0, 1.0) if is_float else srgb_to_linear(rgb)
+    out = _read_rgb(path, name, lambda v, is_float: np.clip(v, 0.0, 1.0) if is_float
+                    else srgb_to_linear(v))
     if not np.isfinite(out).all():
         raise InputError(f"texture {name!r} holds NaN or infinite values")
-    return out.astype(np.float32)
+    return out
 
 
 def load_normal_texture(path: Path, name: str, scale: float, y_down: bool) -> np.ndarray:
     """A tangent-space normal map as (H, W, 3) float32 unit vectors: codes c -> 2 c - 1
     (floats likewise: rgb = n * 0.5 + 0.5), x and y times `scale` (glTF's), green
     negated when `y_down`, renormalised; a zero vector becomes (0, 0, 1)."""
-    rgb, _ = _read_rgb(path, name)
-    n = rgb * 2.0 - 1.0
-    n[..., :2] *= scale
+    n = _read_rgb(path, name, lambda v, is_float: v * 2.0 - 1.0)
+    if scale != 1.0:
+        n[..., :2] *= np.float32(scale)
     if y_down:
-        n[..., 1] = -n[..., 1]
-    length = np.sqrt((n * n).sum(axis=2, keepdims=True))
+        np.negative(n[..., 1], out=n[..., 1])
+    length = np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]
     flat = ~(length > 1e-12)
-    n = np.divide(n, length, out=np.zeros_like(n), where=~flat)
+    np.divide(n, length, out=n, where=~flat)
     n[flat[..., 0]] = (0.0, 0.0, 1.0)
     if not np.isfinite(n).all():
         raise InputError(f"normal map {name!r} holds NaN or infinite values")
-    return n.astype(np.float32)
+    return n
 
 
 def _high_tangents(high: MeshArrays, high_normals: np.ndarray, basis: str) -> np.ndarray:

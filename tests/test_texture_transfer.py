@@ -293,3 +293,25 @@ def test_preview_takes_its_albedo_from_a_colour_map(tmp_path):
     assert r > 3 * g and r > 3 * b, pictures
     pr, pg, pb = pictures["plain"]
     assert abs(pr - pg) < 10 and abs(pg - pb) < 10, pictures
+
+
+def test_check_compares_colour_maps(tmp_path, texture):
+    """`compare_maps` (bakecli check) on two texture maps: the PNG and the EXR of one bake
+    agree (the PNG's 8-bit sRGB rounding only), a bake of another texture does not."""
+    from bakecli.compare import compare_maps, load_map
+
+    path, tex = texture
+    other = tmp_path / "other.png"
+    write_image(other, np.ascontiguousarray(tex[::-1]))
+    low, high = same_pair(n=21)
+    files = {}
+    for name, fmt, source in (("png", "png", path), ("exr", "exr", path),
+                              ("other", "exr", other)):
+        res = bake(low, high, size=64, samples=1, maps=("texture",), format=fmt,
+                   texture=str(source), out_dir=tmp_path / name)
+        files[name] = load_map(res.files[0])
+    same = compare_maps(files["png"], files["exr"])
+    assert same.ok and same.stats["units"] == "linear RGB", same.stats
+    assert same.stats["max"] < 0.01
+    differ = compare_maps(files["other"], files["exr"])
+    assert not differ.ok and differ.stats["p99"] > 0.1, differ.stats

@@ -284,15 +284,20 @@ def _render_views(scene, low, high, materials: dict, job: dict) -> None:
     (Path(job["out"]) / "render.json").write_text(json.dumps(written, indent=1))
 
 
+def _render_scene(job: dict):
+    """(scene, low, high): an empty scene set up to render (`_setup_render`) with the
+    job's low- and high-poly imported."""
+    reset_scene()
+    scene = bpy.context.scene
+    _setup_render(scene, job)
+    return scene, import_mesh(job["low"]), import_mesh(job["high"])
+
+
 def render(job: dict) -> None:
     """Blender's bake of the pair, then per view the high-poly and the low-poly with
     each normal map: `out/<name>_view<i>.png` for name in high, flat, blender_bake and
     the job's `maps` keys. Writes `out/render.json` with the file names."""
-    reset_scene()
-    scene = bpy.context.scene
-    _setup_render(scene, job)
-    low = import_mesh(job["low"])
-    high = import_mesh(job["high"])
+    scene, low, high = _render_scene(job)
     uv_name = low.data.uv_layers.active.name
     high.data.materials.append(_material("high", None, uv_name))
     bake_image = _blender_bake(scene, low, high, job)
@@ -336,11 +341,7 @@ def texture(job: dict) -> None:
     sRGB image: `out/blender_emit.png`), and the low-poly with bakecli's texture map
     (job `map`, loaded as sRGB) and with flat grey; rendered from each view:
     `out/<name>_view<i>.png`, names in `out/render.json`."""
-    reset_scene()
-    scene = bpy.context.scene
-    _setup_render(scene, job)
-    low = import_mesh(job["low"])
-    high = import_mesh(job["high"])
+    scene, low, high = _render_scene(job)
     uv_low = low.data.uv_layers.active.name
     high.data.materials.append(_emission_material(
         "high", bpy.data.images.load(job["texture"], check_existing=False),
