@@ -11,14 +11,16 @@ id (--id-from name), vertex-color, texture (--texture), and the normal-map trans
 Each bake runs in a fresh child process (bake() timed inside it, the import and the
 numba caches warmed beforehand), the variants alternating with the baseline run after
 run; the fastest of --runs is reported with all runs, and the added cost is
-fastest(variant) / fastest(baseline) - 1. The machine is shared: the minimum is the
-figure least disturbed by others.
+fastest(variant) / fastest(baseline) - 1, in wall seconds and in the process's CPU
+seconds (the steadier figure on a shared machine), with the stages of each variant's
+fastest run. The machine is shared: the minimum is the figure least disturbed by others.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -98,11 +100,19 @@ def run_one(variant: str, size: int) -> dict:
     for key, value in list(opts.items()):
         opts[key] = {"TEXTURE": str(texture), "NORMAL_MAP": str(normal_map)}.get(value, value)
     settings = bakecli.BakeSettings(size=size, samples=4, format="exr", **opts)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_seconds()
     result = bakecli.bake(low, [high], settings, out_dir=WORK / f"cost_{variant.strip('+')}",
                           keep_maps=False)
     return {"variant": variant, "bake_s": time.perf_counter() - t0,
-            "timings": result.stats.get("timings", {})}
+            "cpu_s": _cpu_seconds() - c0, "timings": result.stats.get("timings", {})}
+
+
+def _cpu_seconds() -> float:
+    """User + system CPU seconds of this process so far (its threads included)."""
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 def main() -> int:
@@ -123,20 +133,31 @@ def main() -> int:
 
     for variant in VARIANTS:  # warm the kernel caches: compile time is not counted
         child(variant, 256)
-    runs: dict[str, list[float]] = {v: [] for v in VARIANTS}
+    runs: dict[str, list[dict]] = {v: [] for v in VARIANTS}
     for _ in range(args.runs):  # alternating, so every variant sees the same load
         for variant in VARIANTS:
-            runs[variant].append(child(variant, args.size)["bake_s"])
-    base = min(runs["baseline"])
+            runs[variant].append(child(variant, args.size))
     print(f"map cost: the bench pair at {args.size} x {args.size}, 4 samples, high-poly "
-          "with vertex colours and UVs (1,310,720 triangles); bake() seconds, fastest of "
-          f"{args.runs} alternating runs, each a fresh process")
-    print(f"{'variant':>18} {'bake s':>7} {'added':>7}  runs")
-    for variant, times in runs.items():
-        added = min(times) / base - 1
-        flag = "" if variant == "baseline" or added <= BOUND else f"  over {BOUND:.0%}"
-        print(f"{variant:>18} {min(times):7.2f} {added:+7.1%}  "
-              + ", ".join(f"{t:.2f}" for t in times) + flag)
+          "with vertex colours and UVs (1,310,720 triangles); bake() wall and CPU "
+          f"seconds, fastest of {args.runs} alternating runs, each a fresh process; load "
+          f"average {os.getloadavg()[0]:.1f}")
+    print(f"{'variant':>18} {'wall s':>7} {'added':>7} {'CPU s':>7} {'added':>7}  wall s "
+          "of each run")
+    best = {v: (min(d["bake_s"] for d in docs), min(d["cpu_s"] for d in docs))
+            for v, docs in runs.items()}
+    for variant, docs in runs.items():
+        wall, cpu = best[variant]
+        added = (wall / best["baseline"][0] - 1, cpu / best["baseline"][1] - 1)
+        flag = "" if variant == "baseline" or min(added) <= BOUND else f"  over {BOUND:.0%}"
+        print(f"{variant:>18} {wall:7.2f} {added[0]:+7.1%} {cpu:7.2f} {added[1]:+7.1%}  "
+              + ", ".join(f"{d['bake_s']:.2f}" for d in docs) + flag)
+    stages = sorted({k for docs in runs.values() for d in docs for k in d["timings"]
+                     if k not in ("tiles_wall",)})
+    print("stages of the fastest run (s):")
+    for variant, docs in runs.items():
+        d = min(docs, key=lambda d: d["bake_s"])
+        print(f"{variant:>18} " + " ".join(f"{k} {d['timings'][k]:.2f}" for k in stages
+                                          if d["timings"].get(k, 0) >= 0.05))
     return 0
 
 
