@@ -98,10 +98,21 @@ def wrap_triangles(tri_xy: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarra
 
 
 class TriangleIndex:
-    """Texel-space triangles sorted by their first row, for fast selection per tile."""
+    """Texel-space triangles sorted by their first row, for fast selection per tile.
 
-    def __init__(self, tri_xy: np.ndarray, size: tuple[int, int]) -> None:
-        tris, face = wrap_triangles(tri_xy, size)
+    tri_xy : (F, 3, 2) texel coordinates (`uv_to_texel`). faces : (F,) the face index
+    each triangle stands for (default 0..F-1). wrap : move the triangles into the map by
+    whole tiles (repeat addressing, `wrap_triangles`); False (a UDIM tile) leaves them
+    where they are, so the rasteriser clips each at the map's borders."""
+
+    def __init__(self, tri_xy: np.ndarray, size: tuple[int, int],
+                 faces: np.ndarray | None = None, wrap: bool = True) -> None:
+        if wrap:
+            tris, face = wrap_triangles(tri_xy, size)
+        else:
+            tris, face = np.asarray(tri_xy, np.float64), np.arange(len(tri_xy))
+        if faces is not None:
+            face = np.asarray(faces, np.int64)[face]
         ymin = tris[:, :, 1].min(axis=1)
         ymax = tris[:, :, 1].max(axis=1)
         order = np.argsort(ymin, kind="stable")
@@ -218,8 +229,10 @@ def ray_order(samples: int, rows: int, width: int, block: int = RAY_BLOCK) -> np
     return order
 
 
-def coverage_mask(faces_uv: np.ndarray, size: tuple[int, int], samples: int = 1) -> np.ndarray:
-    """(H, W) bool: texels with at least one covered sample, for per-corner UVs (F, 3, 2)."""
-    index = TriangleIndex(uv_to_texel(faces_uv, size), size)
+def coverage_mask(faces_uv: np.ndarray, size: tuple[int, int], samples: int = 1,
+                  wrap: bool = True) -> np.ndarray:
+    """(H, W) bool: texels with at least one covered sample, for per-corner UVs (F, 3, 2)
+    (`wrap`: UVs outside [0, 1] repeat into the map; False clips them, as a UDIM tile)."""
+    index = TriangleIndex(uv_to_texel(faces_uv, size), size, wrap=wrap)
     face, _, _ = rasterize_tile(index, 0, size[1], sample_offsets(samples))
     return (face >= 0).any(axis=0)

@@ -53,6 +53,13 @@ HIGH_NORMAL_MAP_WORDS = ("auto", "off")
 MAX_AO_RAYS = 4096
 #: The settings only secondary rays read (see `BakeSettings.to_json`).
 SECONDARY_SETTINGS = ("ao_rays", "ao_distance", "thickness_distance", "ao_occluders")
+#: The UDIM settings (udim.py), recorded in a map's settings only by a --udim bake.
+UDIM_SETTINGS = ("udim", "udim_tiles", "udim_size", "udim_straddle")
+#: The UDIM tile numbers a bake takes: 1001 + u + 10 v, u and v tiles 0..9 (udim.py).
+UDIM_TILE_RANGE = (1001, 1100)
+#: --udim-straddle, a face whose UVs cross a tile border: fail naming it, or bake each
+#: part into the tile its texels lie in (as an engine reading the set samples it).
+STRADDLE_MODES = ("error", "split")
 #: The spaces a normal map is in: the low-poly's tangent space or object space.
 SPACES = ("tangent", "object")
 #: height2normal's finite differences (see heightmap.height_to_normal).
@@ -318,6 +325,10 @@ class BakeSettings:
     groups: bool = True  # match *_low / *_high parts by name (bake groups)
     debug_rays: bool = False  # also write a map of hit / miss / backface per texel
     export_tangents: bool = False  # also write <low>_tangents.glb (the low-poly + TANGENT)
+    udim: bool = False  # one map set per UDIM tile holding faces (udim.py), <low>_<map>.<tile>
+    udim_tiles: tuple[int, ...] | None = None  # --udim-tiles: these tiles only; None = all
+    udim_size: tuple[tuple[int, tuple[int, int]], ...] = ()  # per-tile --size overrides
+    udim_straddle: str = "error"  # a face across a tile border: fail, or split it
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "size", parse_size(self.size))
@@ -364,6 +375,21 @@ class BakeSettings:
         object.__setattr__(self, "height_range", parse_height_range(self.height_range))
         if self.cage is not None and self.front is not None:
             raise InputError("--cage and --front contradict each other: a cage sets the ray start")
+        self._check_udim()
+
+    def _check_udim(self) -> None:
+        """The UDIM options parsed (udim.py); --udim-tiles, --udim-size and
+        --udim-straddle split without --udim are refused (they would be ignored)."""
+        object.__setattr__(self, "udim", _flag(self.udim, "--udim"))
+        object.__setattr__(self, "udim_tiles", parse_tile_numbers(self.udim_tiles))
+        object.__setattr__(self, "udim_size", parse_tile_sizes(self.udim_size))
+        _check_choice(self.udim_straddle, STRADDLE_MODES, "--udim-straddle")
+        if not self.udim:
+            for flag, given in (("--udim-tiles", self.udim_tiles is not None),
+                                ("--udim-size", bool(self.udim_size)),
+                                ("--udim-straddle", self.udim_straddle != "error")):
+                if given:
+                    raise InputError(f"{flag} applies to a --udim bake")
 
     @property
     def padding_texels(self) -> int:
@@ -384,6 +410,8 @@ class BakeSettings:
         d = dataclasses.asdict(self)
         d["size"] = list(self.size)
         d["maps"] = list(self.maps)
+        d["udim_tiles"] = None if self.udim_tiles is None else list(self.udim_tiles)
+        d["udim_size"] = {str(n): list(size) for n, size in self.udim_size}
         if self.height_range is not None:
             d["height_range"] = list(self.height_range)
         return d
@@ -395,13 +423,17 @@ class BakeSettings:
         byte for byte between two machines (or two -j settings) that baked it alike.
         `export_tangents` likewise: it adds a file beside the maps and changes no map.
         So are the secondary rays' settings (`SECONDARY_SETTINGS`) in a bake of no map
-        kind that casts them: they change nothing there.
+        kind that casts them: they change nothing there. The UDIM settings
+        (`UDIM_SETTINGS`) only in a --udim bake.
         """
         d = self.to_dict()
         d.pop("threads")
         d.pop("export_tangents")
         if not any(KINDS[name].secondary for name in self.maps):
             for key in SECONDARY_SETTINGS:
+                d.pop(key)
+        if not self.udim:  # a map of a bake without --udim reads as it did before them
+            for key in UDIM_SETTINGS:
                 d.pop(key)
         return canonical_json(d)
 
@@ -428,6 +460,71 @@ def _exr_only_choice(fmt: str, value: str | None, choices: tuple[str, ...], flag
     if fmt != "exr" and value != default:
         raise InputError(f"{flag} {value} applies to EXR output, and this writes "
                          f"{fmt.upper()}")
+    return value
+
+
+def check_tile_number(number: Any, what: str = "--udim-tiles") -> int:
+    """`number` as a UDIM tile number (`UDIM_TILE_RANGE`), or `InputError` naming
+    `what`."""
+    first, last = UDIM_TILE_RANGE
+    try:
+        n = int(str(number).strip())
+    except ValueError:
+        raise InputError(f"{what} {number!r} is not a UDIM tile number ({first}..{last})"
+                         ) from None
+    if not first <= n <= last:
+        raise InputError(f"{what} {n} is not a UDIM tile number ({first}..{last}: "
+                         f"1001 + u + 10 v, u and v in 0..9)")
+    return n
+
+
+def parse_tile_numbers(value: Any) -> tuple[int, ...] | None:
+    """--udim-tiles: None (every tile holding faces), "1001,1002" or a list of numbers
+    -> the sorted tile numbers, each checked (`check_tile_number`)."""
+    if value is None:
+        return None
+    items = value.split(",") if isinstance(value, str) else list(value)
+    numbers = sorted({check_tile_number(i) for i in items if str(i).strip()})
+    if not numbers:
+        raise InputError("--udim-tiles names no tile")
+    return tuple(numbers)
+
+
+def parse_tile_sizes(value: Any) -> tuple[tuple[int, tuple[int, int]], ...]:
+    """--udim-size: per-tile map sizes, as "1002=1024,1011=512x256", a list of such
+    items, or a mapping (a TOML table: ``{1002 = 1024, 1011 = "512x256"}``) -> sorted
+    ((tile, (width, height)), ...). Sizes are checked as --size is."""
+    if value is None or value == "" or value == ():
+        return ()
+    if isinstance(value, dict):
+        pairs = list(value.items())
+    else:
+        items = value.split(",") if isinstance(value, str) else list(value)
+        pairs = []
+        for item in items:
+            if isinstance(item, tuple | list) and len(item) == 2:
+                pairs.append(tuple(item))
+                continue
+            text = str(item).strip()
+            if not text:
+                continue
+            if "=" not in text:
+                raise InputError(f"--udim-size {text!r} is not TILE=SIZE (e.g. 1002=1024 "
+                                 "or 1002=1024x512)")
+            pairs.append(tuple(text.split("=", 1)))
+    sizes: dict[int, tuple[int, int]] = {}
+    for tile, size in pairs:
+        n = check_tile_number(tile, "--udim-size")
+        if n in sizes:
+            raise InputError(f"--udim-size names tile {n} twice")
+        sizes[n] = parse_size(size if isinstance(size, int | tuple) else str(size).strip())
+    return tuple(sorted(sizes.items()))
+
+
+def _flag(value: Any, option: str) -> bool:
+    """A yes/no setting: a bool (a manifest's `true`), else an `InputError`."""
+    if not isinstance(value, bool):
+        raise InputError(f"{option} {value!r} must be true or false")
     return value
 
 
