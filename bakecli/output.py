@@ -79,7 +79,7 @@ def gltf_occlusion_texture(result: BakeResult) -> tuple[bytes | None, dict]:
     settings.update({"format": "png", "bit_depth": depth, "exr_compression": "zip"})
     pixels, meta = encode_map(
         "ao", result.maps["ao"], fmt="png", bit_depth=depth,
-        extra=map_extras(result.plan)["ao"],
+        extra=map_extras(result.plan, measured=result.recorded)["ao"],
         settings_json=json.dumps(settings, sort_keys=True, separators=(",", ":")))
     return png_bytes(pixels, meta), {"occlusion_texture": {"map": "ao", "bit_depth": depth}}
 
@@ -145,12 +145,14 @@ def png_height_range(result: BakeResult) -> tuple[float, float] | None:
     return height_range(result)
 
 
-def map_extras(plan: BakePlan, udim: dict | None = None) -> dict[str, dict]:
+def map_extras(plan: BakePlan, udim: dict | None = None,
+               measured: dict[str, dict] | None = None) -> dict[str, dict]:
     """Map name -> the ``bakecli:`` attributes its file carries besides the settings and
     its codec's own (`MapKind.records`: the tangent-space conventions, the reach, the
     secondary rays' count per sample, distance and occluders, all from the plan;
     `MapKind.units`, `MapKind.definition`); a --udim tile's maps also `udim`
-    (`udim_metadata`)."""
+    (`udim_metadata`); and what a kind measured over the whole asset, `measured`
+    (`BakeResult.recorded`)."""
     fr, reach, sec = plan.frame, plan.reach, plan.secondary
     recorded = {
         "conventions": conventions_metadata(fr.y_down, fr.bitangent, fr.tangent_basis),
@@ -170,6 +172,7 @@ def map_extras(plan: BakePlan, udim: dict | None = None) -> dict[str, dict]:
             extras[kind.name]["definition"] = kind.definition
         if udim is not None:
             extras[kind.name]["udim"] = udim
+        extras[kind.name].update((measured or {}).get(kind.name, {}))
     return extras
 
 
@@ -185,12 +188,13 @@ def udim_metadata(number: int | None, offset: tuple[int, int], tiles: list[int]
 
 
 def map_encoder(plan: BakePlan, png_range: tuple[float, float] | None = None,
-                udim: dict | None = None):
+                udim: dict | None = None, recorded: dict[str, dict] | None = None):
     """encode(map name, rows) -> (stored pixels, metadata) as `write_maps` writes the
     maps: for a streaming bake (mapstream.MapStream), which encodes row bands. A PNG
-    height map needs `png_range` (the data range is known only after the bake)."""
+    height map needs `png_range` (the data range is known only after the bake);
+    `recorded` is `BakeResult.recorded` (known before the tiles)."""
     enc = plan.encoding
-    extras = map_extras(plan, udim)
+    extras = map_extras(plan, udim, recorded)
 
     def encode(name: str, rows: np.ndarray) -> tuple[np.ndarray, dict[str, str]]:
         return encode_map(name, rows, fmt=enc.format, bit_depth=enc.bit_depth,
@@ -208,7 +212,7 @@ def write_maps(result: BakeResult, out_dir: Path, streamed: dict[str, Path] | No
     `png_range`: the range a PNG height map is normalised to (a --udim bake's is the
     whole asset's)."""
     st = result.settings
-    extras = map_extras(result.plan, udim)
+    extras = map_extras(result.plan, udim, result.recorded)
     streamed = streamed or {}
     jobs: list[tuple[Path, str, dict]] = []
     if png_range is not None:
@@ -326,11 +330,12 @@ def output_batch(files: contextlib.ExitStack, out_dir: str | os.PathLike) -> Non
 
 def open_stream(files: contextlib.ExitStack, acc: Accumulator, low: MeshArrays,
                 out_dir: str | os.PathLike | None, plan: BakePlan, tile: int | None = None,
-                udim: dict | None = None) -> MapStream | None:
+                udim: dict | None = None, recorded: dict[str, dict] | None = None
+                ) -> MapStream | None:
     """The `mapstream.MapStream` of a streaming bake (of UDIM tile `tile`, with its
     `udim_metadata`), entered on `files` inside the bake's `output_batch`, or None when
     the bake streams no map: the accumulator's `RowStore`s, each padded from its kind's
-    sources (`Accumulator.padding_sources`)."""
+    sources (`Accumulator.padding_sources`); `recorded` as `BakeResult.recorded`."""
     stores = acc.stores
     if not stores or out_dir is None:
         return None
@@ -340,7 +345,8 @@ def open_stream(files: contextlib.ExitStack, acc: Accumulator, low: MeshArrays,
              for name in stores}
     return files.enter_context(MapStream(
         stores, acc.padding_sources(list(stores)), plan.padding, paths,
-        map_encoder(plan, plan.encoding.height_range, udim), plan.encoding.compression))
+        map_encoder(plan, plan.encoding.height_range, udim, recorded),
+        plan.encoding.compression))
 
 
 @contextlib.contextmanager

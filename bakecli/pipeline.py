@@ -8,8 +8,10 @@
     map kinds, tiles, padding, threads, streaming, encoding); the
     low-poly's per-corner frames (positions, shading and ray
     normals, cage, MikkTSpace tangents)
- 5. the high-poly's scenes, one per bake group, winding checked     scenes, winding
-    (built once: every UV tile's rays use them)
+ 5. the high-poly's scenes, one per bake group, winding checked     scenes, winding,
+    (built once: every UV tile's rays use them); its per-corner     hitattrs,
+    attributes that hits interpolate (position, curvature, ...)     hightextures
+    and its textures read at the hits (colour, normal map)
  6. per UV tile, its tiles of texel rows on a thread pool:         tiles (rasterize,
     rasterise the UV samples, make rays, cast them, shade the       raygen, raycast,
     hits, sum them into the texels and combine them (repairing      shading, tilepass),
@@ -39,7 +41,10 @@ from .accumulate import Accumulator
 from .atomic import check_output_folder
 from .errors import BakeFailed
 from .frames import low_frames, with_normals
+from .hightextures import check_texture_inputs, high_textures
+from .hitattrs import hit_attributes
 from .inputs import check_memory, load_inputs
+from .maps import KINDS
 from .mesh.meshio import MeshArrays
 from .outnames import refuse_overwriting_inputs
 from .output import (
@@ -121,6 +126,7 @@ def bake(
     low_mesh, high_mesh, cage_mesh = load_inputs(low, high, settings)
     if out_dir is not None:
         refuse_overwriting_inputs(low_mesh, high_mesh, cage_mesh, out_dir, settings)
+    check_texture_inputs(high_mesh, [KINDS[name] for name in settings.maps], settings)
     t0 = lap("load", t0)
 
     # 3. UVs, and the UV tiles to bake (one set, or each UDIM tile's with --udim)
@@ -142,14 +148,21 @@ def bake(
                         basis=plan.frame.tangent_basis)
     t0 = lap("frames", t0)
 
-    # 5. the high-poly's scenes: built once, for every UV tile
+    # 5. the high-poly's scenes (built once, for every UV tile), its attributes the hits
+    # interpolate and its textures
     high_side = prepare_high(low_mesh, high_mesh, frames, plan)
     t0 = lap("bvh", t0)
+    attributes = hit_attributes(high_side.mesh, plan.kinds, settings)
+    textures = high_textures(high_side.mesh, high_side.normals, plan.kinds, settings)
+    recorded = {**attributes.records, **textures.records}
+    if attributes.channels or textures.records:
+        t0 = lap("attributes", t0)
 
     # 6-8. each UV tile's maps, padded, and its figures: one set, or one per UDIM tile
     tracer = make_tracer(frames, high_side.scenes, high_side.face_scene, high_side.normals,
                          plan.reach, plan.tracing, plan.frame, plan.secondary,
-                         high_side.occluders, high_side.face_normals)
+                         high_side.occluders, high_side.face_normals, attributes,
+                         textures)
     numbers = [t.number for t in uv_sets]
     plans = [plan.for_tile(t.size, t.padding) for t in uv_sets]
     progress_of = tiles_progress(progress, [len(p.tiles) for p in plans])
@@ -163,7 +176,7 @@ def bake(
             for i, (tile, tile_plan) in enumerate(zip(uv_sets, plans, strict=True)):
                 baked.append(_bake_uv_tile(tile, tile_plan, settings, low_mesh, frames,
                                            tracer, out_dir, progress_of(i), timings,
-                                           numbers, figures))
+                                           numbers, figures, recorded))
 
             # 8. the whole asset's figures, the miss check
             result = _whole_result(baked, numbers, settings, low_mesh, frames, plan)
@@ -208,13 +221,14 @@ def bake(
 def _bake_uv_tile(tile: UvTile, plan: BakePlan, settings: BakeSettings, low: MeshArrays,
                   frames: LowFrames, tracer: Tracer, out_dir: str | os.PathLike | None,
                   progress: Callable[[int, int], None] | None, timings: dict[str, float],
-                  numbers: list[int | None], figures: tuple) -> tuple[BakeResult,
-                                                                       dict[str, Path]]:
+                  numbers: list[int | None], figures: tuple,
+                  recorded: dict[str, dict]) -> tuple[BakeResult, dict[str, Path]]:
     """Stages 6-8 for one UV tile (`udim.UvTile`; the whole layout without --udim):
     rasterise its faces (moved by its offset into [0, 1]), bake the tiles of texel rows
     on the threads (a streaming bake pads and writes its bands meanwhile, into the
     bake's open batch), pad the maps kept whole, and make its figures (`figures`:
-    the UV report, unwrapped, the winding reversed). Returns its `BakeResult` (without
+    the UV report, unwrapped, the winding reversed; `recorded`: what the kinds measured
+    over the whole asset, `BakeResult.recorded`). Returns its `BakeResult` (without
     files) and the maps it streamed (name -> path). Adds its stages' seconds to
     `timings`."""
     uv = low.uvs[low.faces[tile.faces]] - np.asarray(tile.offset, np.float64)
@@ -225,7 +239,7 @@ def _bake_uv_tile(tile: UvTile, plan: BakePlan, settings: BakeSettings, low: Mes
     threads = plan.threads
     with contextlib.ExitStack() as files:  # its stream's files complete when it ends
         stream = open_stream(files, acc, low, out_dir, plan, tile.number,
-                             udim_metadata(tile.number, tile.offset, numbers))
+                             udim_metadata(tile.number, tile.offset, numbers), recorded)
 
         def tile_done(rows: tuple[int, int], _repaired: int) -> None:
             # in row order, in this thread: pad and write what is complete
@@ -257,7 +271,8 @@ def _bake_uv_tile(tile: UvTile, plan: BakePlan, settings: BakeSettings, low: Mes
     covered, hit = acc.covered, acc.hit
     if tile.number is not None and plan.streamed:
         covered = hit = np.zeros((0, 0), bool)
-    result = BakeResult(maps, covered, hit, stats, settings, low, frames=frames, plan=plan)
+    result = BakeResult(maps, covered, hit, stats, settings, low, frames=frames, plan=plan,
+                        recorded=recorded)
     if plan.tracing.debug_rays:
         result.debug = {"rays": acc.debug, "ray-length": acc.reach}
     return result, (stream.paths if stream is not None else {})
@@ -275,7 +290,7 @@ def _whole_result(baked: list[tuple[BakeResult, dict[str, Path]]],
     empty = np.zeros((0, 0), bool)
     stats = udim_stats({n: r.stats for n, r in tiles.items()}, settings.size)
     return BakeResult({}, empty, empty, stats, settings, low, frames=frames, plan=plan,
-                      tiles=tiles)
+                      tiles=tiles, recorded=baked[0][0].recorded)
 
 
 def tiles_progress(progress: Callable[[int, int], None] | None, counts: list[int]
