@@ -8,11 +8,14 @@ described there):
 - height maps: (H, W) float32 object units; a PNG's codes in [0, 1] are mapped back
   through the range stored in its ``bakecli:height_range`` metadata.
 - unit maps (opacity): (H, W) float32 values in [0, 1].
+- scaled maps (position, curvature): (H, W[, 3]) float32 quantities in their recorded
+  unit (object units; 1/object units).
 
 The kind comes from the ``bakecli:map`` metadata (its map kind's codec family), else from
 the channel count (3 or 4: normal, 1: height). Two maps are compared texel by texel over
-a mask of covered texels: normal maps by the angle between the vectors (degrees), height
-and unit maps by the absolute difference (object units, "unit interval"). The mask is the
+a mask of covered texels: normal maps by the angle between the vectors (degrees), height,
+unit and scaled maps by the absolute difference (object units, "unit interval", the
+scaled map's unit; for a position, the distance between the points). The mask is the
 low-poly's UV coverage when a mesh is given, else every texel that is not background in
 either map (`MapFile.foreground`: the background is what the bake leaves where no UV
 triangle lies, `mapfile.BACKGROUNDS`). A compared texel that is NaN or infinite in either
@@ -115,7 +118,7 @@ COMPARE_BYTES_PER_TEXEL = 24
 def nonfinite_texels(m: MapFile) -> np.ndarray:
     """(H, W) bool: texels of `m` holding a NaN or an infinity (in any component)."""
     bad = ~np.isfinite(m.values)
-    return bad.any(axis=-1) if m.kind == "normal" else bad
+    return bad.any(axis=-1) if m.values.ndim == 3 else bad
 
 
 def mesh_mask(mesh_path: str | os.PathLike, size: tuple[int, int]) -> np.ndarray:
@@ -141,9 +144,10 @@ def compare_maps(
     """Compare `baked` with `reference` over `mask` (default: foreground of either).
 
     Normal maps pass when the mean angle <= `max_mean_deg` and the 99th percentile <=
-    `max_p99_deg`. Height and unit maps pass when the 99th percentile of |difference| <=
-    `max_height_err` (object units, or the unit interval's; default: 1% of the
-    reference's span over the mask).
+    `max_p99_deg`. Height, unit and scaled maps pass when the 99th percentile of
+    |difference| (a position's: the distance) <= `max_height_err` (object units, the
+    unit interval's, or the scaled map's unit; default: 1% of the reference's span over
+    the mask, its widest channel's for a position).
     Raises `InputError` for maps of different sizes, kinds or conventions.
     """
     if baked.size != reference.size:
@@ -172,10 +176,15 @@ def compare_maps(
     if baked.kind == "normal":
         err = angle_error(baked.values, reference.values)
         units = "degrees"
-    else:  # heights (object units) and unit maps (values in [0, 1])
+    else:  # heights (object units), unit maps (values in [0, 1]), scaled quantities
         with np.errstate(invalid="ignore", over="ignore"):
-            err = np.abs(baked.values - reference.values).astype(np.float32)
-        units = "object units" if baked.kind == "height" else "unit interval"
+            diff = baked.values - reference.values
+            # a vector (a position): the distance between the two
+            err = (np.linalg.norm(diff, axis=-1) if diff.ndim == 3 else np.abs(diff)
+                   ).astype(np.float32)
+        del diff
+        units = {"height": "object units", "unit": "unit interval"}.get(
+            baked.kind, reference.units)
     err[bad] = np.inf  # not a difference: the heat map marks them (`heat_colors`)
     err[~mask] = 0
     sel = err[good].astype(np.float64)
@@ -202,9 +211,9 @@ def compare_maps(
         stats["limits"] = {"mean": float(max_mean_deg), "p99": float(max_p99_deg)}
     else:
         if max_height_err is None:
-            ref = reference.values[mask & ~bad_b]
-            max_height_err = (DEFAULT_HEIGHT_FRACTION * float(ref.max() - ref.min())
-                              if ref.size else 0.0)
+            ref = reference.values[mask & ~bad_b]  # (n,) or (n, C)
+            span = (ref.max(axis=0) - ref.min(axis=0)).max() if ref.size else 0.0
+            max_height_err = DEFAULT_HEIGHT_FRACTION * float(span)
         stats["limits"] = {"p99": float(max_height_err)}
     for figure, limit in stats["limits"].items():
         if stats[figure] is not None and stats[figure] > limit:

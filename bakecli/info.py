@@ -4,9 +4,11 @@ The file's own terms (size, file format, channels, stored type, its attributes) 
 its header (`imagefile.read_header`), read before a pixel is decoded; the stored values'
 ranges per channel from its pixels (`imagefile.decode_image`); what the values mean from
 `mapfile.decode_map` of those pixels (the file is decoded once): the kind, the normal
-encoding and the decoded ranges. An image that is not a map (a heat map, a foreign
-picture) is described without them. The ``bakecli:*`` metadata is shown with every value
-that is JSON parsed.
+encoding, the decoded ranges and how a script decodes each channel (``decode``: per
+channel ``scale``, ``offset`` and ``unit``, so ``value = stored * scale + offset`` with
+stored the file's float or integer code: `mapfile.MapFile.decode_terms`). An image that
+is not a map (a heat map, a foreign picture) is described without them. The
+``bakecli:*`` metadata is shown with every value that is JSON parsed.
 
 An image whose pixels would not fit in the memory this process may use (a small file
 that declares a huge image) is described from its header alone: no ranges, and
@@ -124,13 +126,30 @@ def describe_map(path: str | os.PathLike) -> dict[str, Any]:
         if decoded.kind == "height" and decoded.units != "object":
             log.warning("%s: no bakecli:height_range metadata; heights read as codes in "
                         "[0, 1]", path)
-        v = decoded.values.reshape(-1, 3 if decoded.kind == "normal" else 1)
+        v = decoded.values.reshape(-1, decoded.channels)
         info["kind"] = decoded.kind
         if decoded.kind == "normal":
             info["normal_encoding"] = decoded.encoding
             info["decoded_ranges"] = {a: finite_range(v[:, i]) for i, a in enumerate("xyz")}
+        elif decoded.channels > 1:  # a scaled vector (position: object units)
+            info["decoded_ranges"] = {a: finite_range(v[:, i]) for i, a in enumerate("xyz")}
         else:
-            # one channel: a height (object units) or a unit map's value in [0, 1]
+            # one channel: a height (object units), a unit map's value in [0, 1] or a
+            # scaled map's quantity
             label = "height" if decoded.kind == "height" else "value"
             info["decoded_ranges"] = {label: finite_range(v)}
+        info["decode"] = decode_entry(decoded, info["channels"])
     return info
+
+
+def decode_entry(decoded: Any, channel_names: list[str]) -> dict[str, Any]:
+    """``info --json``'s ``decode``: how a script turns each stored channel of the map
+    `decoded` (a `mapfile.MapFile`) into its value, ``value = stored * scale + offset``:
+    {"stored": "float" or "uint8 code"/"uint16 code" (what `stored` is), "formula",
+    "channels": {channel name: {"scale", "offset", "unit"}}}, the channels the map
+    decodes (a normal map's first three)."""
+    terms = decoded.decode_terms()
+    return {"stored": "float" if decoded.is_float else f"uint{decoded.bits} code",
+            "formula": "value = stored * scale + offset",
+            "channels": {name: t.as_dict() for name, t in zip(channel_names, terms,
+                                                                  strict=False)}}

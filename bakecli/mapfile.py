@@ -23,6 +23,12 @@ Encodings (`maps.codecs`)
 - Height maps: EXR holds signed object units (raw, never encoded); PNG holds
   (h - lo) / (hi - lo) for the range [lo, hi] stored as ``bakecli:height_range``.
 - Unit maps (opacity): values in [0, 1]; EXR holds them, PNG linear codes.
+- Scaled maps (position, curvature): a quantity mapped to [0, 1] over the whole asset,
+  stored as unit maps are, decoded per channel by the ``bakecli:value_scale``,
+  ``value_offset`` and ``value_unit`` it records (`maps.codecs.SCALED`).
+- Every map decodes per channel as ``value = stored * scale + offset`` (stored: the
+  file's float or integer code; `MapFile.decode_terms`, ``bakecli info --json``'s
+  ``decode``), the same terms `read_map` decodes a scaled map by.
 - Row 0 of every array and file is the top of the texture (v = 1).
 - Background: what a texel no UV triangle covers holds (`BACKGROUNDS`, each kind's
   `MapKind.background`): (0, 0, 0) in an object-space map, (0, 0, 1) "no detail" in a
@@ -61,6 +67,8 @@ from .maps import KINDS, kind_of
 from .maps.codecs import (
     NORMAL_ENCODING_KEY,
     NORMAL_ENCODING_TAGS,
+    Codec,
+    DecodeTerm,
     decode_normals,
     decode_unit,
     encode_normals,
@@ -175,10 +183,11 @@ class MapFile:
 
     values : (H, W, 3) float32 normal vectors (not renormalised, the file's green
         direction), (H, W) float32 heights: object units, or codes in [0, 1] for an
-        8/16-bit map without ``bakecli:height_range`` (`units` "normalised"), or (H, W)
-        float32 values in [0, 1] of a "unit" map (`units` the kind's).
-    kind : the codec family the map decodes as (`maps.codecs`): "normal", "height" or
-        "unit".
+        8/16-bit map without ``bakecli:height_range`` (`units` "normalised"), (H, W)
+        float32 values in [0, 1] of a "unit" map (`units` the kind's), or (H, W[, C])
+        float32 quantities of a "scaled" map (`units` its ``bakecli:value_unit``).
+    kind : the codec family the map decodes as (`maps.codecs`): "normal", "height",
+        "unit" or "scaled".
     map_name : ``bakecli:map`` ("normal-tangent", "normal-object", "height", ...), or "".
     meta : every attribute of the file, as strings; `settings` the parsed bake settings.
     is_float : float pixels (EXR); `bits` the integer bit depth (8, 16), 0 for float.
@@ -219,6 +228,10 @@ class MapFile:
         """The values a texel no UV triangle covers decodes to in this file (`BACKGROUNDS`
         after the file's quantisation): one per map this file can be, (3,) or () float32
         each (a normal map without ``bakecli:map`` may be either space)."""
+        if self.kind == "scaled":
+            kind = kind_of(self.map_name)
+            bg = kind.background if kind else (0.0,) * self.channels
+            return [self.stored_scaled(np.asarray(bg, np.float64))]
         if self.kind != "normal":
             kind = kind_of(self.map_name)
             return [self.stored(kind.background[0] if kind else 0.0)]
@@ -231,8 +244,32 @@ class MapFile:
         fg = np.ones(self.values.shape[:2], bool)
         for bg in self.backgrounds():
             same = self.values == bg
-            fg &= ~(same.all(axis=-1) if self.kind == "normal" else same)
+            fg &= ~(same.all(axis=-1) if self.values.ndim == 3 else same)
         return fg
+
+    @property
+    def channels(self) -> int:
+        """Decoded values per texel (3 for a normal map, 1 for a height)."""
+        return 1 if self.values.ndim == 2 else int(self.values.shape[2])
+
+    def decode_terms(self) -> list[DecodeTerm]:
+        """Per decoded channel, how the file's stored number (float, or integer code)
+        decodes: ``value = stored * scale + offset`` (`maps.codecs.Codec.decode_terms`,
+        from the file's metadata)."""
+        return _decode_terms(self.kind, self.meta, self.is_float, self.bits,
+                             self.channels, self.map_name, self.path)
+
+    def stored_scaled(self, value: np.ndarray) -> np.ndarray:
+        """A scaled map's value in stored units ([0, 1], one per channel) as this file
+        stores it (PNG codes: clamped and rounded) and decodes it."""
+        v = np.asarray(value, np.float64)
+        if not self.is_float:
+            v = quantize(v, self.bits).astype(np.float64)
+        else:
+            v = v.astype(np.float32).astype(np.float64)
+        terms = self.decode_terms()
+        out = np.array([v[c] * t.scale + t.offset for c, t in enumerate(terms)], np.float32)
+        return out[0] if len(out) == 1 else out
 
     def stored(self, value: np.ndarray | float) -> np.ndarray:
         """`value` (a vector, a height or a unit value) as this file would store and
@@ -318,6 +355,18 @@ def decode_map(path: str | os.PathLike, pixels: np.ndarray, meta: dict[str, str]
             y_down=bool(recorded.y_down), bitangent=recorded.bitangent or "per-pixel",
             tangent_basis=recorded.tangent_basis or "mikktspace", settings=settings,
             recorded=recorded)
+    if found == "scaled":
+        c = map_kind.channels if map_kind else channels
+        if channels < c:
+            raise InputError(f"a {map_name} map needs {c} channels, this one has "
+                             f"{channels}", path)
+        terms = _decode_terms("scaled", meta, is_float, bits, c, map_name, path)
+        values = np.empty(pixels.shape[:2] + ((c,) if c > 1 else ()), np.float32)
+        flat = values.reshape(pixels.shape[0], pixels.shape[1], c)
+        for i, t in enumerate(terms):  # one float64 channel at a time
+            flat[..., i] = pixels[..., i].astype(np.float64) * t.scale + t.offset
+        return MapFile(values, "scaled", map_name, meta, str(path), is_float, bits,
+                       units=terms[0].unit, settings=settings)
     plane = pixels[..., 0]
     if found == "unit":
         return MapFile(decode_unit(plane, is_float), "unit", map_name, meta, str(path),
@@ -341,6 +390,19 @@ def decode_map(path: str | os.PathLike, pixels: np.ndarray, meta: dict[str, str]
         height = height.astype(np.float32)
     return MapFile(height, "height", map_name, meta, str(path), is_float, bits,
                    units=units, height_range=height_range, settings=settings)
+
+
+def _decode_terms(family: str, meta: dict[str, str], is_float: bool, bits: int,
+                  channels: int, map_name: str, path: str | os.PathLike
+                  ) -> list[DecodeTerm]:
+    """`Codec.decode_terms` of the `family`'s codec for a file, its `InputError`s naming
+    `path`; a unit map's unit is its kind's."""
+    kind = kind_of(map_name)
+    try:
+        return Codec(family).decode_terms(meta, is_float, bits, channels,
+                                          kind.units if kind else None)
+    except InputError as exc:
+        raise InputError(str(exc), path) from None
 
 
 def _height_range(meta: dict[str, str], path: str | os.PathLike) -> tuple[float, float]:

@@ -47,6 +47,8 @@ AO_OCCLUDERS = ("group", "all")
 MAX_AO_RAYS = 4096
 #: The settings only secondary rays read (see `BakeSettings.to_json`).
 SECONDARY_SETTINGS = ("ao_rays", "ao_distance", "thickness_distance", "ao_occluders")
+#: Settings that one map kind alone reads, by the kind's name (see `BakeSettings.to_json`).
+KIND_SETTINGS = {"position_box": "position", "curvature_range": "curvature"}
 #: The spaces a normal map is in: the low-poly's tangent space or object space.
 SPACES = ("tangent", "object")
 #: height2normal's finite differences (see heightmap.height_to_normal).
@@ -113,6 +115,43 @@ def canonical_json(doc: dict[str, Any]) -> str:
     """`doc` as compact JSON with sorted keys: the ``bakecli:settings`` of a map, the same
     bytes for the same settings."""
     return json.dumps(doc, sort_keys=True, separators=(",", ":"))
+
+
+def parse_position_box(value: str | tuple | list | None
+                       ) -> tuple[float, float, float, float, float, float] | None:
+    """--position-box as given (None, "X0,Y0,Z0,X1,Y1,Z1" or six numbers; object units)
+    -> the box's two corners, each coordinate finite and the second corner's above the
+    first's. Raises `InputError`."""
+    if value is None:
+        return None
+    parts = value.split(",") if isinstance(value, str) else list(value)
+    try:
+        box = tuple(float(x) for x in parts)
+    except (TypeError, ValueError):
+        box = ()
+    if len(box) != 6 or not all(math.isfinite(x) and abs(x) <= MAX_HEIGHT_MAGNITUDE
+                                for x in box):
+        raise InputError(f"--position-box {value!r} is not X0,Y0,Z0,X1,Y1,Z1 (six finite "
+                         "numbers, object units)")
+    if not all(box[i + 3] > box[i] for i in range(3)):
+        raise InputError(f"--position-box {value!r}: each of X1, Y1, Z1 must be above "
+                         "X0, Y0, Z0")
+    return box  # type: ignore[return-value]
+
+
+def parse_curvature_range(value: str | float | None) -> float | None:
+    """--curvature-range as given (None or a number, 1/object units) -> a finite value
+    above 0. Raises `InputError`."""
+    if value is None:
+        return None
+    try:
+        r = float(value)
+    except (TypeError, ValueError):
+        r = math.nan
+    if not (math.isfinite(r) and 0 < r <= MAX_HEIGHT_MAGNITUDE):
+        raise InputError(f"--curvature-range {value!r} must be a curvature above 0 "
+                         "(1/object units)")
+    return r
 
 
 def parse_height_range(value: str | tuple | list | None, what: str = "--height-range"
@@ -300,6 +339,8 @@ class BakeSettings:
     cage: str | None = None  # path of a cage mesh with the low-poly's topology
     max_miss: float | None = None  # fail (exit 1) when more than this fraction of rays miss
     height_range: tuple[float, float] | None = None  # PNG height range; None = data range
+    position_box: tuple[float, ...] | None = None  # position map's box; None = high's bbox
+    curvature_range: float | None = None  # curvature map: |H| stored as 0 / 1; None = auto
     ao_rays: int = 16  # secondary rays per sample (ao, bent normals, thickness)
     ao_distance: Distance = None  # occlusion reach; None = 10% of the bbox diagonal
     thickness_distance: Distance = None  # thickness cap; None = 60% of the bbox diagonal
@@ -342,6 +383,9 @@ class BakeSettings:
         if self.threads is not None and self.threads < 1:
             raise InputError(f"--threads {self.threads} must be at least 1")
         object.__setattr__(self, "height_range", parse_height_range(self.height_range))
+        object.__setattr__(self, "position_box", parse_position_box(self.position_box))
+        object.__setattr__(self, "curvature_range",
+                           parse_curvature_range(self.curvature_range))
         if self.cage is not None and self.front is not None:
             raise InputError("--cage and --front contradict each other: a cage sets the ray start")
 
@@ -366,6 +410,8 @@ class BakeSettings:
         d["maps"] = list(self.maps)
         if self.height_range is not None:
             d["height_range"] = list(self.height_range)
+        if self.position_box is not None:
+            d["position_box"] = list(self.position_box)
         return d
 
     def to_json(self) -> str:
@@ -375,13 +421,17 @@ class BakeSettings:
         byte for byte between two machines (or two -j settings) that baked it alike.
         `export_tangents` likewise: it adds a file beside the maps and changes no map.
         So are the secondary rays' settings (`SECONDARY_SETTINGS`) in a bake of no map
-        kind that casts them: they change nothing there.
+        kind that casts them: they change nothing there; and a kind's own settings
+        (`KIND_SETTINGS`) in a bake without that kind.
         """
         d = self.to_dict()
         d.pop("threads")
         d.pop("export_tangents")
         if not any(KINDS[name].secondary for name in self.maps):
             for key in SECONDARY_SETTINGS:
+                d.pop(key)
+        for key, kind in KIND_SETTINGS.items():
+            if kind not in self.maps:
                 d.pop(key)
         return canonical_json(d)
 

@@ -108,6 +108,14 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
               help="Geometry that occludes a sample's secondary rays: its own bake group's "
               "high-poly parts (as its normals are baked: an exploded asset need not be "
               "exploded by hand) or all of the high-poly.")
+@click.option("--position-box", default=None, metavar="X0,Y0,Z0,X1,Y1,Z1",
+              help="The box the position map is normalised to, object units (recorded "
+              "in the map). Default: the high-poly's bounding box.")
+@click.option("--curvature-range", type=float, default=None, metavar="H",
+              help="The mean curvature (1/object units) the curvature map stores as 0 "
+              "(-H) and 1 (+H), recorded in the map; give one value to bakes that must "
+              "match. Default: from the whole high-poly (99% of its curved area, rounded "
+              "up to 1, 2 or 5 x 10^n).")
 @click.option("--max-miss", type=float, default=None, metavar="FRACTION",
               help="Exit 1 when more than this fraction of rays miss (e.g. 0.01).")
 @height_range_option("PNG height range in object units (default: the baked data's range).")
@@ -130,8 +138,8 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
 def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, rear, cage,
             padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down, target,
             bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, ao_rays,
-            ao_distance, thickness_distance, ao_occluders, max_miss,
-            height_range, no_groups, debug_rays, export_tangents, threads, depfile,
+            ao_distance, thickness_distance, ao_occluders, position_box, curvature_range,
+            max_miss, height_range, no_groups, debug_rays, export_tangents, threads, depfile,
             as_json) -> None:
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
 
@@ -154,8 +162,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         ray_normals=ray_normals, hit=hit,
         ignore_backfaces=ignore_backfaces, cage=cage, max_miss=max_miss, ao_rays=ao_rays,
         ao_distance=ao_distance, thickness_distance=thickness_distance,
-        ao_occluders=ao_occluders,
-        height_range=height_range, threads=threads,
+        ao_occluders=ao_occluders, position_box=position_box,
+        curvature_range=curvature_range, height_range=height_range, threads=threads,
         groups=not no_groups, debug_rays=debug_rays,
         export_tangents=export_tangents,
     )

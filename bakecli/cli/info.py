@@ -43,6 +43,12 @@ def command(map_path, as_json) -> None:
         for name, (lo, hi) in info["decoded_ranges"].items():
             unit = " object units" if info["kind"] == "height" else ""
             say(f"  decoded {name}: {_span(lo, hi)}{unit}")
+    if "decode" in info:
+        dec = info["decode"]
+        say(f"  decode ({info['kind']}; stored: {dec['stored']}): value = stored * scale "
+            "+ offset")
+        for name, t in dec["channels"].items():
+            say(f"    {name}: scale {t['scale']:.9g}, offset {t['offset']:.9g} ({t['unit']})")
     meta = dict(info["bakecli"])
     settings = meta.pop("settings", None)
     if not meta and settings is None:

@@ -1,6 +1,6 @@
 """codecs.py: how a map kind's values are stored in each format, and read back.
 
-Three codecs cover every kind so far, each with a family that `mapfile.read_map`
+Four codecs cover every kind so far, each with a family that `mapfile.read_map`
 decodes by:
 
 - `NORMALS` ("normal"): unit vectors. ``encoded`` (the default): rgb = n * 0.5 + 0.5,
@@ -11,6 +11,15 @@ decodes by:
   --height-range gives one, so a PNG height map needs the whole bake before it encodes).
 - `UNIT` ("unit"): values in [0, 1] (fractions, masks). EXR raw; PNG linear codes
   value * (2^bits - 1).
+- `SCALED` ("scaled"): a quantity mapped to [0, 1] by an affine map chosen over the whole
+  asset (a position in its box, a curvature in its range), stored as `UNIT` stores (EXR
+  the mapped value, unclamped; PNG its codes, clamped), decoded per channel as
+  ``value = v * bakecli:value_scale[c] + bakecli:value_offset[c]`` in
+  ``bakecli:value_unit``, all three recorded by the kind (`hitattrs.decode_records`).
+
+Every family says how a stored value decodes, per channel (`Codec.decode_terms`):
+``value = stored * scale + offset``, with stored the file's own number (an EXR float, a
+PNG integer code), for ``bakecli info --json``'s ``decode`` entry and for scripts.
 
 Row 0 is the top of the texture (v = 1) in every array and file.
 """
@@ -33,6 +42,23 @@ NORMAL_ENCODING_KEY = "bakecli:normal_encoding"
 NORMAL_ENCODING_TAGS = {"encoded": "n*0.5+0.5", "raw": "raw"}
 #: Rows per chunk when encoding: bounded float temporaries for 8K maps (4 Mi values).
 _CHUNK_VALUES = 1 << 22
+
+
+@dataclass(frozen=True)
+class DecodeTerm:
+    """How one channel's stored number (an EXR float, a PNG code) decodes:
+    ``value = stored * scale + offset``, in `unit`."""
+
+    scale: float
+    offset: float
+    unit: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"scale": self.scale, "offset": self.offset, "unit": self.unit}
+
+
+#: What a normal map's decoded channels are.
+NORMAL_UNIT = "unit vector component (not renormalised)"
 
 
 @dataclass(frozen=True)
@@ -62,13 +88,58 @@ class Codec:
                     {"normal_encoding": NORMAL_ENCODING_TAGS[normal_encoding]})
         if fmt == "exr":
             return data.astype(np.float16 if bit_depth == 16 else np.float32, copy=False), {}
-        if self.family == "unit":
+        if self.family in ("unit", "scaled"):
             return quantize(data, bit_depth), {}
         if height_range is None:
             raise ValueError("a PNG height map needs its height_range")
         lo, hi = height_range
         return (quantize(data, bit_depth, 1.0 / (hi - lo), -lo / (hi - lo)),
                 {"height_range": [lo, hi]})
+
+    def decode_terms(self, meta: dict[str, str], is_float: bool, bits: int,
+                     channels: int, units: str | None = None) -> list[DecodeTerm]:
+        """Per channel (the first `channels`), how a stored number decodes (see the module
+        docstring), from the file's metadata `meta` (``bakecli:`` attributes as strings):
+        normals their components (``n*0.5+0.5`` or raw), heights object units (a PNG by
+        its ``bakecli:height_range``; without one its codes over 2^bits - 1, unit
+        "normalised"), unit maps their values in [0, 1] (`units`, the kind's, names
+        them), scaled maps their recorded quantity. `bits` the integer depth (0: float).
+        Raises `InputError` (without a file name) for a scaled map whose terms are
+        missing or malformed."""
+        import json
+
+        code = 1.0 if is_float else 1.0 / float((1 << bits) - 1)
+        if self.family == "normal":
+            tag = meta.get(NORMAL_ENCODING_KEY)
+            raw = tag == NORMAL_ENCODING_TAGS["raw"] or (tag is None and is_float)
+            term = DecodeTerm(1.0, 0.0, NORMAL_UNIT) if raw else DecodeTerm(
+                2.0 * code, -1.0, NORMAL_UNIT)
+            return [term] * channels
+        if self.family == "height":
+            if is_float:
+                return [DecodeTerm(1.0, 0.0, "object units, positive outward")] * channels
+            if "bakecli:height_range" not in meta:
+                return [DecodeTerm(code, 0.0, "normalised (no bakecli:height_range)")
+                        ] * channels
+            try:
+                lo, hi = (float(x) for x in json.loads(meta["bakecli:height_range"]))
+            except (ValueError, TypeError):
+                raise InputError("bakecli:height_range is not [lo, hi]") from None
+            return [DecodeTerm(code * (hi - lo), lo, "object units, positive outward")
+                    ] * channels
+        if self.family == "unit":
+            return [DecodeTerm(code, 0.0, units or "unit interval")] * channels
+        try:
+            scale = [float(x) for x in json.loads(meta["bakecli:value_scale"])]
+            offset = [float(x) for x in json.loads(meta["bakecli:value_offset"])]
+            unit = str(meta["bakecli:value_unit"])
+        except (KeyError, ValueError, TypeError):
+            raise InputError("a scaled map without bakecli:value_scale, value_offset and "
+                             "value_unit (lists of numbers, one per channel)") from None
+        if len(scale) != channels or len(offset) != channels:
+            raise InputError(f"bakecli:value_scale and value_offset hold {len(scale)} and "
+                             f"{len(offset)} numbers for {channels} channels")
+        return [DecodeTerm(code * s, o, unit) for s, o in zip(scale, offset, strict=True)]
 
     def needs_whole_map(self, fmt: str, height_range: tuple[float, float] | None) -> bool:
         """True when the encoding depends on the whole map (a PNG height map without a
@@ -79,6 +150,7 @@ class Codec:
 NORMALS = Codec("normal")
 HEIGHTS = Codec("height")
 UNIT = Codec("unit")
+SCALED = Codec("scaled")
 
 
 def encode_normals(normals: np.ndarray, fmt: str, bit_depth: int,

@@ -1,0 +1,189 @@
+"""The curvature map (bakecli/maps/kinds/curvature.py, the estimate in
+bakecli/curvature.py) against closed forms.
+
+- A sphere of radius r: H = 1/r everywhere (icospheres and a latitude-longitude sphere).
+- A torus of tube radius r around a circle of radius R, at tube angle phi (0 outside):
+  H = (R + 2 r cos phi) / (2 r (R + r cos phi)); with R > 2 r positive everywhere, with
+  R < 2 r negative around the hole. phi is read off each texel's decoded position map
+  (object units), so the truth needs nothing from the curvature bake.
+
+Low-polys carry their own parametric UVs (a coarse copy of the surface); the high-polys
+are finer copies whose seam vertices are duplicated (the estimate must weld them). Maps
+at 1024 x 1024, 4 samples, EXR: the decoded curvature within 1% of the truth over every
+texel a ray hit (relative to H; for the torus whose H crosses zero, to its largest |H|).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from bakecli import BakeSettings, bake
+from bakecli.curvature import curvature_range, mean_curvature, nice_ceil, weld
+from bakecli.mapfile import read_map
+from bakecli.mesh.meshio import MeshArrays
+
+SIZE = 1024
+
+
+def param_mesh(point, nu: int, nv: int, v_range=(0.0, 1.0), margin: float = 0.01
+               ) -> MeshArrays:
+    """The surface point(s, t) for s, t in [0, 1] x v_range as an nu x nv quad grid, split
+    into triangles counter-clockwise seen from outside; UVs = (s, t) scaled into
+    [margin, 1 - margin]; seam vertices duplicated (the grid is not welded)."""
+    s, t = np.meshgrid(np.linspace(0, 1, nu + 1), np.linspace(*v_range, nv + 1),
+                       indexing="ij")
+    # the seam's copies at s = 1 are computed at s = 0: exact duplicates, as a file's
+    # vertices split at a UV seam are
+    p = point(np.where(s == 1.0, 0.0, s).ravel(), t.ravel())
+    idx = np.arange((nu + 1) * (nv + 1)).reshape(nu + 1, nv + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    t01 = (t.ravel() - v_range[0]) / (v_range[1] - v_range[0])
+    uv = margin + (1 - 2 * margin) * np.stack([s.ravel(), t01], 1)
+    return MeshArrays(p, faces, uvs=uv)
+
+
+def torus(R: float, r: float):
+    def point(s, t):
+        u, v = 2 * np.pi * s, 2 * np.pi * np.where(t == 1.0, 0.0, t)
+        return np.stack([(R + r * np.cos(v)) * np.cos(u), (R + r * np.cos(v)) * np.sin(u),
+                         r * np.sin(v)], 1)
+    return point
+
+
+def torus_h(R: float, r: float, p: np.ndarray) -> np.ndarray:
+    """The closed-form mean curvature at the torus point nearest p (..., 3)."""
+    rho = np.hypot(p[..., 0], p[..., 1]) - R
+    phi = np.arctan2(p[..., 2], rho)
+    return (R + 2 * r * np.cos(phi)) / (2 * r * (R + r * np.cos(phi)))
+
+
+def sphere_band(radius: float):
+    """A latitude-longitude sphere (s: longitude, t: latitude from pole to pole)."""
+    def point(s, t):
+        lon, lat = 2 * np.pi * s, np.pi * (t - 0.5)
+        return radius * np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon),
+                                  np.sin(lat)], 1)
+    return point
+
+
+def bake_curvature(low: MeshArrays, high: MeshArrays, **kw):
+    result = bake(low, high, BakeSettings(size=SIZE, samples=4, maps=("curvature",
+                                                                     "position"), **kw))
+    return result
+
+
+def decoded(result, name: str) -> np.ndarray:
+    """The map's stored values decoded by the terms its bake recorded."""
+    rec = result.recorded[name]
+    return result.maps[name] * np.float64(rec["value_scale"][0]) + rec["value_offset"][0] \
+        if result.maps[name].ndim == 2 else (
+            result.maps[name] * np.asarray(rec["value_scale"]) + rec["value_offset"])
+
+
+HIGH_SPHERES = {
+    "icosphere-4": lambda: trimesh.creation.icosphere(4, radius=2.0),
+    "icosphere-6": lambda: trimesh.creation.icosphere(6, radius=2.0),
+    "uv-sphere-128": lambda: trimesh.creation.uv_sphere(2.0, count=[128, 128]),
+}
+
+
+@pytest.mark.parametrize("tessellation", sorted(HIGH_SPHERES))
+def test_curvature_of_a_sphere_is_one_over_its_radius(tessellation):
+    s = HIGH_SPHERES[tessellation]()
+    high = MeshArrays(np.asarray(s.vertices), np.asarray(s.faces))
+    low = param_mesh(sphere_band(2.0), 32, 14, v_range=(0.07, 0.93))
+    result = bake_curvature(low, high)
+    h = decoded(result, "curvature")[result.hit]
+    assert result.hit.sum() > 0.5 * SIZE * SIZE
+    err = np.abs(h * 2.0 - 1.0)
+    assert err.max() < 0.01
+
+
+@pytest.mark.parametrize("nu,nv", [(128, 64), (256, 128), (512, 256)])
+def test_curvature_of_a_torus_along_its_tube(nu, nv):
+    R, r = 1.0, 0.4
+    high = param_mesh(torus(R, r), nu, nv)
+    low = param_mesh(torus(R, r), 24, 12)
+    result = bake_curvature(low, high)
+    hit = result.hit
+    h = decoded(result, "curvature")[hit]
+    truth = torus_h(R, r, decoded(result, "position")[hit])
+    rel = np.abs(h / truth - 1)
+    assert hit.sum() > 0.9 * SIZE * SIZE
+    assert rel.max() < 0.01
+
+
+def test_curvature_of_a_fat_torus_is_negative_round_its_hole():
+    R, r = 1.0, 0.6  # R < 2 r: H < 0 on the inner side of the tube
+    high = param_mesh(torus(R, r), 256, 128)
+    low = param_mesh(torus(R, r), 24, 12)
+    result = bake_curvature(low, high)
+    hit = result.hit
+    h = decoded(result, "curvature")[hit]
+    truth = torus_h(R, r, decoded(result, "position")[hit])
+    assert truth.min() < -0.3 and h.min() < -0.3
+    err = np.abs(h - truth) / np.abs(truth).max()
+    assert err.max() < 0.01
+    # stored 0.5 = flat, convex brighter: the outer rim is above, the hole's side below
+    stored = result.maps["curvature"][hit]
+    assert np.all((stored > 0.5) == (truth > 0)) or np.mean(
+        (stored > 0.5) == (truth > 0)) > 0.999
+
+
+def test_the_range_is_the_whole_assets_and_recorded(tmp_path):
+    R, r = 1.0, 0.4
+    high = param_mesh(torus(R, r), 128, 64)
+    low = param_mesh(torus(R, r), 24, 12)
+    result = bake(low, high, BakeSettings(size=64, samples=1, maps=("curvature",),
+                                          format="png"), out_dir=tmp_path, keep_maps=False)
+    m = read_map(result.files[0])
+    rng = float(m.meta["bakecli:curvature_range"])
+    assert rng == 2.0  # 99% of the area's |H| (0.42 .. 1.61) lies below 2
+    (term,) = m.decode_terms()
+    assert term.scale * 65535 == pytest.approx(2 * rng) and term.offset == -rng
+    # a range given: the same curvature, other codes
+    given = bake(low, high, BakeSettings(size=64, samples=1, maps=("curvature",),
+                                         curvature_range=5.0))
+    assert given.recorded["curvature"]["curvature_range"] == 5.0
+    a = decoded(result, "curvature") if result.maps else None
+    assert a is None  # streamed: the file holds it
+    b = decoded(given, "curvature")
+    hit = given.hit
+    assert np.abs(m.values[hit] - b[hit]).max() < 2 * rng / 65535 + 1e-6
+
+
+def test_flat_and_boundary_vertices():
+    # an open flat grid: H = 0 everywhere, its boundary included
+    p, f = np.meshgrid(np.linspace(0, 1, 11), np.linspace(0, 1, 11))
+    pos = np.stack([p.ravel(), f.ravel(), np.zeros(121)], 1)
+    idx = np.arange(121).reshape(11, 11)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), \
+        idx[1:, :-1].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    est = mean_curvature(pos, faces)
+    assert np.abs(est.vertex).max() < 1e-12
+    assert est.area.sum() == pytest.approx(1.0)
+    assert curvature_range(est, np.sqrt(2)) == nice_ceil(1 / np.sqrt(2)) == 1.0
+    # an open hemisphere: boundary vertices take their interior neighbours' values
+    s = trimesh.creation.icosphere(4)
+    keep = np.asarray(s.vertices)[np.asarray(s.faces)].mean(axis=1)[:, 2] > 0.1
+    h = mean_curvature(np.asarray(s.vertices), np.asarray(s.faces)[keep]).vertex
+    used = np.unique(np.asarray(s.faces)[keep])
+    assert np.abs(h[used] - 1.0).max() < 0.01
+
+
+def test_weld_joins_exact_duplicates_only():
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [-0.0, 0, 0], [1, 1e-300, 0]], float)
+    faces, inverse = weld(pos, np.array([[0, 1, 4], [2, 3, 1]]))
+    assert inverse[0] == inverse[2] == inverse[3] != inverse[1] != inverse[4]
+    assert faces.tolist() == [[inverse[0], inverse[1], inverse[4]],
+                              [inverse[0], inverse[0], inverse[1]]]
+
+
+def test_nice_ceil():
+    assert [nice_ceil(x) for x in (0.5, 0.50001, 1.0, 1.7, 2.1, 7.0, 0.013)] == [
+        0.5, 1.0, 1.0, 2.0, 5.0, 10.0, 0.02]
