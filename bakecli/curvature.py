@@ -39,23 +39,39 @@ BOUNDARY_PASSES = 8
 def weld(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(faces over the welded vertices (F, 3), vertex -> welded index (V,)): vertices at
     exactly the same position (-0.0 = 0.0) become one, numbered in the order of their
-    first vertex. Sorted by a 64-bit hash of the coordinates' bits (one key: faster than
-    sorting the rows), equal rows adjacent; two different points whose hashes collide
-    stay apart (compared exactly)."""
+    first vertex. A hash table over the coordinates' bits (compiled, one pass: no sort),
+    every candidate compared exactly."""
     p = np.ascontiguousarray(positions, np.float64) + 0.0  # -0.0 -> 0.0
     if not len(p):
         return np.asarray(faces, np.int64), np.zeros(0, np.int64)
     bits = p.view(np.uint64)
     with np.errstate(over="ignore"):
         key = _mix(_mix(_mix(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
-    order = np.argsort(key, kind="stable")
-    rows = p[order]
-    new = np.ones(len(p), bool)
-    new[1:] = (key[order][1:] != key[order][:-1]) | np.any(rows[1:] != rows[:-1], axis=1)
-    group = np.cumsum(new) - 1
+    size = 1 << max(4, int(2 * len(p) - 1).bit_length())  # load factor <= 1/2
     inverse = np.empty(len(p), np.int64)
-    inverse[order] = group
+    _weld_kernel(p, key, np.full(size, -1, np.int64), inverse)
     return inverse[np.asarray(faces, np.int64)], inverse
+
+
+@njit(cache=True, nogil=True)
+def _weld_kernel(p, key, table, inverse):  # pragma: no cover
+    """inverse[i] = the welded index of vertex i: open addressing on `key` (table holds
+    the first vertex of each position, -1 empty), linear probing, exact comparison."""
+    mask = table.shape[0] - 1
+    count = 0
+    for i in range(p.shape[0]):
+        slot = np.int64(key[i] & np.uint64(mask))
+        while True:
+            j = table[slot]
+            if j < 0:
+                table[slot] = i
+                inverse[i] = count
+                count += 1
+                break
+            if p[j, 0] == p[i, 0] and p[j, 1] == p[i, 1] and p[j, 2] == p[i, 2]:
+                inverse[i] = inverse[j]
+                break
+            slot = (slot + 1) & mask
 
 
 def _mix(x: np.ndarray) -> np.ndarray:
@@ -138,8 +154,12 @@ def _curvature_kernel(p, f, lap, normal, area, signature, h):  # pragma: no cove
     # filled in a pass before: a strip of faces along the boundary can have every
     # corner on it), a few passes at most
     known = np.empty(n, np.bool_)
+    open_vertices = 0
     for v in range(n):
         known[v] = signature[v] == 0
+        open_vertices += not known[v]
+    if open_vertices == 0:  # a closed mesh
+        return
     total = np.zeros(n)
     count = np.zeros(n)
     for _ in range(BOUNDARY_PASSES):
@@ -148,11 +168,12 @@ def _curvature_kernel(p, f, lap, normal, area, signature, h):  # pragma: no cove
         for t in range(f.shape[0]):
             for k in range(3):
                 a, b = f[t, k], f[t, (k + 1) % 3]
-                ka, kb = known[a], known[b]
-                total[a] += h[b] if kb and not ka else 0.0
-                count[a] += 1.0 if kb and not ka else 0.0
-                total[b] += h[a] if ka and not kb else 0.0
-                count[b] += 1.0 if ka and not kb else 0.0
+                if known[b] and not known[a]:
+                    total[a] += h[b]
+                    count[a] += 1.0
+                if known[a] and not known[b]:
+                    total[b] += h[a]
+                    count[b] += 1.0
         filled = 0
         for v in range(n):
             if not known[v] and count[v] > 0.0:

@@ -124,7 +124,9 @@ def hit_attributes(high: MeshArrays, kinds: Sequence[MapKind], settings: BakeSet
             slices[key] = (first, kind.channels)
             first += kind.channels
         records[kind.name] = dict(made[key].records)
-    table = np.ascontiguousarray(np.concatenate(parts, axis=2), np.float32)
+    # one kind's array is the table itself (no copy of a 1.3 M-triangle table)
+    table = np.ascontiguousarray(parts[0] if len(parts) == 1 else np.concatenate(
+        parts, axis=2), np.float32)
     return HitAttributes(table, slices, records)
 
 

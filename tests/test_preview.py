@@ -380,3 +380,37 @@ def test_an_ao_map_darkens_the_ambient_term_only():
     front = Shading(light=(0, 0, 1), albedo=albedo, ambient=0.0, specular=0.0)
     lit = Previewer(low, maps, cam, front).render("flat")
     np.testing.assert_allclose(lit.color[h // 2, w // 2], 0.5, atol=1e-6)
+
+
+def test_a_base_map_colours_the_low_poly(tmp_path):
+    """--base-map: a position map baked for the quad (rgb = xyz in the high-poly's box)
+    is the flat mode's albedo: lit straight on (no ambient, no specular) a pixel's colour
+    is the map's stored rgb at its uv; a curvature map of the flat quad reads 0.5 grey;
+    a normal map is no colour."""
+    from bakecli import BakeSettings, bake
+    from bakecli.errors import InputError
+    from bakecli.mesh.meshio import MeshArrays
+    from bakecli.preview import read_maps
+
+    low = unit_quad()
+    high = MeshArrays(low.positions * [1.0, 1.0, 0.0] + [0, 0, 0.01], low.faces)
+    result = bake(low, high, BakeSettings(size=64, samples=1, padding=2,
+                                          maps=("position", "curvature", "normal-tangent")),
+                  out_dir=tmp_path, keep_maps=False)
+    paths = dict(zip(("position", "curvature", "normal-tangent"), result.files,
+                     strict=False))
+    center, radius = frame_mesh(low)
+    cam = orbit_camera(center, radius, azimuth=0, elevation=90, size=SIZE)
+    front = Shading(light=(0, 0, 1), ambient=0.0, specular=0.0)
+    maps = read_maps(None, base_path=paths["position"])
+    r = Previewer(low, maps, cam, front).render("flat")
+    w, h = SIZE
+    row = r.color[h // 2][r.mask[h // 2]][1:-1]  # (the map wraps at its edges)
+    assert (np.diff(row[:, 0]) > 0).all() and row[0, 0] < 0.1 and row[-1, 0] > 0.9
+    assert np.allclose(row[:, 1], 0.5, atol=0.02)  # v = 0.5 at the middle row
+    assert np.allclose(row[:, 2], 0.5, atol=1e-6)  # a flat axis reads 0.5
+    grey = Previewer(low, read_maps(None, base_path=paths["curvature"]), cam,
+                     front).render("flat")
+    assert np.allclose(grey.color[grey.mask], 0.5, atol=1e-6)
+    with pytest.raises(InputError, match="not shown as a colour"):
+        read_maps(None, base_path=paths["normal-tangent"])

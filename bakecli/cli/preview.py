@@ -33,6 +33,10 @@ MODE_CHOICES = (*PREVIEW_MODES, "sheet")
 @click.option("--ao-map", "ao_map", type=click.Path(), default=None,
               help="Ambient occlusion map baked for LOW (--maps ao): darkens the ambient "
               "term of the low-poly's modes.")
+@click.option("--base-map", "base_map", type=click.Path(), default=None,
+              help="A map baked for LOW shown as the low-poly's colour in its modes: a "
+              "unit map (ao, opacity) or a scaled one (curvature grey, 0.5 = flat; "
+              "position rgb = xyz in its box).")
 @high_option("The high-poly: the `high` reference mode, and the similarity figures.")
 @click.option("--mode", type=click.Choice(MODE_CHOICES), default="sheet", show_default=True,
               help="What to render; sheet: every mode the inputs allow, labelled, side by "
@@ -62,7 +66,7 @@ MODE_CHOICES = (*PREVIEW_MODES, "sheet")
 @y_down_option
 @height_range_option("Object units of an 8/16-bit height map without bakecli:height_range.")
 @json_option
-def command(low, normal_map, height_map, ao_map, high, mode, out, light, view, size, zoom,
+def command(low, normal_map, height_map, ao_map, base_map, high, mode, out, light, view, size, zoom,
             pom_steps, parallax_scale, level, max_edge, y_down, height_range,
             as_json) -> None:
     """Render LOW with its baked maps on the CPU (Embree ray casting), to a PNG.
@@ -80,11 +84,12 @@ def command(low, normal_map, height_map, ao_map, high, mode, out, light, view, s
     from ..samefile import refuse_overwrite
     from ..settings import parse_height_range, parse_size
 
-    refuse_overwrite([out], [low, normal_map, height_map, ao_map, high], "input")
+    refuse_overwrite([out], [low, normal_map, height_map, ao_map, base_map, high], "input")
     light_dir = _parse_vector(light, "--light", 3) if light else None
     az, el = _parse_vector(view, "--view", 2)
     maps = read_maps(normal_map, height_map, y_down=y_down,
-                     height_range=parse_height_range(height_range), ao_path=ao_map)
+                     height_range=parse_height_range(height_range), ao_path=ao_map,
+                     base_path=base_map)
     low_mesh = load_mesh(low, role="low-poly")
     high_mesh = load_mesh(high, role="high-poly") if high else None
     result = preview(

@@ -36,13 +36,15 @@ class Shading:
 
 
 def shade(n: np.ndarray, view: np.ndarray, light: np.ndarray, shading: Shading,
-          occlusion: np.ndarray | None = None) -> np.ndarray:
+          occlusion: np.ndarray | None = None, base: np.ndarray | None = None
+          ) -> np.ndarray:
     """Linear colours (n, 3) float32 for unit normals `n` (n, 3), unit vectors towards the
     eye `view` (n, 3) and towards the light `light` (3,).
 
     ``albedo * (ambient * ao + max(0, n.L)) + specular * max(0, n.H)^shininess * [n.L > 0]``
     with ao the (n,) `occlusion` (an ao map's values, 1 = open; 1 when None): ambient
-    occlusion darkens the light that comes from everywhere, not the key light.
+    occlusion darkens the light that comes from everywhere, not the key light. `base`
+    (n, 3): a per-pixel albedo (a base map's colours) in place of the shading's.
     """
     from ..shading import normalize_rows
 
@@ -51,7 +53,8 @@ def shade(n: np.ndarray, view: np.ndarray, light: np.ndarray, shading: Shading,
     half = normalize_rows((view + light[None, :]).astype(np.float64))
     ndh = np.maximum(np.einsum("ij,ij->i", n, half), 0.0)
     spec = np.where(ndl > 0, shading.specular * ndh ** shading.shininess, 0.0)
-    albedo = np.asarray(shading.albedo, np.float64)
+    albedo = (np.asarray(shading.albedo, np.float64)[None, :] if base is None
+              else np.asarray(base, np.float64))
     ambient = shading.ambient if occlusion is None else shading.ambient * occlusion
-    col = albedo[None, :] * (ambient + np.maximum(ndl, 0.0))[:, None] + spec[:, None]
+    col = albedo * (ambient + np.maximum(ndl, 0.0))[:, None] + spec[:, None]
     return col.astype(np.float32)

@@ -24,6 +24,8 @@ class PreviewMaps:
     ray_normals : a `--ray-normals` choice: the direction the heights were measured along.
     tangent_basis : "mikktspace" or "mikktspace-blender", as baked (`tangents`).
     ao : (H, W) float32 ambient occlusion, 1 = open, or None.
+    base : (H, W, 3) float32 linear colours in [0, 1] the low-poly's modes take as their
+        diffuse colour (`base_colours`: a curvature's grey, a position's rgb), or None.
     """
 
     normal: np.ndarray | None = None
@@ -34,13 +36,39 @@ class PreviewMaps:
     ray_normals: str = BakeSettings.ray_normals
     tangent_basis: str = "mikktspace"
     ao: np.ndarray | None = None
+    base: np.ndarray | None = None
+
+
+def base_colours(path: str | os.PathLike) -> np.ndarray:
+    """(H, W, 3) float32 linear colours in [0, 1] of a map shown as a surface's colour: a
+    unit map's values (grey), a scaled map's stored values (its quantity mapped back
+    into [0, 1] by the terms it records: a curvature's 0.5 = flat, a position's
+    rgb = xyz in its box), clamped. Raises `InputError` for a normal or height map,
+    which are not colours."""
+    from ..mapfile import read_map
+
+    m = read_map(path)
+    if m.kind not in ("unit", "scaled"):
+        raise InputError(f"a {m.map_name or m.kind} map is not shown as a colour (give a "
+                         "unit or scaled map: ao, opacity, curvature, position, ...)", path)
+    values = m.values.reshape(m.values.shape[:2] + (-1,)).astype(np.float32)
+    if m.kind == "scaled":  # back to the stored [0, 1] (float terms: no code step)
+        from ..maps.codecs import SCALED
+
+        terms = SCALED.decode_terms(m.meta, True, 0, values.shape[2])
+        for c, t in enumerate(terms):
+            values[..., c] = (values[..., c] - t.offset) / t.scale
+    np.clip(values, 0.0, 1.0, out=values)
+    return np.ascontiguousarray(np.broadcast_to(values, values.shape[:2] + (3,))
+                                if values.shape[2] == 1 else values[..., :3])
 
 
 def read_maps(normal_path: str | os.PathLike | None,
               height_path: str | os.PathLike | None = None, *,
               space: str | None = None, y_down: bool | None = None,
               height_range: tuple[float, float] | None = None,
-              ao_path: str | os.PathLike | None = None) -> PreviewMaps:
+              ao_path: str | os.PathLike | None = None,
+              base_path: str | os.PathLike | None = None) -> PreviewMaps:
     """Read a normal map, a height map and/or an ao map with what their metadata says
     about them.
 
@@ -52,9 +80,10 @@ def read_maps(normal_path: str | os.PathLike | None,
         ``bakecli:height_range``; otherwise such a map is refused (its units are unknown).
 
     ao_path : an ao map (`maps.kinds.ao`: read as a unit map, values in [0, 1]).
+    base_path : a map shown as the surface's colour (`base_colours`).
 
-    Raises `InputError` naming the file for a map that cannot be read, or a height or ao
-    map of another size than the normal map.
+    Raises `InputError` naming the file for a map that cannot be read, or a height, ao or
+    base map of another size than the others.
     """
     from ..heightmap import read_height_map
     from ..mapfile import read_map
@@ -92,6 +121,15 @@ def read_maps(normal_path: str | os.PathLike | None,
                                  f"{shape[1]}x{shape[0]}: a preview applies maps of one size",
                                  ao_path)
         maps.ao = ao
+    if base_path is not None:
+        base = base_colours(base_path)
+        for other, m in ((normal_path, maps.normal), (height_path, maps.height),
+                         (ao_path, maps.ao)):
+            if m is not None and base.shape[:2] != m.shape[:2]:
+                raise InputError(f"base map is {base.shape[1]}x{base.shape[0]}, the map "
+                                 f"{other} is {m.shape[1]}x{m.shape[0]}: a preview applies "
+                                 "maps of one size", base_path)
+        maps.base = base
     return maps
 
 

@@ -209,18 +209,21 @@ class Previewer:
         else:
             n = self._mapped_normals(mode, face, bary, view)
         return self._compose(hit, shade(n, view, self.light, self.shading,
-                                        self._occlusion_at(face, bary)))
+                                        self._map_at(self.maps.ao, face, bary),
+                                        self._map_at(self.maps.base, face, bary)))
 
-    def _occlusion_at(self, face: np.ndarray, bary: np.ndarray) -> np.ndarray | None:
-        """The ao map at the hits' uv (bilinear, repeat), or None without one."""
+    def _map_at(self, image: np.ndarray | None, face: np.ndarray, bary: np.ndarray
+                ) -> np.ndarray | None:
+        """A map (the ao map, the base colours) at the hits' uv (bilinear, repeat), or
+        None without one."""
         from ..displace import sample_bilinear
         from ..shading import interpolate
 
-        if self.maps.ao is None:
+        if image is None:
             return None
         assert self._uv is not None
         uv = interpolate(self._uv.uv, face, bary).astype(np.float64)
-        return sample_bilinear(self.maps.ao, uv).astype(np.float64)
+        return sample_bilinear(image, uv).astype(np.float64)
 
     def _hits_low(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self._low_hits is None:

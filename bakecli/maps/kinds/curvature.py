@@ -32,14 +32,15 @@ def corner_curvature(high, settings) -> CornerValues:
 
     from ...curvature import curvature_range, mean_curvature
     from ...hitattrs import decode_records
+    from .position import corner_bounds
 
     estimate = mean_curvature(high.positions, high.faces)
     r = settings.curvature_range
     if r is None:
-        used = high.positions[np.unique(high.faces)] if len(high.faces) else np.zeros((1, 3))
-        r = curvature_range(estimate, float(np.linalg.norm(used.max(0) - used.min(0))))
-    stored = 0.5 + (0.5 / r) * estimate.vertex
-    values = stored[high.faces].astype(np.float32)[:, :, None]
+        lo, hi = corner_bounds(high.positions, high.faces)
+        r = curvature_range(estimate, float(np.linalg.norm(hi - lo)))
+    stored = (0.5 + (0.5 / r) * estimate.vertex).astype(np.float32)
+    values = stored[high.faces][:, :, None]  # (F, 3, 1), gathered once in float32
     return CornerValues(values, {
         **decode_records([2.0 * r], [-r], UNIT), "curvature_range": r,
         "curvature_estimate": "per vertex: cotangent Laplacian over mixed Voronoi areas "

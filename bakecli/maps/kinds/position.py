@@ -27,8 +27,7 @@ def position_box(high, given=None) -> tuple[list[float], list[float]]:
 
     if given is not None:
         return [float(x) for x in given[:3]], [float(x) for x in given[3:]]
-    used = high.positions[np.unique(high.faces)] if len(high.faces) else np.zeros((1, 3))
-    lo, hi = used.min(axis=0), used.max(axis=0)
+    lo, hi = corner_bounds(high.positions, high.faces)
     ext = hi - lo
     top = float(ext.max()) if float(ext.max()) > 0 else 1.0
     flat = ext <= 1e-9 * top
@@ -36,6 +35,19 @@ def position_box(high, given=None) -> tuple[list[float], list[float]]:
     lo = np.where(flat, mid - 0.5 * top, lo)
     hi = np.where(flat, mid + 0.5 * top, hi)
     return [float(x) for x in lo], [float(x) for x in hi]
+
+
+def corner_bounds(positions, faces):
+    """(lo, hi) (3,) float64: the bounding box of the vertices the faces use (a file's
+    unused vertices are not part of the surface); the origin for no face."""
+    import numpy as np
+
+    used = np.zeros(len(positions), bool)
+    used[faces.reshape(-1)] = True
+    if not used.any():
+        return np.zeros(3), np.zeros(3)
+    p = positions[used] if not used.all() else positions
+    return p.min(axis=0), p.max(axis=0)
 
 
 def corner_positions(high, settings) -> CornerValues:
@@ -47,7 +59,8 @@ def corner_positions(high, settings) -> CornerValues:
 
     lo, hi = position_box(high, settings.position_box)
     lo64, ext = np.asarray(lo), np.asarray(hi) - np.asarray(lo)
-    values = ((high.positions[high.faces] - lo64) / ext).astype(np.float32)
+    per_vertex = ((high.positions - lo64) / ext).astype(np.float32)
+    values = per_vertex[high.faces]  # (F, 3, 3), gathered once in float32
     return CornerValues(values, {**decode_records(ext, lo64, "object units"),
                                  "position_box": [*lo, *hi]})
 
