@@ -9,6 +9,7 @@ cached:
 
 - the fused tile pass (default bake: three maps, EXR);
 - the staged path (``hit="nearest"``, debug-ray maps, PNG at 8 and 16 bits);
+- the hit attributes (curvature and position maps: the curvature estimate and weld);
 - ``convert`` both ways (object -> tangent, tangent -> object).
 
 Nothing outside the temp folder and the kernel cache is written.
@@ -26,8 +27,8 @@ import numpy as np
 
 #: bakecli modules holding kernels (imported by `warm_up`, then searched for dispatchers).
 #: (tangents.py has none: MikkTSpace is compiled C, built at install or on first use.)
-KERNEL_MODULES = ("barycentric", "convert", "embree", "normals", "padding", "rasterize",
-                  "raygen", "shading", "tilepass")
+KERNEL_MODULES = ("barycentric", "convert", "curvature", "embree", "normals", "padding",
+                  "rasterize", "raygen", "shading", "tilepass")
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,7 @@ def warm_up(threads: int | None = None) -> WarmupReport:
             BakeSettings(**common),
             BakeSettings(**common, hit="nearest", debug_rays=True, format="png"),
             BakeSettings(**common, format="png", bit_depth=8),
+            BakeSettings(**common, maps=("normal-tangent", "curvature", "position")),
         ]
         for n, settings in enumerate(runs):
             bake(low, [high], settings, out_dir=folder / f"maps{n}")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 
+import jsonschema
 import numpy as np
 import pytest
 from analytic import bumpy_sphere_pair
@@ -15,6 +16,12 @@ from clitools import run_main
 from bakecli import BakeSettings, bake
 from bakecli.mapfile import read_map
 from bakecli.mesh.meshio import write_mesh
+
+
+def schema(name: str) -> dict:
+    from importlib.resources import files
+
+    return json.loads(files("bakecli").joinpath(f"schemas/{name}.json").read_text())
 
 MAPS = "position,curvature,normal-tangent"
 
@@ -62,6 +69,7 @@ def test_check_compares_in_decoded_units(files, tmp_path, capsys):
         code, out, err = run_main(["check", png[name], exr[name], "--json"], capsys)
         doc = json.loads(out)
         assert code == 0, err
+        jsonschema.validate(doc, schema("check"))
         assert doc["kind"] == "scaled" and doc["units"].startswith(unit)
         # 16-bit codes of a 4-unit box / a 10-unit curvature span
         assert doc["max"] < (4 / 65535 if name == "position" else 10 / 65535) * 1.01
@@ -74,6 +82,7 @@ def test_info_reads_the_kinds(files, tmp_path, capsys):
     exr = cli_bake(files, tmp_path / "exr", capsys)
     code, out, _ = run_main(["info", "--json", exr["curvature"]], capsys)
     doc = json.loads(out)
+    jsonschema.validate(doc, schema("info"))
     assert code == 0 and doc["kind"] == "scaled"
     rng = doc["bakecli"]["curvature_range"]
     (term,) = doc["decode"]["channels"].values()

@@ -53,6 +53,7 @@ KIND = MapKind(
     summary="the high-poly's signed mean curvature (0.5 = flat, convex brighter, linear; "
             "the range over the whole asset, or --curvature-range)",
     channels=1, codec=SCALED, background=(0.5,), sample=HIT_ATTRIBUTE, combine=MEAN,
+    records=("reach",),
     corner_values=corner_curvature, attribute="curvature",
     units="0.5 + 0.5 H / curvature_range, H the mean curvature in 1/object units",
     definition="mean over the texel's samples of the high-poly's mean curvature "

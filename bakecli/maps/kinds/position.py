@@ -70,7 +70,7 @@ KIND = MapKind(
     summary="the hit point in object space, normalised to the high-poly's bounding box "
             "or --position-box (rgb = (p - lo) / (hi - lo))",
     channels=3, codec=SCALED, background=(0.0, 0.0, 0.0), sample=HIT_ATTRIBUTE,
-    combine=MEAN, corner_values=corner_positions, attribute="position",
+    combine=MEAN, records=("reach",), corner_values=corner_positions, attribute="position",
     units="object units, per axis (p - lo) / (hi - lo) in the recorded position_box",
     definition="mean over the texel's samples of the hit point on the high-poly (its "
                "vertex positions interpolated on the hit triangle), object space, "
