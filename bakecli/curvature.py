@@ -233,14 +233,18 @@ def _hash(i):  # pragma: no cover
     return z ^ (z >> np.uint64(31))
 
 
+#: The mantissas a default curvature range is rounded up to (steps of at most 25%).
+NICE = (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+
 #: The share of the high-poly's surface area whose |H| the default range covers.
 RANGE_QUANTILE = 0.99
 
 
 def curvature_range(curvature: MeanCurvature, diagonal: float) -> float:
     """The default |H| (1/object units) a curvature map stores as 0 (concave) and 1
-    (convex), chosen once over the whole high-poly: the least of 1, 2 or 5 times a power
-    of ten (so that the maps of similar assets share a scale) below which
+    (convex), chosen once over the whole high-poly: the least of `NICE` times a power of
+    ten (so that the maps of similar assets share a scale, losing at most a quarter of
+    the contrast) below which
     `RANGE_QUANTILE` of the curved surface's area lies (each welded vertex weighted by
     its mixed area; flat parts, |H| under 1e-6 / `diagonal`, left out, so a box with
     rounded edges is scaled by its edges). A flat high-poly gets 1 / `diagonal` (its
@@ -253,7 +257,7 @@ def curvature_range(curvature: MeanCurvature, diagonal: float) -> float:
     mag, weight = mag[curved], curvature.area[curved]
     lo = math.floor(math.log10(mag.min()))
     hi = math.ceil(math.log10(mag.max())) + 1
-    edges = np.array([m * 10.0 ** e for e in range(lo, hi + 1) for m in (1.0, 2.0, 5.0)])
+    edges = np.array([m * 10.0 ** e for e in range(lo, hi + 1) for m in NICE])
     # weight of each (edge[i-1], edge[i]]: a nice ceiling is the least edge >= a value
     at = np.searchsorted(edges, mag * (1 - 1e-12), side="left")
     cum = np.cumsum(np.bincount(at, weight, minlength=len(edges)))
@@ -262,9 +266,9 @@ def curvature_range(curvature: MeanCurvature, diagonal: float) -> float:
 
 
 def nice_ceil(x: float) -> float:
-    """The least of 1, 2, 5 times a power of ten that is >= x (x > 0)."""
+    """The least of `NICE` times a power of ten that is >= x (x > 0)."""
     e = math.floor(math.log10(x))
-    for m in (1.0, 2.0, 5.0, 10.0):
+    for m in (*NICE, 10.0):
         value = m * 10.0 ** e
         if value >= x * (1 - 1e-12):
             return float(f"{value:.12g}")

@@ -167,7 +167,7 @@ def test_flat_and_boundary_vertices():
     est = mean_curvature(pos, faces)
     assert np.abs(est.vertex).max() < 1e-12
     assert est.area.sum() == pytest.approx(1.0)
-    assert curvature_range(est, np.sqrt(2)) == nice_ceil(1 / np.sqrt(2)) == 1.0
+    assert curvature_range(est, np.sqrt(2)) == nice_ceil(1 / np.sqrt(2)) == 0.8
     # an open hemisphere: boundary vertices take their interior neighbours' values
     s = trimesh.creation.icosphere(4)
     keep = np.asarray(s.vertices)[np.asarray(s.faces)].mean(axis=1)[:, 2] > 0.1
@@ -185,5 +185,5 @@ def test_weld_joins_exact_duplicates_only():
 
 
 def test_nice_ceil():
-    assert [nice_ceil(x) for x in (0.5, 0.50001, 1.0, 1.7, 2.1, 7.0, 0.013)] == [
-        0.5, 1.0, 1.0, 2.0, 5.0, 10.0, 0.02]
+    assert [nice_ceil(x) for x in (0.5, 0.50001, 1.0, 1.7, 2.1, 7.0, 0.013, 9.0, 2.42)] == [
+        0.5, 0.6, 1.0, 2.0, 2.5, 8.0, 0.015, 10.0, 2.5]

@@ -115,7 +115,7 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
               help="The mean curvature (1/object units) the curvature map stores as 0 "
               "(-H) and 1 (+H), recorded in the map; give one value to bakes that must "
               "match. Default: from the whole high-poly (99% of its curved area, rounded "
-              "up to 1, 2 or 5 x 10^n).")
+              "up to 1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 x 10^n).")
 @click.option("--max-miss", type=float, default=None, metavar="FRACTION",
               help="Exit 1 when more than this fraction of rays miss (e.g. 0.01).")
 @height_range_option("PNG height range in object units (default: the baked data's range).")

@@ -12,10 +12,11 @@ and exact for the mesh the rays hit.
 Stored linearly, one channel, 0.5 = flat, convex brighter: v = 0.5 + 0.5 H / R for the
 range R (1/object units) chosen once over the whole high-poly (never per tile or per
 UDIM): --curvature-range, else the curvature below which 99% of its curved surface area
-lies, rounded up to 1, 2 or 5 times a power of ten (`curvature.curvature_range`). EXR
-keeps v unclamped, PNG its codes (clamped: |H| > R saturates). Background 0.5 (flat).
-The file records R (``bakecli:curvature_range``) and the decode terms (``value_scale``
-2 R, ``value_offset`` -R, ``value_unit``), so H = v * 2R - R.
+lies, rounded up to 1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 times a power of ten
+(`curvature.curvature_range`). EXR keeps v unclamped, PNG its codes (clamped: |H| > R
+saturates). Background 0.5 (flat). The file records R (``bakecli:curvature_range``) and
+the decode terms (``value_scale`` 2 R, ``value_offset`` -R, ``value_unit``), so
+H = v * 2R - R.
 """
 
 from ..codecs import SCALED
