@@ -27,8 +27,9 @@ for it. What the mechanism does, once per bake:
    `tilepass._trace_and_shade` lane by lane, the same expression in the same order, so
    the two paths agree bit for bit (tests/test_tilepass.py). Both take the table and
    the sums as `shading.shade_arguments`'s trailing ``attr_table, want_attr,
-   sum_attr``; `tiles.Tracer` passes one scratch (n_tex, Ctot) block per tile and
-   copies each kind's slice into its map's rows (`split_sums`).
+   sum_attr``; `tiles.Tracer` passes one (n_tex, Ctot) block per tile: the kind's own
+   rows where one attribute is interpolated, else a scratch whose slices it copies
+   into each kind's rows (`split_sums`).
 3. A texel's value is the mean of its hit samples' values (``combine="mean"``): an
    affine encoding commutes with the mean, so a kind whose corner values are already
    stored units needs no per-texel step.
@@ -86,15 +87,23 @@ class HitAttributes:
         """Ctot: the channels summed per texel (0: no attribute is interpolated)."""
         return sum(c for _, c in self.slices.values())
 
-    def tile_sums(self, n_tex: int) -> np.ndarray:
-        """A tile's zeroed (n_tex, Ctot) float32 scratch sums ((1, 1) when none)."""
+    def tile_sums(self, n_tex: int, sums: dict[str, np.ndarray] | None = None
+                  ) -> np.ndarray:
+        """A tile's (n_tex, Ctot) float32 sums for the kernels: with one attribute, the
+        view of its kind's own zeroed rows in `sums` (nothing to copy after); else a
+        zeroed scratch ((1, 1) when none) that `split_sums` copies out."""
+        if sums is not None and len(self.slices) == 1:
+            (key, (_, c)), = self.slices.items()
+            if key in sums:
+                return sums[key].reshape(n_tex, c)
         return np.zeros((n_tex, self.channels) if self.channels else (1, 1), np.float32)
 
     def split_sums(self, scratch: np.ndarray, sums: dict[str, np.ndarray]) -> None:
         """Copy each kind's channels of the traced `scratch` into `sums[sample_key]`
-        (flat (n_tex,) for one channel or (n_tex, C)); keys not in `sums` are skipped."""
+        (flat (n_tex,) for one channel or (n_tex, C)); keys not in `sums` are skipped,
+        and nothing is copied where `scratch` is that kind's own rows (`tile_sums`)."""
         for key, (first, c) in self.slices.items():
-            if key in sums:
+            if key in sums and not np.may_share_memory(sums[key], scratch):
                 sums[key].reshape(len(scratch), c)[:] = scratch[:, first:first + c]
 
 

@@ -136,8 +136,8 @@ class Tracer:
         or None), "reach" ((rows * W,) float32 mean ray reach of the covered texels, or
         None): the last two with --debug-rays only}."""
         attrs = self.attributes
-        scratch = (attrs.tile_sums(len(count)) if any(key in sums for key in attrs.slices)
-                   else None)
+        scratch = (attrs.tile_sums(len(count), sums)
+                   if any(key in sums for key in attrs.slices) else None)
         if self.fused:
             res = self._trace_fused(face_img, bary_img, sums, count, covered, scratch)
         else:

@@ -35,6 +35,9 @@ ROOT = HERE.parent
 PRICED = ("position", "curvature")
 #: The issue's bar: the most a kind may add to the normal bake.
 BAR = 0.10
+#: Kinds timed beside them for scale, not judged: the object-space normal map, a
+#: second three-channel float map of the default set.
+REFERENCE = ("normal-object",)
 
 
 #: The library bake of the ``unwritten`` way: argv = low, high, maps, size.
@@ -65,7 +68,7 @@ def timed_bake(low: Path, high: Path, maps: str, size: int, out: Path, way: str 
 def measure(low: Path, high: Path, kinds: tuple[str, ...], rounds: int, size: int
             ) -> dict[str, dict[str, list[tuple[float, float]]]]:
     """way -> maps -> [(wall, CPU)] per round: the baseline and each kind added to it."""
-    variants = ["normal-tangent"] + [f"normal-tangent,{k}" for k in kinds]
+    variants = ["normal-tangent"] + [f"normal-tangent,{k}" for k in (*kinds, *REFERENCE)]
     times = {way: {v: [] for v in variants} for way in WAYS}
     with tempfile.TemporaryDirectory(prefix="bakecli-map-cost-") as tmp:
         for v in variants:  # warm: kernels compiled, files in the page cache (not timed)
@@ -96,10 +99,13 @@ def print_table(times: dict[str, list[tuple[float, float]]], size: int, way: str
             print(f"  {v:>28}: wall {wall:6.2f} s, CPU {cpu:6.2f} s  (runs wall/CPU: {runs})")
             continue
         add_w, add_c = wall / med[base][0] - 1, cpu / med[base][1] - 1
+        reference = v.split(",")[-1] in REFERENCE
         within = add_c <= BAR
-        ok &= within
+        ok &= within or reference
+        verdict = "(for scale)" if reference else ("within" if within else "OVER") + \
+            f" {BAR:.0%}"
         print(f"  {v:>28}: wall {wall:6.2f} s ({add_w:+.1%}), CPU {cpu:6.2f} s "
-              f"({add_c:+.1%}) {'within' if within else 'OVER'} {BAR:.0%}  (runs: {runs})")
+              f"({add_c:+.1%}, {cpu - med[base][1]:+.2f} s) {verdict}  (runs: {runs})")
     return ok
 
 
