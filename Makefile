@@ -45,6 +45,7 @@ skew: $(STAMP) $(BLENDER_STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench.py
+	$(BIN)/python bench/hit_maps_cost.py
 
 # The Blender column (issue 17): bakecli's CLI against Blender Cycles (bpy) on the bench
 # pair at 2048, whole processes, alternating (bench/blender_bench.py). Not in `make bench`:

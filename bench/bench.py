@@ -13,9 +13,8 @@ stage, and peak RSS. Then it times `bakecli --help`, and the cold and warm start
 a small bake (`start_times`: the sample crate at 256 x 256, 1 sample, whole process wall
 time; cold = a fresh, empty kernel cache folder, warm = the same bake again with that
 cache), alternating cold and warm runs, with the machine's load average beside them.
-Then bench/secondary_bench.py: an ao bake's secondary ray stage against raw Embree on
-the same rays; last, bench/map_cost.py: what each kind read off the primary hit
-(position, curvature) adds to a 2048 x 2048, 4-sample normal bake.
+Last, bench/secondary_bench.py: an ao bake's secondary ray stage against raw Embree on
+the same rays.
 
 With --against REF (a git commit, branch or tag of this repository) it compares this tree
 with that earlier bakecli instead of the two hit rules: REF's files are exported (git
@@ -465,9 +464,6 @@ def main() -> int:
     if not args.against:  # the ao stage against raw Embree (a child: its own memory)
         print()
         subprocess.run([sys.executable, str(HERE / "secondary_bench.py")], check=True)
-        print()
-        subprocess.run([sys.executable, str(HERE / "map_cost.py"),
-                        "--rounds", "1" if args.quick else "3"], check=True)
     return 0
 
 

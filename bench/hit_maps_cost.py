@@ -1,4 +1,4 @@
-"""map_cost.py: what each map kind read off the primary hit adds to a normal bake (issue 24).
+"""hit_maps_cost.py: what position and curvature add to a normal bake (issue 24).
 
 The baseline is a 2048 x 2048, 4-sample bake of the bench pair (bench.py's
 make_workload: a 1,310,720-triangle bumpy sphere PLY onto a 1,280-triangle low-poly)
@@ -12,9 +12,9 @@ alternate round after round so that the shared machine's load falls on all of th
 alike. Printed per variant: wall and CPU seconds (user + system of the process: less
 disturbed by other work than wall time) of every round, their medians, and the added
 fraction of the median against the baseline's; the issue's bar is 10%. `make bench`
-runs it last.
+runs it after bench/bench.py.
 
-Usage: python bench/map_cost.py [--rounds N] [--size N] [--kinds a,b]
+Usage: python bench/hit_maps_cost.py [--rounds N] [--size N] [--kinds a,b]
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def measure(low: Path, high: Path, kinds: tuple[str, ...], rounds: int, size: in
     """way -> maps -> [(wall, CPU)] per round: the baseline and each kind added to it."""
     variants = ["normal-tangent"] + [f"normal-tangent,{k}" for k in (*kinds, *REFERENCE)]
     times = {way: {v: [] for v in variants} for way in WAYS}
-    with tempfile.TemporaryDirectory(prefix="bakecli-map-cost-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="bakecli-hit-maps-cost-") as tmp:
         for v in variants:  # warm: kernels compiled, files in the page cache (not timed)
             timed_bake(low, high, v, 64, Path(tmp) / "warm")
         for _ in range(rounds):
