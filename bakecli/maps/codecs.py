@@ -103,7 +103,9 @@ class Codec:
         normals their components (``n*0.5+0.5`` or raw), heights object units (a PNG by
         its ``bakecli:height_range``; without one its codes over 2^bits - 1, unit
         "normalised"), unit maps their values in [0, 1] (`units`, the kind's, names
-        them), scaled maps their recorded quantity. `bits` the integer depth (0: float).
+        them), scaled maps their recorded quantity, any other family (a colour map) its
+        stored encoding in [0, 1] as ``bakecli:colorspace`` names it (sRGB is not affine:
+        the value is the encoded colour). `bits` the integer depth (0: float).
         Raises `InputError` (without a file name) for a scaled map whose terms are
         missing or malformed."""
         import json
@@ -129,6 +131,9 @@ class Codec:
                     ] * channels
         if self.family == "unit":
             return [DecodeTerm(code, 0.0, units or "unit interval")] * channels
+        if self.family != "scaled":  # a colour map (``bakecli:colorspace``): its encoding
+            space = meta.get("bakecli:colorspace", "linear")
+            return [DecodeTerm(code, 0.0, f"{space} colour in [0, 1]")] * channels
         try:
             scale = [float(x) for x in json.loads(meta["bakecli:value_scale"])]
             offset = [float(x) for x in json.loads(meta["bakecli:value_offset"])]
