@@ -6,13 +6,17 @@ normals the engine will use. PLY and OBJ are read by `meshread` with numpy alone
 arrays trimesh gave, bit for bit, without the ~0.6 s import of trimesh); the files it
 declines and the other formats are loaded by trimesh (`_load_with_trimesh`).
 
-Scenes (glTF, OBJ with several ``usemtl`` materials) are flattened with their node
-transforms applied; each node becomes a *part* whose name is kept for bake groups.
+Scenes (glTF, FBX, USD, OBJ with several ``usemtl`` materials) are flattened with their
+node transforms applied; each node becomes a *part* whose name is kept for bake groups.
 A file with a single mesh is one part named after the file stem (see
-`_single_part_name`).
+`_single_part_name`). FBX and USD are read by their own libraries (`fbx.py`, ufbx;
+`usd.py`, usd-core), their polygons triangulated and corners welded by `polygons.py`.
 
-Coordinates are the file's object space, unchanged (no axis conversion): whatever is up
-in the file is up in the maps.
+Coordinates are the file's object space, unchanged (no axis conversion) for OBJ, PLY,
+STL, OFF and glTF: whatever is up in the file is up in the maps. FBX and USD files
+declare their axes and units, which DCCs set differently (Blender's FBX: Y up in
+centimetres; its USD: Z up in metres): they are converted to right-handed +Y up metres
+(docs/conventions/mesh-formats.md).
 
 What is refused and what is tolerated (a build farm is fed whatever artists export):
 
@@ -46,8 +50,11 @@ from .meshread import ply_header, strips_to_triangles
 
 log = logging.getLogger("bakecli")
 
-#: Extensions trimesh reads as meshes (lower case, with the dot).
-MESH_EXTENSIONS = (".obj", ".ply", ".stl", ".gltf", ".glb", ".off")
+#: Extensions of the mesh files bakecli reads (lower case, with the dot).
+MESH_EXTENSIONS = (".obj", ".ply", ".stl", ".gltf", ".glb", ".off", ".fbx", ".usd", ".usda",
+                   ".usdc", ".usdz")
+#: The scene formats read by their own libraries (`fbx.py`, `usd.py`), not trimesh.
+SCENE_EXTENSIONS = (".fbx", ".usd", ".usda", ".usdc", ".usdz")
 
 
 @dataclass
@@ -96,21 +103,27 @@ class MeshArrays:
         )
 
 
-def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
-    """Load a mesh file (OBJ, PLY, STL, glTF/GLB, OFF) into `MeshArrays`.
+def load_mesh(path: str | os.PathLike, *, role: str = "mesh", uv_set: str | None = None
+              ) -> MeshArrays:
+    """Load a mesh file (OBJ, PLY, STL, glTF/GLB, OFF, FBX, USD) into `MeshArrays`.
 
     Raises `InputError` naming the file for a missing, unreadable, unknown, corrupt or
     empty file, for a file with only points or lines, and for non-finite values (see the
     module docstring for the full list). PLY and OBJ are read by `meshread` (numpy only,
     the arrays trimesh gave, without importing trimesh); what it declines, and every
     other format, is loaded by trimesh, whose polygons are triangulated on load.
-    `role` ("low-poly", "high-poly", "cage") only words the messages.
+    `role` ("low-poly", "high-poly", "cage") only words the messages. `uv_set`: the UV
+    set to read of an FBX or USD file (its name; None: the first); other formats have
+    one.
     """
     p = Path(path)
     _check_readable(p, role)
-    if p.suffix.lower() == ".obj":
-        _check_obj_text(p, role)
-    parts = _read_direct(p, role)
+    if uv_set is not None and p.suffix.lower() not in SCENE_EXTENSIONS:
+        raise InputError(f"{role}: a UV set ({uv_set!r}) can be chosen in FBX and USD "
+                         f"files only; {p.suffix or 'this file'} has one", p)
+    data, scan = _check_obj_text(p, role) if p.suffix.lower() == ".obj" else (None, None)
+    parts = (_read_scene(p, role, uv_set) if p.suffix.lower() in SCENE_EXTENSIONS
+             else _read_direct(p, role, data=data, scan=scan))
     if parts is None:
         parts = _load_with_trimesh(p, role)
     if not parts:
@@ -121,24 +134,25 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh") -> MeshArrays:
     if len(mesh.faces) == 0:
         raise InputError(f"{role} has no triangles (only points, lines or nothing)", p)
     if mesh.uvs is None:
-        _refuse_dropped_uvs(p, parts, role)
+        _refuse_dropped_uvs(p, parts, role, data, no_vt=scan is not None and scan.vt is None)
     _check_declared_counts(p, mesh, role)
     validate_mesh(mesh, role)
     return mesh
 
 
-def _read_direct(p: Path, role: str = "mesh", strict: bool = False
-                 ) -> list[tuple[str, MeshArrays]] | None:
+def _read_direct(p: Path, role: str = "mesh", strict: bool = False,
+                 data: bytes | None = None, scan=None) -> list[tuple[str, MeshArrays]] | None:
     """The parts of a PLY or OBJ read by `meshread`, or None when it declines the file
     (or the format is another): then trimesh loads it, and words what is wrong.
-    `strict` (for tests): raise what meshread raised instead."""
+    `strict` (for tests): raise what meshread raised instead. `data`, `scan`: the OBJ's
+    bytes and compiled scan (`meshread.ObjScan`), when `_check_obj_text` made them."""
     from . import meshread
 
-    reader = {".ply": meshread.read_ply, ".obj": meshread.read_obj}.get(p.suffix.lower())
-    if reader is None:
+    ext = p.suffix.lower()
+    if ext not in (".ply", ".obj"):
         return None
     try:
-        parts = reader(p)
+        parts = meshread.read_obj(p, data, scan) if ext == ".obj" else meshread.read_ply(p)
     except meshread.Invalid as exc:  # wrong in a way trimesh would not say
         raise InputError(f"cannot read {role}: {exc}", p) from None
     except Exception as exc:  # Unsupported, or any surprise: trimesh loads it
@@ -148,6 +162,27 @@ def _read_direct(p: Path, role: str = "mesh", strict: bool = False
         return None
     return [(part.name, MeshArrays(part.positions, part.faces, part.normals, part.uvs,
                                    None, [part.name], str(p))) for part in parts]
+
+
+def _read_scene(p: Path, role: str, uv_set: str | None) -> list[tuple[str, MeshArrays]]:
+    """The parts of an FBX or USD file (`fbx.py`, `usd.py`): world space, +Y up, metres;
+    each part's colours and materials kept where `MeshArrays` has fields for them."""
+    if p.suffix.lower() == ".fbx":
+        from .fbx import read_fbx as read
+    else:
+        from .usd import read_usd as read
+    fields = MeshArrays.__dataclass_fields__
+    parts = []
+    for part in read(p, role, uv_set):
+        extra = {}
+        if "colors" in fields and part.colors is not None:
+            extra["colors"] = np.clip(part.colors, 0.0, 1.0)
+        if "face_material" in fields and part.face_material is not None:
+            extra["face_material"] = part.face_material
+            extra["material_names"] = list(part.material_names)
+        parts.append((part.name, MeshArrays(part.positions, part.faces, part.normals,
+                                            part.uvs, None, [part.name], str(p), **extra)))
+    return parts
 
 
 def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
@@ -390,18 +425,20 @@ def _gltf_structure_problem(doc: dict) -> str | None:
     return None
 
 
-def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
+def _refuse_dropped_uvs(p: Path, parts: list, role: str, data: bytes | None = None,
+                        no_vt: bool = False) -> None:
     """The mesh came out without UVs: refuse, naming the faces or parts, when the file
     holds UVs (OBJ ``vt`` lines that some face does not use or cannot, or some parts with
-    UVs and some without) rather than let the bake unwrap and not match the asset."""
+    UVs and some without) rather than let the bake unwrap and not match the asset.
+    `data`: the OBJ's bytes, when read; `no_vt`: its scan found no vt lines."""
     with_uv = [name for name, m in parts if m.uvs is not None]
     if with_uv:
         without = [name for name, m in parts if m.uvs is None]
         raise InputError(f"{role}: parts {', '.join(without[:3])}"
                          f"{' and more' if len(without) > 3 else ''} have no UVs while "
                          f"{', '.join(with_uv[:3])} have; give every part UVs", p)
-    if p.suffix.lower() == ".obj":
-        problem = _obj_uv_problem(p.read_bytes())
+    if p.suffix.lower() == ".obj" and not no_vt:
+        problem = _obj_uv_problem(p.read_bytes() if data is None else data)
         if problem:
             raise InputError(f"{role} has texture coordinates (vt) that cannot be used: "
                              f"{problem}; give every face valid vt indices, or remove the "
@@ -411,6 +448,8 @@ def _refuse_dropped_uvs(p: Path, parts: list, role: str) -> None:
 def _obj_uv_problem(data: bytes) -> str | None:
     """Which face lines of an OBJ with ``vt`` lines lack a texture index or name one the
     file does not have ("line 10: a face without vt; line 12: vt 9 of 4"), or None."""
+    if b"vt" not in data:  # a scan of the bytes, 30x faster than the pattern's
+        return None
     n_vt = len(re.findall(rb"^[ \t]*vt[ \t]", data, re.M))
     if n_vt == 0:
         return None
@@ -532,7 +571,7 @@ def _check_load_memory(p: Path, role: str) -> None:
     from ..system import address_space_left, available_memory
 
     size = p.stat().st_size
-    text = p.suffix.lower() in (".obj", ".off") or _ascii_ply(p)
+    text = p.suffix.lower() in (".obj", ".off", ".usda", ".fbx") or _ascii_ply(p)
     need = size * _LOAD_BYTES_PER_BYTE["text" if text else "binary"]
     limits = [(available_memory(), "this machine has {} GiB available"),
               (address_space_left(0), "the address-space limit (ulimit -v) leaves {} GiB")]
@@ -570,6 +609,8 @@ def _header_problem(p: Path) -> str | None:
         head = fh.read(1 << 16)
     if ext == ".ply":
         return _ply_header_problem(head, size)
+    if ext in SCENE_EXTENSIONS:
+        return _scene_magic_problem(ext, head)
     if ext == ".glb":
         if head[:4] != b"glTF":
             return "not a valid GLB file (it does not start with 'glTF')"
@@ -583,6 +624,32 @@ def _header_problem(p: Path) -> str | None:
             return (f"not a valid STL file (its header declares {count:,} triangles, "
                     f"{84 + 50 * count:,} bytes; the file holds {size:,}; truncated file?)")
     return None
+
+
+#: The first bytes of each scene format's encodings: binary FBX, USD crate, usdz (zip).
+_FBX_BINARY, _USDC, _USDZ = b"Kaydara FBX Binary  \x00", b"PXR-USDC", b"PK\x03\x04"
+
+
+def _scene_magic_problem(ext: str, head: bytes) -> str | None:
+    """Why a file named .fbx or .usd* cannot be one, from its first bytes: binary FBX or
+    text (ASCII FBX); a USD crate (.usdc), ``#usda`` text (.usda), a zip (.usdz), or
+    any of the first two (.usd)."""
+    def text(data: bytes) -> bool:
+        return b"\0" not in data[:4096]
+
+    if ext == ".fbx":
+        if head.startswith(_FBX_BINARY) or text(head):
+            return None
+        return ("not an FBX file (it starts with neither the binary FBX signature nor "
+                "text)")
+    usda = head.lstrip().startswith(b"#usda")
+    ok = {".usdc": head.startswith(_USDC), ".usda": usda, ".usdz": head.startswith(_USDZ),
+          ".usd": head.startswith(_USDC) or usda}[ext]
+    if ok:
+        return None
+    wanted = {".usdc": "the USD crate signature 'PXR-USDC'", ".usda": "'#usda'",
+              ".usdz": "a zip signature", ".usd": "'PXR-USDC' or '#usda'"}[ext]
+    return f"not a {ext[1:].upper()} file (it does not start with {wanted})"
 
 
 def _ply_header_problem(head: bytes, size: int) -> str | None:
@@ -629,20 +696,33 @@ _OBJ_SHORT_LINES = (
 )
 
 
-def _check_obj_text(p: Path, role: str) -> None:
-    """Refuse an OBJ that is not text or has a truncated element line.
+def _check_obj_text(p: Path, role: str) -> tuple[bytes, object]:
+    """Refuse an OBJ that is not text or has a truncated element line; return its bytes
+    and its compiled scan (`meshread.ObjScan`, or None where the scanner declined).
 
     trimesh's OBJ reader skips a malformed last face silently and would bake a mesh with
     a hole; a file cut short usually ends inside a line, which leaves a face with fewer
     than 3 corners or a vertex with fewer than 3 coordinates. A cut that falls exactly at
     a line end cannot be told from a complete file (OBJ has no element counts).
+
+    A file the compiled scanner accepts (`meshread.scan_obj`: its plain grammar has none
+    of the lines below) skips the patterns, which take seconds on a million faces; the
+    others are searched as before.
     """
+    from . import meshread
+
     try:
         with open(p, "rb") as fh:  # junk shows in its first MiB: judge that before it all
             nul = fh.read(2**20).find(b"\0")
         data = p.read_bytes() if nul < 0 else b""
     except OSError as exc:
         raise InputError(f"cannot read {role} ({exc.strerror or exc})", p) from None
+    scan = meshread.scan_obj(data) if nul < 0 else "binary"
+    if not isinstance(scan, str):
+        if scan.last_is_element and not scan.final_newline:
+            log.warning("%s: the last line has no line break: if the file was cut short, "
+                        "elements are missing", p)
+        return data, scan
     nul = nul if nul >= 0 else data.find(b"\0")
     if nul >= 0:
         raise InputError(f"cannot read {role}: not a text OBJ file (binary data at byte "
@@ -666,6 +746,7 @@ def _check_obj_text(p: Path, role: str) -> None:
     if last and last[0] in (b"v", b"vt", b"vn", b"f") and not data.endswith(b"\n"):
         log.warning("%s: the last line has no line break: if the file was cut short, "
                     "elements are missing", p)
+    return data, None
 
 
 def _declared_counts(p: Path) -> tuple[int, int] | None:
