@@ -150,9 +150,9 @@ def map_extras(plan: BakePlan, udim: dict | None = None,
     """Map name -> the ``bakecli:`` attributes its file carries besides the settings and
     its codec's own (`MapKind.records`: the tangent-space conventions, the reach, the
     secondary rays' count per sample, distance and occluders, all from the plan;
-    `MapKind.units`, `MapKind.definition`); a --udim tile's maps also `udim`
-    (`udim_metadata`); and what a kind measured over the whole asset, `measured`
-    (`BakeResult.recorded`)."""
+    `MapKind.units`, `MapKind.definition`; what a kind measured over the whole asset,
+    `measured`: `BakeResult.recorded`); a --udim tile's maps also `udim`
+    (`udim_metadata`)."""
     fr, reach, sec = plan.frame, plan.reach, plan.secondary
     recorded = {
         "conventions": conventions_metadata(fr.y_down, fr.bitangent, fr.tangent_basis),

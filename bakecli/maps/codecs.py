@@ -1,6 +1,6 @@
 """codecs.py: how a map kind's values are stored in each format, and read back.
 
-Three codecs cover every kind so far, each with a family that `mapfile.read_map`
+Five codecs cover every kind so far, each with a family that `mapfile.read_map`
 decodes by:
 
 - `NORMALS` ("normal"): unit vectors. ``encoded`` (the default): rgb = n * 0.5 + 0.5,
@@ -16,6 +16,16 @@ decodes by:
   (IEC 61966-2-1, as colour textures are stored and every viewer and engine shows an
   untagged PNG), 8-bit codes by default. Recorded as ``bakecli:colorspace`` ("sRGB" or
   "linear"), which `decode_color` reads back.
+- `SCALED` ("scaled"): a quantity mapped to [0, 1] by an affine map chosen over the whole
+  asset (a position in its box, a curvature in its range), stored as `UNIT` stores (EXR
+  the mapped value, unclamped; PNG its codes, clamped), decoded per channel as
+  ``value = v * bakecli:value_scale[c] + bakecli:value_offset[c]`` in
+  ``bakecli:value_unit``, all three recorded by the kind (`hitattrs.decode_records`).
+
+Every family says how a stored value decodes, per channel (`Codec.decode_terms`):
+``value = stored * scale + offset``, with stored the file's own number (an EXR float, a
+PNG integer code), for ``bakecli info --json``'s ``decode`` entry and for scripts; a
+colour map's value is its stored encoding in [0, 1] (sRGB in a PNG: not linear light).
 
 Row 0 is the top of the texture (v = 1) in every array and file.
 """
@@ -41,11 +51,28 @@ _CHUNK_VALUES = 1 << 22
 
 
 @dataclass(frozen=True)
+class DecodeTerm:
+    """How one channel's stored number (an EXR float, a PNG code) decodes:
+    ``value = stored * scale + offset``, in `unit`."""
+
+    scale: float
+    offset: float
+    unit: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"scale": self.scale, "offset": self.offset, "unit": self.unit}
+
+
+#: What a normal map's decoded channels are.
+NORMAL_UNIT = "unit vector component (not renormalised)"
+
+
+@dataclass(frozen=True)
 class Codec:
     """How one family of map values is stored (see the module docstring).
 
-    family : "normal", "height", "unit" or "color": what `mapfile.read_map` decodes the
-        file as.
+    family : "normal", "height", "unit", "scaled" or "color": what `mapfile.read_map`
+        decodes the file as.
     """
 
     family: str
@@ -74,13 +101,64 @@ class Codec:
             return srgb_codes(data, bit_depth), {"colorspace": space}
         if fmt == "exr":
             return data.astype(np.float16 if bit_depth == 16 else np.float32, copy=False), {}
-        if self.family == "unit":
+        if self.family in ("unit", "scaled"):
             return quantize(data, bit_depth), {}
         if height_range is None:
             raise ValueError("a PNG height map needs its height_range")
         lo, hi = height_range
         return (quantize(data, bit_depth, 1.0 / (hi - lo), -lo / (hi - lo)),
                 {"height_range": [lo, hi]})
+
+    def decode_terms(self, meta: dict[str, str], is_float: bool, bits: int,
+                     channels: int, units: str | None = None) -> list[DecodeTerm]:
+        """Per channel (the first `channels`), how a stored number decodes (see the module
+        docstring), from the file's metadata `meta` (``bakecli:`` attributes as strings):
+        normals their components (``n*0.5+0.5`` or raw), heights object units (a PNG by
+        its ``bakecli:height_range``; without one its codes over 2^bits - 1, unit
+        "normalised"), unit maps their values in [0, 1] (`units`, the kind's, names
+        them), scaled maps their recorded quantity, colour maps their stored encoding in
+        [0, 1] as ``bakecli:colorspace`` names it (PNG sRGB by default, EXR linear: sRGB
+        is not affine, so the value is the encoded colour, which `decode_color` turns
+        into linear light). `bits` the integer depth (0: float).
+        Raises `InputError` (without a file name) for a scaled map whose terms are
+        missing or malformed."""
+        import json
+
+        code = 1.0 if is_float else 1.0 / float((1 << bits) - 1)
+        if self.family == "normal":
+            tag = meta.get(NORMAL_ENCODING_KEY)
+            raw = tag == NORMAL_ENCODING_TAGS["raw"] or (tag is None and is_float)
+            term = DecodeTerm(1.0, 0.0, NORMAL_UNIT) if raw else DecodeTerm(
+                2.0 * code, -1.0, NORMAL_UNIT)
+            return [term] * channels
+        if self.family == "height":
+            if is_float:
+                return [DecodeTerm(1.0, 0.0, "object units, positive outward")] * channels
+            if "bakecli:height_range" not in meta:
+                return [DecodeTerm(code, 0.0, "normalised (no bakecli:height_range)")
+                        ] * channels
+            try:
+                lo, hi = (float(x) for x in json.loads(meta["bakecli:height_range"]))
+            except (ValueError, TypeError):
+                raise InputError("bakecli:height_range is not [lo, hi]") from None
+            return [DecodeTerm(code * (hi - lo), lo, "object units, positive outward")
+                    ] * channels
+        if self.family == "unit":
+            return [DecodeTerm(code, 0.0, units or "unit interval")] * channels
+        if self.family == "color":  # its stored encoding (``bakecli:colorspace``)
+            space = meta.get(COLORSPACE_KEY, "linear" if is_float else "sRGB")
+            return [DecodeTerm(code, 0.0, f"{space} colour in [0, 1]")] * channels
+        try:
+            scale = [float(x) for x in json.loads(meta["bakecli:value_scale"])]
+            offset = [float(x) for x in json.loads(meta["bakecli:value_offset"])]
+            unit = str(meta["bakecli:value_unit"])
+        except (KeyError, ValueError, TypeError):
+            raise InputError("a scaled map without bakecli:value_scale, value_offset and "
+                             "value_unit (lists of numbers, one per channel)") from None
+        if len(scale) != channels or len(offset) != channels:
+            raise InputError(f"bakecli:value_scale and value_offset hold {len(scale)} and "
+                             f"{len(offset)} numbers for {channels} channels")
+        return [DecodeTerm(code * s, o, unit) for s, o in zip(scale, offset, strict=True)]
 
     def needs_whole_map(self, fmt: str, height_range: tuple[float, float] | None) -> bool:
         """True when the encoding depends on the whole map (a PNG height map without a
@@ -91,6 +169,7 @@ class Codec:
 NORMALS = Codec("normal")
 HEIGHTS = Codec("height")
 UNIT = Codec("unit")
+SCALED = Codec("scaled")
 COLOR = Codec("color")
 #: The metadata key naming a colour map's colour space (`COLOR`).
 COLORSPACE_KEY = "bakecli:colorspace"

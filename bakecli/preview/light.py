@@ -44,7 +44,8 @@ def shade(n: np.ndarray, view: np.ndarray, light: np.ndarray, shading: Shading,
     ``albedo * (ambient * ao + max(0, n.L)) + specular * max(0, n.H)^shininess * [n.L > 0]``
     with ao the (n,) `occlusion` (an ao map's values, 1 = open; 1 when None): ambient
     occlusion darkens the light that comes from everywhere, not the key light. `albedo`
-    (n, 3) linear RGB per pixel (a colour map's values) replaces the material's.
+    (n, 3) linear RGB per pixel (a colour map's values, `maps.color_map_values`) replaces
+    the material's.
     """
     from ..shading import normalize_rows
 
