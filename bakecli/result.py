@@ -37,7 +37,8 @@ class BakeResult:
         or cage distance + rear); 0 where no UV covers the texel.
     recorded : map name -> what its kind measured over the whole asset before the tiles
         and its file records (`hitattrs.CornerValues.records`: decode terms, a box, a
-        scale), for the kinds that interpolate the high-poly's attributes.
+        scale), for the kinds that interpolate the high-poly's attributes; the same in
+        every UDIM tile's result.
     tiles : a --udim bake's tiles, UDIM number -> that tile's own `BakeResult` (its
         maps, coverage, figures, files and plan, whose size is the tile's); the bake's
         own `maps`, `covered` and `hit` are then empty, its `stats` and `files` the whole

@@ -34,8 +34,10 @@ MODE_CHOICES = (*PREVIEW_MODES, "sheet")
               help="Ambient occlusion map baked for LOW (--maps ao): darkens the ambient "
               "term of the low-poly's modes.")
 @click.option("--color-map", "color_map", type=click.Path(), default=None,
-              help="A colour map baked for LOW (--maps texture, vertex-color or id): the "
-              "low-poly's modes take their albedo from it.")
+              help="A map baked for LOW shown as the low-poly's colour (albedo) in its "
+              "modes: a colour map (texture, vertex-color, id), a unit map (ao, opacity: "
+              "grey) or a scaled one (curvature grey, 0.5 = flat; position rgb = xyz in its "
+              "box).")
 @high_option("The high-poly: the `high` reference mode, and the similarity figures.")
 @click.option("--mode", type=click.Choice(MODE_CHOICES), default="sheet", show_default=True,
               help="What to render; sheet: every mode the inputs allow, labelled, side by "

@@ -25,8 +25,9 @@ class PreviewMaps:
     ray_normals : a `--ray-normals` choice: the direction the heights were measured along.
     tangent_basis : "mikktspace" or "mikktspace-blender", as baked (`tangents`).
     ao : (H, W) float32 ambient occlusion, 1 = open, or None.
-    color : (H, W, 3) float32 linear RGB albedo (a colour map: texture, vertex-color,
-        id), or None.
+    color : (H, W, 3) float32 linear RGB albedo in [0, 1] the low-poly's modes take as
+        their diffuse colour (`color_map_values`: a colour map's colours, a unit map's
+        grey, a curvature's grey, a position's rgb), or None.
     """
 
     normal: np.ndarray | None = None
@@ -38,6 +39,39 @@ class PreviewMaps:
     tangent_basis: str = "mikktspace"
     ao: np.ndarray | None = None
     color: np.ndarray | None = None
+
+
+def color_map_values(path: str | os.PathLike) -> np.ndarray:
+    """(H, W, 3) float32 linear colours in [0, 1] of a map shown as a surface's colour: a
+    colour map's linear RGB (texture, vertex-color, id: sRGB PNGs decoded; an image without
+    ``bakecli:map`` is read as one), a unit map's values (grey), a scaled map's stored
+    values (its quantity mapped back into [0, 1] by the terms it records: a curvature's
+    0.5 = flat, a position's rgb = xyz in its box), clamped. Raises `InputError` for a
+    normal or height map, which are not colours."""
+    from ..imagefile import DECODE_BYTES_PER_TEXEL, read_image
+    from ..mapfile import decode_map
+
+    try:
+        pixels, meta, is_float = read_image(path, work_per_texel=DECODE_BYTES_PER_TEXEL)
+        m = decode_map(path, pixels, meta, is_float,
+                       None if meta.get("bakecli:map") else "color")
+    except MemoryError:  # the estimate fell short: still one line naming the file
+        raise InputError("out of memory decoding the map", path) from None
+    del pixels
+    if m.kind not in ("color", "unit", "scaled"):
+        raise InputError(f"a {m.map_name or m.kind} map is not shown as a colour (give a "
+                         "colour, unit or scaled map: texture, vertex-color, id, ao, "
+                         "curvature, position, ...)", path)
+    values = m.values.reshape(m.values.shape[:2] + (-1,)).astype(np.float32)
+    if m.kind == "scaled":  # back to the stored [0, 1] (float terms: no code step)
+        from ..maps.codecs import SCALED
+
+        terms = SCALED.decode_terms(m.meta, True, 0, values.shape[2])
+        for c, t in enumerate(terms):
+            values[..., c] = (values[..., c] - t.offset) / t.scale
+    np.clip(values, 0.0, 1.0, out=values)
+    return np.ascontiguousarray(np.broadcast_to(values, values.shape[:2] + (3,))
+                                if values.shape[2] == 1 else values[..., :3])
 
 
 def read_maps(normal_path: str | os.PathLike | None,
@@ -57,10 +91,11 @@ def read_maps(normal_path: str | os.PathLike | None,
         ``bakecli:height_range``; otherwise such a map is refused (its units are unknown).
 
     ao_path : an ao map (`maps.kinds.ao`: read as a unit map, values in [0, 1]).
-    color_path : a colour map (`maps.codecs.COLOR`: read as linear RGB).
+    color_path : a map shown as the surface's colour (`color_map_values`: a colour, unit
+        or scaled map).
 
-    Raises `InputError` naming the file for a map that cannot be read, or a height, ao
-    or colour map of another size than the normal map.
+    Raises `InputError` naming the file for a map that cannot be read, or a height, ao or
+    colour map of another size than the others.
     """
     from ..heightmap import read_height_map
     from ..mapfile import read_map
@@ -102,8 +137,9 @@ def read_maps(normal_path: str | os.PathLike | None,
                                  ao_path)
         maps.ao = ao
     if color_path is not None:
-        color = read_map(color_path, kind="color").values
-        for other, m in ((normal_path, maps.normal), (height_path, maps.height)):
+        color = color_map_values(color_path)
+        for other, m in ((normal_path, maps.normal), (height_path, maps.height),
+                         (ao_path, maps.ao)):
             if m is not None and color.shape[:2] != m.shape[:2]:
                 raise InputError(f"colour map is {color.shape[1]}x{color.shape[0]}, the map "
                                  f"{other} is {m.shape[1]}x{m.shape[0]}: a preview applies "
