@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._numba import device, njit
+from .normals import weld_positions
 
 #: Passes that give boundary vertices their neighbours' values (a strip this many faces
 #: wide along an open edge with every corner on it still gets values).
@@ -39,46 +40,9 @@ BOUNDARY_PASSES = 8
 def weld(positions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(faces over the welded vertices (F, 3), vertex -> welded index (V,)): vertices at
     exactly the same position (-0.0 = 0.0) become one, numbered in the order of their
-    first vertex. A hash table over the coordinates' bits (compiled, one pass: no sort),
-    every candidate compared exactly."""
-    p = np.ascontiguousarray(positions, np.float64) + 0.0  # -0.0 -> 0.0
-    if not len(p):
-        return np.asarray(faces, np.int64), np.zeros(0, np.int64)
-    bits = p.view(np.uint64)
-    with np.errstate(over="ignore"):
-        key = _mix(_mix(_mix(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
-    size = 1 << max(4, int(2 * len(p) - 1).bit_length())  # load factor <= 1/2
-    inverse = np.empty(len(p), np.int64)
-    _weld_kernel(p, key, np.full(size, -1, np.int64), inverse)
+    first vertex (`normals.weld_positions`)."""
+    inverse = weld_positions(positions)
     return inverse[np.asarray(faces, np.int64)], inverse
-
-
-@njit(cache=True, nogil=True)
-def _weld_kernel(p, key, table, inverse):  # pragma: no cover
-    """inverse[i] = the welded index of vertex i: open addressing on `key` (table holds
-    the first vertex of each position, -1 empty), linear probing, exact comparison."""
-    mask = table.shape[0] - 1
-    count = 0
-    for i in range(p.shape[0]):
-        slot = np.int64(key[i] & np.uint64(mask))
-        while True:
-            j = table[slot]
-            if j < 0:
-                table[slot] = i
-                inverse[i] = count
-                count += 1
-                break
-            if p[j, 0] == p[i, 0] and p[j, 1] == p[i, 1] and p[j, 2] == p[i, 2]:
-                inverse[i] = inverse[j]
-                break
-            slot = (slot + 1) & mask
-
-
-def _mix(x: np.ndarray) -> np.ndarray:
-    """splitmix64's finaliser on uint64 values (wrapping)."""
-    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return x ^ (x >> np.uint64(31))
 
 
 @dataclass(frozen=True)
