@@ -7,7 +7,8 @@ sRGB-encoded). Row 0 of every array and file is the top of the texture (v = 1).
 
 Here: quantizing to 8/16-bit codes (`quantize`), the image header of a map file
 (`image_spec`), writing an image whole (`write_image`) or in row bands (`stream_image`),
-the read-back checks of a written image (`written_image_problem`, `png_problem`) and
+the read-back checks of a written image (`written_image_problem`, `png_problem`,
+`exr_problem`) and
 reading an image (`read_image`): its header first (`read_header`, size, channels, type
 and attributes without a pixel decoded), whose decoded size is checked against the memory
 this process may use (`check_decode_memory`, `system.py`'s figures, as the bake's own
@@ -15,10 +16,11 @@ memory check) before the pixels are decoded (`decode_image`), so that a small fi
 declares a huge image is refused in milliseconds, naming the file (exit 2).
 Where and when the file lands is `bakecli.atomic`'s:
 every write goes to a temp file of an `atomic.atomic_path`, is read back and checked
-(every PNG chunk's CRC, the zlib stream's exact length, the pixels equal to what was
-meant to be written), and is renamed over the destination only then, so a reader never
-sees a half-written map, even where the writer library misses a short write (libpng
-under a full disk or ``ulimit -f``).
+(every PNG chunk's CRC and the zlib stream's exact length, every EXR chunk of its offset
+table in place, `png_problem` / `exr_problem`; an image written whole also its pixels,
+bit for bit, against what was meant to be written), and is renamed over the destination
+only then, so a reader never sees a half-written map, even where the writer library
+misses a short write (libpng under a full disk or ``ulimit -f``).
 """
 
 from __future__ import annotations
@@ -244,18 +246,30 @@ def written_image_problem(path: str, pix: np.ndarray) -> str | None:
 
 def written_stream_problem(path: str, shape: tuple[int, int, int]) -> str | None:
     """`written_image_problem` for a streamed image, whose pixels were released band by
-    band: the same structure, size and channel checks, and every row must decode (a
-    truncated or corrupt file fails there), without the bit-for-bit comparison."""
-    return _read_back_problem(path, shape, None)
+    band: the file's structure is checked without decoding a pixel (a PNG by
+    `png_problem`, which inflates its image data; an EXR by `exr_problem`, every chunk
+    of the offset table present, in order and ending at the end of the file), then its
+    header must open with the right size and channels. A truncated file fails either
+    check; decoding every row as well (0.1-0.4 CPU s a 2048 map) would add nothing
+    against a short write, the failure this guards against."""
+    if os.path.getsize(path) == 0:
+        return "is empty"
+    problem = png_problem(path) if path.lower().endswith(".png") else exr_problem(path)
+    if problem:
+        return problem
+    return _read_back_problem(path, shape, None, rows=False)
 
 
-def _read_back_problem(path: str, shape: tuple[int, ...], pix: np.ndarray | None
-                       ) -> str | None:
+def _read_back_problem(path: str, shape: tuple[int, ...], pix: np.ndarray | None, *,
+                       rows: bool = True) -> str | None:
+    """Why the file at `path` does not open as a (H, W, C) `shape` image, or does not
+    read back as `pix` (bit for bit; None: every row must decode), or None. rows=False
+    opens the header only (the caller has checked the file's structure)."""
     import OpenImageIO as oiio
 
     if os.path.getsize(path) == 0:
         return "is empty"
-    if path.lower().endswith(".png"):
+    if rows and path.lower().endswith(".png"):
         problem = png_problem(path)
         if problem:
             return problem
@@ -269,7 +283,7 @@ def _read_back_problem(path: str, shape: tuple[int, ...], pix: np.ndarray | None
             return (f"reads back as {spec.width}x{spec.height}x{spec.nchannels}, not "
                     f"{w}x{h}x{c}")
         bits = None if pix is None else pix.view(f"u{pix.dtype.itemsize}")
-        for y0 in range(0, h, _VERIFY_ROWS):
+        for y0 in range(0, h if rows else 0, _VERIFY_ROWS):
             y1 = min(h, y0 + _VERIFY_ROWS)
             band = inp.read_scanlines(0, 0, y0, y1, 0, 0, c, format=spec.format)
             if band is None:
@@ -367,6 +381,102 @@ def png_problem(path: str | os.PathLike, *, header_only: bool = False) -> str | 
         need = h * (1 + (w * _PNG_CHANNELS[colour] * depth + 7) // 8)
         if raw != need:
             return f"is corrupt (its image data holds {raw} bytes, its header needs {need})"
+    return None
+
+
+#: Scanlines per chunk of each OpenEXR compression (its header's code): none, rle, zips,
+#: zip, piz, pxr24, b44, b44a, dwaa, dwab, htj2k256... (OpenEXR's ImfCompression.h).
+_EXR_LINES_PER_CHUNK = {0: 1, 1: 1, 2: 1, 3: 16, 4: 32, 5: 16, 6: 32, 7: 32, 8: 32,
+                        9: 256}
+_EXR_MAGIC = 20000630
+#: Version field flags: tiled, deep data or several parts (not what bakecli writes).
+_EXR_NOT_SCANLINE = 0x200 | 0x800 | 0x1000
+
+
+def exr_problem(path: str | os.PathLike) -> str | None:
+    """Why the single-part scanline OpenEXR file at `path` is incomplete, or None: its
+    header must end within the file and give a data window and a compression, its
+    offset table must follow, and every chunk it lists must lie where the one before it
+    ended (from just after the table), hold the scanline the table's order implies and
+    a payload no longer than the file, the last ending exactly at the end of the file.
+    What a short write leaves (a file cut anywhere, or an offset table never filled in
+    because the writer could not seek back to it) fails it, without a pixel decoded:
+    the EXR counterpart of `png_problem`'s chunk walk. A tiled, deep or multi-part file
+    (which bakecli does not write) returns None unchecked."""
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        head = f.read(8)
+        if len(head) < 8 or struct.unpack("<i", head[:4])[0] != _EXR_MAGIC:
+            return "is not an OpenEXR file (bad magic number)"
+        if struct.unpack("<i", head[4:])[0] & _EXR_NOT_SCANLINE:
+            return None
+        attrs = _exr_attributes(f, size)
+        if isinstance(attrs, str):
+            return attrs
+        window, compression = attrs.get("dataWindow"), attrs.get("compression")
+        if window is None or len(window) != 16 or compression is None:
+            return "is corrupt (its header has no data window or compression)"
+        _, y_min, _, y_max = struct.unpack("<4i", window)
+        per_chunk = _EXR_LINES_PER_CHUNK.get(compression[0])
+        if per_chunk is None or y_max < y_min:
+            return None
+        chunks = (y_max - y_min) // per_chunk + 1
+        table = f.read(8 * chunks)
+        if len(table) < 8 * chunks:
+            return "is truncated (it ends inside its offset table)"
+        offsets = np.frombuffer(table, "<u8")
+        order = np.argsort(offsets, kind="stable")
+        ends = f.tell()
+        for k in order.tolist():  # file order (a decreasing-y file lists them reversed)
+            if int(offsets[k]) != ends:
+                return (f"is truncated (chunk {k} of {chunks} is missing from its offset "
+                        "table or out of place)")
+            f.seek(ends)
+            chunk = f.read(8)
+            if len(chunk) < 8:
+                return f"is truncated (it ends before chunk {k} of {chunks})"
+            y, nbytes = struct.unpack("<ii", chunk)
+            if y != y_min + k * per_chunk or nbytes < 0:
+                return f"is corrupt (chunk {k} of {chunks} has a wrong header)"
+            ends += 8 + nbytes
+            if ends > size:
+                return f"is truncated (chunk {k} of {chunks} is cut off)"
+        if ends != size:
+            return f"is corrupt ({size - ends} bytes after its last chunk)"
+    return None
+
+
+def _exr_attributes(f, size: int) -> dict[str, bytes] | str:
+    """The header attributes of the OpenEXR file `f` (positioned after its version
+    field): name -> raw value bytes, or the one-line problem when the header runs past
+    the file's `size` (the attributes end with an empty name)."""
+    attrs: dict[str, bytes] = {}
+    while True:
+        name = _exr_string(f)
+        if name is None:
+            return "is truncated (it ends inside its header)"
+        if not name:
+            return attrs
+        kind, length = _exr_string(f), f.read(4)
+        if kind is None or len(length) < 4:
+            return "is truncated (it ends inside its header)"
+        n = struct.unpack("<i", length)[0]
+        if n < 0 or n > size - f.tell():
+            return "is truncated (it ends inside its header)"
+        attrs[name] = f.read(n)
+
+
+def _exr_string(f) -> str | None:
+    """A NUL-terminated header name of at most 255 bytes (OpenEXR's long-name limit), or
+    None when the file ends first."""
+    raw = bytearray()
+    while len(raw) <= 256:
+        b = f.read(1)
+        if not b:
+            return None
+        if b == b"\0":
+            return raw.decode("latin-1")
+        raw += b
     return None
 
 

@@ -145,6 +145,24 @@ def test_tools_over_the_file_size_limit(assets, tmp_path, command):
     assert snapshot(tmp_path) == before
 
 
+def test_bake_exr_over_the_file_size_limit(assets, tmp_path):
+    """ulimit -f at half the streamed EXR's size: the map is cut short, the bake exits 1
+    naming it ("writing failed"), and the earlier map stays. OpenEXR reports this short
+    write itself (libpng does not); `imagefile.exr_problem`, the structure check a
+    streamed EXR gets after it is closed, is the second guard (its own tests are in
+    test_exr_compression.py)."""
+    out = tmp_path / "out"
+    args = ("bake", assets / "low.obj", assets / "high.obj", "-o", out, "--size", "256",
+            "--samples", "1", "--maps", "normal-tangent")
+    first = bakecli(*args)
+    assert first.returncode == 0, first.stderr
+    (made,) = list(out.iterdir())
+    before = snapshot(out)
+    proc = bakecli(*args, preexec_fn=file_limit(made.stat().st_size // 2))
+    one_error_line(proc, 1, str(made), "writing failed")
+    assert snapshot(out) == before
+
+
 def _mount_tmpfs(path: Path, size: str) -> None:
     path.mkdir()
     if os.geteuid() != 0:
