@@ -197,7 +197,7 @@ def map_encoder(plan: BakePlan, png_range: tuple[float, float] | None = None,
     extras = map_extras(plan, udim, recorded)
 
     def encode(name: str, rows: np.ndarray) -> tuple[np.ndarray, dict[str, str]]:
-        return encode_map(name, rows, fmt=enc.format, bit_depth=enc.bit_depth,
+        return encode_map(name, rows, fmt=enc.format, bit_depth=enc.depth_of(name),
                           settings_json=enc.settings_json, extra=extras[name],
                           normal_encoding=enc.normal_encoding, height_range=png_range)
 
@@ -284,7 +284,7 @@ def _write_maps(result: BakeResult, jobs: list[tuple[Path, str, dict]],
 
     def write(path: Path, name: str, extra: dict) -> Path:
         return write_map(path, name, result.maps[name], fmt=enc.format,
-                         bit_depth=enc.bit_depth, settings_json=enc.settings_json,
+                         bit_depth=enc.depth_of(name), settings_json=enc.settings_json,
                          extra=extra, compression=enc.compression,
                          normal_encoding=enc.normal_encoding, height_range=png_range)
 

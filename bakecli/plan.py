@@ -77,17 +77,21 @@ class Secondary:
 
 @dataclass(frozen=True)
 class Encoding:
-    """How the maps are written: `format` ("exr"/"png"), `bit_depth`, the EXR
-    `compression`, the normal maps' `normal_encoding`, a PNG height map's given
-    `height_range` (None: the bake's data range), and `settings_json`, the settings
-    every map records."""
+    """How the maps are written: `format` ("exr"/"png"), `bit_depth` (None: each
+    kind's own, `depth_of`), the EXR `compression`, the normal maps' `normal_encoding`,
+    a PNG height map's given `height_range` (None: the bake's data range), and
+    `settings_json`, the settings every map records."""
 
     format: str
-    bit_depth: int
+    bit_depth: int | None
     compression: str
     normal_encoding: str
     height_range: tuple[float, float] | None
     settings_json: str
+
+    def depth_of(self, name: str) -> int:
+        """The bits per channel map `name` is written with (`Codec.bit_depth`)."""
+        return KINDS[name].codec.bit_depth(self.format, self.bit_depth)
 
 
 @dataclass(frozen=True)

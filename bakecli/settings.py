@@ -339,7 +339,9 @@ class BakeSettings:
     rear: Distance = None  # ray reach inside the low-poly; None = 2% of the bbox diagonal
     padding: int | None = None  # texels of edge padding; None = default_padding(size)
     format: str = "exr"  # exr (float) or png (8/16-bit linear)
-    bit_depth: int | None = None  # png: 8 or 16 (default 16); exr: 16 (half) or 32 (default)
+    # png: 8 or 16 (default 16); exr: 16 (half) or 32; None with exr: each kind's own
+    # (`Codec.exr_bits`: float, colour maps half), and None is what the maps record
+    bit_depth: int | None = None
     exr_compression: str = "zip"  # one of EXR_COMPRESSIONS (EXR maps only)
     normal_encoding: str = "encoded"  # normal maps: rgb = n*0.5+0.5, or "raw" n (EXR only)
     unwrap: str = "auto"  # auto: xatlas only when the low-poly has no UVs
@@ -405,7 +407,9 @@ class BakeSettings:
             if value is not None and (value == 0 or value == "0%"):
                 raise InputError(f"{flag} must be more than 0")
             object.__setattr__(self, name, value)
-        object.__setattr__(self, "bit_depth", resolve_bit_depth(self.format, self.bit_depth))
+        if self.bit_depth or self.format != "exr":
+            object.__setattr__(self, "bit_depth",
+                               resolve_bit_depth(self.format, self.bit_depth))
         check_exr_compression(self.format, self.exr_compression)
         check_normal_encoding(self.format, self.normal_encoding)
         if self.padding is not None and not (0 <= self.padding <= 4096):
@@ -445,7 +449,7 @@ class BakeSettings:
 
     def replace(self, **changes: Any) -> BakeSettings:
         """A copy with some fields changed (validated again). A new `format` without a
-        `bit_depth` takes that format's default depth (PNG 16, EXR 32)."""
+        `bit_depth` takes that format's default depth (PNG 16, EXR each kind's own)."""
         if "format" in changes and "bit_depth" not in changes:
             changes["bit_depth"] = None
         return dataclasses.replace(self, **changes)

@@ -317,5 +317,6 @@ def test_info_schema_enums_are_the_settings_and_mapfile_tables() -> None:
     assert stored["normal_encoding"]["enum"] == list(st.NORMAL_ENCODINGS)
     assert stored["format"]["enum"] == list(st.FORMATS)
     assert stored["exr_compression"]["enum"] == list(st.EXR_COMPRESSIONS)
+    # null: an EXR bake without --bit-depth (each kind's own depth, Codec.exr_bits)
     assert stored["bit_depth"]["enum"] == sorted({d for ds in st.BIT_DEPTHS.values()
-                                                  for d in ds})
+                                                  for d in ds}) + [None]

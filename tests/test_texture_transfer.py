@@ -224,12 +224,35 @@ def test_srgb_in_srgb_out(tmp_path):
                out_dir=tmp_path / "exr")
     exr, meta, _ = read_image(res.files[0])
     assert meta["bakecli:colorspace"] == "linear"
-    np.testing.assert_allclose(exr[4, 4], srgb_to_linear(code / 255), rtol=1e-5)
+    # an EXR bake without --bit-depth stores colour maps as half (Codec.exr_bits)
+    from bakecli.imagefile import read_header
+
+    assert read_header(res.files[0]).stored == "half"
+    np.testing.assert_allclose(exr[4, 4], srgb_to_linear(code / 255), rtol=2.5e-4)
+    assert (np.rint(linear_to_srgb(exr) * 255) == code).all()
+    full = bake(low, high, size=16, samples=4, maps=("texture",), texture=str(tex),
+                out_dir=tmp_path / "exr32", bit_depth=32)
+    assert read_header(full.files[0]).stored == "float"
+    np.testing.assert_allclose(read_image(full.files[0])[0][4, 4],
+                               srgb_to_linear(code / 255), rtol=1e-5)
     from bakecli.mapfile import read_map
 
     np.testing.assert_allclose(read_map(res.files[0]).values[4, 4],
                                read_map(tmp_path / "png" / "mesh_texture.png").values[4, 4],
                                atol=2e-3)
+
+
+def test_half_holds_every_8_bit_srgb_code():
+    """Why colour maps default to half in EXR: the linear value of every 8-bit sRGB code,
+    rounded to half, encodes back to that code, so half loses nothing of an 8-bit colour
+    (a 16-bit code comes back within 10 of 65535: half is coarser than 16-bit sRGB,
+    and `--bit-depth 32` keeps float)."""
+    codes = np.arange(256) / 255
+    half = srgb_to_linear(codes).astype(np.float16).astype(np.float64)
+    assert np.array_equal(np.rint(linear_to_srgb(half) * 255), np.arange(256))
+    codes16 = np.arange(65536) / 65535
+    half16 = srgb_to_linear(codes16).astype(np.float16).astype(np.float64)
+    assert np.abs(np.rint(linear_to_srgb(half16) * 65535) - np.arange(65536)).max() <= 10
 
 
 def test_hostile_textures_are_refused(tmp_path):

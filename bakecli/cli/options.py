@@ -71,7 +71,8 @@ def format_option(from_extension: bool = False) -> Callable:
 bit_depth_option = click.option(
     "--bit-depth", type=click.Choice(sorted({str(d) for ds in BIT_DEPTHS.values() for d in ds},
                                             key=int)), default=None,
-    help="png: 8 or 16 (default 16); exr: 16 (half) or 32 (float, default).",
+    help="png: 8 or 16 (default 16); exr: 16 (half) or 32 (float, default; a bake's "
+    "colour maps, id, vertex-color and texture, default to half).",
 )
 exr_compression_option = click.option(
     "--exr-compression", type=click.Choice(EXR_COMPRESSIONS), default=None,

@@ -73,9 +73,24 @@ class Codec:
 
     family : "normal", "height", "unit", "scaled" or "color": what `mapfile.read_map`
         decodes the file as.
+    exr_bits : the EXR bits per channel a map of this family is written with when the
+        bake names no --bit-depth: 32 (float), or 16 (half) for colour maps, whose
+        sources are 8-bit colours (vertex colours, textures, the ID palette). Half
+        holds every 8-bit sRGB code's linear value closely enough that it encodes back
+        to the same code (tests/test_texture_transfer.py), and a 2048 colour map costs
+        about half the CPU to compress (0.40 against 0.68-0.73 s for bench/map_cost.py's
+        maps). --bit-depth 32 keeps float.
     """
 
     family: str
+    exr_bits: int = 32
+
+    def bit_depth(self, fmt: str, given: int | None) -> int:
+        """The bits per channel of a map of this codec in `fmt`: `given` (the bake's
+        --bit-depth), else PNG 16 or this family's `exr_bits`."""
+        if given:
+            return int(given)
+        return self.exr_bits if fmt == "exr" else 16
 
     def encode(self, data: np.ndarray, fmt: str, bit_depth: int, *,
                normal_encoding: str = "encoded",
@@ -170,7 +185,7 @@ NORMALS = Codec("normal")
 HEIGHTS = Codec("height")
 UNIT = Codec("unit")
 SCALED = Codec("scaled")
-COLOR = Codec("color")
+COLOR = Codec("color", exr_bits=16)
 #: The metadata key naming a colour map's colour space (`COLOR`).
 COLORSPACE_KEY = "bakecli:colorspace"
 
