@@ -120,7 +120,7 @@ def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
               if samples & {OBJECT_NORMAL, TANGENT_NORMAL} else None)
     if color is None and normal is None:
         return NO_TEXTURES
-    uv = np.ascontiguousarray(high.uvs[high.faces], np.float32)
+    uv = np.take(np.asarray(high.uvs, np.float32), high.faces, axis=0)  # (F, 3, 2)
     tangent = np.zeros((1, 3, 4), np.float32)
     if normal is not None:
         tangent = _high_tangents(high, high_normals, settings.tangent_basis)

@@ -41,7 +41,7 @@ def corner_curvature(high, settings) -> CornerValues:
         lo, hi = corner_bounds(high.positions, high.faces)
         r = curvature_range(estimate, float(np.linalg.norm(hi - lo)))
     stored = (0.5 + (0.5 / r) * estimate.vertex).astype(np.float32)
-    values = stored[high.faces][:, :, None]  # (F, 3, 1), gathered once in float32
+    values = np.take(stored, high.faces)[:, :, None]  # (F, 3, 1), gathered in float32
     return CornerValues(values, {
         **decode_records([2.0 * r], [-r], UNIT), "curvature_range": r,
         "curvature_estimate": "per vertex: cotangent Laplacian over mixed Voronoi areas "

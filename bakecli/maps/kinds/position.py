@@ -60,7 +60,7 @@ def corner_positions(high, settings) -> CornerValues:
     lo, hi = position_box(high, settings.position_box)
     lo64, ext = np.asarray(lo), np.asarray(hi) - np.asarray(lo)
     per_vertex = ((high.positions - lo64) / ext).astype(np.float32)
-    values = per_vertex[high.faces]  # (F, 3, 3), gathered once in float32
+    values = np.take(per_vertex, high.faces, axis=0)  # (F, 3, 3) float32
     return CornerValues(values, {**decode_records(ext, lo64, "object units"),
                                  "position_box": [*lo, *hi]})
 

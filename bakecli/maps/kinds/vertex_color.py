@@ -27,7 +27,7 @@ def vertex_color_corner_values(high, settings) -> CornerValues:
                          high.path or None)
     rgb = high.colors[:, :3]
     linear = srgb_to_linear(rgb) if high.color_space == "sRGB" else np.clip(rgb, 0, 1)
-    values = np.ascontiguousarray(linear.astype(np.float32)[high.faces])
+    values = np.take(linear.astype(np.float32), high.faces, axis=0)  # (F, 3, 3)
     records = {"source_colorspace": high.color_space, **color_decode(settings)}
     return CornerValues(values, records)
 
