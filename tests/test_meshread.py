@@ -214,6 +214,14 @@ def ply_cases() -> dict[str, bytes]:
         cases[f"{tag}_uv_unreferenced"] = _ply(uvp, tris[:-12], fmt=fmt)
         cases[f"{tag}_uv_big_values"] = _ply({**xyz, "u": ("float", pos[:, 0] * 90),
                                              "v": ("float", pos[:, 1] - 40)}, tris, fmt=fmt)
+        # UVs a rounding class shares: equal bits (the vertex path), within 1e-8 but
+        # not equal, and -0.0 beside 0.0 (both sent to trimesh's corner path)
+        same = pos[:, :2] * 0.0 + 0.25
+        near = pos[:, :2] * 1e-10 + 0.5
+        signed = np.where(np.arange(n)[:, None] % 2 == 0, 0.0, -0.0) + pos[:, :2] * 0.0
+        for case, uv in (("shared", same), ("near", near), ("signed_zero", signed)):
+            cases[f"{tag}_uv_{case}"] = _ply({**xyz, "u": ("double", uv[:, 0]),
+                                              "v": ("double", uv[:, 1])}, tris, fmt=fmt)
         cases[f"{tag}_double"] = _ply({k: ("double", pos[:, i]) for i, k in
                                        enumerate("xyz")}, tris, fmt=fmt)
     mixed = [quads[0], [0, 1, 8], quads[3] + [2], *quads[4:], [9, 10, 17, 16, 15, 8],
@@ -437,6 +445,32 @@ def test_unmerge_and_unique_rows_equal_trimesh():
 
     for a, b in zip(meshread._unique_rows(uv), unique_rows(uv), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_ply_uvs_from_the_vertices_equal_the_corner_path():
+    """`_ply_uv_vertices` (one np.unique over the used vertices) gives what trimesh's
+    corner path (`_ply_uv_corners`, two np.unique over 3F corners) gives, bit for bit,
+    or declines: random meshes with unused vertices and UVs on a coarse grid (many
+    shared values), and it declines exactly where a rounding class holds two values."""
+    from bakecli.mesh.meshread import _ply_uv_corners, _ply_uv_vertices
+
+    rng = np.random.default_rng(5)
+    for seed in range(40):
+        n_v = int(rng.integers(3, 400))
+        faces = rng.integers(0, n_v, (int(rng.integers(1, 600)), 3))
+        uv = rng.integers(0, 9, (n_v, 2)) / 8.0
+        if seed % 4 == 1:
+            uv = uv.astype(np.float32)
+        quick = _ply_uv_vertices(faces, uv)
+        slow = _ply_uv_corners(faces, uv)
+        assert quick is not None, seed
+        for a, b in zip(quick, slow, strict=True):
+            assert a.dtype == b.dtype and np.array_equal(a, b), seed
+        if seed % 4 == 2:  # nudge one vertex's UV within the 1e-8 rounding of another
+            used = np.unique(faces)
+            uv[used[0]] = uv[used[-1]] + 1e-12 if len(used) > 1 else uv[used[0]]
+            if len(used) > 1 and not np.array_equal(uv[used[0]], uv[used[-1]]):
+                assert _ply_uv_vertices(faces, uv) is None, seed
 
 
 def test_triangulation_equals_trimesh():

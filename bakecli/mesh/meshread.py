@@ -518,16 +518,15 @@ def read_ply(path: str | Path) -> list[ReadPart]:
             # IndexError there (without UVs, meshio's validate_mesh refuses it)
             if faces.min() < 0 or faces.max() >= len(positions):
                 raise Unsupported("face indices outside the vertices")
-            corner = faces.reshape(-1)
-            texcoord = np.stack((_column(vertex, u)[corner], _column(vertex, v)[corner]),
-                                axis=-1).reshape((faces.shape[0], -1))
-            # trimesh (fix_texture): one vertex per distinct (vertex, rounded uv) pair
-            uv_all = texcoord.reshape((-1, 2))
-            unique, inverse = _unique_rows(uv_all)
-            faces, mask_v, mask_vt = _unmerge_faces(faces, inverse.reshape(faces.shape))
+            per_vertex = np.stack((_column(vertex, u).reshape(-1),
+                                   _column(vertex, v).reshape(-1)), axis=-1)
+            quick = _ply_uv_vertices(faces, per_vertex)
+            if quick is not None:
+                faces, mask_v, uvs = quick
+            else:
+                faces, mask_v, uvs = _ply_uv_corners(faces, per_vertex)
             positions = positions[mask_v]
             colors = None if colors is None else colors[mask_v]
-            uvs = uv_all[unique][mask_vt].astype(np.float64)
             break
     positions = np.asarray(positions, dtype=np.float64)
     # trimesh keeps the file's normals when their count still matches the vertices'
@@ -538,6 +537,46 @@ def read_ply(path: str | Path) -> list[ReadPart]:
     return [ReadPart("mesh", positions, faces,
                      None if normals is None else np.asarray(normals, np.float64), uvs,
                      colors)]
+
+
+def _ply_uv_corners(faces: np.ndarray, per_vertex: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """trimesh's fix_texture for a PLY's per-vertex UVs, as trimesh does it: one vertex
+    per distinct (vertex, uv rounded to 1e-8) corner pair, the UV of each the first
+    corner's of its rounding class. (faces renumbered, vertex index of each new vertex,
+    (n, 2) float64 UVs). Two np.unique over the 3F corners: 1 s for 1.3M triangles."""
+    corner = faces.reshape(-1)
+    uv_all = per_vertex[corner]
+    unique, inverse = _unique_rows(uv_all)
+    faces, mask_v, mask_vt = _unmerge_faces(faces, inverse.reshape(faces.shape))
+    return faces, mask_v, uv_all[unique][mask_vt].astype(np.float64)
+
+
+def _ply_uv_vertices(faces: np.ndarray, per_vertex: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """`_ply_uv_corners`' result from the vertices alone, or None where it may differ.
+
+    Every corner of a vertex carries that vertex's UV, so each used vertex makes one
+    (vertex, uv) pair: the result keeps the used vertices in index order, and a vertex's
+    UV is the first corner's of its rounding class, which is its own wherever every UV
+    of that class is the same bits. That is checked with one np.unique over the used
+    vertices (6x fewer rows than the corners); a class holding two different values
+    (UVs within 1e-8 of each other, not equal) returns None for the corner path."""
+    used = np.zeros(len(per_vertex), bool)
+    used[faces.reshape(-1)] = True
+    mask_v = np.flatnonzero(used)
+    uv = per_vertex[mask_v]
+    if len(uv):
+        first, inverse = _unique_rows(uv)
+        rep = uv[first][inverse]
+        if not np.array_equal(np.ascontiguousarray(rep).view(np.uint8),
+                              np.ascontiguousarray(uv).view(np.uint8)):
+            return None  # compared as bits: -0.0 and 0.0 differ, and may go either way
+    if len(mask_v) == len(per_vertex):
+        return faces, mask_v, uv.astype(np.float64)
+    remap = np.zeros(len(per_vertex), np.int64)
+    remap[mask_v] = np.arange(len(mask_v))
+    return remap[faces], mask_v, uv.astype(np.float64)
 
 
 #: The full scale of each PLY colour type: integer codes are divided by it, floats kept.
