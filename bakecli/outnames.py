@@ -86,6 +86,33 @@ def planned_outputs(low: MeshArrays | str | os.PathLike, out_dir: Path,
     return paths + unwrapped_paths(low, out_dir)
 
 
+def bake_inputs(low: str | os.PathLike | None, highs: list, cage: str | os.PathLike | None,
+                high: MeshArrays, settings: BakeSettings) -> list[str]:
+    """Every file a bake reads or may read, each once, in this order: its mesh files as
+    given (`low`, `highs`, `cage`; None or a mesh built in memory: none), the files they
+    bring (`mesh.dependencies.side_files`: glTF buffers and USD layers, and for the
+    high-poly also its material library and the textures it names), the textures the
+    options name (--texture, --high-normal-map FILE) and those the high-poly's
+    materials name (`high`, as loaded). What --depfile lists, and what no output may
+    overwrite (a texture map written over its own source would be lost)."""
+    from .mesh.dependencies import side_files
+
+    def files_of(items) -> list[str]:
+        return [str(m) for m in items if isinstance(m, (str, os.PathLike)) and str(m)]
+
+    high_files, other = files_of(highs), files_of([low, cage])
+    files = files_of([low, *highs, cage])
+    for m in other:
+        files += side_files(m, materials=False)
+    for m in high_files:
+        files += side_files(m)
+    files += [p for p in (settings.texture, settings.high_normal_map)
+              if p and p not in ("auto", "off")]
+    files += [ref.path for tex in high.material_textures.values()
+              for ref in (tex.base_color, tex.normal) if ref is not None and ref.path]
+    return list(dict.fromkeys(files))
+
+
 def refuse_overwriting_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArrays | None,
                               out_dir: str | os.PathLike, settings: BakeSettings,
                               tiles: list[int] | None = None) -> None:
@@ -95,13 +122,8 @@ def refuse_overwriting_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArray
     from .atomic import check_name_lengths
     from .samefile import same_file
 
-    inputs = [m.path for m in (low, high, cage) if m is not None and m.path]
-    # the textures the bake may read: the options' files and those the high's materials
-    # name (a texture map written over its own source would be lost)
-    inputs += [p for p in (settings.texture, settings.high_normal_map) if p and p not in (
-        "auto", "off")]
-    inputs += [ref.path for tex in high.material_textures.values()
-               for ref in (tex.base_color, tex.normal) if ref is not None and ref.path]
+    inputs = bake_inputs(low.path, [high.path], cage.path if cage is not None else None,
+                         high, settings)
     planned = planned_outputs(low, Path(out_dir), settings, tiles)
     check_name_lengths(planned)
     for path in planned:

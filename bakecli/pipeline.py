@@ -46,7 +46,7 @@ from .hitattrs import hit_attributes
 from .inputs import check_memory, load_inputs
 from .maps import KINDS
 from .mesh.meshio import MeshArrays
-from .outnames import refuse_overwriting_inputs
+from .outnames import bake_inputs, refuse_overwriting_inputs
 from .output import (
     open_stream,
     output_batch,
@@ -215,6 +215,9 @@ def bake(
             raise BakeFailed(f"{exc}; see {written[0]}", exc.stats) from None
         raise
     record_timings(stats, timings, time.perf_counter() - t_start)
+    result.inputs = bake_inputs(
+        low, list(high) if isinstance(high, (list, tuple)) else [high], settings.cage,
+        high_mesh, settings)
     return result
 
 

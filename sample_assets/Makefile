@@ -5,8 +5,8 @@
 #   touch sample_assets/drum_high.ply && make -C sample_assets -j2   # rebakes drum only
 #
 # Each bake writes a dependency file ($(OUT)/<name>.d, from `bakecli bake --depfile`) that
-# says which inputs its maps were made from: the meshes, and the --config file when
-# CONFIG is set. The .d files are included below, so make rebuilds a pair's maps when any
+# says which inputs its maps were made from: the meshes, the files they bring (material
+# libraries, textures, glTF buffers, USD layers), and the --config file when CONFIG is set. The .d files are included below, so make rebuilds a pair's maps when any
 # of them changes, and only that pair's. Writes are atomic: an interrupted bake leaves
 # the old maps (or none), never half a file.
 

@@ -213,8 +213,12 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     from ..errors import BakeFailed
 
     if depfile:
+        from ..mesh.dependencies import side_files
+
+        brought = [f for m in (low, cage) if m for f in side_files(m, materials=False)]
+        brought += [f for m in high for f in side_files(m)]
         _check_depfile(Path(depfile), low, [*high, cage, ctx.meta.get("bakecli.config"),
-                                            *_named_textures(settings)],
+                                            *_named_textures(settings), *brought],
                        Path(out_dir), settings)
     try:
         result = bake(low, list(high), settings, out_dir=out_dir, progress=progress,
@@ -229,8 +233,7 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     if depfile:
         config = ctx.meta.get("bakecli.config")
         _write_depfile(Path(depfile), result.files,
-                       [low, *high] + ([cage] if cage else []) + ([config] if config else [])
-                       + _named_textures(settings))
+                       list(dict.fromkeys(result.inputs + ([config] if config else []))))
     if as_json:
         echo_json({"ok": True, **result.stats})
     elif verbosity >= 0:

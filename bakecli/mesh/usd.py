@@ -69,10 +69,26 @@ def _layer_problem(path: Path) -> str | None:
     """The first composition dependency (sublayer, reference, payload) of `path`'s
     layers that is missing or outside its folder, worded; layers are opened only once
     judged safe, so no file outside the folder is read."""
+    return _walk_layers(path)[1]
+
+
+def layer_files(path: Path) -> list[str]:
+    """The layer files a (non-usdz) USD file composes besides itself, each once, as far
+    as they are safe to open (`_layer_problem`): what a --depfile lists with it."""
+    seen, _ = _walk_layers(path)
+    root = path.resolve()
+    return sorted(str(p) for p in seen if p != root)
+
+
+def _walk_layers(path: Path) -> tuple[set[Path], str | None]:
+    """(the layers opened, the first problem or None): `path`'s layers and what they
+    compose, depth first, stopping at the first dependency missing or outside its
+    folder (`_layer_problem`)."""
     from pxr import Sdf
 
     root = path.resolve().parent
-    seen, todo = set(), [path.resolve()]
+    seen: set[Path] = set()
+    todo = [path.resolve()]
     while todo:
         current = todo.pop()
         if current in seen:
@@ -80,20 +96,20 @@ def _layer_problem(path: Path) -> str | None:
         seen.add(current)
         layer = Sdf.Layer.FindOrOpen(str(current))
         if layer is None:
-            return f"its layer {current.name} cannot be read"
+            return seen, f"its layer {current.name} cannot be read"
         for asset in layer.GetCompositionAssetDependencies():
             if not asset or "[" in asset:  # inside a usdz package
                 continue
             target = Path(asset) if os.path.isabs(asset) else current.parent / asset
             target = target.resolve()
             if root not in target.parents and target != root:
-                return (f"it refers to {asset!r}, outside its folder (only files beside "
-                        "it or below are read)")
+                return seen, (f"it refers to {asset!r}, outside its folder (only files "
+                              "beside it or below are read)")
             if not target.is_file():
-                return f"it refers to {asset!r}, which does not exist"
+                return seen, f"it refers to {asset!r}, which does not exist"
             if target.suffix.lower() in (".usd", ".usda", ".usdc"):
                 todo.append(target)
-    return None
+    return seen, None
 
 
 def _package_problem(path: Path) -> str | None:
