@@ -6,7 +6,9 @@ the borders (glTF's default sampler), by the shading kernels of both tile paths
 (`shading.add_texture_color`, `shading.mapped_normal`):
 
 - the colour texture of the ``texture`` map: each face's material's base colour texture
-  (glTF ``baseColorTexture``, OBJ ``map_Kd``), or ``--texture FILE`` for every face. An
+  (glTF ``baseColorTexture`` times its linear ``baseColorFactor``, scaled once on load;
+  a factor alone is a 1 x 1 texture of that colour; OBJ ``map_Kd``), or ``--texture
+  FILE`` for every face. An
   8/16-bit texture is read as sRGB-encoded (what colour textures are) and decoded to
   linear light on load, so bilinear filtering and the texel's mean are in linear light
   as a renderer filters an sRGB texture; the map stores sRGB again in PNG (codecs.COLOR).
@@ -120,7 +122,9 @@ def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
               if samples & {OBJECT_NORMAL, TANGENT_NORMAL} else None)
     if color is None and normal is None:
         return NO_TEXTURES
-    uv = np.take(np.asarray(high.uvs, np.float32), high.faces, axis=0)  # (F, 3, 2)
+    uv = (np.take(np.asarray(high.uvs, np.float32), high.faces, axis=0)  # (F, 3, 2)
+          if high.uvs is not None else  # only colour factors: a 1 x 1 texture reads
+          np.zeros((len(high.faces), 3, 2), np.float32))  # the same at every UV
     tangent = np.zeros((1, 3, 4), np.float32)
     if normal is not None:
         tangent = _high_tangents(high, high_normals, settings.tangent_basis)
@@ -176,17 +180,40 @@ def _color_set(high: MeshArrays, settings) -> TextureSet:
         path = Path(settings.texture)
         texels = load_color_texture(path, str(path))
         return _one_texture_set(texels, len(high.faces), str(path))
-    refs = {name: tex.base_color for name, tex in high.material_textures.items()
-            if tex.base_color is not None}
-    if not refs:
+    mats = {name: tex for name, tex in high.material_textures.items()
+            if tex.base_color is not None or tex.base_color_factor is not None}
+    if not mats:
         raise InputError("the texture map needs a colour texture, and the high-poly's "
-                         "materials name none (glTF baseColorTexture, OBJ map_Kd); give "
-                         "--texture FILE", high.path or None)
-    _require_uvs(high, "base colour texture")
-    for ref in refs.values():
-        ref.require("base colour texture")
-    return _material_set(high, refs, lambda path, ref: load_color_texture(
-        path, ref.reference), "base colour texture")
+                         "materials name none (glTF baseColorTexture or baseColorFactor, "
+                         "OBJ map_Kd); give --texture FILE", high.path or None)
+    if any(tex.base_color is not None for tex in mats.values()):
+        _require_uvs(high, "base colour texture")
+    entries = {}
+    for name, tex in mats.items():
+        entries[name] = _color_entry(tex)
+    return _material_set(high, entries, "base colour texture")
+
+
+def _color_entry(tex) -> tuple[tuple, str, Any]:
+    """(key, name, load) of a material's base colour for `_material_set`: its texture
+    times its ``baseColorFactor`` (linear; bilinear filtering commutes with the
+    product, so the texels are scaled once on load), or the factor alone as a 1 x 1
+    texture (a glTF material without a texture is that colour everywhere)."""
+    factor = tex.base_color_factor
+    scale = None if factor is None else np.asarray(factor, np.float32)
+    ref = tex.base_color
+    if ref is None:
+        return (("factor", factor), f"baseColorFactor {list(factor)}",
+                lambda: scale.reshape(1, 1, 3).copy())
+    ref.require("base colour texture")
+
+    def load() -> np.ndarray:
+        with _texture_file(ref) as path:
+            texels = load_color_texture(path, ref.reference)
+        return texels if scale is None else texels * scale
+
+    name = ref.reference if factor is None else f"{ref.reference} x {list(factor)}"
+    return (_ref_key(ref) + (factor,)), name, load
 
 
 def _normal_set(high: MeshArrays, settings) -> TextureSet | None:
@@ -217,8 +244,23 @@ def _normal_set(high: MeshArrays, settings) -> TextureSet | None:
                     "map them with; baking without them", high.path)
         return None
 
-    return _material_set(high, refs, lambda path, ref: load_normal_texture(
-        path, ref.reference, ref.scale, settings.high_normal_y_down), "normal map")
+    entries = {name: (_ref_key(ref), ref.reference, _normal_loader(ref, settings))
+               for name, ref in refs.items()}
+    return _material_set(high, entries, "normal map")
+
+
+def _normal_loader(ref: TextureRef, settings):
+    """A function that reads normal map `ref` (`load_normal_texture`)."""
+    def load() -> np.ndarray:
+        with _texture_file(ref) as path:
+            return load_normal_texture(path, ref.reference, ref.scale,
+                                       settings.high_normal_y_down)
+    return load
+
+
+def _ref_key(ref: TextureRef) -> tuple:
+    """What makes two references one texture: the same bytes at the same scale."""
+    return (ref.path, ref.offset, ref.length, id(ref.data) if ref.data else None, ref.scale)
 
 
 def _one_texture_set(texels: np.ndarray, n_faces: int, name: str) -> TextureSet:
@@ -227,27 +269,25 @@ def _one_texture_set(texels: np.ndarray, n_faces: int, name: str) -> TextureSet:
                       np.array([[0, w, h]], np.int64), np.zeros(n_faces, np.int32), [name])
 
 
-def _material_set(high: MeshArrays, refs: dict[str, TextureRef], load, what: str
+def _material_set(high: MeshArrays, entries: dict[str, tuple[tuple, str, Any]], what: str
                   ) -> TextureSet:
-    """One texture per distinct reference of the materials in `refs` (`load(path,
-    ref)` reads it), each face naming its material's (-1 for the others)."""
+    """One texture per distinct key of the materials in `entries` (material name ->
+    (key, name for the records, load() -> (h, w, 3) float32 texels)), each face naming
+    its material's (-1 for the others)."""
     blocks, table, names, index_of = [], [], [], {}
     material_texture = np.full(len(high.material_names), -1, np.int32)
     first = 0
-    for m, name in enumerate(high.material_names):
-        ref = refs.get(name)
-        if ref is None:
+    for m, material in enumerate(high.material_names):
+        if material not in entries:
             continue
-        key = (ref.path, ref.offset, ref.length, id(ref.data) if ref.data else None,
-               ref.scale)
+        key, name, load = entries[material]
         if key not in index_of:
-            with _texture_file(ref) as path:
-                texels = load(path, ref)
+            texels = load()
             h, w = texels.shape[:2]
             index_of[key] = len(table)
             blocks.append(texels.reshape(-1, 3))
             table.append([first, w, h])
-            names.append(ref.reference)
+            names.append(name)
             first += w * h
         material_texture[m] = index_of[key]
     face = material_texture[high.face_material]

@@ -213,6 +213,53 @@ def test_the_mesh_names_its_textures(tmp_path, texture):
     assert (two[tx > 0.55] == [20, 60, 210]).all()
 
 
+def test_gltf_base_color_factor_multiplies_or_stands_alone(tmp_path, texture):
+    """glTF's base colour is baseColorFactor x baseColorTexture, in linear light: the
+    map of a textured material with a factor is the texture's map times the factor;
+    a material with a factor and no texture (and a mesh without UVs) bakes that colour
+    everywhere, where before it baked black."""
+    from test_gltf_reader import glb_bytes
+    from test_normal_transfer import _plane_glb, high_plane
+
+    path, _ = texture
+    plane = high_plane(9)
+    doc, data = _plane_glb(plane, "unused.png", 1.0)
+    png = path.read_bytes()
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(data), "byteLength": len(png)})
+    data += png
+    doc["buffers"][0]["byteLength"] = len(data)
+    doc["images"] = [{"bufferView": len(doc["bufferViews"]) - 1, "mimeType": "image/png"}]
+    factor = [0.5, 1.0, 0.25, 0.7]  # alpha is not baked
+    doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {
+        "baseColorTexture": {"index": 0}, "baseColorFactor": factor}}]
+    glb = tmp_path / "high.glb"
+    glb.write_bytes(glb_bytes(doc, data))
+    opts = dict(size=64, samples=4, maps=("texture",), bit_depth=32, padding=0)
+    ref = bake(unit_quad(), plane, texture=str(path), out_dir=tmp_path / "ref", **opts)
+    got = bake(unit_quad(), str(glb), out_dir=tmp_path / "glb", **opts)
+    a = read_image(ref.files[0])[0]
+    b = read_image(got.files[0])[0]
+    cov = ref.covered
+    np.testing.assert_allclose(b[cov], a[cov] * np.float32(factor[:3]), rtol=1e-6,
+                               atol=1e-7)
+    assert "baseColorFactor" not in read_image(ref.files[0])[1]["bakecli:texture_source"]
+    assert "0.25" in read_image(got.files[0])[1]["bakecli:texture_source"]
+
+    doc, data = _plane_glb(high_plane(9), "unused.png", 1.0)  # its UVs then dropped
+    doc.pop("images", None)
+    doc.pop("textures", None)
+    doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {
+        "baseColorFactor": [0.2, 0.4, 0.6, 1.0]}}]
+    for prim in doc["meshes"][0]["primitives"]:
+        prim["attributes"].pop("TEXCOORD_0", None)
+    (tmp_path / "solid.glb").write_bytes(glb_bytes(doc, data))
+    solid = bake(unit_quad(), str(tmp_path / "solid.glb"), out_dir=tmp_path / "solid",
+                 **opts)
+    values = read_image(solid.files[0])[0][solid.covered]
+    np.testing.assert_allclose(values, np.broadcast_to([0.2, 0.4, 0.6], values.shape),
+                               rtol=1e-6)
+
+
 def test_srgb_in_srgb_out(tmp_path):
     code = np.uint8([10, 128, 240])
     tex = tmp_path / "c.png"

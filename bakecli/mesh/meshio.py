@@ -405,7 +405,7 @@ class GltfMaterials:
     def textures_of(self, name: str) -> dict[str, MaterialTextures]:
         """{name: its textures} for a material of the file with any, else {}."""
         for n, tex in zip(self.names, self.textures, strict=True):
-            if n == name and (tex.base_color or tex.normal):
+            if n == name and (tex.base_color or tex.normal or tex.base_color_factor):
                 return {name: tex}
         return {}
 

@@ -84,10 +84,13 @@ class TextureRef:
 @dataclass(frozen=True)
 class MaterialTextures:
     """The textures of one material that the bake reads: its base colour (sRGB) and its
-    tangent-space normal map, each a `TextureRef` or None."""
+    tangent-space normal map, each a `TextureRef` or None; and `base_color_factor`, the
+    linear RGB its base colour is multiplied by (glTF ``baseColorFactor``, whose alpha
+    is not baked), or None for none given."""
 
     base_color: TextureRef | None = None
     normal: TextureRef | None = None
+    base_color_factor: tuple[float, float, float] | None = None
 
 
 def inside_folder(folder: Path, name: str) -> tuple[str | None, str | None]:
@@ -124,8 +127,24 @@ def gltf_material_textures(doc: dict, mesh_path: Path, glb_bin: bytes | None
         base = pbr.get("baseColorTexture") if isinstance(pbr, dict) else None
         out.append(MaterialTextures(
             _gltf_texture(doc, base, mesh_path, glb_bin),
-            _gltf_texture(doc, mat.get("normalTexture"), mesh_path, glb_bin)))
+            _gltf_texture(doc, mat.get("normalTexture"), mesh_path, glb_bin),
+            _gltf_color_factor(pbr.get("baseColorFactor") if isinstance(pbr, dict)
+                               else None)))
     return out
+
+
+def _gltf_color_factor(value) -> tuple[float, float, float] | None:
+    """A ``baseColorFactor`` ([r, g, b, a], linear, each in [0, 1]) as its linear RGB, or
+    None when absent or malformed (then the spec's default, white, applies: the same as
+    none)."""
+    import math
+
+    if (not isinstance(value, list) or len(value) != 4
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                       and math.isfinite(x) for x in value)):
+        return None
+    r, g, b = (min(1.0, max(0.0, float(x))) for x in value[:3])
+    return None if (r, g, b) == (1.0, 1.0, 1.0) else (r, g, b)
 
 
 def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
