@@ -305,16 +305,18 @@ def bilinear(texels, table, ti, s, t):  # pragma: no cover
     first = table[ti, 0]
     w = table[ti, 1]
     h = table[ti, 2]
-    x = s * w - 0.5
-    y = (1.0 - t) * h - 0.5
+    # the UV's place in its repeat first, so no integer division wraps it: x, y in
+    # [-0.5, w - 0.5) and [-0.5, h - 0.5), the texel left of / above them -1 to w - 1
+    x = (s - math.floor(s)) * w - 0.5
+    y = (math.ceil(t) - t) * h - 0.5
     fx = math.floor(x)
     fy = math.floor(y)
     ax = x - fx
     ay = y - fy
-    x0 = int(fx) % w
-    y0 = int(fy) % h
-    x0 = x0 + w if x0 < 0 else x0
-    y0 = y0 + h if y0 < 0 else y0
+    x0 = int(fx)
+    y0 = int(fy)
+    x0 = w - 1 if x0 < 0 else (x0 if x0 < w else w - 1)
+    y0 = h - 1 if y0 < 0 else (y0 if y0 < h else h - 1)
     x1 = x0 + 1 if x0 + 1 < w else 0
     y1 = y0 + 1 if y0 + 1 < h else 0
     i00 = first + y0 * w + x0

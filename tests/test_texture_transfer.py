@@ -151,6 +151,28 @@ def bilinear_reference(tex_linear: np.ndarray, s: np.ndarray, t: np.ndarray) -> 
             + (1 - ax) * ay * tex_linear[y1, x0] + ax * ay * tex_linear[y1, x1])
 
 
+def test_the_kernels_bilinear_lookup_is_the_reference_everywhere():
+    """`shading.bilinear` (the UV's place in its repeat taken first, no integer
+    division) against the numpy reference with its modulo wrap: odd texture sizes, UVs
+    far outside [0, 1], on whole numbers, on texel centres and edges, and a texture set
+    of two textures (its offsets)."""
+    from bakecli.shading import bilinear
+
+    rng = np.random.default_rng(11)
+    a = rng.random((5, 7, 3)).astype(np.float32)
+    b = rng.random((3, 2, 3)).astype(np.float32)
+    texels = np.concatenate([a.reshape(-1, 3), b.reshape(-1, 3)])
+    table = np.array([[0, 7, 5], [35, 2, 3]], np.int64)
+    st = np.concatenate([rng.uniform(-3, 4, (400, 2)),
+                         np.array([[0, 0], [1, 1], [-1, 2], [0.5, 0.5], [1e-12, -1e-12],
+                                   [-1e-17, 1 - 1e-17], [3.0, -2.0]]),
+                         (np.arange(8)[:, None] + 0.5) / np.array([7, 5])])
+    for ti, tex in ((0, a), (1, b)):
+        want = bilinear_reference(tex.astype(np.float64), st[:, 0], st[:, 1])
+        got = np.array([bilinear(texels, table, ti, s, t) for s, t in st])
+        np.testing.assert_allclose(got, want, atol=2e-6)
+
+
 def test_a_low_poly_with_other_uvs_gets_the_texture_at_its_points(tmp_path, texture):
     from test_normal_transfer import high_plane, rotated_low
 
