@@ -6,9 +6,9 @@ Embree packets and writes every hit back out, and `shading.accumulate_samples` r
 them all again. For an ordinary bake (one Embree scene, the front or first hit rule,
 back faces not skipped, no debug maps) this pass does the same work sample by sample
 with the same compiled functions (`raygen.sample_ray`, `embree.trace_rule`,
-`shading.sample_normals`), in the same order, so the maps are bit-for-bit those of the
-staged path; only the ~100 bytes a ray of arrays between the stages are gone, and
-each packet is shaded right after it is traced.
+`shading.hit_normal`, `shading.tangent_of`), in the same order, so the maps are
+bit-for-bit those of the staged path; only the ~100 bytes a ray of arrays between the
+stages are gone, and each packet is shaded right after it is traced.
 
 Samples are visited in `rasterize.ray_order`: 4 x 4-texel blocks, sample pass by
 sample pass, so a 16-ray packet is one block's pass.
@@ -34,8 +34,7 @@ from .raygen import sample_ray
 from .shading import (
     add_hit_attributes,
     add_texture_color,
-    mapped_normal,
-    sample_normals,
+    hit_normal,
     shade_arguments,
     tangent_of,
 )
@@ -182,13 +181,9 @@ def _trace_and_shade(m, handle, W, rf, ru, valid, args, rule, eps, lane_tmax, ke
             add_texture_color(sum_color, k, tex, hf, u, v)
         if not (want_obj or want_tan):
             continue
-        n0, n1, n2, t0, t1, t2 = sample_normals(
-            lane_face[j], lane_b1[j], lane_b2[j], hf, u, v, high_normals, frame_n, frame_t,
-            frame_s, frame_b, per_vertex_b, y_down)
-        if want_nmap and tex[7][hf] >= 0:
-            n0, n1, n2 = mapped_normal(tex, hf, u, v, high_normals)
-            t0, t1, t2 = tangent_of(n0, n1, n2, lane_face[j], lane_b1[j], lane_b2[j],
-                                    frame_n, frame_t, frame_s, frame_b, per_vertex_b, y_down)
+        n0, n1, n2 = hit_normal(tex, hf, u, v, high_normals, want_nmap)
+        t0, t1, t2 = tangent_of(n0, n1, n2, lane_face[j], lane_b1[j], lane_b2[j], frame_n,
+                                frame_t, frame_s, frame_b, per_vertex_b, y_down)
         # the sums as shading._shade_kernel adds them, written out again on purpose: as a
         # device function (writes inside branches) numba reference-counted its arrays,
         # +6 ns a sample; calling _shade_kernel on each packet's lanes cost +40 ns a ray
