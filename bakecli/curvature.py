@@ -58,6 +58,8 @@ class MeanCurvature:
     vertex: np.ndarray
     welded: np.ndarray
     area: np.ndarray
+    points: np.ndarray | None = None  # (U, 3) the welded vertices' positions
+    inverse: np.ndarray | None = None  # (V,) vertex -> welded index
 
 
 def mean_curvature(positions: np.ndarray, faces: np.ndarray) -> MeanCurvature:
@@ -74,7 +76,95 @@ def mean_curvature(positions: np.ndarray, faces: np.ndarray) -> MeanCurvature:
     where[inverse] = p  # the welded vertices' positions
     _curvature_kernel(where, welded, np.zeros((n, 3)), np.zeros((n, 3)), area,
                       np.zeros(n, np.uint64), h)
-    return MeanCurvature(h[inverse], h, area)
+    return MeanCurvature(h[inverse], h, area, where, inverse)
+
+
+#: The most vertex pairs a --curvature-radius average may visit (about 10 s of work):
+#: a radius that takes in much of a dense mesh is refused rather than run for hours.
+MAX_RADIUS_PAIRS = 4_000_000_000
+
+
+def smoothed(curvature: MeanCurvature, radius: float) -> MeanCurvature:
+    """`curvature` averaged over a ball: at each welded vertex, the mean of H over the
+    welded vertices within Euclidean distance `radius` (object units) of it, each
+    weighted by its mixed area, so the result is the mean curvature of the surface
+    within the ball (a sphere's 1/r stays 1/r). The scale of --curvature-radius: a scan's
+    vertex-scale noise (whose H grows as the inverse square of its edge length) averages
+    out, the shape's curvature stays. A ball, not a geodesic disc: parts closer than
+    `radius` across empty space (the two sides of a thin plate) are averaged together.
+    `InputError` when the ball holds so many vertices that the pairs exceed
+    `MAX_RADIUS_PAIRS`."""
+    from .errors import InputError
+
+    p, h, area = curvature.points, curvature.welded, curvature.area
+    if p is None or curvature.inverse is None or len(p) == 0 or radius <= 0:
+        return curvature
+    lo = p.min(axis=0)
+    with np.errstate(over="ignore"):
+        cells_per_axis = np.floor((p.max(axis=0) - lo) / radius) + 3
+        cells = float(np.prod(cells_per_axis))
+    if not cells < 2.0 ** 62:
+        raise InputError(f"--curvature-radius {radius:g} is too small for the high-poly's "
+                         "extent (more cells than a 64-bit key numbers)")
+    cell = np.floor((p - lo) / radius).astype(np.int64)
+    dims = cell.max(axis=0) + 3  # a margin cell either side: neighbours never wrap
+    cell += 1
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    cells, counts = np.unique(sorted_key, return_counts=True)
+    pairs = _neighbour_pairs(cells, counts, dims)
+    if pairs > MAX_RADIUS_PAIRS:
+        raise InputError(f"--curvature-radius {radius:g} takes in too much of the "
+                         f"high-poly ({pairs:.3g} vertex pairs to average, at most "
+                         f"{MAX_RADIUS_PAIRS:.3g}); give a smaller radius")
+    out = np.empty_like(h)
+    _ball_mean_kernel(p[order], h[order], area[order], sorted_key, dims, radius * radius,
+                      out)
+    welded = np.empty_like(h)
+    welded[order] = out
+    return MeanCurvature(welded[curvature.inverse], welded, area, p, curvature.inverse)
+
+
+def _neighbour_pairs(cells: np.ndarray, counts: np.ndarray, dims: np.ndarray) -> float:
+    """How many (vertex, vertex in one of its 27 neighbour cells) pairs the ball average
+    visits: the sum over occupied cells of its count times its neighbourhood's."""
+    total = 0.0
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dz in (-1, 0, 1):
+                other = cells + (dx * dims[1] + dy) * dims[2] + dz
+                at = np.searchsorted(cells, other)
+                at = np.minimum(at, len(cells) - 1)
+                hit = cells[at] == other
+                total += float(np.dot(counts[hit].astype(np.float64),
+                                      counts[at[hit]].astype(np.float64)))
+    return total
+
+
+@njit(cache=True, nogil=True)
+def _ball_mean_kernel(p, h, area, key, dims, r2, out):  # pragma: no cover
+    """out[i] = sum(area[j] h[j]) / sum(area[j]) over j with |p_j - p_i|^2 <= r2; the
+    points sorted by their cell `key` (cells of the radius, `dims` per axis)."""
+    n = p.shape[0]
+    for i in range(n):
+        k = key[i]
+        num = 0.0
+        den = 0.0
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                for dz in range(-1, 2):
+                    other = k + (dx * dims[1] + dy) * dims[2] + dz
+                    j = np.searchsorted(key, other)
+                    while j < n and key[j] == other:
+                        d0 = p[j, 0] - p[i, 0]
+                        d1 = p[j, 1] - p[i, 1]
+                        d2 = p[j, 2] - p[i, 2]
+                        if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                            num += area[j] * h[j]
+                            den += area[j]
+                        j += 1
+        out[i] = num / den if den > 0.0 else h[i]
 
 
 def vertex_mean_curvature(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:

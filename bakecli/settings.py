@@ -54,7 +54,8 @@ MAX_AO_RAYS = 4096
 #: The settings only secondary rays read (see `BakeSettings.to_json`).
 SECONDARY_SETTINGS = ("ao_rays", "ao_distance", "thickness_distance", "ao_occluders")
 #: Settings that one map kind alone reads, by the kind's name (see `BakeSettings.to_json`).
-KIND_SETTINGS = {"position_box": "position", "curvature_range": "curvature"}
+KIND_SETTINGS = {"position_box": "position", "curvature_range": "curvature",
+                 "curvature_radius": "curvature"}
 #: The UDIM settings (udim.py), recorded in a map's settings only by a --udim bake.
 UDIM_SETTINGS = ("udim", "udim_tiles", "udim_size", "udim_straddle")
 #: The UDIM tile numbers a bake takes: 1001 + u + 10 v, u and v tiles 0..9 (udim.py).
@@ -357,6 +358,7 @@ class BakeSettings:
     height_range: tuple[float, float] | None = None  # PNG height range; None = data range
     position_box: tuple[float, ...] | None = None  # position map's box; None = high's bbox
     curvature_range: float | None = None  # curvature map: |H| stored as 0 / 1; None = auto
+    curvature_radius: Distance = None  # curvature averaged over a ball; None = per vertex
     ao_rays: int = 16  # secondary rays per sample (ao, bent normals, thickness)
     ao_distance: Distance = None  # occlusion reach; None = 10% of the bbox diagonal
     thickness_distance: Distance = None  # thickness cap; None = 60% of the bbox diagonal
@@ -422,6 +424,8 @@ class BakeSettings:
         object.__setattr__(self, "position_box", parse_position_box(self.position_box))
         object.__setattr__(self, "curvature_range",
                            parse_curvature_range(self.curvature_range))
+        object.__setattr__(self, "curvature_radius",
+                           parse_distance(self.curvature_radius, "--curvature-radius"))
         if self.cage is not None and self.front is not None:
             raise InputError("--cage and --front contradict each other: a cage sets the ray start")
         self._check_udim()

@@ -187,3 +187,95 @@ def test_weld_joins_exact_duplicates_only():
 def test_nice_ceil():
     assert [nice_ceil(x) for x in (0.5, 0.50001, 1.0, 1.7, 2.1, 7.0, 0.013, 9.0, 2.42)] == [
         0.5, 0.6, 1.0, 2.0, 2.5, 8.0, 0.015, 10.0, 2.5]
+
+
+def noisy_sphere(radius: float, noise: float, subdivisions: int = 6, seed: int = 0
+                 ) -> MeshArrays:
+    """An icosphere of `radius` whose vertices move radially by uniform noise of
+    amplitude `noise` (object units): a scan's vertex-scale noise."""
+    s = trimesh.creation.icosphere(subdivisions, radius=1.0)
+    d = np.asarray(s.vertices)
+    r = radius + np.random.default_rng(seed).uniform(-noise, noise, len(d))
+    return MeshArrays(d * r[:, None], np.asarray(s.faces))
+
+
+def ball_mean_reference(points, h, area, radius):
+    """The slow, obvious --curvature-radius: every vertex against every vertex."""
+    out = np.empty_like(h)
+    for i in range(len(points)):
+        near = np.einsum("ij,ij->i", points - points[i], points - points[i]) <= radius ** 2
+        out[i] = np.dot(area[near], h[near]) / area[near].sum()
+    return out
+
+
+def test_the_ball_average_is_the_all_pairs_reference():
+    """`curvature.smoothed` (grid cells of the radius, a compiled pass) equals the
+    all-pairs average on a noisy sphere, for radii below, at and above the edge length."""
+    from bakecli.curvature import smoothed
+
+    mesh = noisy_sphere(2.0, 0.01, subdivisions=3)
+    est = mean_curvature(mesh.positions, mesh.faces)
+    for radius in (0.05, 0.2, 0.6, 3.0):
+        got = smoothed(est, radius)
+        want = ball_mean_reference(est.points, est.welded, est.area, radius)
+        np.testing.assert_allclose(got.welded, want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(got.vertex, got.welded[est.inverse])
+
+
+def test_curvature_radius_averages_a_scans_noise_out():
+    """A sphere r = 2 whose vertices carry radial noise of 0.0005 (1.3% of its 0.038
+    edges): per vertex the estimate is mostly noise (p99 error over 100%, and the
+    default range is the noise's); averaged over a ball of 0.3 it is 1/r within 5% at
+    p99 (1.5% mean) and the default range is the sphere's. Recorded in the map."""
+    high = noisy_sphere(2.0, 0.0005)
+    low = param_mesh(sphere_band(2.0), 32, 14, v_range=(0.07, 0.93))
+    raw = bake_curvature(low, high)
+    smooth = bake_curvature(low, high, curvature_radius=0.3)
+    err_raw = np.abs(decoded(raw, "curvature")[raw.hit] * 2.0 - 1.0)
+    err = np.abs(decoded(smooth, "curvature")[smooth.hit] * 2.0 - 1.0)
+    assert np.percentile(err_raw, 99) > 1.0
+    assert raw.recorded["curvature"]["curvature_range"] > 1.0
+    assert np.percentile(err, 99) < 0.05 and err.mean() < 0.015, (
+        np.percentile(err, 99), err.mean())
+    rec = smooth.recorded["curvature"]
+    assert rec["curvature_radius"] == 0.3 and "ball of radius 0.3" in rec[
+        "curvature_estimate"]
+    assert rec["curvature_range"] == 0.6  # 1/r = 0.5, rounded up
+    as_percent = bake_curvature(low, high, curvature_radius="1%")
+    diagonal = float(np.linalg.norm(np.ptp(high.positions, axis=0)))
+    assert as_percent.recorded["curvature"]["curvature_radius"] == pytest.approx(
+        0.01 * diagonal)
+
+
+def test_a_smooth_surface_keeps_its_curvature_under_a_small_radius():
+    """Averaging is no bias where the curvature is smooth: the torus R = 1, r = 0.4
+    averaged over 0.02 stays within 1% of its closed form."""
+    R, r = 1.0, 0.4
+    high = param_mesh(torus(R, r), 256, 128)
+    low = param_mesh(torus(R, r), 24, 12)
+    result = bake_curvature(low, high, curvature_radius=0.02)
+    hit = result.hit
+    truth = torus_h(R, r, decoded(result, "position")[hit])
+    assert np.abs(decoded(result, "curvature")[hit] / truth - 1).max() < 0.01
+
+
+def test_a_radius_taking_in_the_whole_mesh_is_refused(tmp_path):
+    from bakecli.curvature import MAX_RADIUS_PAIRS, smoothed
+    from bakecli.errors import InputError
+
+    est = mean_curvature(*(lambda m: (m.positions, m.faces))(noisy_sphere(2.0, 0.0, 4)))
+    pairs = len(est.welded) ** 2
+    assert pairs < MAX_RADIUS_PAIRS  # this one is allowed, and is the plain mean
+    whole = smoothed(est, 100.0)
+    np.testing.assert_allclose(whole.welded, np.dot(est.area, est.welded) / est.area.sum())
+    import bakecli.curvature as curvature
+
+    old = curvature.MAX_RADIUS_PAIRS
+    curvature.MAX_RADIUS_PAIRS = pairs // 2
+    try:
+        with pytest.raises(InputError, match="too much of the high-poly"):
+            smoothed(est, 100.0)
+    finally:
+        curvature.MAX_RADIUS_PAIRS = old
+    with pytest.raises(InputError, match="too small"):
+        smoothed(est, 1e-300)

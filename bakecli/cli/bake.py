@@ -138,6 +138,11 @@ _DEFAULT_MAPS = ",".join(BakeSettings.maps)
               "(-H) and 1 (+H), recorded in the map; give one value to bakes that must "
               "match. Default: from the whole high-poly (99% of its curved area, rounded "
               "up to 1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 x 10^n).")
+@click.option("--curvature-radius", default=None, metavar="R",
+              help="Average the curvature map's curvature over a ball of this radius "
+              "(object units or a percentage of the high-poly's bounding-box diagonal), "
+              "so a scan's vertex-scale noise averages out. Default: none, each vertex's "
+              "own estimate.")
 @click.option("--max-miss", type=float, default=None, metavar="FRACTION",
               help="Exit 1 when more than this fraction of rays miss (e.g. 0.01).")
 @height_range_option("PNG height range in object units (default: the baked data's range).")
@@ -174,7 +179,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
             uv_set, padding, fmt, bit_depth, exr_compression, normal_encoding, unwrap, y_down,
             target, bitangent, tangent_basis, ray_normals, hit, ignore_backfaces, ao_rays,
             ao_distance, thickness_distance, ao_occluders, id_from, texture,
-            high_normal_map, high_normal_y_down, position_box, curvature_range, max_miss,
+            high_normal_map, high_normal_y_down, position_box, curvature_range,
+            curvature_radius, max_miss,
             height_range, no_groups, debug_rays, export_tangents, threads, udim, udim_tiles,
             udim_size, udim_straddle, depfile, as_json) -> None:
     """Bake maps of HIGH (one or more meshes) onto the UVs of LOW.
@@ -202,6 +208,7 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
         ao_occluders=ao_occluders, id_from=id_from, texture=texture,
         high_normal_map=high_normal_map, high_normal_y_down=high_normal_y_down,
         position_box=position_box, curvature_range=curvature_range,
+        curvature_radius=curvature_radius,
         height_range=height_range, threads=threads,
         groups=not no_groups, debug_rays=debug_rays,
         export_tangents=export_tangents, udim=udim, udim_tiles=udim_tiles,

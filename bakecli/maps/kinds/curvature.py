@@ -13,8 +13,10 @@ Stored linearly, one channel, 0.5 = flat, convex brighter: v = 0.5 + 0.5 H / R f
 range R (1/object units) chosen once over the whole high-poly (never per tile or per
 UDIM): --curvature-range, else the curvature below which 99% of its curved surface area
 lies, rounded up to 1, 1.25, 1.5, 2, 2.5, 3, 4, 5, 6 or 8 times a power of ten
-(`curvature.curvature_range`). EXR keeps v unclamped, PNG its codes (clamped: |H| > R
-saturates). Background 0.5 (flat). The file records R (``bakecli:curvature_range``) and
+(`curvature.curvature_range`); with --curvature-radius the range and the map are of H
+averaged over a ball of that radius (`curvature.smoothed`). EXR keeps v unclamped, PNG
+its codes (clamped: |H| > R saturates). Background 0.5 (flat). The file records R
+(``bakecli:curvature_range``), the radius (``bakecli:curvature_radius``, 0 for none) and
 the decode terms (``value_scale`` 2 R, ``value_offset`` -R, ``value_unit``), so
 H = v * 2R - R.
 """
@@ -31,22 +33,31 @@ def corner_curvature(high, settings) -> CornerValues:
     terms, the estimator)."""
     import numpy as np  # on first use: the kinds load with settings.py
 
-    from ...curvature import curvature_range, mean_curvature
+    from ...curvature import curvature_range, mean_curvature, smoothed
     from ...hitattrs import decode_records
+    from ...settings import resolve_distance
     from .position import corner_bounds
 
     estimate = mean_curvature(high.positions, high.faces)
+    lo, hi = corner_bounds(high.positions, high.faces)
+    diagonal = float(np.linalg.norm(hi - lo))
+    radius = (resolve_distance(settings.curvature_radius, diagonal, 0.0)
+              if settings.curvature_radius is not None else 0.0)
+    if radius > 0:
+        estimate = smoothed(estimate, radius)
     r = settings.curvature_range
     if r is None:
-        lo, hi = corner_bounds(high.positions, high.faces)
-        r = curvature_range(estimate, float(np.linalg.norm(hi - lo)))
+        r = curvature_range(estimate, diagonal)
     stored = (0.5 + (0.5 / r) * estimate.vertex).astype(np.float32)
     values = np.take(stored, high.faces)[:, :, None]  # (F, 3, 1), gathered in float32
     return CornerValues(values, {
         **decode_records([2.0 * r], [-r], UNIT), "curvature_range": r,
+        "curvature_radius": radius,
         "curvature_estimate": "per vertex: cotangent Laplacian over mixed Voronoi areas "
-                              "(Meyer et al. 2003), mesh welded by position; "
-                              "interpolated on the hit triangle"})
+                              "(Meyer et al. 2003), mesh welded by position"
+                              + (f"; area-weighted mean over a ball of radius {radius:.6g}"
+                                 if radius > 0 else "")
+                              + "; interpolated on the hit triangle"})
 
 
 KIND = MapKind(
