@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING, Any
 
 from ._version import __version__
 from .errors import BakeError, BakeFailed, InputError
-from .settings import BakeSettings
 
 if TYPE_CHECKING:
     from .result import BakeResult
+    from .settings import BakeSettings
 
 __all__ = ["BakeError", "BakeFailed", "BakeResult", "BakeSettings", "InputError", "bake",
            "__version__"]
@@ -34,8 +34,15 @@ def bake(*args: Any, **kwargs: Any) -> BakeResult:
 
 
 def __getattr__(name: str) -> Any:
+    """`BakeSettings` and `BakeResult` on first use: the package itself imports only
+    leaf modules, so the console command (`bakecli.__main__`) answers signals within
+    milliseconds of starting, before the settings and map kinds load (~60 ms)."""
     if name == "BakeResult":
         from .result import BakeResult
 
         return BakeResult
+    if name == "BakeSettings":
+        from .settings import BakeSettings
+
+        return BakeSettings
     raise AttributeError(name)

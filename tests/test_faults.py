@@ -173,10 +173,16 @@ def _handler_installed(pid: int, sig: int) -> bool:
 
 
 def _start(cmd: list[str], sig: int, env: dict | None = None) -> subprocess.Popen:
+    """Start `cmd` and return once bakecli's own code answers signals: SIGTERM caught,
+    which Python never does by itself (its SIGINT handler, installed while the
+    interpreter starts, would pass for bakecli's; a SIGINT then, inside ``site``, is the
+    interpreter's to handle, and under load that start-up alone took over 0.3 s).
+    `bakecli.__main__` catches both first thing."""
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
     deadline = time.monotonic() + 30
-    while not _handler_installed(proc.pid, sig):
+    while not (_handler_installed(proc.pid, sig)
+               and _handler_installed(proc.pid, signal.SIGTERM)):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline, "bakecli never installed its signal handler"
         time.sleep(0.005)
