@@ -13,7 +13,10 @@ numba caches warmed beforehand), the variants alternating with the baseline run 
 run; the fastest of --runs is reported with all runs, and the added cost is
 fastest(variant) / fastest(baseline) - 1, in wall seconds and in the process's CPU
 seconds (the steadier figure on a shared machine), with the stages of each variant's
-fastest run. The machine is shared: the minimum is the figure least disturbed by others.
+fastest run. The last column sets the same CPU seconds against the default bake
+(normal-object, normal-tangent and height: what `bakecli bake` bakes with no --maps),
+the other reading of "a normal bake"; the bound is checked against the baseline. The
+machine is shared: the minimum is the figure least disturbed by others.
 """
 
 from __future__ import annotations
@@ -41,7 +44,13 @@ VARIANTS = {
     "+texture": {"maps": ("normal-tangent", "texture"), "high_normal_map": "off",
                  "texture": "TEXTURE"},
     "+normal transfer": {"maps": ("normal-tangent",), "high_normal_map": "NORMAL_MAP"},
+    # not a variant: the default bake (normal-object, normal-tangent, height), the other
+    # scale of "a normal bake" the last column gives each variant's cost against
+    "default maps": {"maps": ("normal-object", "normal-tangent", "height"),
+                     "high_normal_map": "off"},
 }
+#: The variants that are no map kind's cost.
+REFERENCES = ("baseline", "default maps")
 
 
 def make_attrs_workload() -> tuple[Path, Path, Path, Path]:
@@ -141,15 +150,18 @@ def main() -> int:
           "with vertex colours and UVs (1,310,720 triangles); bake() wall and CPU "
           f"seconds, fastest of {args.runs} alternating runs, each a fresh process; load "
           f"average {os.getloadavg()[0]:.1f}")
-    print(f"{'variant':>18} {'wall s':>7} {'added':>7} {'CPU s':>7} {'added':>7}  wall s "
-          "of each run")
+    print(f"{'variant':>18} {'wall s':>7} {'added':>7} {'CPU s':>7} {'added':>7} "
+          f"{'of dflt':>7}  wall s of each run")
     best = {v: (min(d["bake_s"] for d in docs), min(d["cpu_s"] for d in docs))
             for v, docs in runs.items()}
     for variant, docs in runs.items():
         wall, cpu = best[variant]
         added = (wall / best["baseline"][0] - 1, cpu / best["baseline"][1] - 1)
-        flag = "" if variant == "baseline" or min(added) <= BOUND else f"  over {BOUND:.0%}"
-        print(f"{variant:>18} {wall:7.2f} {added[0]:+7.1%} {cpu:7.2f} {added[1]:+7.1%}  "
+        # the CPU seconds added, as a share of the default bake's
+        of_default = (cpu - best["baseline"][1]) / best["default maps"][1]
+        flag = "" if variant in REFERENCES or min(added) <= BOUND else f"  over {BOUND:.0%}"
+        print(f"{variant:>18} {wall:7.2f} {added[0]:+7.1%} {cpu:7.2f} {added[1]:+7.1%} "
+              + (f"{of_default:+7.1%}" if variant not in REFERENCES else " " * 7) + "  "
               + ", ".join(f"{d['bake_s']:.2f}" for d in docs) + flag)
     stages = sorted({k for docs in runs.values() for d in docs for k in d["timings"]
                      if k not in ("tiles_wall",)})
