@@ -86,26 +86,21 @@ def planned_outputs(low: MeshArrays | str | os.PathLike, out_dir: Path,
     return paths + unwrapped_paths(low, out_dir)
 
 
-def bake_inputs(low: str | os.PathLike | None, highs: list, cage: str | os.PathLike | None,
-                high: MeshArrays, settings: BakeSettings) -> list[str]:
-    """Every file a bake reads or may read, each once, in this order: its mesh files as
-    given (`low`, `highs`, `cage`; None or a mesh built in memory: none), the files they
-    bring (`mesh.dependencies.side_files`: glTF buffers and USD layers, and for the
-    high-poly also its material library and the textures it names), the textures the
-    options name (--texture, --high-normal-map FILE) and those the high-poly's
-    materials name (`high`, as loaded). What --depfile lists, and what no output may
+def bake_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArrays | None,
+                settings: BakeSettings) -> list[str]:
+    """Every file a bake reads or may read, each once, in this order: the low-poly, the
+    high-poly (each of a list) and the cage files as given, the files they brought on
+    load (`MeshArrays.sources`: a low-poly's and cage's that carry geometry only, since
+    their materials change no map; all of the high-poly's), the textures the options
+    name (--texture, --high-normal-map FILE) and those the high-poly's materials name.
+    A mesh built in memory brings no file. What --depfile lists, and what no output may
     overwrite (a texture map written over its own source would be lost)."""
-    from .mesh.dependencies import side_files
-
-    def files_of(items) -> list[str]:
-        return [str(m) for m in items if isinstance(m, (str, os.PathLike)) and str(m)]
-
-    high_files, other = files_of(highs), files_of([low, cage])
-    files = files_of([low, *highs, cage])
-    for m in other:
-        files += side_files(m, materials=False)
-    for m in high_files:
-        files += side_files(m)
+    files = [m.path for m in (low, high, cage) if m is not None and m.path]
+    files += [f for f, kind in high.sources.items() if kind == "geometry"]  # other highs
+    for mesh in (low, cage):
+        if mesh is not None:
+            files += [f for f, kind in mesh.sources.items() if kind == "geometry"]
+    files += [f for f, kind in high.sources.items() if kind != "geometry"]
     files += [p for p in (settings.texture, settings.high_normal_map)
               if p and p not in ("auto", "off")]
     files += [ref.path for tex in high.material_textures.values()
@@ -113,17 +108,15 @@ def bake_inputs(low: str | os.PathLike | None, highs: list, cage: str | os.PathL
     return list(dict.fromkeys(files))
 
 
-def refuse_overwriting_inputs(low: MeshArrays, high: MeshArrays, cage: MeshArrays | None,
+def refuse_overwriting_inputs(low: MeshArrays, inputs: list[str],
                               out_dir: str | os.PathLike, settings: BakeSettings,
                               tiles: list[int] | None = None) -> None:
-    """An output path equal to an input would destroy the input: refuse up front
-    (`InputError` naming the path), as too long a file name is. `tiles`: a --udim
-    bake's tiles, once its UVs are read (`planned_outputs`)."""
+    """An output path equal to one of `inputs` (`bake_inputs`) would destroy that input:
+    refuse up front (`InputError` naming the path), as too long a file name is.
+    `tiles`: a --udim bake's tiles, once its UVs are read (`planned_outputs`)."""
     from .atomic import check_name_lengths
     from .samefile import same_file
 
-    inputs = bake_inputs(low.path, [high.path], cage.path if cage is not None else None,
-                         high, settings)
     planned = planned_outputs(low, Path(out_dir), settings, tiles)
     check_name_lengths(planned)
     for path in planned:

@@ -124,8 +124,9 @@ def bake(
         check_output_folder(out_dir)
     t0 = time.perf_counter()
     low_mesh, high_mesh, cage_mesh = load_inputs(low, high, settings)
+    inputs = bake_inputs(low_mesh, high_mesh, cage_mesh, settings)
     if out_dir is not None:
-        refuse_overwriting_inputs(low_mesh, high_mesh, cage_mesh, out_dir, settings)
+        refuse_overwriting_inputs(low_mesh, inputs, out_dir, settings)
     check_texture_inputs(high_mesh, [KINDS[name] for name in settings.maps], settings)
     t0 = lap("load", t0)
 
@@ -137,7 +138,7 @@ def bake(
     if settings.udim:  # the tiles' outputs and memory, known now
         check_memory(settings, streamed, [t.size for t in uv_sets])
         if out_dir is not None:
-            refuse_overwriting_inputs(low_mesh, high_mesh, cage_mesh, out_dir, settings,
+            refuse_overwriting_inputs(low_mesh, inputs, out_dir, settings,
                                       [t.number for t in uv_sets])
 
     # 4. the plan (the reach resolved), the low-poly's frames
@@ -215,9 +216,7 @@ def bake(
             raise BakeFailed(f"{exc}; see {written[0]}", exc.stats) from None
         raise
     record_timings(stats, timings, time.perf_counter() - t_start)
-    result.inputs = bake_inputs(
-        low, list(high) if isinstance(high, (list, tuple)) else [high], settings.cage,
-        high_mesh, settings)
+    result.inputs = inputs
     return result
 
 

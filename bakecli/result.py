@@ -40,9 +40,9 @@ class BakeResult:
         scale), for the kinds that interpolate the high-poly's attributes; the same in
         every UDIM tile's result.
     inputs : every file the bake read or may read: its mesh files as given, the files
-        they bring (material libraries, glTF buffers and images, USD layers) and the
+        they brought (material libraries, glTF buffers and images, USD layers) and the
         textures the options and the high-poly's materials name (`outnames.bake_inputs`;
-        what --depfile lists). Empty for meshes built in memory.
+        what --depfile lists). A mesh built in memory adds no file of its own.
     tiles : a --udim bake's tiles, UDIM number -> that tile's own `BakeResult` (its
         maps, coverage, figures, files and plan, whose size is the tile's); the bake's
         own `maps`, `covered` and `hit` are then empty, its `stats` and `files` the whole

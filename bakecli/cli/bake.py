@@ -220,12 +220,8 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
     from ..errors import BakeFailed
 
     if depfile:
-        from ..mesh.dependencies import side_files
-
-        brought = [f for m in (low, cage) if m for f in side_files(m, materials=False)]
-        brought += [f for m in high for f in side_files(m)]
         _check_depfile(Path(depfile), low, [*high, cage, ctx.meta.get("bakecli.config"),
-                                            *_named_textures(settings), *brought],
+                                            *_named_textures(settings)],
                        Path(out_dir), settings)
     try:
         result = bake(low, list(high), settings, out_dir=out_dir, progress=progress,
@@ -239,8 +235,9 @@ def command(ctx: click.Context, low, high, out_dir, size, maps, samples, front, 
             progress.close()
     if depfile:
         config = ctx.meta.get("bakecli.config")
-        _write_depfile(Path(depfile), result.files,
-                       list(dict.fromkeys(result.inputs + ([config] if config else []))))
+        inputs = list(dict.fromkeys(result.inputs + ([config] if config else [])))
+        _refuse_depfile_over(Path(depfile), inputs)  # the files the meshes brought too
+        _write_depfile(Path(depfile), result.files, inputs)
     if as_json:
         echo_json({"ok": True, **result.stats})
     elif verbosity >= 0:
@@ -299,6 +296,18 @@ def _check_depfile(path: Path, low: str, inputs: list[str | None], out_dir: Path
                              f"(a Makefile rule has no way to write it): {name!r}", path)
     check_output_folder(path.parent if str(path.parent) else Path("."))
     check_name_lengths([path])
+
+
+def _refuse_depfile_over(path: Path, inputs: list[str]) -> None:
+    """After the bake, before the depfile is written: `InputError` when it is one of the
+    files the bake read (`BakeResult.inputs`: also those the meshes brought, known only
+    once they loaded, such as an OBJ's material library), so none is overwritten."""
+    from ..errors import InputError
+    from ..samefile import same_file
+
+    for src in inputs:
+        if same_file(path, src):
+            raise InputError(f"--depfile would overwrite this input ({src})", path)
 
 
 def _write_depfile(path: Path, outputs: list[str], inputs: list[str]) -> None:

@@ -88,6 +88,11 @@ class MeshArrays:
     color_space : what `colors` are: "sRGB" (encoded, as PLY and OBJ colours are by
         convention, and FBX's) or "linear" (glTF COLOR_0 and USD displayColor, by their
         specifications).
+    sources : the other files it came from, path -> "geometry" (a glTF's buffers, a USD
+        file's layers, the other files of a combined mesh) or "material" (an OBJ's
+        material library, the textures a library or a glTF's materials name); found on
+        load (`dependencies.side_files`), for --depfile and the outputs that may not
+        overwrite them.
     """
 
     positions: np.ndarray
@@ -102,6 +107,7 @@ class MeshArrays:
     material_names: list[str] = field(default_factory=lambda: [""])
     material_textures: dict[str, MaterialTextures] = field(default_factory=dict)
     color_space: str = "sRGB"
+    sources: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
@@ -129,7 +135,7 @@ class MeshArrays:
             self.positions, self.faces[face_mask], self.normals, self.uvs,
             self.face_part[face_mask], list(self.part_names), self.path, self.colors,
             self.face_material[face_mask], list(self.material_names),
-            dict(self.material_textures), self.color_space,
+            dict(self.material_textures), self.color_space, dict(self.sources),
         )
 
 
@@ -167,6 +173,9 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh", uv_set: str | None
         _refuse_dropped_uvs(p, parts, role, data, no_vt=scan is not None and scan.vt is None)
     _check_declared_counts(p, mesh, role)
     validate_mesh(mesh, role)
+    from .dependencies import side_files
+
+    mesh.sources = side_files(p)
     return mesh
 
 
@@ -200,12 +209,18 @@ def _read_direct(p: Path, role: str = "mesh", strict: bool = False,
 def _obj_textures(p: Path) -> dict[str, MaterialTextures]:
     """The textures of an OBJ's materials, from the material library its ``mtllib``
     names inside its folder ({} without one)."""
+    return obj_material_library(p)[1]
+
+
+def obj_material_library(p: Path) -> tuple[Path | None, dict[str, MaterialTextures]]:
+    """(the material library an OBJ's ``mtllib`` names inside its folder, or None; the
+    textures of its materials)."""
     from .textures import mtl_path, mtl_textures
 
     with open(p, "rb") as fh:
         head = fh.read(1 << 20).decode("utf-8", "replace")  # mtllib comes first
     mtl = mtl_path(head, p)
-    return mtl_textures(mtl) if mtl is not None else {}
+    return mtl, (mtl_textures(mtl) if mtl is not None else {})
 
 
 def _textures_of(textures: dict[str, MaterialTextures], material: str
@@ -329,6 +344,21 @@ _GLTF_COMPRESSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression",
                       "KHR_meshopt_compression")
 
 
+def gltf_json(data: bytes) -> tuple[object, int]:
+    """(the parsed JSON, its chunk's length for a GLB, else 0) of a glTF or GLB file's
+    bytes (a UTF-8 byte order mark already cut off). Raises ValueError, struct.error or
+    RecursionError for what is not one."""
+    import json
+    import struct
+
+    if data[:4] == b"glTF":
+        length, kind = struct.unpack_from("<I4s", data, 12)
+        if kind != b"JSON":
+            raise ValueError("its first chunk is not JSON")
+        return json.loads(data[20: 20 + length]), length
+    return json.loads(data), 0
+
+
 def _gltf_source(p: Path, role: str) -> GltfSource:
     """The file object trimesh loads glTF/GLB `p` from, after the checks trimesh does
     not make; `InputError` naming the file for what it would read wrong or word badly.
@@ -352,13 +382,7 @@ def _gltf_source(p: Path, role: str) -> GltfSource:
     if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark, which trimesh refused
         data = data[3:]
     try:
-        if glb:
-            length, kind = struct.unpack_from("<I4s", data, 12)
-            if kind != b"JSON":
-                raise ValueError("its first chunk is not JSON")
-            doc = json.loads(data[20: 20 + length])
-        else:
-            doc = json.loads(data)
+        doc, length = gltf_json(data)
     except (ValueError, struct.error, RecursionError) as exc:  # UnicodeDecodeError too
         raise InputError(f"cannot read {role}: not a valid {fmt} file (not JSON: "
                          f"{_one_line(exc)[:120]})", p) from None
@@ -648,8 +672,14 @@ def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
     for m in meshes:
         for name, tex in m.material_textures.items():
             textures.setdefault(name, tex)
+    sources: dict[str, str] = {}
+    for m in meshes:
+        if m.path and m.path != path:
+            sources.setdefault(m.path, "geometry")
+        for source, kind in m.sources.items():
+            sources.setdefault(source, kind)
     return MeshArrays(positions, faces, normals, uvs, face_part, names, path, colors,
-                      face_material, list(materials), textures, space)
+                      face_material, list(materials), textures, space, sources)
 
 
 def _colors_in(mesh: MeshArrays, space: str) -> np.ndarray:
