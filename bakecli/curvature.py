@@ -79,9 +79,11 @@ def mean_curvature(positions: np.ndarray, faces: np.ndarray) -> MeanCurvature:
     return MeanCurvature(h[inverse], h, area, where, inverse)
 
 
-#: The most vertex pairs a --curvature-radius average may visit (about 10 s of work):
-#: a radius that takes in much of a dense mesh is refused rather than run for hours.
-MAX_RADIUS_PAIRS = 4_000_000_000
+#: The most vertex pairs a --curvature-radius average may visit: about 12 s at the 8 ns a
+#: pair measured on the 1.3M-triangle bench high-poly (322M pairs at radius 0.03, 2.6 s,
+#: one thread); a radius that takes in much of a dense mesh is refused rather than run
+#: for hours.
+MAX_RADIUS_PAIRS = 1_500_000_000
 
 
 def smoothed(curvature: MeanCurvature, radius: float) -> MeanCurvature:

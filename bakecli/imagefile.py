@@ -401,7 +401,9 @@ def exr_problem(path: str | os.PathLike) -> str | None:
     a payload no longer than the file, the last ending exactly at the end of the file.
     What a short write leaves (a file cut anywhere, or an offset table never filled in
     because the writer could not seek back to it) fails it, without a pixel decoded:
-    the EXR counterpart of `png_problem`'s chunk walk. A tiled, deep or multi-part file
+    the EXR counterpart of `png_problem`'s chunk walk. Damage inside a chunk's
+    compressed pixels is not looked for (OpenEXR's zip chunks carry no checksum, and a
+    write that reports success does not corrupt them). A tiled, deep or multi-part file
     (which bakecli does not write) returns None unchecked."""
     with open(path, "rb") as f:
         size = os.fstat(f.fileno()).st_size
@@ -414,13 +416,15 @@ def exr_problem(path: str | os.PathLike) -> str | None:
         if isinstance(attrs, str):
             return attrs
         window, compression = attrs.get("dataWindow"), attrs.get("compression")
-        if window is None or len(window) != 16 or compression is None:
+        if window is None or len(window) != 16 or not compression:
             return "is corrupt (its header has no data window or compression)"
         _, y_min, _, y_max = struct.unpack("<4i", window)
         per_chunk = _EXR_LINES_PER_CHUNK.get(compression[0])
         if per_chunk is None or y_max < y_min:
             return None
         chunks = (y_max - y_min) // per_chunk + 1
+        if 8 * chunks > size - f.tell():
+            return "is truncated (it ends inside its offset table)"
         table = f.read(8 * chunks)
         if len(table) < 8 * chunks:
             return "is truncated (it ends inside its offset table)"

@@ -412,6 +412,8 @@ class BakeSettings:
         if self.bit_depth or self.format != "exr":
             object.__setattr__(self, "bit_depth",
                                resolve_bit_depth(self.format, self.bit_depth))
+        else:  # 0, False, "": not given (each kind's own depth)
+            object.__setattr__(self, "bit_depth", None)
         check_exr_compression(self.format, self.exr_compression)
         check_normal_encoding(self.format, self.normal_encoding)
         if self.padding is not None and not (0 <= self.padding <= 4096):
@@ -424,8 +426,10 @@ class BakeSettings:
         object.__setattr__(self, "position_box", parse_position_box(self.position_box))
         object.__setattr__(self, "curvature_range",
                            parse_curvature_range(self.curvature_range))
-        object.__setattr__(self, "curvature_radius",
-                           parse_distance(self.curvature_radius, "--curvature-radius"))
+        radius = parse_distance(self.curvature_radius, "--curvature-radius")
+        if radius is not None and (radius == 0 or radius == "0%"):
+            raise InputError("--curvature-radius must be more than 0")
+        object.__setattr__(self, "curvature_radius", radius)
         if self.cage is not None and self.front is not None:
             raise InputError("--cage and --front contradict each other: a cage sets the ray start")
         self._check_udim()

@@ -279,3 +279,11 @@ def test_a_radius_taking_in_the_whole_mesh_is_refused(tmp_path):
         curvature.MAX_RADIUS_PAIRS = old
     with pytest.raises(InputError, match="too small"):
         smoothed(est, 1e-300)
+
+
+@pytest.mark.parametrize("radius", [0, "0%", -1, "x"])
+def test_a_radius_of_nothing_is_refused(radius):
+    from bakecli.errors import InputError
+
+    with pytest.raises(InputError, match="--curvature-radius"):
+        BakeSettings(curvature_radius=radius)

@@ -311,6 +311,20 @@ def test_srgb_in_srgb_out(tmp_path):
                                atol=2e-3)
 
 
+def test_an_exr_bake_without_a_depth_keeps_none():
+    """bit_depth None, 0 or False with EXR: each kind's own depth, recorded as null."""
+    from bakecli import BakeSettings
+    from bakecli.plan import make_plan
+
+    for given in (None, 0, False):
+        s = BakeSettings(bit_depth=given, maps=("normal-tangent", "texture"))
+        assert s.bit_depth is None and '"bit_depth":null' in s.to_json()
+        enc = make_plan(s, np.eye(3), ()).encoding
+        assert (enc.depth_of("normal-tangent"), enc.depth_of("texture")) == (32, 16)
+    assert BakeSettings(format="png").bit_depth == 16
+    assert BakeSettings(bit_depth=32).bit_depth == 32
+
+
 def test_half_holds_every_8_bit_srgb_code():
     """Why colour maps default to half in EXR: the linear value of every 8-bit sRGB code,
     rounded to half, encodes back to that code, so half loses nothing of an 8-bit colour

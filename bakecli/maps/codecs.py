@@ -75,11 +75,13 @@ class Codec:
         decodes the file as.
     exr_bits : the EXR bits per channel a map of this family is written with when the
         bake names no --bit-depth: 32 (float), or 16 (half) for colour maps, whose
-        sources are 8-bit colours (vertex colours, textures, the ID palette). Half
-        holds every 8-bit sRGB code's linear value closely enough that it encodes back
-        to the same code (tests/test_texture_transfer.py), and a 2048 colour map costs
-        about half the CPU to compress (0.40 against 0.68-0.73 s for bench/map_cost.py's
-        maps). --bit-depth 32 keeps float.
+        sources are mostly 8-bit colours (the ID palette always; vertex colours and
+        textures usually). Half keeps 11 significant bits (relative error at most
+        2^-11 = 4.9e-4): the linear value of every 8-bit sRGB code, rounded to half,
+        encodes back to that code (tests/test_texture_transfer.py), while a 16-bit or
+        float source loses what lies below that (a 16-bit code comes back within 10 of
+        65535); --bit-depth 32 keeps float. A 2048 colour map costs about half the CPU
+        to compress as half (0.40 against 0.68-0.73 s for bench/map_cost.py's maps).
     """
 
     family: str
