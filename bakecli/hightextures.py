@@ -200,11 +200,12 @@ def _color_entry(tex) -> tuple[tuple, str, Any]:
     product, so the texels are scaled once on load), or the factor alone as a 1 x 1
     texture (a glTF material without a texture is that colour everywhere)."""
     factor = tex.base_color_factor
-    scale = None if factor is None else np.asarray(factor, np.float32)
+    scale = (None if factor is None or factor == (1.0, 1.0, 1.0)
+             else np.asarray(factor, np.float32))
     ref = tex.base_color
     if ref is None:
         return (("factor", factor), f"baseColorFactor {list(factor)}",
-                lambda: scale.reshape(1, 1, 3).copy())
+                lambda: np.asarray(factor, np.float32).reshape(1, 1, 3))
     ref.require("base colour texture")
 
     def load() -> np.ndarray:
@@ -212,7 +213,7 @@ def _color_entry(tex) -> tuple[tuple, str, Any]:
             texels = load_color_texture(path, ref.reference)
         return texels if scale is None else texels * scale
 
-    name = ref.reference if factor is None else f"{ref.reference} x {list(factor)}"
+    name = ref.reference if scale is None else f"{ref.reference} x {list(factor)}"
     return (_ref_key(ref) + (factor,)), name, load
 
 

@@ -280,6 +280,12 @@ def test_gltf_base_color_factor_multiplies_or_stands_alone(tmp_path, texture):
     values = read_image(solid.files[0])[0][solid.covered]
     np.testing.assert_allclose(values, np.broadcast_to([0.2, 0.4, 0.6], values.shape),
                                rtol=1e-6)
+    # an explicit white factor is a colour too (white), not "no colour"
+    doc["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = [1, 1, 1, 1]
+    (tmp_path / "white.glb").write_bytes(glb_bytes(doc, data))
+    white = bake(unit_quad(), str(tmp_path / "white.glb"), out_dir=tmp_path / "white",
+                 **opts)
+    assert (read_image(white.files[0])[0][white.covered] == 1.0).all()
 
 
 def test_srgb_in_srgb_out(tmp_path):

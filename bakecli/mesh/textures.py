@@ -134,9 +134,8 @@ def gltf_material_textures(doc: dict, mesh_path: Path, glb_bin: bytes | None
 
 
 def _gltf_color_factor(value) -> tuple[float, float, float] | None:
-    """A ``baseColorFactor`` ([r, g, b, a], linear, each in [0, 1]) as its linear RGB, or
-    None when absent or malformed (then the spec's default, white, applies: the same as
-    none)."""
+    """A ``baseColorFactor`` ([r, g, b, a], linear, each in [0, 1], clamped) as its
+    linear RGB, white included, or None when absent or malformed."""
     import math
 
     if (not isinstance(value, list) or len(value) != 4
@@ -144,7 +143,7 @@ def _gltf_color_factor(value) -> tuple[float, float, float] | None:
                        and math.isfinite(x) for x in value)):
         return None
     r, g, b = (min(1.0, max(0.0, float(x))) for x in value[:3])
-    return None if (r, g, b) == (1.0, 1.0, 1.0) else (r, g, b)
+    return (r, g, b)
 
 
 def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
