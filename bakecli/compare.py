@@ -140,6 +140,19 @@ def mesh_mask(mesh_path: str | os.PathLike, size: tuple[int, int],
                          wrap=False)
 
 
+def half_step(m, mask: np.ndarray) -> float:
+    """One step of half-float precision at the largest |value| of float map `m` over
+    `mask` (2^-10 of it: a half's spacing below the next power of two) when every such
+    value is a half (the file was stored as half), else 0."""
+    if not m.is_float:
+        return 0.0
+    v = m.values[mask]
+    v = v[np.isfinite(v)]
+    if v.size == 0 or not np.array_equal(v, v.astype(np.float16).astype(v.dtype)):
+        return 0.0
+    return float(np.abs(v).max()) * 2.0 ** -10
+
+
 def compare_maps(
     baked: MapFile,
     reference: MapFile,
@@ -155,7 +168,10 @@ def compare_maps(
     `max_p99_deg`. Height, unit and scaled maps pass when the 99th percentile of
     |difference| (a position's: the distance) <= `max_height_err` (object units, the
     unit interval's, or the scaled map's unit; default: 1% of the reference's span over
-    the mask, its widest channel's for a position).
+    the mask, its widest channel's for a position, and never less than one step of a
+    half-float map among the two, `half_step`: a flat or one-colour map has no span,
+    and a half map, such as a colour map's EXR default, cannot hold a float map's
+    values closer than that).
     Raises `InputError` for maps of different sizes, kinds or conventions.
     """
     if baked.size != reference.size:
@@ -225,7 +241,8 @@ def compare_maps(
         if max_height_err is None:
             ref = reference.values[mask & ~bad_b]  # (n,) or (n, C)
             span = (ref.max(axis=0) - ref.min(axis=0)).max() if ref.size else 0.0
-            max_height_err = DEFAULT_HEIGHT_FRACTION * float(span)
+            max_height_err = max(DEFAULT_HEIGHT_FRACTION * float(span),
+                                 half_step(baked, mask), half_step(reference, mask))
         stats["limits"] = {"p99": float(max_height_err)}
     for figure, limit in stats["limits"].items():
         if stats[figure] is not None and stats[figure] > limit:

@@ -209,3 +209,23 @@ def test_ci_workflow_detects_a_regression(tmp_path, capsys):
     assert run_main(["check", tmp_path / "new" / "quad_low_normal_tangent.png",
                      tmp_path / "ref" / "quad_low_normal_tangent.png", "--max-mean-deg", 10,
                      "--max-p99-deg", 10], capsys)[0] == 0
+
+
+def test_a_half_colour_map_passes_against_the_float_one_it_rounds(tmp_path):
+    """A one-colour map stored as half (the colour maps' EXR default) against the same
+    map stored as float: the 1% span limit is 0 there, and the half's one-step floor
+    (`compare.half_step`) lets the rounding pass; a real difference still fails."""
+    from bakecli.compare import compare_maps
+    from bakecli.mapfile import read_map, write_map
+
+    values = np.full((8, 8, 3), [0.2, 0.4, 0.7], np.float32)
+    full = write_map(tmp_path / "f.exr", "texture", values, fmt="exr", bit_depth=32,
+                     settings_json="{}")
+    half = write_map(tmp_path / "h.exr", "texture", values, fmt="exr", bit_depth=16,
+                     settings_json="{}")
+    other = write_map(tmp_path / "o.exr", "texture", values * 1.01, fmt="exr",
+                      bit_depth=16, settings_json="{}")
+    ok = compare_maps(read_map(half), read_map(full), mask=np.ones((8, 8), bool))
+    assert ok.stats["ok"] and 0 < ok.stats["p99"] <= ok.stats["limits"]["p99"]
+    bad = compare_maps(read_map(other), read_map(full), mask=np.ones((8, 8), bool))
+    assert not bad.stats["ok"]
