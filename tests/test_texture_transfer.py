@@ -190,20 +190,28 @@ def test_a_low_poly_with_other_uvs_gets_the_texture_at_its_points(tmp_path, text
     assert psnr(got[inner], want[inner]) > 50
 
 
-def test_the_mesh_names_its_textures(tmp_path, texture):
-    """A GLB with the texture embedded and an OBJ whose MTL names it bake what
-    --texture bakes; two materials, two textures."""
-    from test_gltf_reader import glb_bytes
+def plane_with_embedded_texture(png_path):
+    """(the high plane, a glTF document of it whose image 0 is the PNG at `png_path`
+    embedded in its buffer, the buffer's bytes); its materials are the caller's."""
     from test_normal_transfer import _plane_glb, high_plane
 
-    path, tex = texture
     plane = high_plane(9)
     doc, data = _plane_glb(plane, "unused.png", 1.0)
-    png = path.read_bytes()
+    png = png_path.read_bytes()
     doc["bufferViews"].append({"buffer": 0, "byteOffset": len(data), "byteLength": len(png)})
     data += png
     doc["buffers"][0]["byteLength"] = len(data)
     doc["images"] = [{"bufferView": len(doc["bufferViews"]) - 1, "mimeType": "image/png"}]
+    return plane, doc, data
+
+
+def test_the_mesh_names_its_textures(tmp_path, texture):
+    """A GLB with the texture embedded and an OBJ whose MTL names it bake what
+    --texture bakes; two materials, two textures."""
+    from test_gltf_reader import glb_bytes
+
+    path, tex = texture
+    plane, doc, data = plane_with_embedded_texture(path)
     doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {
         "baseColorTexture": {"index": 0}}}]
     glb = tmp_path / "high.glb"
@@ -244,13 +252,7 @@ def test_gltf_base_color_factor_multiplies_or_stands_alone(tmp_path, texture):
     from test_normal_transfer import _plane_glb, high_plane
 
     path, _ = texture
-    plane = high_plane(9)
-    doc, data = _plane_glb(plane, "unused.png", 1.0)
-    png = path.read_bytes()
-    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(data), "byteLength": len(png)})
-    data += png
-    doc["buffers"][0]["byteLength"] = len(data)
-    doc["images"] = [{"bufferView": len(doc["bufferViews"]) - 1, "mimeType": "image/png"}]
+    plane, doc, data = plane_with_embedded_texture(path)
     factor = [0.5, 1.0, 0.25, 0.7]  # alpha is not baked
     doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {
         "baseColorTexture": {"index": 0}, "baseColorFactor": factor}}]
