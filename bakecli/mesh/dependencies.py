@@ -8,9 +8,9 @@ when one of those changes, so `side_files` lists them when a mesh is loaded
 (only files inside the mesh's folder: the loaders read no others):
 
 - OBJ: the ``mtllib`` file and every ``map_Kd`` / ``map_Bump`` / ``norm`` texture it
-  names (`meshio.obj_material_library`): "material".
+  names (`textures.obj_material_library`): "material".
 - glTF / GLB: each buffer's ``uri`` that is not a ``data:`` URI ("geometry") and each
-  image's ("material"), parsed as the loader parses the file (`meshio.gltf_json`).
+  image's ("material"), parsed as the loader parses the file (`textures.gltf_json`).
 - USD (not usdz, whose layers are inside the package): the composed layers
   (`usd.layer_files`): "geometry".
 - FBX, PLY, STL, OFF: nothing (bakecli reads no file beside them).
@@ -57,7 +57,7 @@ def side_files(path: str | os.PathLike) -> dict[str, str]:
 
 def _obj_files(p: Path) -> dict[str, str]:
     """The OBJ's material library and the textures it names (inside its folder)."""
-    from .meshio import obj_material_library
+    from .textures import obj_material_library
 
     mtl, textures = obj_material_library(p)
     files = {str(mtl): "material"} if mtl is not None else {}
@@ -73,8 +73,7 @@ def _gltf_files(p: Path) -> dict[str, str]:
     glTF or GLB file that name files inside its folder."""
     from urllib.parse import unquote
 
-    from .meshio import gltf_json
-    from .textures import inside_folder
+    from .textures import gltf_json, inside_folder
 
     data = p.read_bytes()
     if data.startswith(b"\xef\xbb\xbf"):  # as the loader reads it

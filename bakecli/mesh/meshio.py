@@ -209,18 +209,9 @@ def _read_direct(p: Path, role: str = "mesh", strict: bool = False,
 def _obj_textures(p: Path) -> dict[str, MaterialTextures]:
     """The textures of an OBJ's materials, from the material library its ``mtllib``
     names inside its folder ({} without one)."""
+    from .textures import obj_material_library
+
     return obj_material_library(p)[1]
-
-
-def obj_material_library(p: Path) -> tuple[Path | None, dict[str, MaterialTextures]]:
-    """(the material library an OBJ's ``mtllib`` names inside its folder, or None; the
-    textures of its materials)."""
-    from .textures import mtl_path, mtl_textures
-
-    with open(p, "rb") as fh:
-        head = fh.read(1 << 20).decode("utf-8", "replace")  # mtllib comes first
-    mtl = mtl_path(head, p)
-    return mtl, (mtl_textures(mtl) if mtl is not None else {})
 
 
 def _textures_of(textures: dict[str, MaterialTextures], material: str
@@ -344,21 +335,6 @@ _GLTF_COMPRESSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression",
                       "KHR_meshopt_compression")
 
 
-def gltf_json(data: bytes) -> tuple[object, int]:
-    """(the parsed JSON, its chunk's length for a GLB, else 0) of a glTF or GLB file's
-    bytes (a UTF-8 byte order mark already cut off). Raises ValueError, struct.error or
-    RecursionError for what is not one."""
-    import json
-    import struct
-
-    if data[:4] == b"glTF":
-        length, kind = struct.unpack_from("<I4s", data, 12)
-        if kind != b"JSON":
-            raise ValueError("its first chunk is not JSON")
-        return json.loads(data[20: 20 + length]), length
-    return json.loads(data), 0
-
-
 def _gltf_source(p: Path, role: str) -> GltfSource:
     """The file object trimesh loads glTF/GLB `p` from, after the checks trimesh does
     not make; `InputError` naming the file for what it would read wrong or word badly.
@@ -381,6 +357,8 @@ def _gltf_source(p: Path, role: str) -> GltfSource:
     fmt = "GLB" if glb else "glTF"
     if data.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte order mark, which trimesh refused
         data = data[3:]
+    from .textures import gltf_json
+
     try:
         doc, length = gltf_json(data)
     except (ValueError, struct.error, RecursionError) as exc:  # UnicodeDecodeError too

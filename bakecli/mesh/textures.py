@@ -111,6 +111,21 @@ def inside_folder(folder: Path, name: str) -> tuple[str | None, str | None]:
 
 # ------------------------------------------------------------------------------- glTF
 
+def gltf_json(data: bytes) -> tuple[object, int]:
+    """(the parsed JSON, its chunk's length for a GLB, else 0) of a glTF or GLB file's
+    bytes (a UTF-8 byte order mark already cut off). Raises ValueError, struct.error or
+    RecursionError for what is not one."""
+    import json
+    import struct
+
+    if data[:4] == b"glTF":
+        length, kind = struct.unpack_from("<I4s", data, 12)
+        if kind != b"JSON":
+            raise ValueError("its first chunk is not JSON")
+        return json.loads(data[20: 20 + length]), length
+    return json.loads(data), 0
+
+
 def gltf_material_textures(doc: dict, mesh_path: Path, glb_bin: bytes | None
                            ) -> list[MaterialTextures]:
     """The textures of each material of glTF document `doc` (index order): its
@@ -288,3 +303,12 @@ def _mtl_lines(mtl: Path) -> list[str]:
     except OSError:
         return []
     return data.decode("utf-8", "replace").splitlines()
+
+
+def obj_material_library(p: Path) -> tuple[Path | None, dict[str, MaterialTextures]]:
+    """(the material library an OBJ's ``mtllib`` names inside its folder, or None; the
+    textures of its materials)."""
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 20).decode("utf-8", "replace")  # mtllib comes first
+    mtl = mtl_path(head, p)
+    return mtl, (mtl_textures(mtl) if mtl is not None else {})
