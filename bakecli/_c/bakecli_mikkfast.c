@@ -1,0 +1,1049 @@
+/* bakecli_mikkfast.c: MikkTSpace for triangle lists, written for bakecli (same zlib
+ * terms as mikktspace.c), the same tangents and signs as mikktspace.c's genTangSpacePairing
+ * (bakecli_mikk.c's bakecli_mikk_tangents) bit for bit, in a fraction of its time.
+ *
+ * Layout as bakecli_mikk.c: corner 3*f + k of the flat arrays is vertex k of triangle f;
+ * positions and normals 3 floats per corner, texture coordinates 2; out, a tangent (3
+ * floats) and a sign (1 float) per corner, every corner written.
+ *
+ * The reference's stages, each reproduced exactly (same float operations in the same
+ * order; compiled with build.py's flags, no contraction and no reassociation), with the
+ * parts that do not depend on order computed another way:
+ *
+ * - Weld (GenerateSharedVerticesIndexList): the same bounding box, the same 2048 cells on
+ *   the same axis, and MergeVertsFast on each cell's corners in the same order, so each
+ *   welded corner gets the reference's representative (the first identical corner in the
+ *   order MergeVertsFast's partitions leave). Cells are independent: split over threads.
+ *   Without callbacks: the flat arrays are read directly.
+ * - Degenerate triangles (two welded corners on one position) leave the good triangles in
+ *   their order (DegenPrologue) and afterwards copy the frame of the first good corner
+ *   with their welded id (DegenEpilogue): found as the first entry of that id's fan.
+ * - InitTriInfo: per triangle, in parallel.
+ * - Pairing (BuildNeighborsFast): the reference sorts all edges by (smaller id, larger id,
+ *   triangle) except its last run of equal smaller id, which keeps the order its first
+ *   quicksort left (basis "mikktspace"; "mikktspace-blender" sorts that run too). Every
+ *   other run is built sorted from the welded id's fan of triangles, and pairs as the
+ *   reference pairs a run, in parallel over ids. For the last run the reference's first
+ *   quicksort is replayed on the edges' keys, recursing only into the parts that hold the
+ *   last key (the other parts cannot change that run's order).
+ * - Groups (Build4RuleGroups) and their frames (GenerateTSpaces, EvalTspace): a group lives
+ *   in one welded id's fan. Where no triangle of the fan is "group with any" (zero UV area),
+ *   a group is the connected component of same-orientation triangles in the fan, which
+ *   does not depend on the order it is found in: fans in parallel. EvalTspace sums over a
+ *   subgroup's triangles in ascending order, as the reference sorts them. Fans with a
+ *   group-with-any triangle (whose orientation is set by the first group to reach it,
+ *   over the whole mesh) are grouped afterwards by the reference's own sequential
+ *   traversal, over those fans' corners in the reference's order.
+ *
+ * Returns 1 on success, 0 when out of memory, 2 when an input is not finite (NaN or
+ * infinite: the caller uses the reference path, whose handling of them this code does
+ * not reproduce). */
+#include <float.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#ifndef _WIN32
+#include <pthread.h>
+#endif
+
+#ifndef M_PI
+#define M_PI 3.1415926535897932384626433832795
+#endif
+
+#ifdef _MSC_VER
+#define FM_NOINLINE __declspec(noinline)
+#else
+#define FM_NOINLINE __attribute__((noinline))
+#endif
+
+#define FM_MAX_THREADS 64
+#define FM_CELLS 2048
+#define FM_SORT_SEED 39871946u
+#define FM_ORIENT 8
+#define FM_GWA 4
+
+/* ---- vector helpers: mikktspace.c's, the same operations in the same order ---- */
+
+typedef struct { float x, y, z; } V3;
+
+static V3 v3_at(const float *p) { V3 r; r.x = p[0]; r.y = p[1]; r.z = p[2]; return r; }
+static int veq(const V3 a, const V3 b) { return (a.x == b.x) && (a.y == b.y) && (a.z == b.z); }
+static V3 vadd(const V3 a, const V3 b) { V3 r; r.x = a.x + b.x; r.y = a.y + b.y; r.z = a.z + b.z; return r; }
+static V3 vsub(const V3 a, const V3 b) { V3 r; r.x = a.x - b.x; r.y = a.y - b.y; r.z = a.z - b.z; return r; }
+static V3 vscale(const float s, const V3 v) { V3 r; r.x = s * v.x; r.y = s * v.y; r.z = s * v.z; return r; }
+static float length_sq(const V3 v) { return v.x * v.x + v.y * v.y + v.z * v.z; }
+static float length(const V3 v) { return sqrtf(length_sq(v)); }
+static V3 normalize(const V3 v) { return vscale(1 / length(v), v); }
+static float vdot(const V3 a, const V3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+static int not_zero(const float x) { return fabsf(x) > FLT_MIN; }
+static int vnot_zero(const V3 v) { return not_zero(v.x) || not_zero(v.y) || not_zero(v.z); }
+
+/* ---- threads: run fn(ctx, tid, n) for tid in 0..n-1; results never depend on n ---- */
+
+typedef void (*TaskFn)(void *ctx, int tid, int n);
+typedef struct { TaskFn fn; void *ctx; int tid, n; } TaskArg;
+
+#ifndef _WIN32
+static void *task_main(void *arg)
+{
+	TaskArg *a = (TaskArg *) arg;
+	a->fn(a->ctx, a->tid, a->n);
+	return NULL;
+}
+#endif
+
+static void run_parallel(TaskFn fn, void *ctx, int n)
+{
+#ifndef _WIN32
+	pthread_t th[FM_MAX_THREADS];
+	TaskArg args[FM_MAX_THREADS];
+	int started[FM_MAX_THREADS];
+	int t;
+	for (t = 1; t < n; t++) {
+		args[t].fn = fn; args[t].ctx = ctx; args[t].tid = t; args[t].n = n;
+		started[t] = pthread_create(&th[t], NULL, task_main, &args[t]) == 0;
+	}
+	fn(ctx, 0, n);
+	for (t = 1; t < n; t++) {
+		if (started[t]) pthread_join(th[t], NULL);
+		else fn(ctx, t, n);  /* no thread: run its share here */
+	}
+#else  /* no thread library assumed: the shares one after another, the same result */
+	int t;
+	for (t = 0; t < n; t++) fn(ctx, t, n);
+#endif
+}
+
+static int64_t share_lo(int64_t total, int tid, int n) { return total * tid / n; }
+
+/* ---- the state of one call ---- */
+
+typedef struct { float x, y, z; int index; } TmpVert;  /* MergeVertsFast's STmpVert */
+typedef struct { int key, edge; } KeyEdge;
+typedef struct { int i1, f, e; } Edge;  /* larger id, good triangle, edge number */
+
+typedef struct {
+	int faces, corners, threads, pair_every_twin;
+	const float *pos, *nrm, *uv;
+	float *tangent, *sign;
+	/* weld */
+	int finite;
+	float bmin[FM_MAX_THREADS][3], bmax[FM_MAX_THREADS][3];
+	int channel; float fmin, fmax;
+	unsigned short *cell;
+	int *cell_count;  /* [threads][FM_CELLS] */
+	int cell_start[FM_CELLS + 1];
+	int *table, *rep;
+	int cell_split[FM_MAX_THREADS + 1];
+	/* triangles */
+	int *good_count;  /* [threads] */
+	int *good_of_face, *face_of_good, good, degenerate, gwa, last_key;
+	int *tv;          /* welded ids of good triangle corners, 3 per good triangle */
+	float *tri;       /* vOs, vOt per good triangle */
+	unsigned char *flag;
+	int part_gwa[FM_MAX_THREADS], part_last[FM_MAX_THREADS];
+	/* fans: for each welded id, its good corners 3*g + k in ascending order */
+	int *fan_start, *fan, max_fan;
+	int id_split[FM_MAX_THREADS + 1];
+	int part_max_fan[FM_MAX_THREADS];
+	/* neighbours and groups */
+	int *neighbor;    /* FaceNeighbors, 3 per good triangle */
+	int *assigned;    /* group of each good corner (numbered within its id's fan) */
+	unsigned char *dirty;  /* per welded id: its fan has a group-with-any triangle */
+	int failed[FM_MAX_THREADS];
+	float thres_cos;
+} Ctx;
+
+/* ---- weld ---- */
+
+static void task_bbox(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	const int64_t lo = share_lo(c->corners, tid, n), hi = share_lo(c->corners, tid + 1, n);
+	int64_t i;
+	float mn[3], mx[3];
+	int finite = 1, k;
+	if (lo >= hi) { c->bmin[tid][0] = NAN; return; }
+	for (k = 0; k < 3; k++) mn[k] = mx[k] = c->pos[3 * lo + k];
+	for (i = lo; i < hi; i++) {
+		const float *p = c->pos + 3 * i, *q = c->nrm + 3 * i, *t = c->uv + 2 * i;
+		finite &= isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]) && isfinite(q[0])
+		          && isfinite(q[1]) && isfinite(q[2]) && isfinite(t[0]) && isfinite(t[1]);
+		for (k = 0; k < 3; k++) {  /* the reference's loop: strict comparisons */
+			if (mn[k] > p[k]) mn[k] = p[k];
+			else if (mx[k] < p[k]) mx[k] = p[k];
+		}
+	}
+	for (k = 0; k < 3; k++) { c->bmin[tid][k] = mn[k]; c->bmax[tid][k] = mx[k]; }
+	c->failed[tid] = !finite;
+}
+
+/* it is IMPORTANT that this is a function call, as in the reference (FindGridCell) */
+static FM_NOINLINE int grid_cell(const float fMin, const float fMax, const float fVal)
+{
+	const float fIndex = FM_CELLS * ((fVal - fMin) / (fMax - fMin));
+	const int iIndex = (int) fIndex;
+	return iIndex < FM_CELLS ? (iIndex >= 0 ? iIndex : 0) : (FM_CELLS - 1);
+}
+
+static void task_cells(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	const int64_t lo = share_lo(c->corners, tid, n), hi = share_lo(c->corners, tid + 1, n);
+	int *count = c->cell_count + (int64_t) tid * FM_CELLS;
+	int64_t i;
+	memset(count, 0, sizeof(int) * FM_CELLS);
+	for (i = lo; i < hi; i++) {
+		const int cell = grid_cell(c->fmin, c->fmax, c->pos[3 * i + c->channel]);
+		c->cell[i] = (unsigned short) cell;
+		++count[cell];
+		c->rep[i] = (int) i;
+	}
+}
+
+static void task_scatter(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	const int64_t lo = share_lo(c->corners, tid, n), hi = share_lo(c->corners, tid + 1, n);
+	int *next = c->cell_count + (int64_t) tid * FM_CELLS;  /* turned into offsets */
+	int64_t i;
+	for (i = lo; i < hi; i++) c->table[next[c->cell[i]]++] = (int) i;
+}
+
+/* a corner's welding key: position, normal, uv, -0.0 as 0.0 (== on finite floats) */
+static uint32_t key_bits(float x)
+{
+	uint32_t u;
+	if (x == 0.0f) x = 0.0f;
+	memcpy(&u, &x, 4);
+	return u;
+}
+
+static int same_vertex(const Ctx *c, int a, int b)
+{
+	const float *pa = c->pos + 3 * (int64_t) a, *pb = c->pos + 3 * (int64_t) b;
+	const float *na = c->nrm + 3 * (int64_t) a, *nb = c->nrm + 3 * (int64_t) b;
+	const float *ta = c->uv + 2 * (int64_t) a, *tb = c->uv + 2 * (int64_t) b;
+	return pa[0] == pb[0] && pa[1] == pb[1] && pa[2] == pb[2] && na[0] == nb[0]
+	       && na[1] == nb[1] && na[2] == nb[2] && ta[0] == tb[0] && ta[1] == tb[1];
+}
+
+static uint64_t vertex_hash(const Ctx *c, int a)
+{
+	uint64_t h = 1469598103934665603ull;
+	int k;
+	for (k = 0; k < 3; k++) h = (h ^ key_bits(c->pos[3 * (int64_t) a + k])) * 1099511628211ull;
+	for (k = 0; k < 3; k++) h = (h ^ key_bits(c->nrm[3 * (int64_t) a + k])) * 1099511628211ull;
+	for (k = 0; k < 2; k++) h = (h ^ key_bits(c->uv[2 * (int64_t) a + k])) * 1099511628211ull;
+	return h ^ (h >> 29);
+}
+
+/* The leaf of MergeVertsFast: each corner takes the representative of the first earlier
+ * corner (in the leaf's order) with equal position, normal and uv. Large leaves (many
+ * corners on one position) find it through a hash table: the same first match. */
+static int weld_leaf(Ctx *c, const TmpVert *tmp, int L, int R)
+{
+	const int count = R - L + 1;
+	int l;
+	if (count <= 48) {
+		for (l = L; l <= R; l++) {
+			const int i = tmp[l].index;
+			int l2;
+			for (l2 = L; l2 < l; l2++)
+				if (same_vertex(c, i, tmp[l2].index)) { c->rep[i] = c->rep[tmp[l2].index]; break; }
+		}
+		return 1;
+	} else {
+		int size = 64, *slot;
+		while (size < 2 * count) size *= 2;
+		slot = (int *) malloc(sizeof(int) * size);
+		if (slot == NULL) return 0;
+		for (l = 0; l < size; l++) slot[l] = -1;
+		for (l = L; l <= R; l++) {
+			const int i = tmp[l].index;
+			int h = (int) (vertex_hash(c, i) & (uint64_t) (size - 1));
+			while (slot[h] >= 0 && !same_vertex(c, i, slot[h])) h = (h + 1) & (size - 1);
+			if (slot[h] >= 0) c->rep[i] = c->rep[slot[h]];
+			else slot[h] = i;
+		}
+		free(slot);
+		return 1;
+	}
+}
+
+/* MergeVertsFast, the same partitions */
+static int merge_verts(Ctx *c, TmpVert *tmp, const int iL_in, const int iR_in)
+{
+	int l, channel = 0;
+	float mn[3], mx[3], dx, dy, dz, fSep, lo, hi;
+	mn[0] = mx[0] = tmp[iL_in].x; mn[1] = mx[1] = tmp[iL_in].y; mn[2] = mx[2] = tmp[iL_in].z;
+	for (l = iL_in + 1; l <= iR_in; l++) {
+		const float v[3] = {tmp[l].x, tmp[l].y, tmp[l].z};
+		int k;
+		for (k = 0; k < 3; k++) {
+			if (mn[k] > v[k]) mn[k] = v[k];
+			if (mx[k] < v[k]) mx[k] = v[k];
+		}
+	}
+	dx = mx[0] - mn[0]; dy = mx[1] - mn[1]; dz = mx[2] - mn[2];
+	if (dy > dx && dy > dz) channel = 1;
+	else if (dz > dx) channel = 2;
+	lo = mn[channel]; hi = mx[channel];
+	fSep = 0.5f * (hi + lo);
+	if (!isfinite(fSep)) return 1;  /* the reference stops here too */
+	if (fSep >= hi || fSep <= lo) return weld_leaf(c, tmp, iL_in, iR_in);
+	{
+		int iL = iL_in, iR = iR_in;
+#define FM_VAL(e) (channel == 0 ? tmp[e].x : (channel == 1 ? tmp[e].y : tmp[e].z))
+		while (iL < iR) {
+			int left = 0, right = 0;
+			while (!left && iL < iR) {
+				left = !(FM_VAL(iL) < fSep);
+				if (!left) ++iL;
+			}
+			while (!right && iL < iR) {
+				right = FM_VAL(iR) < fSep;
+				if (!right) --iR;
+			}
+			if (left && right) {
+				const TmpVert s = tmp[iL];
+				tmp[iL] = tmp[iR]; tmp[iR] = s;
+				++iL; --iR;
+			}
+		}
+		if (iL == iR) {
+			if (FM_VAL(iR) < fSep) ++iL;
+			else --iR;
+		}
+#undef FM_VAL
+		if (iL_in < iR && !merge_verts(c, tmp, iL_in, iR)) return 0;
+		if (iL < iR_in && !merge_verts(c, tmp, iL, iR_in)) return 0;
+	}
+	return 1;
+}
+
+static void task_weld(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	int k, most = 0;
+	TmpVert *tmp;
+	(void) n;
+	for (k = c->cell_split[tid]; k < c->cell_split[tid + 1]; k++)
+		if (most < c->cell_start[k + 1] - c->cell_start[k]) most = c->cell_start[k + 1] - c->cell_start[k];
+	if (most < 2) return;
+	tmp = (TmpVert *) malloc(sizeof(TmpVert) * most);
+	if (tmp == NULL) { c->failed[tid] = 1; return; }
+	for (k = c->cell_split[tid]; k < c->cell_split[tid + 1]; k++) {
+		const int *cell = c->table + c->cell_start[k];
+		const int entries = c->cell_start[k + 1] - c->cell_start[k];
+		int e;
+		if (entries < 2) continue;
+		for (e = 0; e < entries; e++) {
+			const float *p = c->pos + 3 * (int64_t) cell[e];
+			tmp[e].x = p[0]; tmp[e].y = p[1]; tmp[e].z = p[2]; tmp[e].index = cell[e];
+		}
+		if (!merge_verts(c, tmp, 0, entries - 1)) { c->failed[tid] = 1; break; }
+	}
+	free(tmp);
+}
+
+/* ---- triangles ---- */
+
+static int is_degenerate(const Ctx *c, int f)
+{
+	const V3 p0 = v3_at(c->pos + 3 * (int64_t) c->rep[3 * (int64_t) f + 0]);
+	const V3 p1 = v3_at(c->pos + 3 * (int64_t) c->rep[3 * (int64_t) f + 1]);
+	const V3 p2 = v3_at(c->pos + 3 * (int64_t) c->rep[3 * (int64_t) f + 2]);
+	return veq(p0, p1) || veq(p0, p2) || veq(p1, p2);
+}
+
+static void task_count_good(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	const int64_t lo = share_lo(c->faces, tid, n), hi = share_lo(c->faces, tid + 1, n);
+	int64_t f;
+	int good = 0;
+	for (f = lo; f < hi; f++) {
+		const int bad = is_degenerate(c, (int) f);
+		c->good_of_face[f] = bad ? -1 : 0;
+		good += !bad;
+	}
+	c->good_count[tid] = good;
+}
+
+static void write_default(Ctx *c, int64_t corner)
+{
+	c->tangent[3 * corner + 0] = 1.0f;
+	c->tangent[3 * corner + 1] = 0.0f;
+	c->tangent[3 * corner + 2] = 0.0f;
+	c->sign[corner] = -1.0f;
+}
+
+/* InitTriInfo for triangles, on the welded corners */
+static void init_tri(Ctx *c, int g, int f)
+{
+	const int i1 = c->rep[3 * (int64_t) f + 0], i2 = c->rep[3 * (int64_t) f + 1], i3 = c->rep[3 * (int64_t) f + 2];
+	const V3 v1 = v3_at(c->pos + 3 * (int64_t) i1), v2 = v3_at(c->pos + 3 * (int64_t) i2), v3 = v3_at(c->pos + 3 * (int64_t) i3);
+	const float *t1 = c->uv + 2 * (int64_t) i1, *t2 = c->uv + 2 * (int64_t) i2, *t3 = c->uv + 2 * (int64_t) i3;
+	const float t21x = t2[0] - t1[0], t21y = t2[1] - t1[1];
+	const float t31x = t3[0] - t1[0], t31y = t3[1] - t1[1];
+	const V3 d1 = vsub(v2, v1), d2 = vsub(v3, v1);
+	const float fSignedAreaSTx2 = t21x * t31y - t21y * t31x;
+	V3 vOs = vsub(vscale(t31y, d1), vscale(t21y, d2));
+	V3 vOt = vadd(vscale(-t31x, d1), vscale(t21x, d2));
+	V3 os = {0.0f, 0.0f, 0.0f}, ot = {0.0f, 0.0f, 0.0f};
+	int flag = FM_GWA | (fSignedAreaSTx2 > 0 ? FM_ORIENT : 0);
+	float *out = c->tri + 6 * (int64_t) g;
+	if (not_zero(fSignedAreaSTx2)) {
+		const float fAbsArea = fabsf(fSignedAreaSTx2);
+		const float fLenOs = length(vOs), fLenOt = length(vOt);
+		const float fS = (flag & FM_ORIENT) == 0 ? (-1.0f) : 1.0f;
+		if (not_zero(fLenOs)) os = vscale(fS / fLenOs, vOs);
+		if (not_zero(fLenOt)) ot = vscale(fS / fLenOt, vOt);
+		if (not_zero(fLenOs / fAbsArea) && not_zero(fLenOt / fAbsArea)) flag &= ~FM_GWA;
+	}
+	out[0] = os.x; out[1] = os.y; out[2] = os.z; out[3] = ot.x; out[4] = ot.y; out[5] = ot.z;
+	c->flag[g] = (unsigned char) flag;
+	c->tv[3 * (int64_t) g + 0] = i1; c->tv[3 * (int64_t) g + 1] = i2; c->tv[3 * (int64_t) g + 2] = i3;
+}
+
+static void task_triangles(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	const int64_t lo = share_lo(c->faces, tid, n), hi = share_lo(c->faces, tid + 1, n);
+	int64_t f;
+	int g = 0, t, gwa = 0, last = -1;
+	for (t = 0; t < tid; t++) g += c->good_count[t];
+	for (f = lo; f < hi; f++) {
+		if (c->good_of_face[f] < 0) continue;
+		c->good_of_face[f] = g;
+		c->face_of_good[g] = (int) f;
+		init_tri(c, g, (int) f);
+		gwa += (c->flag[g] & FM_GWA) != 0;
+		{  /* the last run's key: the largest middle id of a triangle */
+			const int *v = c->tv + 3 * (int64_t) g;
+			const int a = v[0] < v[1] ? v[0] : v[1], b = v[0] < v[1] ? v[1] : v[0];
+			const int mid = v[2] < a ? a : (v[2] > b ? b : v[2]);
+			if (last < mid) last = mid;
+		}
+		write_default(c, 3 * f + 0); write_default(c, 3 * f + 1); write_default(c, 3 * f + 2);
+		c->neighbor[3 * (int64_t) g + 0] = c->neighbor[3 * (int64_t) g + 1] = c->neighbor[3 * (int64_t) g + 2] = -1;
+		c->assigned[3 * (int64_t) g + 0] = c->assigned[3 * (int64_t) g + 1] = c->assigned[3 * (int64_t) g + 2] = -1;
+		++g;
+	}
+	c->part_gwa[tid] = gwa;
+	c->part_last[tid] = last;
+}
+
+/* ---- fans: for each welded id its good corners, counted and placed by id ranges ---- */
+
+static void task_fan_count(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	const int lo = (int) share_lo(c->corners, tid, n), hi = (int) share_lo(c->corners, tid + 1, n);
+	const int64_t m = 3 * (int64_t) c->good;
+	int64_t i;
+	for (i = lo + 1; i <= hi; i++) c->fan_start[i] = 0;  /* this range's counts */
+	for (i = 0; i < m; i++) {
+		const int v = c->tv[i];
+		if (v >= lo && v < hi) ++c->fan_start[v + 1];
+	}
+}
+
+static void task_fan_place(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	const int lo = (int) share_lo(c->corners, tid, n), hi = (int) share_lo(c->corners, tid + 1, n);
+	const int64_t m = 3 * (int64_t) c->good;
+	int64_t i;
+	int *next = (int *) malloc(sizeof(int) * (size_t) (hi - lo + 1)), most = 0;
+	if (next == NULL) { c->failed[tid] = 1; return; }
+	for (i = lo; i < hi; i++) {
+		next[i - lo] = c->fan_start[i];
+		if (most < c->fan_start[i + 1] - c->fan_start[i]) most = c->fan_start[i + 1] - c->fan_start[i];
+	}
+	for (i = 0; i < m; i++) {
+		const int v = c->tv[i];
+		if (v >= lo && v < hi) c->fan[next[v - lo]++] = (int) i;
+	}
+	free(next);
+	c->part_max_fan[tid] = most;
+}
+
+/* ---- pairing ---- */
+
+/* a run of edges (i0, i1) in the reference's order: each unpaired edge takes the first
+ * later unpaired edge of the run with the opposite direction (BuildNeighborsFast) */
+static void pair_run(Ctx *c, const Edge *e, int count)
+{
+	int i, j;
+	for (i = 0; i < count; i++) {
+		const int f = e[i].f, ea = e[i].e;
+		int *na = &c->neighbor[3 * (int64_t) f + ea];
+		const int a0 = c->tv[3 * (int64_t) f + ea];
+		if (*na != -1) continue;
+		for (j = i + 1; j < count; j++) {
+			const int t = e[j].f, eb = e[j].e;
+			if (c->tv[3 * (int64_t) t + eb] != a0 && c->neighbor[3 * (int64_t) t + eb] == -1) {
+				*na = t;
+				c->neighbor[3 * (int64_t) t + eb] = f;
+				break;
+			}
+		}
+	}
+}
+
+/* runs of equal i1 in a bucket (edges of one smaller id), pairing each */
+static void pair_runs(Ctx *c, const Edge *e, int count)
+{
+	int s = 0, i;
+	for (i = 1; i <= count; i++)
+		if (i == count || e[i].i1 != e[s].i1) { pair_run(c, e + s, i - s); s = i; }
+}
+
+/* stable sort by i1 (the entries come in ascending triangle order) */
+static void sort_by_i1(Edge *e, Edge *scratch, int count)
+{
+	if (count <= 24) {
+		int i, j;
+		for (i = 1; i < count; i++) {
+			const Edge x = e[i];
+			for (j = i; j > 0 && e[j - 1].i1 > x.i1; j--) e[j] = e[j - 1];
+			e[j] = x;
+		}
+	} else {
+		const int half = count / 2;
+		int a = 0, b = half, o = 0;
+		sort_by_i1(e, scratch, half);
+		sort_by_i1(e + half, scratch, count - half);
+		while (a < half && b < count) scratch[o++] = (e[b].i1 < e[a].i1) ? e[b++] : e[a++];
+		while (a < half) scratch[o++] = e[a++];
+		while (b < count) scratch[o++] = e[b++];
+		memcpy(e, scratch, sizeof(Edge) * count);
+	}
+}
+
+/* the edges whose smaller id is v, in ascending triangle order */
+static int bucket_edges(const Ctx *c, int v, Edge *out)
+{
+	int count = 0, s;
+	for (s = c->fan_start[v]; s < c->fan_start[v + 1]; s++) {
+		const int corner = c->fan[s], g = corner / 3, k = corner % 3;
+		const int *tv = c->tv + 3 * (int64_t) g;
+		const int next = tv[k < 2 ? k + 1 : 0], prev = tv[k > 0 ? k - 1 : 2];
+		/* edge k runs v -> next, edge k-1 runs prev -> v; in the reference's edge order */
+		const int ek = k, ep = k > 0 ? k - 1 : 2;
+		if (ep < ek) {
+			if (prev > v) { out[count].i1 = prev; out[count].f = g; out[count].e = ep; count++; }
+			if (next > v) { out[count].i1 = next; out[count].f = g; out[count].e = ek; count++; }
+		} else {
+			if (next > v) { out[count].i1 = next; out[count].f = g; out[count].e = ek; count++; }
+			if (prev > v) { out[count].i1 = prev; out[count].f = g; out[count].e = ep; count++; }
+		}
+	}
+	return count;
+}
+
+static void task_pair(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	Edge *e = (Edge *) malloc(sizeof(Edge) * (size_t) (2 * c->max_fan + 1));
+	Edge *scratch = (Edge *) malloc(sizeof(Edge) * (size_t) (2 * c->max_fan + 1));
+	int v;
+	(void) n;
+	if (e == NULL || scratch == NULL) { free(e); free(scratch); c->failed[tid] = 1; return; }
+	for (v = c->id_split[tid]; v < c->id_split[tid + 1]; v++) {
+		int count;
+		if (v == c->last_key && !c->pair_every_twin) continue;  /* see pair_last_run */
+		if (c->fan_start[v + 1] - c->fan_start[v] < 1) continue;
+		count = bucket_edges(c, v, e);
+		if (count < 2) continue;
+		sort_by_i1(e, scratch, count);
+		pair_runs(c, e, count);
+	}
+	free(e); free(scratch);
+}
+
+static unsigned int next_seed(unsigned int seed)
+{
+	const unsigned int t = seed & 31;
+	const unsigned int r = t == 0 ? seed : ((seed << t) | (seed >> (32 - t)));
+	return seed + r + 3;
+}
+
+/* QuickSortEdges(channel 0) on the keys, recursing only into parts that hold `last` */
+static void replay_quicksort(KeyEdge *a, int iLeft, int iRight, unsigned int seed, int last)
+{
+	for (;;) {
+		const int elems = iRight - iLeft + 1;
+		int iL, iR, mid;
+		if (elems < 2) return;
+		if (elems == 2) {
+			if (a[iLeft].key > a[iRight].key) { const KeyEdge s = a[iLeft]; a[iLeft] = a[iRight]; a[iRight] = s; }
+			return;
+		}
+		seed = next_seed(seed);
+		iL = iLeft; iR = iRight;
+		mid = a[iLeft + (int) (seed % (unsigned int) elems)].key;
+		do {
+			while (a[iL].key < mid) ++iL;
+			while (a[iR].key > mid) --iR;
+			if (iL <= iR) { const KeyEdge s = a[iL]; a[iL] = a[iR]; a[iR] = s; ++iL; --iR; }
+		} while (iL <= iR);
+		if (iLeft < iR && mid == last) {  /* the left part can hold `last` only then */
+			int k, holds = 0;
+			for (k = iLeft; k <= iR && !holds; k++) holds = a[k].key == last;
+			if (holds) replay_quicksort(a, iLeft, iR, seed, last);
+		}
+		if (!(iL < iRight)) return;
+		iLeft = iL;  /* the right part holds every key above the pivot */
+	}
+}
+
+/* The reference's last run (basis "mikktspace"): the edges of the largest smaller id, in
+ * the order its first quicksort leaves them; runs of equal larger id are then sorted by
+ * triangle except the last one, and pair as runs do. Returns 0 when out of memory. */
+static int pair_last_run(Ctx *c)
+{
+	const int64_t m = 3 * (int64_t) c->good;
+	KeyEdge *a = (KeyEdge *) malloc(sizeof(KeyEdge) * (size_t) m);
+	Edge *e;
+	int64_t i;
+	int count = 0, s, j;
+	if (a == NULL) return 0;
+	for (i = 0; i < m; i++) {
+		const int g = (int) (i / 3), k = (int) (i % 3);
+		const int i0 = c->tv[i], i1 = c->tv[3 * (int64_t) g + (k < 2 ? k + 1 : 0)];
+		a[i].key = i0 < i1 ? i0 : i1;
+		a[i].edge = (int) i;
+	}
+	replay_quicksort(a, 0, (int) (m - 1), FM_SORT_SEED, c->last_key);
+	while (count < m && a[m - 1 - count].key == c->last_key) count++;
+	e = (Edge *) malloc(sizeof(Edge) * (size_t) (count + 1));
+	if (e == NULL) { free(a); return 0; }
+	for (j = 0; j < count; j++) {
+		const int edge = a[m - count + j].edge, g = edge / 3, k = edge % 3;
+		const int i0 = c->tv[edge], i1 = c->tv[3 * (int64_t) g + (k < 2 ? k + 1 : 0)];
+		e[j].i1 = i0 < i1 ? i1 : i0; e[j].f = g; e[j].e = k;
+	}
+	free(a);
+	s = 0;
+	for (j = 1; j <= count; j++)
+		if (j == count || e[j].i1 != e[s].i1) {
+			if (j < count) {  /* sorted by triangle (distinct), except the last run */
+				int x, y;
+				for (x = s + 1; x < j; x++) {
+					const Edge t = e[x];
+					for (y = x; y > s && e[y - 1].f > t.f; y--) e[y] = e[y - 1];
+					e[y] = t;
+				}
+			}
+			s = j;
+		}
+	pair_runs(c, e, count);
+	free(e);
+	return 1;
+}
+
+/* ---- groups and frames ---- */
+
+typedef struct {
+	int *members, *sorted, *stack, *subset;
+	float *proj;   /* per member (in `members` order): projected vOs, vOt */
+	int cap;
+} Scratch;
+
+static int corner_of(const Ctx *c, int g, int v)
+{
+	const int *tv = c->tv + 3 * (int64_t) g;
+	return tv[0] == v ? 0 : (tv[1] == v ? 1 : 2);
+}
+
+static V3 project(const V3 n, const float *w)
+{
+	const V3 o = v3_at(w);
+	V3 r = vsub(o, vscale(vdot(n, o), n));
+	if (vnot_zero(r)) r = normalize(r);
+	return r;
+}
+
+/* EvalTspace's vOs (the only part the output needs) over triangles in ascending order */
+static V3 eval_tspace(const Ctx *c, const int *faces, int count, int v, const V3 n)
+{
+	V3 res = {0.0f, 0.0f, 0.0f};
+	int i;
+	for (i = 0; i < count; i++) {
+		const int f = faces[i];
+		if ((c->flag[f] & FM_GWA) == 0) {
+			const int k = corner_of(c, f, v);
+			const int *tv = c->tv + 3 * (int64_t) f;
+			const V3 vOs = project(n, c->tri + 6 * (int64_t) f);
+			const V3 p0 = v3_at(c->pos + 3 * (int64_t) tv[k > 0 ? k - 1 : 2]);
+			const V3 p1 = v3_at(c->pos + 3 * (int64_t) tv[k]);
+			const V3 p2 = v3_at(c->pos + 3 * (int64_t) tv[k < 2 ? k + 1 : 0]);
+			V3 v1 = vsub(p0, p1), v2 = vsub(p2, p1);
+			float fCos, fAngle;
+			v1 = vsub(v1, vscale(vdot(n, v1), n)); if (vnot_zero(v1)) v1 = normalize(v1);
+			v2 = vsub(v2, vscale(vdot(n, v2), n)); if (vnot_zero(v2)) v2 = normalize(v2);
+			fCos = vdot(v1, v2); fCos = fCos > 1 ? 1 : (fCos < (-1) ? (-1) : fCos);
+			fAngle = (float) acos(fCos);
+			res = vadd(res, vscale(fAngle, vOs));
+		}
+	}
+	if (vnot_zero(res)) res = normalize(res);
+	return res;
+}
+
+static int cmp_int(const void *a, const void *b)
+{
+	const int x = *(const int *) a, y = *(const int *) b;
+	return (x > y) - (x < y);
+}
+
+static void sort_ints(int *a, int count)
+{
+	if (count <= 32) {
+		int i, j;
+		for (i = 1; i < count; i++) {
+			const int x = a[i];
+			for (j = i; j > 0 && a[j - 1] > x; j--) a[j] = a[j - 1];
+			a[j] = x;
+		}
+	} else qsort(a, (size_t) count, sizeof(int), cmp_int);
+}
+
+static void write_corner(Ctx *c, int g, int k, const V3 t, int orient)
+{
+	const int64_t corner = 3 * (int64_t) c->face_of_good[g] + k;
+	c->tangent[3 * corner + 0] = t.x;
+	c->tangent[3 * corner + 1] = t.y;
+	c->tangent[3 * corner + 2] = t.z;
+	c->sign[corner] = orient ? 1.0f : (-1.0f);
+}
+
+/* the subgroup test of GenerateTSpaces between members a and b (vdot is symmetric bit
+ * for bit): a group-with-any in the pair, the same triangle, or both projected
+ * directions within the threshold */
+static int same_subgroup(const Ctx *c, const Scratch *s, int a, int b)
+{
+	const float *pa = s->proj + 6 * (int64_t) a, *pb = s->proj + 6 * (int64_t) b;
+	if (a == b) return 1;
+	if (((c->flag[s->members[a]] | c->flag[s->members[b]]) & FM_GWA) != 0) return 1;
+	return vdot(v3_at(pa), v3_at(pb)) > c->thres_cos && vdot(v3_at(pa + 3), v3_at(pb + 3)) > c->thres_cos;
+}
+
+/* GenerateTSpaces for one group of welded id v: members (any order), orientation */
+static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
+{
+	const V3 n = v3_at(c->nrm + 3 * (int64_t) v);
+	int a, b, all = 1;
+	for (a = 0; a < count; a++) {
+		const int f = s->members[a];
+		const V3 os = project(n, c->tri + 6 * (int64_t) f), ot = project(n, c->tri + 6 * (int64_t) f + 3);
+		float *p = s->proj + 6 * (int64_t) a;
+		p[0] = os.x; p[1] = os.y; p[2] = os.z; p[3] = ot.x; p[4] = ot.y; p[5] = ot.z;
+	}
+	for (a = 0; a < count && all; a++)
+		for (b = a + 1; b < count && all; b++) all = same_subgroup(c, s, a, b);
+	if (all) {  /* every member's subgroup is the whole group */
+		V3 t;
+		memcpy(s->sorted, s->members, sizeof(int) * count);
+		sort_ints(s->sorted, count);
+		t = eval_tspace(c, s->sorted, count, v, n);
+		for (a = 0; a < count; a++) write_corner(c, s->members[a], corner_of(c, s->members[a], v), t, orient);
+		return;
+	}
+	for (a = 0; a < count; a++) {
+		int m = 0;
+		V3 t;
+		for (b = 0; b < count; b++)
+			if (same_subgroup(c, s, a, b)) s->subset[m++] = s->members[b];
+		sort_ints(s->subset, m);
+		t = eval_tspace(c, s->subset, m, v, n);
+		write_corner(c, s->members[a], corner_of(c, s->members[a], v), t, orient);
+	}
+}
+
+static int scratch_init(Scratch *s, int cap)
+{
+	s->cap = cap;
+	s->members = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
+	s->sorted = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
+	s->stack = (int *) malloc(sizeof(int) * (size_t) (2 * cap + 2));
+	s->subset = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
+	s->proj = (float *) malloc(sizeof(float) * 6 * (size_t) (cap + 1));
+	return s->members && s->sorted && s->stack && s->subset && s->proj;
+}
+
+static void scratch_free(Scratch *s)
+{
+	free(s->members); free(s->sorted); free(s->stack); free(s->subset); free(s->proj);
+}
+
+/* Groups of one welded id whose fan has no group-with-any triangle: in the reference's
+ * order of starting corners, each the component of same-orientation neighbours. */
+static void clean_fan(Ctx *c, Scratch *s, int v)
+{
+	const int lo = c->fan_start[v], hi = c->fan_start[v + 1];
+	int e, groups = 0;
+	for (e = lo; e < hi; e++) {
+		const int start = c->fan[e], g0 = start / 3;
+		const int orient = (c->flag[g0] & FM_ORIENT) != 0;
+		int count = 0, top = 0;
+		if (c->assigned[start] != -1) continue;
+		s->stack[top++] = g0;
+		while (top > 0) {
+			const int t = s->stack[--top], k = corner_of(c, t, v);
+			int *slot = &c->assigned[3 * (int64_t) t + k];
+			if (*slot != -1) continue;
+			if (((c->flag[t] & FM_ORIENT) != 0) != orient) continue;
+			*slot = groups;
+			s->members[count++] = t;
+			{
+				const int nl = c->neighbor[3 * (int64_t) t + k], nr = c->neighbor[3 * (int64_t) t + (k > 0 ? k - 1 : 2)];
+				if (nr >= 0) s->stack[top++] = nr;
+				if (nl >= 0) s->stack[top++] = nl;
+			}
+		}
+		group_frames(c, s, count, v, orient);
+		++groups;
+	}
+}
+
+static void task_groups(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	Scratch s;
+	int v;
+	(void) n;
+	if (!scratch_init(&s, c->max_fan)) { scratch_free(&s); c->failed[tid] = 1; return; }
+	for (v = c->id_split[tid]; v < c->id_split[tid + 1]; v++) {
+		int e, dirty = 0;
+		if (c->fan_start[v + 1] == c->fan_start[v]) continue;
+		if (c->gwa)
+			for (e = c->fan_start[v]; e < c->fan_start[v + 1] && !dirty; e++)
+				dirty = (c->flag[c->fan[e] / 3] & FM_GWA) != 0;
+		c->dirty[v] = (unsigned char) dirty;
+		if (!dirty) clean_fan(c, &s, v);
+	}
+	scratch_free(&s);
+}
+
+/* The reference's AssignRecur, for the fans with a group-with-any triangle */
+typedef struct { int id, v, orient, count; } DirtyGroup;
+
+static void assign_recur(Ctx *c, Scratch *s, int t, DirtyGroup *grp)
+{
+	const int k = corner_of(c, t, grp->v);
+	int *slot = &c->assigned[3 * (int64_t) t + k];
+	if (*slot == grp->id) return;
+	if (*slot != -1) return;
+	if ((c->flag[t] & FM_GWA) != 0) {
+		const int *a = c->assigned + 3 * (int64_t) t;
+		if (a[0] == -1 && a[1] == -1 && a[2] == -1)
+			c->flag[t] = (unsigned char) ((c->flag[t] & ~FM_ORIENT) | (grp->orient ? FM_ORIENT : 0));
+	}
+	if (((c->flag[t] & FM_ORIENT) != 0) != grp->orient) return;
+	s->members[grp->count++] = t;
+	*slot = grp->id;
+	{
+		const int nl = c->neighbor[3 * (int64_t) t + k], nr = c->neighbor[3 * (int64_t) t + (k > 0 ? k - 1 : 2)];
+		if (nl >= 0) assign_recur(c, s, nl, grp);
+		if (nr >= 0) assign_recur(c, s, nr, grp);
+	}
+}
+
+static int dirty_groups(Ctx *c)
+{
+	Scratch s;
+	int64_t corner;
+	int id = 0;
+	if (!scratch_init(&s, c->max_fan)) { scratch_free(&s); return 0; }
+	for (corner = 0; corner < 3 * (int64_t) c->good; corner++) {
+		const int g = (int) (corner / 3), v = c->tv[corner];
+		DirtyGroup grp;
+		if (!c->dirty[v] || (c->flag[g] & FM_GWA) != 0 || c->assigned[corner] != -1) continue;
+		grp.id = id++; grp.v = v; grp.orient = (c->flag[g] & FM_ORIENT) != 0; grp.count = 0;
+		/* Build4RuleGroups: the starting triangle, then AssignRecur on its two neighbours */
+		c->assigned[corner] = grp.id;
+		s.members[grp.count++] = g;
+		{
+			const int k = (int) (corner % 3);
+			const int nl = c->neighbor[3 * (int64_t) g + k], nr = c->neighbor[3 * (int64_t) g + (k > 0 ? k - 1 : 2)];
+			if (nl >= 0) assign_recur(c, &s, nl, &grp);
+			if (nr >= 0) assign_recur(c, &s, nr, &grp);
+		}
+		group_frames(c, &s, grp.count, v, grp.orient);
+	}
+	scratch_free(&s);
+	return 1;
+}
+
+/* DegenEpilogue: a degenerate triangle's corner copies the frame of the first good
+ * corner with its welded id, where there is one */
+static void task_degenerate(void *vctx, int tid, int n)
+{
+	Ctx *c = (Ctx *) vctx;
+	const int64_t lo = share_lo(c->faces, tid, n), hi = share_lo(c->faces, tid + 1, n);
+	int64_t f;
+	int k;
+	for (f = lo; f < hi; f++) {
+		if (c->good_of_face[f] >= 0) continue;
+		for (k = 0; k < 3; k++) {
+			const int64_t corner = 3 * f + k;
+			const int v = c->rep[corner];
+			if (c->good > 0 && c->fan_start[v + 1] > c->fan_start[v]) {
+				const int src = c->fan[c->fan_start[v]];
+				const int64_t from = 3 * (int64_t) c->face_of_good[src / 3] + src % 3;
+				c->tangent[3 * corner + 0] = c->tangent[3 * from + 0];
+				c->tangent[3 * corner + 1] = c->tangent[3 * from + 1];
+				c->tangent[3 * corner + 2] = c->tangent[3 * from + 2];
+				c->sign[corner] = c->sign[from];
+			} else write_default(c, corner);
+		}
+	}
+}
+
+static int any_failed(Ctx *c)
+{
+	int t, bad = 0;
+	for (t = 0; t < c->threads; t++) { bad |= c->failed[t]; c->failed[t] = 0; }
+	return bad;
+}
+
+/* split [0, total) of a prefix-summed array `start` (size total + 1) into n parts of
+ * about equal weight */
+static void balanced_split(const int *start, int total, int n, int *split)
+{
+	int t, at = 0;
+	const int64_t weight = start[total];
+	split[0] = 0;
+	for (t = 1; t < n; t++) {
+		const int64_t want = weight * t / n;
+		while (at < total && start[at] < want) at++;
+		split[t] = at;
+	}
+	split[n] = total;
+}
+
+static void free_ctx(Ctx *c)
+{
+	free(c->cell); free(c->cell_count); free(c->table); free(c->rep); free(c->good_count);
+	free(c->good_of_face); free(c->face_of_good); free(c->tv); free(c->tri); free(c->flag);
+	free(c->fan_start); free(c->fan); free(c->neighbor); free(c->assigned); free(c->dirty);
+}
+
+int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float *uv,
+                      float *tangent, float *sign, int pair_every_twin, int threads)
+{
+	Ctx c;
+	int t, k, ok = 0;
+	if (faces <= 0) return 1;
+	memset(&c, 0, sizeof(c));
+	if (threads < 1) threads = 1;
+	if (threads > FM_MAX_THREADS) threads = FM_MAX_THREADS;
+	if ((int64_t) faces < 4096 * (int64_t) threads) threads = 1 + faces / 4096;
+	if (threads > FM_MAX_THREADS) threads = FM_MAX_THREADS;
+	c.faces = faces; c.corners = 3 * faces; c.threads = threads;
+	c.pair_every_twin = pair_every_twin != 0;
+	c.pos = pos; c.nrm = nrm; c.uv = uv; c.tangent = tangent; c.sign = sign;
+	c.thres_cos = (float) cos((180.0f * (float) M_PI) / 180.0f);
+
+	/* weld */
+	run_parallel(task_bbox, &c, threads);
+	if (any_failed(&c)) return 2;
+	{
+		float mn[3], mx[3];
+		V3 dim;
+		for (k = 0; k < 3; k++) { mn[k] = c.bmin[0][k]; mx[k] = c.bmax[0][k]; }
+		for (t = 1; t < threads; t++) {
+			if (share_lo(c.corners, t, threads) >= share_lo(c.corners, t + 1, threads)) continue;
+			for (k = 0; k < 3; k++) {
+				if (mn[k] > c.bmin[t][k]) mn[k] = c.bmin[t][k];
+				if (mx[k] < c.bmax[t][k]) mx[k] = c.bmax[t][k];
+			}
+		}
+		dim.x = mx[0] - mn[0]; dim.y = mx[1] - mn[1]; dim.z = mx[2] - mn[2];
+		c.channel = 0; c.fmin = mn[0]; c.fmax = mx[0];
+		if (dim.y > dim.x && dim.y > dim.z) { c.channel = 1; c.fmin = mn[1]; c.fmax = mx[1]; }
+		else if (dim.z > dim.x) { c.channel = 2; c.fmin = mn[2]; c.fmax = mx[2]; }
+	}
+	c.cell = (unsigned short *) malloc(sizeof(unsigned short) * (size_t) c.corners);
+	c.cell_count = (int *) malloc(sizeof(int) * FM_CELLS * (size_t) threads);
+	c.table = (int *) malloc(sizeof(int) * (size_t) c.corners);
+	c.rep = (int *) malloc(sizeof(int) * (size_t) c.corners);
+	if (!c.cell || !c.cell_count || !c.table || !c.rep) goto done;
+	run_parallel(task_cells, &c, threads);
+	{
+		int at = 0;
+		for (k = 0; k < FM_CELLS; k++) {
+			c.cell_start[k] = at;
+			for (t = 0; t < threads; t++) {
+				const int count = c.cell_count[t * FM_CELLS + k];
+				c.cell_count[t * FM_CELLS + k] = at;
+				at += count;
+			}
+		}
+		c.cell_start[FM_CELLS] = at;
+	}
+	run_parallel(task_scatter, &c, threads);
+	free(c.cell); c.cell = NULL;
+	balanced_split(c.cell_start, FM_CELLS, threads, c.cell_split);
+	run_parallel(task_weld, &c, threads);
+	free(c.table); c.table = NULL;
+	if (any_failed(&c)) goto done;
+
+	/* triangles */
+	c.good_count = (int *) malloc(sizeof(int) * (size_t) threads);
+	c.good_of_face = (int *) malloc(sizeof(int) * (size_t) faces);
+	if (!c.good_count || !c.good_of_face) goto done;
+	run_parallel(task_count_good, &c, threads);
+	for (t = 0; t < threads; t++) c.good += c.good_count[t];
+	c.degenerate = faces - c.good;
+	c.face_of_good = (int *) malloc(sizeof(int) * (size_t) (c.good + 1));
+	c.tv = (int *) malloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.tri = (float *) malloc(sizeof(float) * 6 * (size_t) (c.good + 1));
+	c.flag = (unsigned char *) malloc((size_t) (c.good + 1));
+	c.neighbor = (int *) malloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.assigned = (int *) malloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.fan_start = (int *) malloc(sizeof(int) * ((size_t) c.corners + 1));
+	c.fan = (int *) malloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.dirty = (unsigned char *) calloc((size_t) c.corners, 1);
+	if (!c.face_of_good || !c.tv || !c.tri || !c.flag || !c.neighbor || !c.assigned
+	    || !c.fan_start || !c.fan || !c.dirty) goto done;
+	run_parallel(task_triangles, &c, threads);
+	c.last_key = -1;
+	for (t = 0; t < threads; t++) {
+		c.gwa += c.part_gwa[t];
+		if (c.last_key < c.part_last[t]) c.last_key = c.part_last[t];
+	}
+
+	/* fans */
+	run_parallel(task_fan_count, &c, threads);
+	for (t = 0; t < threads; t++) {  /* prefix sums, range after range */
+		const int lo = (int) share_lo(c.corners, t, threads), hi = (int) share_lo(c.corners, t + 1, threads);
+		int i, at = t == 0 ? 0 : c.fan_start[lo];
+		for (i = lo; i < hi; i++) { at += c.fan_start[i + 1]; c.fan_start[i + 1] = at; }
+	}
+	c.fan_start[0] = 0;
+	run_parallel(task_fan_place, &c, threads);
+	if (any_failed(&c)) goto done;
+	for (t = 0; t < threads; t++) if (c.max_fan < c.part_max_fan[t]) c.max_fan = c.part_max_fan[t];
+	balanced_split(c.fan_start, c.corners, threads, c.id_split);
+
+	/* pairing, groups, frames */
+	if (c.good > 0) {
+		run_parallel(task_pair, &c, threads);
+		if (any_failed(&c)) goto done;
+		if (!c.pair_every_twin && !pair_last_run(&c)) goto done;
+		run_parallel(task_groups, &c, threads);
+		if (any_failed(&c)) goto done;
+		if (c.gwa && !dirty_groups(&c)) goto done;
+	}
+	run_parallel(task_degenerate, &c, threads);
+	ok = 1;
+done:
+	free_ctx(&c);
+	return ok;
+}
