@@ -44,6 +44,7 @@ import ctypes
 
 import numpy as np
 
+from . import system
 from ._c import library
 from .settings import TANGENT_BASES
 
@@ -54,6 +55,8 @@ __all__ = ["corner_tangents", "mesh_tangents"]
 # triangle gets it.
 _DEFAULT_TANGENT = np.array([1.0, 0.0, 0.0], dtype=np.float32)
 _DEFAULT_SIGN = np.float32(-1.0)
+#: corner_tangents' implementations: bakecli_mikkfast.c (the default) and mikktspace.c.
+METHODS = ("fast", "reference")
 #: mikktspace.c numbers corners 4*f + k in C ints: the most triangles it can take.
 MAX_TRIANGLES = (2**31 - 1) // 4
 
@@ -88,7 +91,7 @@ def _degenerate_triangles(positions: np.ndarray) -> np.ndarray:
 
 def corner_tangents(
     positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray, *,
-    basis: str = "mikktspace",
+    basis: str = "mikktspace", method: str = "fast", threads: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """MikkTSpace tangent and bitangent sign for every face corner.
 
@@ -105,6 +108,10 @@ def corner_tangents(
         paired (the module docstring; bakecli/_c/README.md), as Blender's own MikkTSpace
         (``Mesh.calc_tangents``, tested with Blender 5.0.1) pairs them; the two differ
         only where mikktspace.c's edge sort leaves a twin unpaired.
+    method : "fast" (default): bakecli_mikkfast.c, threaded; "reference": mikktspace.c
+        itself. The same bits either way (the module docstring, "Method").
+    threads : worker threads of the fast method; None = the cores this process may use.
+        The result does not depend on it.
 
     Returns
     -------
@@ -141,8 +148,29 @@ def corner_tangents(
         )
     if basis not in TANGENT_BASES:
         raise ValueError(f"basis must be one of {TANGENT_BASES}, got {basis!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if n_faces > MAX_TRIANGLES:
         raise ValueError(f"MikkTSpace takes at most {MAX_TRIANGLES} triangles, got {n_faces}")
+    if threads is not None and threads < 1:
+        raise ValueError(f"threads must be at least 1, got {threads}")
+
+    pair_every_twin = int(basis == "mikktspace-blender")
+    fptr = ctypes.POINTER(ctypes.c_float)
+    if method == "fast" and n_faces > 0:
+        # every corner is written by the C code (degenerate and unreached ones too)
+        tangents = np.empty((n_faces, 3, 3), dtype=np.float32)
+        signs = np.empty((n_faces, 3), dtype=np.float32)
+        done = _library().bakecli_mikk_fast(
+            n_faces, positions.ctypes.data_as(fptr), normals.ctypes.data_as(fptr),
+            uvs.ctypes.data_as(fptr), tangents.ctypes.data_as(fptr),
+            signs.ctypes.data_as(fptr), pair_every_twin,
+            min(threads or system.available_cores(), 64))
+        if done == 1:
+            return tangents, signs
+        if done == 0:
+            raise MemoryError(f"MikkTSpace failed on {n_faces} triangles (out of memory)")
+        # 2: an input is NaN or infinite, which only the reference's own code reproduces
 
     tangents = np.tile(_DEFAULT_TANGENT, (n_faces, 3, 1))
     signs = np.full((n_faces, 3), _DEFAULT_SIGN, dtype=np.float32)
@@ -151,11 +179,10 @@ def corner_tangents(
         # C code, whose zero-size allocations may fail (NULL) on some C libraries
         return tangents, signs
 
-    fptr = ctypes.POINTER(ctypes.c_float)
     ok = _library().bakecli_mikk_tangents(
         n_faces, positions.ctypes.data_as(fptr), normals.ctypes.data_as(fptr),
         uvs.ctypes.data_as(fptr), tangents.ctypes.data_as(fptr), signs.ctypes.data_as(fptr),
-        int(basis == "mikktspace-blender"))
+        pair_every_twin)
     if not ok:  # only when out of memory, given triangles that are not all degenerate
         raise MemoryError(f"MikkTSpace failed on {n_faces} triangles (out of memory)")
     return tangents, signs
@@ -163,7 +190,7 @@ def corner_tangents(
 
 def mesh_tangents(
     vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, uvs: np.ndarray, *,
-    basis: str = "mikktspace",
+    basis: str = "mikktspace", method: str = "fast", threads: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """MikkTSpace tangents for an indexed mesh, returned per face corner.
 
@@ -176,7 +203,7 @@ def mesh_tangents(
         Unit vertex normals.
     uvs : (V, 2) float
         Vertex texture coordinates.
-    basis : "mikktspace" or "mikktspace-blender", as in :func:`corner_tangents`.
+    basis, method, threads : as in :func:`corner_tangents`.
 
     Returns
     -------
@@ -189,4 +216,4 @@ def mesh_tangents(
         raise ValueError(f"faces must have shape (F, 3), got {faces.shape}")
     return corner_tangents(
         np.asarray(vertices)[faces], np.asarray(normals)[faces], np.asarray(uvs)[faces],
-        basis=basis)
+        basis=basis, method=method, threads=threads)

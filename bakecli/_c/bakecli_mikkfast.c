@@ -38,6 +38,9 @@
  * Returns 1 on success, 0 when out of memory, 2 when an input is not finite (NaN or
  * infinite: the caller uses the reference path, whose handling of them this code does
  * not reproduce). */
+#if defined(__linux__) && !defined(_DEFAULT_SOURCE)
+#define _DEFAULT_SOURCE  /* madvise */
+#endif
 #include <float.h>
 #include <math.h>
 #include <stdint.h>
@@ -45,6 +48,9 @@
 #include <string.h>
 #ifndef _WIN32
 #include <pthread.h>
+#endif
+#ifdef __linux__
+#include <sys/mman.h>
 #endif
 
 #ifndef M_PI
@@ -55,6 +61,15 @@
 #define FM_NOINLINE __declspec(noinline)
 #else
 #define FM_NOINLINE __attribute__((noinline))
+#endif
+
+#ifdef FM_TIMING
+#include <stdio.h>
+#include <time.h>
+static double fm_now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+#define FM_MARK(name) do { double _t = fm_now(); fprintf(stderr, "  %-10s %7.1f ms\n", name, 1e3 * (_t - fm_t0)); fm_t0 = _t; } while (0)
+#else
+#define FM_MARK(name) ((void) 0)
 #endif
 
 #define FM_MAX_THREADS 64
@@ -116,6 +131,22 @@ static void run_parallel(TaskFn fn, void *ctx, int n)
 }
 
 static int64_t share_lo(int64_t total, int tid, int n) { return total * tid / n; }
+
+/* malloc, asking Linux for huge pages on a large block (where transparent huge pages are
+ * "madvise"): most of this code's time would otherwise go to faulting in 4 KiB pages */
+static void *big_alloc(size_t bytes)
+{
+	void *p = malloc(bytes ? bytes : 1);
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+	if (p != NULL && bytes >= ((size_t) 4 << 20)) {
+		const uintptr_t huge = (uintptr_t) 2 << 20;
+		const uintptr_t lo = ((uintptr_t) p + huge - 1) & ~(huge - 1);
+		const uintptr_t hi = ((uintptr_t) p + bytes) & ~(huge - 1);
+		if (hi > lo) madvise((void *) lo, hi - lo, MADV_HUGEPAGE);
+	}
+#endif
+	return p;
+}
 
 /* ---- the state of one call ---- */
 
@@ -239,113 +270,160 @@ static uint64_t vertex_hash(const Ctx *c, int a)
 	return h ^ (h >> 29);
 }
 
-/* The leaf of MergeVertsFast: each corner takes the representative of the first earlier
- * corner (in the leaf's order) with equal position, normal and uv. Large leaves (many
- * corners on one position) find it through a hash table: the same first match. */
-static int weld_leaf(Ctx *c, const TmpVert *tmp, int L, int R)
+/* One cell's welding state. A cell's corners are entries 0..E-1 (cell order); `cls[e]`
+ * is the first entry of e's class (equal position, normal and uv: == on finite floats,
+ * so -0.0 = 0.0), `shared[e]` whether the class has more members, `first[e0]` the
+ * corner that represents class e0 (the first in the order MergeVertsFast's partitions
+ * leave), -1 until found. */
+typedef struct {
+	const int *entry;
+	int *cls, *first, *slot;
+	unsigned char *shared;
+	int slots;
+} Cell;
+
+typedef struct { float mn[3], mx[3]; int shared; } Box;
+
+static void box_start(Box *b) { b->shared = -1; }
+static void box_add(Box *b, const TmpVert *t, int shared)
 {
-	const int count = R - L + 1;
+	const float v[3] = {t->x, t->y, t->z};
+	int k;
+	if (b->shared < 0) {
+		for (k = 0; k < 3; k++) b->mn[k] = b->mx[k] = v[k];
+		b->shared = 0;
+	} else for (k = 0; k < 3; k++) {
+		if (b->mn[k] > v[k]) b->mn[k] = v[k];
+		if (b->mx[k] < v[k]) b->mx[k] = v[k];
+	}
+	b->shared += shared;
+}
+
+/* The leaf of MergeVertsFast: each corner takes the representative of the first corner of
+ * its class in the leaf's order (a class never spans two leaves: equal positions always
+ * fall on one side of a partition). */
+static void weld_leaf(Ctx *c, Cell *cell, const TmpVert *tmp, int L, int R)
+{
 	int l;
-	if (count <= 48) {
-		for (l = L; l <= R; l++) {
-			const int i = tmp[l].index;
-			int l2;
-			for (l2 = L; l2 < l; l2++)
-				if (same_vertex(c, i, tmp[l2].index)) { c->rep[i] = c->rep[tmp[l2].index]; break; }
+	for (l = L; l <= R; l++) {
+		const int e = tmp[l].index;
+		if (cell->shared[e]) {
+			const int e0 = cell->cls[e], corner = cell->entry[e];
+			if (cell->first[e0] < 0) cell->first[e0] = corner;
+			c->rep[corner] = cell->first[e0];
 		}
-		return 1;
-	} else {
-		int size = 64, *slot;
-		while (size < 2 * count) size *= 2;
-		slot = (int *) malloc(sizeof(int) * size);
-		if (slot == NULL) return 0;
-		for (l = 0; l < size; l++) slot[l] = -1;
-		for (l = L; l <= R; l++) {
-			const int i = tmp[l].index;
-			int h = (int) (vertex_hash(c, i) & (uint64_t) (size - 1));
-			while (slot[h] >= 0 && !same_vertex(c, i, slot[h])) h = (h + 1) & (size - 1);
-			if (slot[h] >= 0) c->rep[i] = c->rep[slot[h]];
-			else slot[h] = i;
-		}
-		free(slot);
-		return 1;
 	}
 }
 
-/* MergeVertsFast, the same partitions */
-static int merge_verts(Ctx *c, TmpVert *tmp, const int iL_in, const int iR_in)
+/* MergeVertsFast: the same partitions, in the same order. The bounding box of a part
+ * (min and max per axis; which of -0.0 and 0.0 a tie keeps changes no comparison) is
+ * gathered while its parent is partitioned, and a part with no corner of a shared class
+ * is not partitioned further (nothing in it welds, and its order matters nowhere else). */
+static void merge_verts(Ctx *c, Cell *cell, TmpVert *tmp, const int iL_in, const int iR_in, const Box *box)
 {
-	int l, channel = 0;
-	float mn[3], mx[3], dx, dy, dz, fSep, lo, hi;
-	mn[0] = mx[0] = tmp[iL_in].x; mn[1] = mx[1] = tmp[iL_in].y; mn[2] = mx[2] = tmp[iL_in].z;
-	for (l = iL_in + 1; l <= iR_in; l++) {
-		const float v[3] = {tmp[l].x, tmp[l].y, tmp[l].z};
-		int k;
-		for (k = 0; k < 3; k++) {
-			if (mn[k] > v[k]) mn[k] = v[k];
-			if (mx[k] < v[k]) mx[k] = v[k];
-		}
-	}
-	dx = mx[0] - mn[0]; dy = mx[1] - mn[1]; dz = mx[2] - mn[2];
+	int channel = 0;
+	float dx, dy, dz, fSep, lo, hi;
+	Box left, right;
+	dx = box->mx[0] - box->mn[0]; dy = box->mx[1] - box->mn[1]; dz = box->mx[2] - box->mn[2];
 	if (dy > dx && dy > dz) channel = 1;
 	else if (dz > dx) channel = 2;
-	lo = mn[channel]; hi = mx[channel];
+	lo = box->mn[channel]; hi = box->mx[channel];
 	fSep = 0.5f * (hi + lo);
-	if (!isfinite(fSep)) return 1;  /* the reference stops here too */
-	if (fSep >= hi || fSep <= lo) return weld_leaf(c, tmp, iL_in, iR_in);
+	if (!isfinite(fSep)) return;  /* the reference stops here too */
+	if (fSep >= hi || fSep <= lo) { weld_leaf(c, cell, tmp, iL_in, iR_in); return; }
+	box_start(&left); box_start(&right);
 	{
 		int iL = iL_in, iR = iR_in;
 #define FM_VAL(e) (channel == 0 ? tmp[e].x : (channel == 1 ? tmp[e].y : tmp[e].z))
+#define FM_SH(e) ((int) cell->shared[tmp[e].index])
 		while (iL < iR) {
-			int left = 0, right = 0;
-			while (!left && iL < iR) {
-				left = !(FM_VAL(iL) < fSep);
-				if (!left) ++iL;
+			int ready_l = 0, ready_r = 0;
+			while (!ready_l && iL < iR) {
+				ready_l = !(FM_VAL(iL) < fSep);
+				if (!ready_l) { box_add(&left, &tmp[iL], FM_SH(iL)); ++iL; }
 			}
-			while (!right && iL < iR) {
-				right = FM_VAL(iR) < fSep;
-				if (!right) --iR;
+			while (!ready_r && iL < iR) {
+				ready_r = FM_VAL(iR) < fSep;
+				if (!ready_r) { box_add(&right, &tmp[iR], FM_SH(iR)); --iR; }
 			}
-			if (left && right) {
+			if (ready_l && ready_r) {
 				const TmpVert s = tmp[iL];
 				tmp[iL] = tmp[iR]; tmp[iR] = s;
+				box_add(&left, &tmp[iL], FM_SH(iL)); box_add(&right, &tmp[iR], FM_SH(iR));
 				++iL; --iR;
 			}
 		}
-		if (iL == iR) {
-			if (FM_VAL(iR) < fSep) ++iL;
-			else --iR;
+		if (iL == iR) {  /* the one entry no scan placed */
+			if (FM_VAL(iR) < fSep) { box_add(&left, &tmp[iR], FM_SH(iR)); ++iL; }
+			else { box_add(&right, &tmp[iR], FM_SH(iR)); --iR; }
 		}
 #undef FM_VAL
-		if (iL_in < iR && !merge_verts(c, tmp, iL_in, iR)) return 0;
-		if (iL < iR_in && !merge_verts(c, tmp, iL, iR_in)) return 0;
+#undef FM_SH
+		if (iL_in < iR && left.shared > 0) merge_verts(c, cell, tmp, iL_in, iR, &left);
+		if (iL < iR_in && right.shared > 0) merge_verts(c, cell, tmp, iL, iR_in, &right);
 	}
-	return 1;
+}
+
+/* classes of a cell's entries through a hash table; returns whether any is shared */
+static int cell_classes(const Ctx *c, Cell *cell, int entries)
+{
+	const int mask = cell->slots - 1;
+	int e, any = 0;
+	for (e = 0; e < cell->slots; e++) cell->slot[e] = -1;
+	for (e = 0; e < entries; e++) {
+		const int corner = cell->entry[e];
+		int h = (int) (vertex_hash(c, corner) & (uint64_t) mask);
+		cell->shared[e] = 0;
+		while (cell->slot[h] >= 0 && !same_vertex(c, corner, cell->entry[cell->slot[h]])) h = (h + 1) & mask;
+		if (cell->slot[h] >= 0) {
+			const int e0 = cell->slot[h];
+			cell->cls[e] = e0;
+			cell->shared[e] = cell->shared[e0] = 1;
+			any = 1;
+		} else {
+			cell->slot[h] = e;
+			cell->cls[e] = e;
+		}
+	}
+	return any;
 }
 
 static void task_weld(void *vctx, int tid, int n)
 {
 	Ctx *c = (Ctx *) vctx;
-	int k, most = 0;
+	int k, most = 0, slots = 64;
 	TmpVert *tmp;
+	Cell cell;
 	(void) n;
 	for (k = c->cell_split[tid]; k < c->cell_split[tid + 1]; k++)
 		if (most < c->cell_start[k + 1] - c->cell_start[k]) most = c->cell_start[k + 1] - c->cell_start[k];
 	if (most < 2) return;
+	while (slots < 2 * most) slots *= 2;
 	tmp = (TmpVert *) malloc(sizeof(TmpVert) * most);
-	if (tmp == NULL) { c->failed[tid] = 1; return; }
-	for (k = c->cell_split[tid]; k < c->cell_split[tid + 1]; k++) {
-		const int *cell = c->table + c->cell_start[k];
+	cell.cls = (int *) malloc(sizeof(int) * most);
+	cell.first = (int *) malloc(sizeof(int) * most);
+	cell.slot = (int *) malloc(sizeof(int) * slots);
+	cell.shared = (unsigned char *) malloc(most);
+	if (!tmp || !cell.cls || !cell.first || !cell.slot || !cell.shared) c->failed[tid] = 1;
+	else for (k = c->cell_split[tid]; k < c->cell_split[tid + 1]; k++) {
 		const int entries = c->cell_start[k + 1] - c->cell_start[k];
+		Box box;
 		int e;
 		if (entries < 2) continue;
+		cell.entry = c->table + c->cell_start[k];
+		cell.slots = 64;
+		while (cell.slots < 2 * entries) cell.slots *= 2;
+		if (!cell_classes(c, &cell, entries)) continue;  /* nothing welds in this cell */
+		box_start(&box);
 		for (e = 0; e < entries; e++) {
-			const float *p = c->pos + 3 * (int64_t) cell[e];
-			tmp[e].x = p[0]; tmp[e].y = p[1]; tmp[e].z = p[2]; tmp[e].index = cell[e];
+			const float *p = c->pos + 3 * (int64_t) cell.entry[e];
+			tmp[e].x = p[0]; tmp[e].y = p[1]; tmp[e].z = p[2]; tmp[e].index = e;
+			cell.first[e] = -1;
+			box_add(&box, &tmp[e], cell.shared[e]);
 		}
-		if (!merge_verts(c, tmp, 0, entries - 1)) { c->failed[tid] = 1; break; }
+		merge_verts(c, &cell, tmp, 0, entries - 1, &box);
 	}
-	free(tmp);
+	free(tmp); free(cell.cls); free(cell.first); free(cell.slot); free(cell.shared);
 }
 
 /* ---- triangles ---- */
@@ -607,7 +685,7 @@ static void replay_quicksort(KeyEdge *a, int iLeft, int iRight, unsigned int see
 static int pair_last_run(Ctx *c)
 {
 	const int64_t m = 3 * (int64_t) c->good;
-	KeyEdge *a = (KeyEdge *) malloc(sizeof(KeyEdge) * (size_t) m);
+	KeyEdge *a = (KeyEdge *) big_alloc(sizeof(KeyEdge) * (size_t) m);
 	Edge *e;
 	int64_t i;
 	int count = 0, s, j;
@@ -668,17 +746,19 @@ static V3 project(const V3 n, const float *w)
 	return r;
 }
 
-/* EvalTspace's vOs (the only part the output needs) over triangles in ascending order */
-static V3 eval_tspace(const Ctx *c, const int *faces, int count, int v, const V3 n)
+/* EvalTspace's vOs (the only part the output needs) over members idx[0..count-1] of a
+ * group (positions in s->members, in ascending triangle order), their projected vOs
+ * already in s->proj */
+static V3 eval_tspace(const Ctx *c, const Scratch *s, const int *idx, int count, int v, const V3 n)
 {
 	V3 res = {0.0f, 0.0f, 0.0f};
 	int i;
 	for (i = 0; i < count; i++) {
-		const int f = faces[i];
+		const int f = s->members[idx[i]];
 		if ((c->flag[f] & FM_GWA) == 0) {
 			const int k = corner_of(c, f, v);
 			const int *tv = c->tv + 3 * (int64_t) f;
-			const V3 vOs = project(n, c->tri + 6 * (int64_t) f);
+			const V3 vOs = v3_at(s->proj + 6 * (int64_t) idx[i]);
 			const V3 p0 = v3_at(c->pos + 3 * (int64_t) tv[k > 0 ? k - 1 : 2]);
 			const V3 p1 = v3_at(c->pos + 3 * (int64_t) tv[k]);
 			const V3 p2 = v3_at(c->pos + 3 * (int64_t) tv[k < 2 ? k + 1 : 0]);
@@ -695,22 +775,42 @@ static V3 eval_tspace(const Ctx *c, const int *faces, int count, int v, const V3
 	return res;
 }
 
-static int cmp_int(const void *a, const void *b)
+/* member positions idx[0..count-1] in ascending order of their triangles (distinct) */
+static void sort_by_triangle(const int *members, int *idx, int count)
 {
-	const int x = *(const int *) a, y = *(const int *) b;
-	return (x > y) - (x < y);
-}
-
-static void sort_ints(int *a, int count)
-{
+	int i, j;
 	if (count <= 32) {
-		int i, j;
 		for (i = 1; i < count; i++) {
-			const int x = a[i];
-			for (j = i; j > 0 && a[j - 1] > x; j--) a[j] = a[j - 1];
-			a[j] = x;
+			const int x = idx[i];
+			for (j = i; j > 0 && members[idx[j - 1]] > members[x]; j--) idx[j] = idx[j - 1];
+			idx[j] = x;
 		}
-	} else qsort(a, (size_t) count, sizeof(int), cmp_int);
+	} else {  /* a heap sort: no recursion, no comparator context needed */
+		int end;
+#define FM_KEY(q) members[idx[q]]
+		for (i = count / 2 - 1; i >= 0; i--) {
+			int r = i;
+			for (;;) {
+				int ch = 2 * r + 1;
+				if (ch >= count) break;
+				if (ch + 1 < count && FM_KEY(ch + 1) > FM_KEY(ch)) ch++;
+				if (FM_KEY(r) >= FM_KEY(ch)) break;
+				j = idx[r]; idx[r] = idx[ch]; idx[ch] = j; r = ch;
+			}
+		}
+		for (end = count - 1; end > 0; end--) {
+			int r = 0;
+			j = idx[0]; idx[0] = idx[end]; idx[end] = j;
+			for (;;) {
+				int ch = 2 * r + 1;
+				if (ch >= end) break;
+				if (ch + 1 < end && FM_KEY(ch + 1) > FM_KEY(ch)) ch++;
+				if (FM_KEY(r) >= FM_KEY(ch)) break;
+				j = idx[r]; idx[r] = idx[ch]; idx[ch] = j; r = ch;
+			}
+		}
+#undef FM_KEY
+	}
 }
 
 static void write_corner(Ctx *c, int g, int k, const V3 t, int orient)
@@ -740,17 +840,21 @@ static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
 	int a, b, all = 1;
 	for (a = 0; a < count; a++) {
 		const int f = s->members[a];
-		const V3 os = project(n, c->tri + 6 * (int64_t) f), ot = project(n, c->tri + 6 * (int64_t) f + 3);
+		const V3 os = project(n, c->tri + 6 * (int64_t) f);
 		float *p = s->proj + 6 * (int64_t) a;
-		p[0] = os.x; p[1] = os.y; p[2] = os.z; p[3] = ot.x; p[4] = ot.y; p[5] = ot.z;
+		p[0] = os.x; p[1] = os.y; p[2] = os.z;
+		if (count > 1) {  /* vOt only enters the subgroup test */
+			const V3 ot = project(n, c->tri + 6 * (int64_t) f + 3);
+			p[3] = ot.x; p[4] = ot.y; p[5] = ot.z;
+		}
 	}
 	for (a = 0; a < count && all; a++)
 		for (b = a + 1; b < count && all; b++) all = same_subgroup(c, s, a, b);
 	if (all) {  /* every member's subgroup is the whole group */
 		V3 t;
-		memcpy(s->sorted, s->members, sizeof(int) * count);
-		sort_ints(s->sorted, count);
-		t = eval_tspace(c, s->sorted, count, v, n);
+		for (a = 0; a < count; a++) s->sorted[a] = a;
+		sort_by_triangle(s->members, s->sorted, count);
+		t = eval_tspace(c, s, s->sorted, count, v, n);
 		for (a = 0; a < count; a++) write_corner(c, s->members[a], corner_of(c, s->members[a], v), t, orient);
 		return;
 	}
@@ -758,9 +862,9 @@ static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
 		int m = 0;
 		V3 t;
 		for (b = 0; b < count; b++)
-			if (same_subgroup(c, s, a, b)) s->subset[m++] = s->members[b];
-		sort_ints(s->subset, m);
-		t = eval_tspace(c, s->subset, m, v, n);
+			if (same_subgroup(c, s, a, b)) s->subset[m++] = b;
+		sort_by_triangle(s->members, s->subset, m);
+		t = eval_tspace(c, s, s->subset, m, v, n);
 		write_corner(c, s->members[a], corner_of(c, s->members[a], v), t, orient);
 	}
 }
@@ -939,6 +1043,9 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 {
 	Ctx c;
 	int t, k, ok = 0;
+#ifdef FM_TIMING
+	double fm_t0 = fm_now();
+#endif
 	if (faces <= 0) return 1;
 	memset(&c, 0, sizeof(c));
 	if (threads < 1) threads = 1;
@@ -952,6 +1059,7 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 
 	/* weld */
 	run_parallel(task_bbox, &c, threads);
+	FM_MARK("bbox");
 	if (any_failed(&c)) return 2;
 	{
 		float mn[3], mx[3];
@@ -969,12 +1077,13 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 		if (dim.y > dim.x && dim.y > dim.z) { c.channel = 1; c.fmin = mn[1]; c.fmax = mx[1]; }
 		else if (dim.z > dim.x) { c.channel = 2; c.fmin = mn[2]; c.fmax = mx[2]; }
 	}
-	c.cell = (unsigned short *) malloc(sizeof(unsigned short) * (size_t) c.corners);
+	c.cell = (unsigned short *) big_alloc(sizeof(unsigned short) * (size_t) c.corners);
 	c.cell_count = (int *) malloc(sizeof(int) * FM_CELLS * (size_t) threads);
-	c.table = (int *) malloc(sizeof(int) * (size_t) c.corners);
-	c.rep = (int *) malloc(sizeof(int) * (size_t) c.corners);
+	c.table = (int *) big_alloc(sizeof(int) * (size_t) c.corners);
+	c.rep = (int *) big_alloc(sizeof(int) * (size_t) c.corners);
 	if (!c.cell || !c.cell_count || !c.table || !c.rep) goto done;
 	run_parallel(task_cells, &c, threads);
+	FM_MARK("cells");
 	{
 		int at = 0;
 		for (k = 0; k < FM_CELLS; k++) {
@@ -988,31 +1097,35 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 		c.cell_start[FM_CELLS] = at;
 	}
 	run_parallel(task_scatter, &c, threads);
+	FM_MARK("scatter");
 	free(c.cell); c.cell = NULL;
 	balanced_split(c.cell_start, FM_CELLS, threads, c.cell_split);
 	run_parallel(task_weld, &c, threads);
+	FM_MARK("weld");
 	free(c.table); c.table = NULL;
 	if (any_failed(&c)) goto done;
 
 	/* triangles */
 	c.good_count = (int *) malloc(sizeof(int) * (size_t) threads);
-	c.good_of_face = (int *) malloc(sizeof(int) * (size_t) faces);
+	c.good_of_face = (int *) big_alloc(sizeof(int) * (size_t) faces);
 	if (!c.good_count || !c.good_of_face) goto done;
 	run_parallel(task_count_good, &c, threads);
+	FM_MARK("good");
 	for (t = 0; t < threads; t++) c.good += c.good_count[t];
 	c.degenerate = faces - c.good;
-	c.face_of_good = (int *) malloc(sizeof(int) * (size_t) (c.good + 1));
-	c.tv = (int *) malloc(sizeof(int) * 3 * (size_t) (c.good + 1));
-	c.tri = (float *) malloc(sizeof(float) * 6 * (size_t) (c.good + 1));
-	c.flag = (unsigned char *) malloc((size_t) (c.good + 1));
-	c.neighbor = (int *) malloc(sizeof(int) * 3 * (size_t) (c.good + 1));
-	c.assigned = (int *) malloc(sizeof(int) * 3 * (size_t) (c.good + 1));
-	c.fan_start = (int *) malloc(sizeof(int) * ((size_t) c.corners + 1));
-	c.fan = (int *) malloc(sizeof(int) * 3 * (size_t) (c.good + 1));
-	c.dirty = (unsigned char *) calloc((size_t) c.corners, 1);
+	c.face_of_good = (int *) big_alloc(sizeof(int) * (size_t) (c.good + 1));
+	c.tv = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.tri = (float *) big_alloc(sizeof(float) * 6 * (size_t) (c.good + 1));
+	c.flag = (unsigned char *) big_alloc((size_t) (c.good + 1));
+	c.neighbor = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.assigned = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.fan_start = (int *) big_alloc(sizeof(int) * ((size_t) c.corners + 1));
+	c.fan = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.dirty = (unsigned char *) big_alloc((size_t) c.corners);
 	if (!c.face_of_good || !c.tv || !c.tri || !c.flag || !c.neighbor || !c.assigned
 	    || !c.fan_start || !c.fan || !c.dirty) goto done;
 	run_parallel(task_triangles, &c, threads);
+	FM_MARK("tris");
 	c.last_key = -1;
 	for (t = 0; t < threads; t++) {
 		c.gwa += c.part_gwa[t];
@@ -1021,6 +1134,7 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 
 	/* fans */
 	run_parallel(task_fan_count, &c, threads);
+	FM_MARK("fancount");
 	for (t = 0; t < threads; t++) {  /* prefix sums, range after range */
 		const int lo = (int) share_lo(c.corners, t, threads), hi = (int) share_lo(c.corners, t + 1, threads);
 		int i, at = t == 0 ? 0 : c.fan_start[lo];
@@ -1028,6 +1142,7 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 	}
 	c.fan_start[0] = 0;
 	run_parallel(task_fan_place, &c, threads);
+	FM_MARK("fanplace");
 	if (any_failed(&c)) goto done;
 	for (t = 0; t < threads; t++) if (c.max_fan < c.part_max_fan[t]) c.max_fan = c.part_max_fan[t];
 	balanced_split(c.fan_start, c.corners, threads, c.id_split);
@@ -1035,15 +1150,20 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 	/* pairing, groups, frames */
 	if (c.good > 0) {
 		run_parallel(task_pair, &c, threads);
+		FM_MARK("pair");
 		if (any_failed(&c)) goto done;
 		if (!c.pair_every_twin && !pair_last_run(&c)) goto done;
+		FM_MARK("lastrun");
 		run_parallel(task_groups, &c, threads);
+		FM_MARK("groups");
 		if (any_failed(&c)) goto done;
 		if (c.gwa && !dirty_groups(&c)) goto done;
 	}
 	run_parallel(task_degenerate, &c, threads);
+	FM_MARK("degen");
 	ok = 1;
 done:
 	free_ctx(&c);
+	FM_MARK("free");
 	return ok;
 }

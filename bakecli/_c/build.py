@@ -30,7 +30,8 @@ HERE = Path(__file__).resolve().parent
 #: Each library's sources (compiled in this order), headers (inputs of its key too),
 #: file stem and the macro that carries its key into `source_key`'s function.
 LIBRARIES = {
-    "mikktspace": (("mikktspace.c", "bakecli_mikk.c", "bakecli_obj.c", "bakecli_weld.c"),
+    "mikktspace": (("mikktspace.c", "bakecli_mikk.c", "bakecli_mikkfast.c", "bakecli_obj.c",
+                    "bakecli_weld.c"),
                    ("mikktspace.h",), "_mikktspace", "BAKECLI_MIKK_KEY"),
     "fbx": (("ufbx/ufbx.c", "bakecli_fbx.c"), ("ufbx/ufbx.h",), "_fbx", "BAKECLI_FBX_KEY"),
 }
@@ -71,7 +72,7 @@ def extension_kwargs(library: str = "mikktspace") -> dict:
         "define_macros": [(macro, f'"{source_key(library)}"'),
                           *((name, None) for name in DEFINES[library])],
         "extra_compile_args": list(MSVC_FLAGS if msvc else CFLAGS),
-        "libraries": [] if msvc else ["m"],
+        "libraries": [] if msvc else ["m", "pthread"],
     }
 
 
@@ -103,7 +104,7 @@ def compile_library(target: Path, library: str = "mikktspace") -> None:
     tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
     cmd = [compiler, *CFLAGS, "-fPIC", "-shared", f'-D{macro}="{source_key(library)}"',
            *(f"-D{name}" for name in DEFINES[library]), "-o", str(tmp),
-           *(str(HERE / name) for name in sources), "-lm"]
+           *(str(HERE / name) for name in sources), "-lm", "-lpthread"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         tmp.unlink(missing_ok=True)

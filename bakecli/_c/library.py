@@ -84,6 +84,10 @@ def open_library(path: Path) -> ctypes.CDLL:
     lib.bakecli_mikk_tangents.argtypes = [ctypes.c_int, fptr, fptr, fptr, fptr, fptr,
                                           ctypes.c_int]
     lib.bakecli_mikk_tangents.restype = ctypes.c_int
+    if hasattr(lib, "bakecli_mikk_fast"):  # an older build (another key) has none
+        lib.bakecli_mikk_fast.argtypes = [ctypes.c_int, fptr, fptr, fptr, fptr, fptr,
+                                          ctypes.c_int, ctypes.c_int]
+        lib.bakecli_mikk_fast.restype = ctypes.c_int
     if hasattr(lib, "bakecli_weld"):  # an older build (another key) has none
         lib.bakecli_weld.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64,
                                      ctypes.c_void_p, ctypes.c_void_p]
