@@ -86,14 +86,16 @@ def test_five_triangles_weld_ids_and_the_unpaired_edge():
     assert nb[0, 0] == 3 and nb[3, 1] == 0  # A-B between ABC and GBA pairs as usual
 
 
-def _fuzz_mesh(rng: np.random.Generator):
+def _fuzz_mesh(rng: np.random.Generator, n_pos: int | None = None, n_tri: int | None = None):
     """A small nasty triangle list: a few shared positions (fans, non-manifold edges,
     duplicate and flipped triangles, degenerate ones), normals smooth or split, UVs with
-    seams, mirrored islands and zero-area triangles, at a random scale."""
-    n_pos = int(rng.integers(4, 14))
-    grid = rng.integers(-3, 4, size=(n_pos, 3)).astype(np.float64)  # coincidences happen
+    seams, mirrored islands and zero-area triangles, at a random scale. `n_pos` and
+    `n_tri` (default: 4-13 positions, 3-39 triangles, drawn) make larger ones."""
+    n_pos = int(rng.integers(4, 14)) if n_pos is None else n_pos
+    half = max(3, round(n_pos ** (1 / 3) / 2))  # a grid with about n_pos points
+    grid = rng.integers(-half, half + 1, size=(n_pos, 3)).astype(np.float64)
     pos = grid + rng.choice([0.0, 0.25], size=grid.shape) * rng.random(grid.shape)
-    n_tri = int(rng.integers(3, 40))
+    n_tri = int(rng.integers(3, 40)) if n_tri is None else n_tri
     faces = np.array([rng.choice(n_pos, 3, replace=False) for _ in range(n_tri)])
     if rng.random() < 0.3:  # duplicate and flipped copies of some triangles
         dup = faces[rng.choice(n_tri, size=max(1, n_tri // 4))]
