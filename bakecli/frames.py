@@ -99,7 +99,7 @@ def with_normals(mesh: MeshArrays) -> MeshArrays:
 
 def low_frames(mesh: MeshArrays, *, cage: MeshArrays | None = None,
                ray_normals: str = "mesh", tangents: bool = True,
-               basis: str = "mikktspace") -> LowFrames:
+               basis: str = "mikktspace", threads: int | None = None) -> LowFrames:
     """The per-corner frames of `mesh`, the low-poly as baked (same faces, same corner
     order).
 
@@ -110,6 +110,7 @@ def low_frames(mesh: MeshArrays, *, cage: MeshArrays | None = None,
     ray_normals : --ray-normals: "mesh", "averaged" or "hybrid".
     tangents : build the MikkTSpace frames (needs UVs: `InputError` without them).
     basis : "mikktspace" or "mikktspace-blender" (`tangents.corner_tangents`).
+    threads : MikkTSpace's worker threads (`tangents.corner_tangents`); None = all cores.
     """
     normals = shading_normals(mesh)
     ray_n = ray_normals_of(mesh.positions, mesh.uvs, normals, ray_normals)
@@ -128,17 +129,18 @@ def low_frames(mesh: MeshArrays, *, cage: MeshArrays | None = None,
                 f"vertices and {len(cage.faces)} faces", cage.path or None)
         frames.cage = cage.positions[f].astype(np.float32)
     if tangents:
-        frames.tangent, frames.sign, frames.bitangent = corner_frames(mesh, frames.normal,
-                                                                       basis)
+        frames.tangent, frames.sign, frames.bitangent = corner_frames(
+            mesh, frames.normal, basis, threads)
     return frames
 
 
-def corner_frames(mesh: MeshArrays, n: np.ndarray, basis: str
+def corner_frames(mesh: MeshArrays, n: np.ndarray, basis: str, threads: int | None = None
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(tangent, sign, bitangent) of every corner of `mesh`, for its (F, 3, 3) float32
-    corner normals `n`: MikkTSpace tangents (`tangents.corner_tangents`) with sliver
-    triangles repaired (`_repair_tangents`); the low-poly's frames, and the high-poly's
-    for its normal map (hightextures.py)."""
+    corner normals `n`: MikkTSpace tangents (`tangents.corner_tangents`, on `threads`
+    worker threads, None = all cores) with sliver triangles repaired
+    (`_repair_tangents`); the low-poly's frames, and the high-poly's for its normal map
+    (hightextures.py)."""
     if mesh.uvs is None:
         raise InputError("low-poly has no UVs: a tangent frame needs them",
                          mesh.path or None)
@@ -146,7 +148,8 @@ def corner_frames(mesh: MeshArrays, n: np.ndarray, basis: str
 
     f = mesh.faces
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # repaired below
-        t, s = corner_tangents(mesh.positions[f], n, mesh.uvs[f], basis=basis)
+        t, s = corner_tangents(mesh.positions[f], n, mesh.uvs[f], basis=basis,
+                               threads=threads)
     tangent = _repair_tangents(np.ascontiguousarray(t, np.float32), n)
     sign = np.ascontiguousarray(s, np.float32)[..., None]
     bitangent = (np.cross(n, tangent) * sign).astype(np.float32)

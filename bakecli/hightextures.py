@@ -127,7 +127,7 @@ def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
           np.zeros((len(high.faces), 3, 2), np.float32))  # the same at every UV
     tangent = np.zeros((1, 3, 4), np.float32)
     if normal is not None:
-        tangent = _high_tangents(high, high_normals, settings.tangent_basis)
+        tangent = _high_tangents(high, high_normals, settings.tangent_basis, settings.threads)
     records: dict[str, dict[str, Any]] = {}
     if color is not None:
         records["texture"] = {"texture_source": color.names,
@@ -382,11 +382,13 @@ def load_normal_texture(path: Path, name: str, scale: float, y_down: bool) -> np
     return n
 
 
-def _high_tangents(high: MeshArrays, high_normals: np.ndarray, basis: str) -> np.ndarray:
+def _high_tangents(high: MeshArrays, high_normals: np.ndarray, basis: str,
+                   threads: int | None = None) -> np.ndarray:
     """(F, 3, 4) float32 the high-poly's MikkTSpace tangent and sign per corner, from
-    its UVs and the bake's corner normals `high_normals` (`frames.corner_frames`)."""
+    its UVs and the bake's corner normals `high_normals` (`frames.corner_frames`, on
+    `threads` worker threads; None = all cores)."""
     from .frames import corner_frames
 
     tangent, sign, _ = corner_frames(high, np.ascontiguousarray(high_normals, np.float32),
-                                     basis)
+                                     basis, threads)
     return np.ascontiguousarray(np.concatenate([tangent, sign], axis=2), np.float32)

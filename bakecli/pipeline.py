@@ -146,7 +146,7 @@ def bake(
     low_mesh = with_normals(low_mesh)
     frames = low_frames(low_mesh, cage=cage_mesh, ray_normals=settings.ray_normals,
                         tangents=plan.needs_tangents or settings.export_tangents,
-                        basis=plan.frame.tangent_basis)
+                        basis=plan.frame.tangent_basis, threads=settings.threads)
     t0 = lap("frames", t0)
 
     # 5. the high-poly's scenes (built once, for every UV tile), its attributes the hits

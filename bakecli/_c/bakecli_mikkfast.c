@@ -77,6 +77,7 @@ static double fm_now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &
 #define FM_SORT_SEED 39871946u
 #define FM_ORIENT 8
 #define FM_GWA 4
+#define FM_CORNER 7  /* floats per good corner in Ctx.corner */
 
 /* ---- vector helpers: mikktspace.c's, the same operations in the same order ---- */
 
@@ -171,7 +172,7 @@ typedef struct {
 	int *good_count;  /* [threads] */
 	int *good_of_face, *face_of_good, good, degenerate, gwa, last_key;
 	int *tv;          /* welded ids of good triangle corners, 3 per good triangle */
-	float *tri;       /* vOs, vOt per good triangle */
+	float *corner;    /* per good corner 3*g + k: projected vOs, vOt, angle (FM_CORNER) */
 	unsigned char *flag;
 	int part_gwa[FM_MAX_THREADS], part_last[FM_MAX_THREADS];
 	/* fans: for each welded id, its good corners 3*g + k in ascending order */
@@ -284,20 +285,23 @@ typedef struct {
 
 typedef struct { float mn[3], mx[3]; int shared; } Box;
 
-static void box_start(Box *b) { b->shared = -1; }
-static void box_add(Box *b, const TmpVert *t, int shared)
+/* an empty box: the first point added replaces both bounds (inputs are finite) */
+static void box_start(Box *b)
 {
-	const float v[3] = {t->x, t->y, t->z};
-	int k;
-	if (b->shared < 0) {
-		for (k = 0; k < 3; k++) b->mn[k] = b->mx[k] = v[k];
-		b->shared = 0;
-	} else for (k = 0; k < 3; k++) {
-		if (b->mn[k] > v[k]) b->mn[k] = v[k];
-		if (b->mx[k] < v[k]) b->mx[k] = v[k];
-	}
-	b->shared += shared;
+	b->mn[0] = b->mn[1] = b->mn[2] = INFINITY;
+	b->mx[0] = b->mx[1] = b->mx[2] = -INFINITY;
+	b->shared = 0;
 }
+
+#define FM_BOX_ADD(b, t, sh) do { \
+	const float bx_ = (t).x, by_ = (t).y, bz_ = (t).z; \
+	if ((b).mn[0] > bx_) (b).mn[0] = bx_; \
+	if ((b).mx[0] < bx_) (b).mx[0] = bx_; \
+	if ((b).mn[1] > by_) (b).mn[1] = by_; \
+	if ((b).mx[1] < by_) (b).mx[1] = by_; \
+	if ((b).mn[2] > bz_) (b).mn[2] = bz_; \
+	if ((b).mx[2] < bz_) (b).mx[2] = bz_; \
+	(b).shared += (sh); } while (0)
 
 /* The leaf of MergeVertsFast: each corner takes the representative of the first corner of
  * its class in the leaf's order (a class never spans two leaves: equal positions always
@@ -340,22 +344,22 @@ static void merge_verts(Ctx *c, Cell *cell, TmpVert *tmp, const int iL_in, const
 			int ready_l = 0, ready_r = 0;
 			while (!ready_l && iL < iR) {
 				ready_l = !(FM_VAL(iL) < fSep);
-				if (!ready_l) { box_add(&left, &tmp[iL], FM_SH(iL)); ++iL; }
+				if (!ready_l) { FM_BOX_ADD(left, tmp[iL], FM_SH(iL)); ++iL; }
 			}
 			while (!ready_r && iL < iR) {
 				ready_r = FM_VAL(iR) < fSep;
-				if (!ready_r) { box_add(&right, &tmp[iR], FM_SH(iR)); --iR; }
+				if (!ready_r) { FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); --iR; }
 			}
 			if (ready_l && ready_r) {
 				const TmpVert s = tmp[iL];
 				tmp[iL] = tmp[iR]; tmp[iR] = s;
-				box_add(&left, &tmp[iL], FM_SH(iL)); box_add(&right, &tmp[iR], FM_SH(iR));
+				FM_BOX_ADD(left, tmp[iL], FM_SH(iL)); FM_BOX_ADD(right, tmp[iR], FM_SH(iR));
 				++iL; --iR;
 			}
 		}
 		if (iL == iR) {  /* the one entry no scan placed */
-			if (FM_VAL(iR) < fSep) { box_add(&left, &tmp[iR], FM_SH(iR)); ++iL; }
-			else { box_add(&right, &tmp[iR], FM_SH(iR)); --iR; }
+			if (FM_VAL(iR) < fSep) { FM_BOX_ADD(left, tmp[iR], FM_SH(iR)); ++iL; }
+			else { FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); --iR; }
 		}
 #undef FM_VAL
 #undef FM_SH
@@ -419,7 +423,7 @@ static void task_weld(void *vctx, int tid, int n)
 			const float *p = c->pos + 3 * (int64_t) cell.entry[e];
 			tmp[e].x = p[0]; tmp[e].y = p[1]; tmp[e].z = p[2]; tmp[e].index = e;
 			cell.first[e] = -1;
-			box_add(&box, &tmp[e], cell.shared[e]);
+			FM_BOX_ADD(box, tmp[e], cell.shared[e]);
 		}
 		merge_verts(c, &cell, tmp, 0, entries - 1, &box);
 	}
@@ -472,7 +476,6 @@ static void init_tri(Ctx *c, int g, int f)
 	V3 vOt = vadd(vscale(-t31x, d1), vscale(t21x, d2));
 	V3 os = {0.0f, 0.0f, 0.0f}, ot = {0.0f, 0.0f, 0.0f};
 	int flag = FM_GWA | (fSignedAreaSTx2 > 0 ? FM_ORIENT : 0);
-	float *out = c->tri + 6 * (int64_t) g;
 	if (not_zero(fSignedAreaSTx2)) {
 		const float fAbsArea = fabsf(fSignedAreaSTx2);
 		const float fLenOs = length(vOs), fLenOt = length(vOt);
@@ -481,9 +484,32 @@ static void init_tri(Ctx *c, int g, int f)
 		if (not_zero(fLenOt)) ot = vscale(fS / fLenOt, vOt);
 		if (not_zero(fLenOs / fAbsArea) && not_zero(fLenOt / fAbsArea)) flag &= ~FM_GWA;
 	}
-	out[0] = os.x; out[1] = os.y; out[2] = os.z; out[3] = ot.x; out[4] = ot.y; out[5] = ot.z;
 	c->flag[g] = (unsigned char) flag;
 	c->tv[3 * (int64_t) g + 0] = i1; c->tv[3 * (int64_t) g + 1] = i2; c->tv[3 * (int64_t) g + 2] = i3;
+	{
+		/* What GenerateTSpaces and EvalTspace compute of a corner depends on the corner
+		 * alone: its triangle's vOs and vOt projected into the plane of the normal of the
+		 * corner's welded id (the group's representative, whose id it shares), normalised,
+		 * and the triangle's angle there. Computed here, once per corner. */
+		const int ids[3] = {i1, i2, i3};
+		const V3 p[3] = {v1, v2, v3};
+		int k;
+		for (k = 0; k < 3; k++) {
+			const V3 n = v3_at(c->nrm + 3 * (int64_t) ids[k]);
+			float *out = c->corner + FM_CORNER * (3 * (int64_t) g + k);
+			V3 pos_os = vsub(os, vscale(vdot(n, os), n)), pos_ot = vsub(ot, vscale(vdot(n, ot), n));
+			V3 e1 = vsub(p[k > 0 ? k - 1 : 2], p[k]), e2 = vsub(p[k < 2 ? k + 1 : 0], p[k]);
+			float fCos;
+			if (vnot_zero(pos_os)) pos_os = normalize(pos_os);
+			if (vnot_zero(pos_ot)) pos_ot = normalize(pos_ot);
+			e1 = vsub(e1, vscale(vdot(n, e1), n)); if (vnot_zero(e1)) e1 = normalize(e1);
+			e2 = vsub(e2, vscale(vdot(n, e2), n)); if (vnot_zero(e2)) e2 = normalize(e2);
+			fCos = vdot(e1, e2); fCos = fCos > 1 ? 1 : (fCos < (-1) ? (-1) : fCos);
+			out[0] = pos_os.x; out[1] = pos_os.y; out[2] = pos_os.z;
+			out[3] = pos_ot.x; out[4] = pos_ot.y; out[5] = pos_ot.z;
+			out[6] = (float) acos(fCos);
+		}
+	}
 }
 
 static void task_triangles(void *vctx, int tid, int n)
@@ -727,8 +753,7 @@ static int pair_last_run(Ctx *c)
 /* ---- groups and frames ---- */
 
 typedef struct {
-	int *members, *sorted, *stack, *subset;
-	float *proj;   /* per member (in `members` order): projected vOs, vOt */
+	int *members, *corners, *sorted, *stack, *subset;  /* corners: 3*g + k of members */
 	int cap;
 } Scratch;
 
@@ -738,37 +763,18 @@ static int corner_of(const Ctx *c, int g, int v)
 	return tv[0] == v ? 0 : (tv[1] == v ? 1 : 2);
 }
 
-static V3 project(const V3 n, const float *w)
-{
-	const V3 o = v3_at(w);
-	V3 r = vsub(o, vscale(vdot(n, o), n));
-	if (vnot_zero(r)) r = normalize(r);
-	return r;
-}
-
 /* EvalTspace's vOs (the only part the output needs) over members idx[0..count-1] of a
- * group (positions in s->members, in ascending triangle order), their projected vOs
- * already in s->proj */
-static V3 eval_tspace(const Ctx *c, const Scratch *s, const int *idx, int count, int v, const V3 n)
+ * group (positions in s->members, in ascending triangle order): the angle-weighted sum of
+ * the projected vOs of the members that are not group-with-any, normalised */
+static V3 eval_tspace(const Ctx *c, const Scratch *s, const int *idx, int count)
 {
 	V3 res = {0.0f, 0.0f, 0.0f};
 	int i;
 	for (i = 0; i < count; i++) {
 		const int f = s->members[idx[i]];
 		if ((c->flag[f] & FM_GWA) == 0) {
-			const int k = corner_of(c, f, v);
-			const int *tv = c->tv + 3 * (int64_t) f;
-			const V3 vOs = v3_at(s->proj + 6 * (int64_t) idx[i]);
-			const V3 p0 = v3_at(c->pos + 3 * (int64_t) tv[k > 0 ? k - 1 : 2]);
-			const V3 p1 = v3_at(c->pos + 3 * (int64_t) tv[k]);
-			const V3 p2 = v3_at(c->pos + 3 * (int64_t) tv[k < 2 ? k + 1 : 0]);
-			V3 v1 = vsub(p0, p1), v2 = vsub(p2, p1);
-			float fCos, fAngle;
-			v1 = vsub(v1, vscale(vdot(n, v1), n)); if (vnot_zero(v1)) v1 = normalize(v1);
-			v2 = vsub(v2, vscale(vdot(n, v2), n)); if (vnot_zero(v2)) v2 = normalize(v2);
-			fCos = vdot(v1, v2); fCos = fCos > 1 ? 1 : (fCos < (-1) ? (-1) : fCos);
-			fAngle = (float) acos(fCos);
-			res = vadd(res, vscale(fAngle, vOs));
+			const float *d = c->corner + FM_CORNER * (int64_t) s->corners[idx[i]];
+			res = vadd(res, vscale(d[6], v3_at(d)));
 		}
 	}
 	if (vnot_zero(res)) res = normalize(res);
@@ -827,26 +833,24 @@ static void write_corner(Ctx *c, int g, int k, const V3 t, int orient)
  * directions within the threshold */
 static int same_subgroup(const Ctx *c, const Scratch *s, int a, int b)
 {
-	const float *pa = s->proj + 6 * (int64_t) a, *pb = s->proj + 6 * (int64_t) b;
+	const float *pa = c->corner + FM_CORNER * (int64_t) s->corners[a];
+	const float *pb = c->corner + FM_CORNER * (int64_t) s->corners[b];
 	if (a == b) return 1;
 	if (((c->flag[s->members[a]] | c->flag[s->members[b]]) & FM_GWA) != 0) return 1;
 	return vdot(v3_at(pa), v3_at(pb)) > c->thres_cos && vdot(v3_at(pa + 3), v3_at(pb + 3)) > c->thres_cos;
 }
 
-/* GenerateTSpaces for one group of welded id v: members (any order), orientation */
-static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
+/* GenerateTSpaces for one group: members and their corners (any order), orientation */
+static void group_frames(Ctx *c, Scratch *s, int count, int orient)
 {
-	const V3 n = v3_at(c->nrm + 3 * (int64_t) v);
 	int a, b, all = 1;
-	for (a = 0; a < count; a++) {
-		const int f = s->members[a];
-		const V3 os = project(n, c->tri + 6 * (int64_t) f);
-		float *p = s->proj + 6 * (int64_t) a;
-		p[0] = os.x; p[1] = os.y; p[2] = os.z;
-		if (count > 1) {  /* vOt only enters the subgroup test */
-			const V3 ot = project(n, c->tri + 6 * (int64_t) f + 3);
-			p[3] = ot.x; p[4] = ot.y; p[5] = ot.z;
-		}
+	if (count == 1) {  /* the common case of unwelded corners (flat normals) */
+		const float *d = c->corner + FM_CORNER * (int64_t) s->corners[0];
+		V3 t = {0.0f, 0.0f, 0.0f};
+		if ((c->flag[s->members[0]] & FM_GWA) == 0) t = vadd(t, vscale(d[6], v3_at(d)));
+		if (vnot_zero(t)) t = normalize(t);
+		write_corner(c, s->members[0], s->corners[0] % 3, t, orient);
+		return;
 	}
 	for (a = 0; a < count && all; a++)
 		for (b = a + 1; b < count && all; b++) all = same_subgroup(c, s, a, b);
@@ -854,8 +858,8 @@ static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
 		V3 t;
 		for (a = 0; a < count; a++) s->sorted[a] = a;
 		sort_by_triangle(s->members, s->sorted, count);
-		t = eval_tspace(c, s, s->sorted, count, v, n);
-		for (a = 0; a < count; a++) write_corner(c, s->members[a], corner_of(c, s->members[a], v), t, orient);
+		t = eval_tspace(c, s, s->sorted, count);
+		for (a = 0; a < count; a++) write_corner(c, s->members[a], s->corners[a] % 3, t, orient);
 		return;
 	}
 	for (a = 0; a < count; a++) {
@@ -864,8 +868,8 @@ static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
 		for (b = 0; b < count; b++)
 			if (same_subgroup(c, s, a, b)) s->subset[m++] = b;
 		sort_by_triangle(s->members, s->subset, m);
-		t = eval_tspace(c, s, s->subset, m, v, n);
-		write_corner(c, s->members[a], corner_of(c, s->members[a], v), t, orient);
+		t = eval_tspace(c, s, s->subset, m);
+		write_corner(c, s->members[a], s->corners[a] % 3, t, orient);
 	}
 }
 
@@ -876,13 +880,13 @@ static int scratch_init(Scratch *s, int cap)
 	s->sorted = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
 	s->stack = (int *) malloc(sizeof(int) * (size_t) (2 * cap + 2));
 	s->subset = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
-	s->proj = (float *) malloc(sizeof(float) * 6 * (size_t) (cap + 1));
-	return s->members && s->sorted && s->stack && s->subset && s->proj;
+	s->corners = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
+	return s->members && s->corners && s->sorted && s->stack && s->subset;
 }
 
 static void scratch_free(Scratch *s)
 {
-	free(s->members); free(s->sorted); free(s->stack); free(s->subset); free(s->proj);
+	free(s->members); free(s->sorted); free(s->stack); free(s->subset); free(s->corners);
 }
 
 /* Groups of one welded id whose fan has no group-with-any triangle: in the reference's
@@ -891,6 +895,13 @@ static void clean_fan(Ctx *c, Scratch *s, int v)
 {
 	const int lo = c->fan_start[v], hi = c->fan_start[v + 1];
 	int e, groups = 0;
+	if (hi - lo == 1) {  /* one corner: its own group (a neighbour would share v) */
+		s->members[0] = c->fan[lo] / 3;
+		s->corners[0] = c->fan[lo];
+		c->assigned[c->fan[lo]] = 0;
+		group_frames(c, s, 1, (c->flag[c->fan[lo] / 3] & FM_ORIENT) != 0);
+		return;
+	}
 	for (e = lo; e < hi; e++) {
 		const int start = c->fan[e], g0 = start / 3;
 		const int orient = (c->flag[g0] & FM_ORIENT) != 0;
@@ -903,6 +914,7 @@ static void clean_fan(Ctx *c, Scratch *s, int v)
 			if (*slot != -1) continue;
 			if (((c->flag[t] & FM_ORIENT) != 0) != orient) continue;
 			*slot = groups;
+			s->corners[count] = 3 * t + k;
 			s->members[count++] = t;
 			{
 				const int nl = c->neighbor[3 * (int64_t) t + k], nr = c->neighbor[3 * (int64_t) t + (k > 0 ? k - 1 : 2)];
@@ -910,7 +922,7 @@ static void clean_fan(Ctx *c, Scratch *s, int v)
 				if (nl >= 0) s->stack[top++] = nl;
 			}
 		}
-		group_frames(c, s, count, v, orient);
+		group_frames(c, s, count, orient);
 		++groups;
 	}
 }
@@ -949,6 +961,7 @@ static void assign_recur(Ctx *c, Scratch *s, int t, DirtyGroup *grp)
 			c->flag[t] = (unsigned char) ((c->flag[t] & ~FM_ORIENT) | (grp->orient ? FM_ORIENT : 0));
 	}
 	if (((c->flag[t] & FM_ORIENT) != 0) != grp->orient) return;
+	s->corners[grp->count] = 3 * t + k;
 	s->members[grp->count++] = t;
 	*slot = grp->id;
 	{
@@ -971,6 +984,7 @@ static int dirty_groups(Ctx *c)
 		grp.id = id++; grp.v = v; grp.orient = (c->flag[g] & FM_ORIENT) != 0; grp.count = 0;
 		/* Build4RuleGroups: the starting triangle, then AssignRecur on its two neighbours */
 		c->assigned[corner] = grp.id;
+		s.corners[grp.count] = (int) corner;
 		s.members[grp.count++] = g;
 		{
 			const int k = (int) (corner % 3);
@@ -978,7 +992,7 @@ static int dirty_groups(Ctx *c)
 			if (nl >= 0) assign_recur(c, &s, nl, &grp);
 			if (nr >= 0) assign_recur(c, &s, nr, &grp);
 		}
-		group_frames(c, &s, grp.count, v, grp.orient);
+		group_frames(c, &s, grp.count, grp.orient);
 	}
 	scratch_free(&s);
 	return 1;
@@ -1034,7 +1048,7 @@ static void balanced_split(const int *start, int total, int n, int *split)
 static void free_ctx(Ctx *c)
 {
 	free(c->cell); free(c->cell_count); free(c->table); free(c->rep); free(c->good_count);
-	free(c->good_of_face); free(c->face_of_good); free(c->tv); free(c->tri); free(c->flag);
+	free(c->good_of_face); free(c->face_of_good); free(c->tv); free(c->corner); free(c->flag);
 	free(c->fan_start); free(c->fan); free(c->neighbor); free(c->assigned); free(c->dirty);
 }
 
@@ -1115,14 +1129,14 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 	c.degenerate = faces - c.good;
 	c.face_of_good = (int *) big_alloc(sizeof(int) * (size_t) (c.good + 1));
 	c.tv = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
-	c.tri = (float *) big_alloc(sizeof(float) * 6 * (size_t) (c.good + 1));
+	c.corner = (float *) big_alloc(sizeof(float) * FM_CORNER * 3 * (size_t) (c.good + 1));
 	c.flag = (unsigned char *) big_alloc((size_t) (c.good + 1));
 	c.neighbor = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
 	c.assigned = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
 	c.fan_start = (int *) big_alloc(sizeof(int) * ((size_t) c.corners + 1));
 	c.fan = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
 	c.dirty = (unsigned char *) big_alloc((size_t) c.corners);
-	if (!c.face_of_good || !c.tv || !c.tri || !c.flag || !c.neighbor || !c.assigned
+	if (!c.face_of_good || !c.tv || !c.corner || !c.flag || !c.neighbor || !c.assigned
 	    || !c.fan_start || !c.fan || !c.dirty) goto done;
 	run_parallel(task_triangles, &c, threads);
 	FM_MARK("tris");
