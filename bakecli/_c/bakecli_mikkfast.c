@@ -261,13 +261,18 @@ static int same_vertex(const Ctx *c, int a, int b)
 	       && na[1] == nb[1] && na[2] == nb[2] && ta[0] == tb[0] && ta[1] == tb[1];
 }
 
+/* a hash of a corner's welding key (equal keys, -0.0 = 0.0, hash equally) */
 static uint64_t vertex_hash(const Ctx *c, int a)
 {
-	uint64_t h = 1469598103934665603ull;
-	int k;
-	for (k = 0; k < 3; k++) h = (h ^ key_bits(c->pos[3 * (int64_t) a + k])) * 1099511628211ull;
-	for (k = 0; k < 3; k++) h = (h ^ key_bits(c->nrm[3 * (int64_t) a + k])) * 1099511628211ull;
-	for (k = 0; k < 2; k++) h = (h ^ key_bits(c->uv[2 * (int64_t) a + k])) * 1099511628211ull;
+	const float *p = c->pos + 3 * (int64_t) a, *n = c->nrm + 3 * (int64_t) a, *t = c->uv + 2 * (int64_t) a;
+	const uint64_t h = ((uint64_t) key_bits(p[0]) * 0x9E3779B97F4A7C15ull
+	                    ^ (uint64_t) key_bits(p[1]) * 0xC2B2AE3D27D4EB4Full
+	                    ^ (uint64_t) key_bits(p[2]) * 0x165667B19E3779F9ull)
+	                   + ((uint64_t) key_bits(n[0]) * 0xD6E8FEB86659FD93ull
+	                    ^ (uint64_t) key_bits(n[1]) * 0xFF51AFD7ED558CCDull
+	                    ^ (uint64_t) key_bits(n[2]) * 0xC4CEB9FE1A85EC53ull)
+	                   + ((uint64_t) key_bits(t[0]) * 0x94D049BB133111EBull
+	                    ^ (uint64_t) key_bits(t[1]) * 0xBF58476D1CE4E5B9ull);
 	return h ^ (h >> 29);
 }
 
@@ -281,6 +286,8 @@ typedef struct {
 	int *cls, *first, *slot;
 	unsigned char *shared;
 	int slots;
+	int compare;  /* no classes: the leaves compare corners as the reference does */
+	int welded;   /* corners welded to an earlier one in this cell (compare mode) */
 } Cell;
 
 typedef struct { float mn[3], mx[3]; int shared; } Box;
@@ -309,6 +316,31 @@ static void box_start(Box *b)
 static void weld_leaf(Ctx *c, Cell *cell, const TmpVert *tmp, int L, int R)
 {
 	int l;
+	if (cell->compare && R - L < 48) {  /* the reference's own search */
+		for (l = L; l <= R; l++) {
+			const int corner = cell->entry[tmp[l].index];
+			int l2;
+			for (l2 = L; l2 < l; l2++) {
+				const int other = cell->entry[tmp[l2].index];
+				if (same_vertex(c, corner, other)) { c->rep[corner] = c->rep[other]; cell->welded++; break; }
+			}
+		}
+		return;
+	}
+	if (cell->compare) {  /* a large leaf: its classes through the table, in leaf order */
+		int size = 64, mask;
+		while (size < 2 * (R - L + 1)) size *= 2;  /* within cell->slots */
+		mask = size - 1;
+		for (l = 0; l < size; l++) cell->slot[l] = -1;
+		for (l = L; l <= R; l++) {
+			const int corner = cell->entry[tmp[l].index];
+			int h = (int) (vertex_hash(c, corner) & (uint64_t) mask);
+			while (cell->slot[h] >= 0 && !same_vertex(c, corner, cell->slot[h])) h = (h + 1) & mask;
+			if (cell->slot[h] >= 0) { c->rep[corner] = c->rep[cell->slot[h]]; cell->welded++; }
+			else cell->slot[h] = corner;
+		}
+		return;
+	}
 	for (l = L; l <= R; l++) {
 		const int e = tmp[l].index;
 		if (cell->shared[e]) {
@@ -338,30 +370,33 @@ static void merge_verts(Ctx *c, Cell *cell, TmpVert *tmp, const int iL_in, const
 	box_start(&left); box_start(&right);
 	{
 		int iL = iL_in, iR = iR_in;
-#define FM_VAL(e) (channel == 0 ? tmp[e].x : (channel == 1 ? tmp[e].y : tmp[e].z))
 #define FM_SH(e) ((int) cell->shared[tmp[e].index])
-		while (iL < iR) {
-			int ready_l = 0, ready_r = 0;
-			while (!ready_l && iL < iR) {
-				ready_l = !(FM_VAL(iL) < fSep);
-				if (!ready_l) { FM_BOX_ADD(left, tmp[iL], FM_SH(iL)); ++iL; }
-			}
-			while (!ready_r && iL < iR) {
-				ready_r = FM_VAL(iR) < fSep;
-				if (!ready_r) { FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); --iR; }
-			}
-			if (ready_l && ready_r) {
-				const TmpVert s = tmp[iL];
-				tmp[iL] = tmp[iR]; tmp[iR] = s;
-				FM_BOX_ADD(left, tmp[iL], FM_SH(iL)); FM_BOX_ADD(right, tmp[iR], FM_SH(iR));
-				++iL; --iR;
-			}
+#define FM_PARTITION(FIELD) \
+		while (iL < iR) { \
+			int ready_l = 0, ready_r = 0; \
+			while (!ready_l && iL < iR) { \
+				ready_l = !(tmp[iL].FIELD < fSep); \
+				if (!ready_l) { FM_BOX_ADD(left, tmp[iL], FM_SH(iL)); ++iL; } \
+			} \
+			while (!ready_r && iL < iR) { \
+				ready_r = tmp[iR].FIELD < fSep; \
+				if (!ready_r) { FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); --iR; } \
+			} \
+			if (ready_l && ready_r) { \
+				const TmpVert s = tmp[iL]; \
+				tmp[iL] = tmp[iR]; tmp[iR] = s; \
+				FM_BOX_ADD(left, tmp[iL], FM_SH(iL)); FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); \
+				++iL; --iR; \
+			} \
+		} \
+		if (iL == iR) {  /* the one entry no scan placed */ \
+			if (tmp[iR].FIELD < fSep) { FM_BOX_ADD(left, tmp[iR], FM_SH(iR)); ++iL; } \
+			else { FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); --iR; } \
 		}
-		if (iL == iR) {  /* the one entry no scan placed */
-			if (FM_VAL(iR) < fSep) { FM_BOX_ADD(left, tmp[iR], FM_SH(iR)); ++iL; }
-			else { FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); --iR; }
-		}
-#undef FM_VAL
+		if (channel == 0) { FM_PARTITION(x) }
+		else if (channel == 1) { FM_PARTITION(y) }
+		else { FM_PARTITION(z) }
+#undef FM_PARTITION
 #undef FM_SH
 		if (iL_in < iR && left.shared > 0) merge_verts(c, cell, tmp, iL_in, iR, &left);
 		if (iL < iR_in && right.shared > 0) merge_verts(c, cell, tmp, iL, iR_in, &right);
@@ -395,7 +430,7 @@ static int cell_classes(const Ctx *c, Cell *cell, int entries)
 static void task_weld(void *vctx, int tid, int n)
 {
 	Ctx *c = (Ctx *) vctx;
-	int k, most = 0, slots = 64;
+	int k, most = 0, slots = 64, compare_next = 0;
 	TmpVert *tmp;
 	Cell cell;
 	(void) n;
@@ -417,7 +452,18 @@ static void task_weld(void *vctx, int tid, int n)
 		cell.entry = c->table + c->cell_start[k];
 		cell.slots = 64;
 		while (cell.slots < 2 * entries) cell.slots *= 2;
-		if (!cell_classes(c, &cell, entries)) continue;  /* nothing welds in this cell */
+		/* Where most corners weld (smooth normals), classes found first prune nothing:
+		 * the leaves then compare corners as the reference does. Chosen from the last
+		 * cell; either way the same representatives. */
+		cell.compare = compare_next;
+		cell.welded = 0;
+		if (cell.compare) memset(cell.shared, 1, (size_t) entries);
+		else {
+			int shared = 0;
+			if (!cell_classes(c, &cell, entries)) { compare_next = 0; continue; }  /* nothing welds */
+			for (e = 0; e < entries; e++) shared += cell.shared[e];
+			compare_next = 2 * shared > entries;
+		}
 		box_start(&box);
 		for (e = 0; e < entries; e++) {
 			const float *p = c->pos + 3 * (int64_t) cell.entry[e];
@@ -426,6 +472,7 @@ static void task_weld(void *vctx, int tid, int n)
 			FM_BOX_ADD(box, tmp[e], cell.shared[e]);
 		}
 		merge_verts(c, &cell, tmp, 0, entries - 1, &box);
+		if (cell.compare) compare_next = 4 * cell.welded > entries;
 	}
 	free(tmp); free(cell.cls); free(cell.first); free(cell.slot); free(cell.shared);
 }
