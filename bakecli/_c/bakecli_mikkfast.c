@@ -77,7 +77,7 @@ static double fm_now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &
 #define FM_SORT_SEED 39871946u
 #define FM_ORIENT 8
 #define FM_GWA 4
-#define FM_CORNER 7  /* floats per good corner in Ctx.corner */
+#define FM_CORNER 4  /* floats per good corner in Ctx.corner */
 
 /* ---- vector helpers: mikktspace.c's, the same operations in the same order ---- */
 
@@ -152,7 +152,6 @@ static void *big_alloc(size_t bytes)
 /* ---- the state of one call ---- */
 
 typedef struct { float x, y, z; int index; } TmpVert;  /* MergeVertsFast's STmpVert */
-typedef struct { int key, edge; } KeyEdge;
 typedef struct { int i1, f, e; } Edge;  /* larger id, good triangle, edge number */
 
 typedef struct {
@@ -172,7 +171,8 @@ typedef struct {
 	int *good_count;  /* [threads] */
 	int *good_of_face, *face_of_good, good, degenerate, gwa, last_key;
 	int *tv;          /* welded ids of good triangle corners, 3 per good triangle */
-	float *corner;    /* per good corner 3*g + k: projected vOs, vOt, angle (FM_CORNER) */
+	float *corner;    /* per good corner 3*g + k: projected vOs, angle (FM_CORNER) */
+	float *tri_ot;    /* per good triangle: vOt (InitTriInfo's) */
 	unsigned char *flag;
 	int part_gwa[FM_MAX_THREADS], part_last[FM_MAX_THREADS];
 	/* fans: for each welded id, its good corners 3*g + k in ascending order */
@@ -532,29 +532,30 @@ static void init_tri(Ctx *c, int g, int f)
 		if (not_zero(fLenOs / fAbsArea) && not_zero(fLenOt / fAbsArea)) flag &= ~FM_GWA;
 	}
 	c->flag[g] = (unsigned char) flag;
+	c->tri_ot[3 * (int64_t) g + 0] = ot.x; c->tri_ot[3 * (int64_t) g + 1] = ot.y; c->tri_ot[3 * (int64_t) g + 2] = ot.z;
 	c->tv[3 * (int64_t) g + 0] = i1; c->tv[3 * (int64_t) g + 1] = i2; c->tv[3 * (int64_t) g + 2] = i3;
 	{
 		/* What GenerateTSpaces and EvalTspace compute of a corner depends on the corner
 		 * alone: its triangle's vOs and vOt projected into the plane of the normal of the
 		 * corner's welded id (the group's representative, whose id it shares), normalised,
-		 * and the triangle's angle there. Computed here, once per corner. */
+		 * and the triangle's angle there. vOs and the angle are computed here, once per
+		 * corner; vOt enters only the subgroup test of groups of two or more corners
+		 * (group_frames). */
 		const int ids[3] = {i1, i2, i3};
 		const V3 p[3] = {v1, v2, v3};
 		int k;
 		for (k = 0; k < 3; k++) {
 			const V3 n = v3_at(c->nrm + 3 * (int64_t) ids[k]);
 			float *out = c->corner + FM_CORNER * (3 * (int64_t) g + k);
-			V3 pos_os = vsub(os, vscale(vdot(n, os), n)), pos_ot = vsub(ot, vscale(vdot(n, ot), n));
+			V3 pos_os = vsub(os, vscale(vdot(n, os), n));
 			V3 e1 = vsub(p[k > 0 ? k - 1 : 2], p[k]), e2 = vsub(p[k < 2 ? k + 1 : 0], p[k]);
 			float fCos;
 			if (vnot_zero(pos_os)) pos_os = normalize(pos_os);
-			if (vnot_zero(pos_ot)) pos_ot = normalize(pos_ot);
 			e1 = vsub(e1, vscale(vdot(n, e1), n)); if (vnot_zero(e1)) e1 = normalize(e1);
 			e2 = vsub(e2, vscale(vdot(n, e2), n)); if (vnot_zero(e2)) e2 = normalize(e2);
 			fCos = vdot(e1, e2); fCos = fCos > 1 ? 1 : (fCos < (-1) ? (-1) : fCos);
 			out[0] = pos_os.x; out[1] = pos_os.y; out[2] = pos_os.z;
-			out[3] = pos_ot.x; out[4] = pos_ot.y; out[5] = pos_ot.z;
-			out[6] = (float) acos(fCos);
+			out[3] = (float) acos(fCos);
 		}
 	}
 }
@@ -723,62 +724,64 @@ static unsigned int next_seed(unsigned int seed)
 	return seed + r + 3;
 }
 
-/* QuickSortEdges(channel 0) on the keys, recursing only into parts that hold `last` */
-static void replay_quicksort(KeyEdge *a, int iLeft, int iRight, unsigned int seed, int last)
+/* QuickSortEdges(channel 0) on the edges' keys (smaller ids), recursing only into parts
+ * that hold `last`. An entry is its key, or -(1 + edge) for an edge whose key is `last`
+ * (the only edges whose identity matters); FM_KEY reads either as a key. */
+#define FM_KEY(x) ((x) < 0 ? last : (x))
+static void replay_quicksort(int *a, int iLeft, int iRight, unsigned int seed, const int last)
 {
 	for (;;) {
 		const int elems = iRight - iLeft + 1;
 		int iL, iR, mid;
 		if (elems < 2) return;
 		if (elems == 2) {
-			if (a[iLeft].key > a[iRight].key) { const KeyEdge s = a[iLeft]; a[iLeft] = a[iRight]; a[iRight] = s; }
+			if (FM_KEY(a[iLeft]) > FM_KEY(a[iRight])) { const int s = a[iLeft]; a[iLeft] = a[iRight]; a[iRight] = s; }
 			return;
 		}
 		seed = next_seed(seed);
 		iL = iLeft; iR = iRight;
-		mid = a[iLeft + (int) (seed % (unsigned int) elems)].key;
+		mid = FM_KEY(a[iLeft + (int) (seed % (unsigned int) elems)]);
 		do {
-			while (a[iL].key < mid) ++iL;
-			while (a[iR].key > mid) --iR;
-			if (iL <= iR) { const KeyEdge s = a[iL]; a[iL] = a[iR]; a[iR] = s; ++iL; --iR; }
+			while (FM_KEY(a[iL]) < mid) ++iL;
+			while (FM_KEY(a[iR]) > mid) --iR;
+			if (iL <= iR) { const int s = a[iL]; a[iL] = a[iR]; a[iR] = s; ++iL; --iR; }
 		} while (iL <= iR);
 		if (iLeft < iR && mid == last) {  /* the left part can hold `last` only then */
 			int k, holds = 0;
-			for (k = iLeft; k <= iR && !holds; k++) holds = a[k].key == last;
+			for (k = iLeft; k <= iR && !holds; k++) holds = a[k] < 0;
 			if (holds) replay_quicksort(a, iLeft, iR, seed, last);
 		}
 		if (!(iL < iRight)) return;
 		iLeft = iL;  /* the right part holds every key above the pivot */
 	}
 }
+#undef FM_KEY
 
 /* The reference's last run (basis "mikktspace"): the edges of the largest smaller id, in
  * the order its first quicksort leaves them; runs of equal larger id are then sorted by
- * triangle except the last one, and pair as runs do. Returns 0 when out of memory. */
-static int pair_last_run(Ctx *c)
+ * triangle except the last one, and pair as runs do. `a` has room for an int per edge.
+ * Returns 0 when out of memory. */
+static int pair_last_run(Ctx *c, int *a)
 {
 	const int64_t m = 3 * (int64_t) c->good;
-	KeyEdge *a = (KeyEdge *) big_alloc(sizeof(KeyEdge) * (size_t) m);
 	Edge *e;
 	int64_t i;
 	int count = 0, s, j;
-	if (a == NULL) return 0;
 	for (i = 0; i < m; i++) {
 		const int g = (int) (i / 3), k = (int) (i % 3);
 		const int i0 = c->tv[i], i1 = c->tv[3 * (int64_t) g + (k < 2 ? k + 1 : 0)];
-		a[i].key = i0 < i1 ? i0 : i1;
-		a[i].edge = (int) i;
+		const int key = i0 < i1 ? i0 : i1;
+		a[i] = key == c->last_key ? -(int) (1 + i) : key;
 	}
 	replay_quicksort(a, 0, (int) (m - 1), FM_SORT_SEED, c->last_key);
-	while (count < m && a[m - 1 - count].key == c->last_key) count++;
+	while (count < m && a[m - 1 - count] < 0) count++;
 	e = (Edge *) malloc(sizeof(Edge) * (size_t) (count + 1));
-	if (e == NULL) { free(a); return 0; }
+	if (e == NULL) return 0;
 	for (j = 0; j < count; j++) {
-		const int edge = a[m - count + j].edge, g = edge / 3, k = edge % 3;
+		const int edge = -a[m - count + j] - 1, g = edge / 3, k = edge % 3;
 		const int i0 = c->tv[edge], i1 = c->tv[3 * (int64_t) g + (k < 2 ? k + 1 : 0)];
 		e[j].i1 = i0 < i1 ? i1 : i0; e[j].f = g; e[j].e = k;
 	}
-	free(a);
 	s = 0;
 	for (j = 1; j <= count; j++)
 		if (j == count || e[j].i1 != e[s].i1) {
@@ -801,6 +804,7 @@ static int pair_last_run(Ctx *c)
 
 typedef struct {
 	int *members, *corners, *sorted, *stack, *subset;  /* corners: 3*g + k of members */
+	float *ot;  /* members' projected vOt */
 	int cap;
 } Scratch;
 
@@ -821,7 +825,7 @@ static V3 eval_tspace(const Ctx *c, const Scratch *s, const int *idx, int count)
 		const int f = s->members[idx[i]];
 		if ((c->flag[f] & FM_GWA) == 0) {
 			const float *d = c->corner + FM_CORNER * (int64_t) s->corners[idx[i]];
-			res = vadd(res, vscale(d[6], v3_at(d)));
+			res = vadd(res, vscale(d[3], v3_at(d)));
 		}
 	}
 	if (vnot_zero(res)) res = normalize(res);
@@ -884,20 +888,31 @@ static int same_subgroup(const Ctx *c, const Scratch *s, int a, int b)
 	const float *pb = c->corner + FM_CORNER * (int64_t) s->corners[b];
 	if (a == b) return 1;
 	if (((c->flag[s->members[a]] | c->flag[s->members[b]]) & FM_GWA) != 0) return 1;
-	return vdot(v3_at(pa), v3_at(pb)) > c->thres_cos && vdot(v3_at(pa + 3), v3_at(pb + 3)) > c->thres_cos;
+	return vdot(v3_at(pa), v3_at(pb)) > c->thres_cos
+	       && vdot(v3_at(s->ot + 3 * (int64_t) a), v3_at(s->ot + 3 * (int64_t) b)) > c->thres_cos;
 }
 
-/* GenerateTSpaces for one group: members and their corners (any order), orientation */
-static void group_frames(Ctx *c, Scratch *s, int count, int orient)
+/* GenerateTSpaces for one group of welded id v: members and their corners (any order),
+ * orientation */
+static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
 {
 	int a, b, all = 1;
 	if (count == 1) {  /* the common case of unwelded corners (flat normals) */
 		const float *d = c->corner + FM_CORNER * (int64_t) s->corners[0];
 		V3 t = {0.0f, 0.0f, 0.0f};
-		if ((c->flag[s->members[0]] & FM_GWA) == 0) t = vadd(t, vscale(d[6], v3_at(d)));
+		if ((c->flag[s->members[0]] & FM_GWA) == 0) t = vadd(t, vscale(d[3], v3_at(d)));
 		if (vnot_zero(t)) t = normalize(t);
 		write_corner(c, s->members[0], s->corners[0] % 3, t, orient);
 		return;
+	}
+	{  /* the members' vOt projected as their vOs (init_tri) */
+		const V3 n = v3_at(c->nrm + 3 * (int64_t) v);
+		for (a = 0; a < count; a++) {
+			const V3 ot = v3_at(c->tri_ot + 3 * (int64_t) s->members[a]);
+			V3 r = vsub(ot, vscale(vdot(n, ot), n));
+			if (vnot_zero(r)) r = normalize(r);
+			s->ot[3 * a + 0] = r.x; s->ot[3 * a + 1] = r.y; s->ot[3 * a + 2] = r.z;
+		}
 	}
 	for (a = 0; a < count && all; a++)
 		for (b = a + 1; b < count && all; b++) all = same_subgroup(c, s, a, b);
@@ -928,12 +943,13 @@ static int scratch_init(Scratch *s, int cap)
 	s->stack = (int *) malloc(sizeof(int) * (size_t) (2 * cap + 2));
 	s->subset = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
 	s->corners = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
-	return s->members && s->corners && s->sorted && s->stack && s->subset;
+	s->ot = (float *) malloc(sizeof(float) * 3 * (size_t) (cap + 1));
+	return s->members && s->corners && s->sorted && s->stack && s->subset && s->ot;
 }
 
 static void scratch_free(Scratch *s)
 {
-	free(s->members); free(s->sorted); free(s->stack); free(s->subset); free(s->corners);
+	free(s->members); free(s->sorted); free(s->stack); free(s->subset); free(s->corners); free(s->ot);
 }
 
 /* Groups of one welded id whose fan has no group-with-any triangle: in the reference's
@@ -946,7 +962,7 @@ static void clean_fan(Ctx *c, Scratch *s, int v)
 		s->members[0] = c->fan[lo] / 3;
 		s->corners[0] = c->fan[lo];
 		c->assigned[c->fan[lo]] = 0;
-		group_frames(c, s, 1, (c->flag[c->fan[lo] / 3] & FM_ORIENT) != 0);
+		group_frames(c, s, 1, v, (c->flag[c->fan[lo] / 3] & FM_ORIENT) != 0);
 		return;
 	}
 	for (e = lo; e < hi; e++) {
@@ -969,7 +985,7 @@ static void clean_fan(Ctx *c, Scratch *s, int v)
 				if (nl >= 0) s->stack[top++] = nl;
 			}
 		}
-		group_frames(c, s, count, orient);
+		group_frames(c, s, count, v, orient);
 		++groups;
 	}
 }
@@ -1039,7 +1055,7 @@ static int dirty_groups(Ctx *c)
 			if (nl >= 0) assign_recur(c, &s, nl, &grp);
 			if (nr >= 0) assign_recur(c, &s, nr, &grp);
 		}
-		group_frames(c, &s, grp.count, grp.orient);
+		group_frames(c, &s, grp.count, v, grp.orient);
 	}
 	scratch_free(&s);
 	return 1;
@@ -1095,7 +1111,7 @@ static void balanced_split(const int *start, int total, int n, int *split)
 static void free_ctx(Ctx *c)
 {
 	free(c->cell); free(c->cell_count); free(c->table); free(c->rep); free(c->good_count);
-	free(c->good_of_face); free(c->face_of_good); free(c->tv); free(c->corner); free(c->flag);
+	free(c->good_of_face); free(c->face_of_good); free(c->tv); free(c->corner); free(c->tri_ot); free(c->flag);
 	free(c->fan_start); free(c->fan); free(c->neighbor); free(c->assigned); free(c->dirty);
 }
 
@@ -1163,8 +1179,7 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 	balanced_split(c.cell_start, FM_CELLS, threads, c.cell_split);
 	run_parallel(task_weld, &c, threads);
 	FM_MARK("weld");
-	free(c.table); c.table = NULL;
-	if (any_failed(&c)) goto done;
+	if (any_failed(&c)) goto done;  /* c.table is kept: pair_last_run reuses it */
 
 	/* triangles */
 	c.good_count = (int *) malloc(sizeof(int) * (size_t) threads);
@@ -1177,13 +1192,14 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 	c.face_of_good = (int *) big_alloc(sizeof(int) * (size_t) (c.good + 1));
 	c.tv = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
 	c.corner = (float *) big_alloc(sizeof(float) * FM_CORNER * 3 * (size_t) (c.good + 1));
+	c.tri_ot = (float *) big_alloc(sizeof(float) * 3 * (size_t) (c.good + 1));
 	c.flag = (unsigned char *) big_alloc((size_t) (c.good + 1));
 	c.neighbor = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
 	c.assigned = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
 	c.fan_start = (int *) big_alloc(sizeof(int) * ((size_t) c.corners + 1));
 	c.fan = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
 	c.dirty = (unsigned char *) big_alloc((size_t) c.corners);
-	if (!c.face_of_good || !c.tv || !c.corner || !c.flag || !c.neighbor || !c.assigned
+	if (!c.face_of_good || !c.tv || !c.corner || !c.tri_ot || !c.flag || !c.neighbor || !c.assigned
 	    || !c.fan_start || !c.fan || !c.dirty) goto done;
 	run_parallel(task_triangles, &c, threads);
 	FM_MARK("tris");
@@ -1213,7 +1229,7 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 		run_parallel(task_pair, &c, threads);
 		FM_MARK("pair");
 		if (any_failed(&c)) goto done;
-		if (!c.pair_every_twin && !pair_last_run(&c)) goto done;
+		if (!c.pair_every_twin && !pair_last_run(&c, c.table)) goto done;
 		FM_MARK("lastrun");
 		run_parallel(task_groups, &c, threads);
 		FM_MARK("groups");
