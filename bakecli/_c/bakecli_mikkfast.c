@@ -252,27 +252,26 @@ static uint32_t key_bits(float x)
 	return u;
 }
 
-static int same_vertex(const Ctx *c, int a, int b)
+/* A corner's welding key, gathered per cell (FM_KEY floats: position, normal, uv) */
+#define FM_KEYLEN 8
+
+static int same_key(const float *a, const float *b)
 {
-	const float *pa = c->pos + 3 * (int64_t) a, *pb = c->pos + 3 * (int64_t) b;
-	const float *na = c->nrm + 3 * (int64_t) a, *nb = c->nrm + 3 * (int64_t) b;
-	const float *ta = c->uv + 2 * (int64_t) a, *tb = c->uv + 2 * (int64_t) b;
-	return pa[0] == pb[0] && pa[1] == pb[1] && pa[2] == pb[2] && na[0] == nb[0]
-	       && na[1] == nb[1] && na[2] == nb[2] && ta[0] == tb[0] && ta[1] == tb[1];
+	return a[0] == b[0] && a[1] == b[1] && a[2] == b[2] && a[3] == b[3] && a[4] == b[4]
+	       && a[5] == b[5] && a[6] == b[6] && a[7] == b[7];
 }
 
-/* a hash of a corner's welding key (equal keys, -0.0 = 0.0, hash equally) */
-static uint64_t vertex_hash(const Ctx *c, int a)
+/* a hash of a welding key (equal keys, -0.0 = 0.0, hash equally) */
+static uint64_t key_hash(const float *k)
 {
-	const float *p = c->pos + 3 * (int64_t) a, *n = c->nrm + 3 * (int64_t) a, *t = c->uv + 2 * (int64_t) a;
-	const uint64_t h = ((uint64_t) key_bits(p[0]) * 0x9E3779B97F4A7C15ull
-	                    ^ (uint64_t) key_bits(p[1]) * 0xC2B2AE3D27D4EB4Full
-	                    ^ (uint64_t) key_bits(p[2]) * 0x165667B19E3779F9ull)
-	                   + ((uint64_t) key_bits(n[0]) * 0xD6E8FEB86659FD93ull
-	                    ^ (uint64_t) key_bits(n[1]) * 0xFF51AFD7ED558CCDull
-	                    ^ (uint64_t) key_bits(n[2]) * 0xC4CEB9FE1A85EC53ull)
-	                   + ((uint64_t) key_bits(t[0]) * 0x94D049BB133111EBull
-	                    ^ (uint64_t) key_bits(t[1]) * 0xBF58476D1CE4E5B9ull);
+	const uint64_t h = ((uint64_t) key_bits(k[0]) * 0x9E3779B97F4A7C15ull
+	                    ^ (uint64_t) key_bits(k[1]) * 0xC2B2AE3D27D4EB4Full
+	                    ^ (uint64_t) key_bits(k[2]) * 0x165667B19E3779F9ull)
+	                   + ((uint64_t) key_bits(k[3]) * 0xD6E8FEB86659FD93ull
+	                    ^ (uint64_t) key_bits(k[4]) * 0xFF51AFD7ED558CCDull
+	                    ^ (uint64_t) key_bits(k[5]) * 0xC4CEB9FE1A85EC53ull)
+	                   + ((uint64_t) key_bits(k[6]) * 0x94D049BB133111EBull
+	                    ^ (uint64_t) key_bits(k[7]) * 0xBF58476D1CE4E5B9ull);
 	return h ^ (h >> 29);
 }
 
@@ -283,10 +282,13 @@ static uint64_t vertex_hash(const Ctx *c, int a)
  * leave), -1 until found. */
 typedef struct {
 	const int *entry;
+	float *key;  /* FM_KEYLEN floats per entry, gathered in cell order */
 	int *cls, *first, *slot;
 	unsigned char *shared;
 	int slots;
 	int compare;  /* no classes: the leaves compare corners as the reference does */
+	unsigned char *below;  /* merge_verts' scratch: entries below the separation */
+	int *up, *down;        /* and the entries it swaps */
 	int welded;   /* corners welded to an earlier one in this cell (compare mode) */
 } Cell;
 
@@ -318,11 +320,15 @@ static void weld_leaf(Ctx *c, Cell *cell, const TmpVert *tmp, int L, int R)
 	int l;
 	if (cell->compare && R - L < 48) {  /* the reference's own search */
 		for (l = L; l <= R; l++) {
-			const int corner = cell->entry[tmp[l].index];
+			const int e = tmp[l].index;
 			int l2;
 			for (l2 = L; l2 < l; l2++) {
-				const int other = cell->entry[tmp[l2].index];
-				if (same_vertex(c, corner, other)) { c->rep[corner] = c->rep[other]; cell->welded++; break; }
+				const int e2 = tmp[l2].index;
+				if (same_key(cell->key + FM_KEYLEN * e, cell->key + FM_KEYLEN * e2)) {
+					c->rep[cell->entry[e]] = c->rep[cell->entry[e2]];
+					cell->welded++;
+					break;
+				}
 			}
 		}
 		return;
@@ -333,11 +339,12 @@ static void weld_leaf(Ctx *c, Cell *cell, const TmpVert *tmp, int L, int R)
 		mask = size - 1;
 		for (l = 0; l < size; l++) cell->slot[l] = -1;
 		for (l = L; l <= R; l++) {
-			const int corner = cell->entry[tmp[l].index];
-			int h = (int) (vertex_hash(c, corner) & (uint64_t) mask);
-			while (cell->slot[h] >= 0 && !same_vertex(c, corner, cell->slot[h])) h = (h + 1) & mask;
-			if (cell->slot[h] >= 0) { c->rep[corner] = c->rep[cell->slot[h]]; cell->welded++; }
-			else cell->slot[h] = corner;
+			const int e = tmp[l].index;
+			const float *key = cell->key + FM_KEYLEN * e;
+			int h = (int) (key_hash(key) & (uint64_t) mask);
+			while (cell->slot[h] >= 0 && !same_key(key, cell->key + FM_KEYLEN * cell->slot[h])) h = (h + 1) & mask;
+			if (cell->slot[h] >= 0) { c->rep[cell->entry[e]] = c->rep[cell->entry[cell->slot[h]]]; cell->welded++; }
+			else cell->slot[h] = e;
 		}
 		return;
 	}
@@ -369,35 +376,32 @@ static void merge_verts(Ctx *c, Cell *cell, TmpVert *tmp, const int iL_in, const
 	if (fSep >= hi || fSep <= lo) { weld_leaf(c, cell, tmp, iL_in, iR_in); return; }
 	box_start(&left); box_start(&right);
 	{
-		int iL = iL_in, iR = iR_in;
-#define FM_SH(e) ((int) cell->shared[tmp[e].index])
-#define FM_PARTITION(FIELD) \
-		while (iL < iR) { \
-			int ready_l = 0, ready_r = 0; \
-			while (!ready_l && iL < iR) { \
-				ready_l = !(tmp[iL].FIELD < fSep); \
-				if (!ready_l) { FM_BOX_ADD(left, tmp[iL], FM_SH(iL)); ++iL; } \
-			} \
-			while (!ready_r && iL < iR) { \
-				ready_r = tmp[iR].FIELD < fSep; \
-				if (!ready_r) { FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); --iR; } \
-			} \
-			if (ready_l && ready_r) { \
-				const TmpVert s = tmp[iL]; \
-				tmp[iL] = tmp[iR]; tmp[iR] = s; \
-				FM_BOX_ADD(left, tmp[iL], FM_SH(iL)); FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); \
-				++iL; --iR; \
-			} \
-		} \
-		if (iL == iR) {  /* the one entry no scan placed */ \
-			if (tmp[iR].FIELD < fSep) { FM_BOX_ADD(left, tmp[iR], FM_SH(iR)); ++iL; } \
-			else { FM_BOX_ADD(right, tmp[iR], FM_SH(iR)); --iR; } \
+		/* The reference's partition (a Hoare scan: from the left to an entry not below
+		 * fSep, from the right to one below it, swap, go on) leaves the m entries below
+		 * fSep in [iL_in, iL_in + m) and swaps the k-th entry not below fSep in that range
+		 * (counted from the left) with the k-th entry below it in [iL_in + m, iR_in]
+		 * (counted from the right); every other entry stays. The same swaps, found
+		 * without a branch per entry (the comparisons are unpredictable). */
+		const int n = iR_in - iL_in + 1;
+		unsigned char *below = cell->below;
+		int *up = cell->up, *down = cell->down;
+		int e, m = 0, q = 0, r = 0, iL, iR;
+		for (e = 0; e < n; e++) {
+			const float val = channel == 0 ? tmp[iL_in + e].x : (channel == 1 ? tmp[iL_in + e].y : tmp[iL_in + e].z);
+			below[e] = (unsigned char) (val < fSep);
+			m += below[e];
 		}
-		if (channel == 0) { FM_PARTITION(x) }
-		else if (channel == 1) { FM_PARTITION(y) }
-		else { FM_PARTITION(z) }
-#undef FM_PARTITION
-#undef FM_SH
+		for (e = 0; e < m; e++) { up[q] = e; q += !below[e]; }
+		for (e = n - 1; e >= m; e--) { down[r] = e; r += below[e]; }
+		for (e = 0; e < q; e++) {
+			const TmpVert t = tmp[iL_in + up[e]];
+			tmp[iL_in + up[e]] = tmp[iL_in + down[e]];
+			tmp[iL_in + down[e]] = t;
+		}
+		iR = iL_in + m - 1;
+		iL = iL_in + m;
+		for (e = iL_in; e <= iR; e++) FM_BOX_ADD(left, tmp[e], (int) cell->shared[tmp[e].index]);
+		for (e = iL; e <= iR_in; e++) FM_BOX_ADD(right, tmp[e], (int) cell->shared[tmp[e].index]);
 		if (iL_in < iR && left.shared > 0) merge_verts(c, cell, tmp, iL_in, iR, &left);
 		if (iL < iR_in && right.shared > 0) merge_verts(c, cell, tmp, iL, iR_in, &right);
 	}
@@ -409,11 +413,12 @@ static int cell_classes(const Ctx *c, Cell *cell, int entries)
 	const int mask = cell->slots - 1;
 	int e, any = 0;
 	for (e = 0; e < cell->slots; e++) cell->slot[e] = -1;
+	(void) c;
 	for (e = 0; e < entries; e++) {
-		const int corner = cell->entry[e];
-		int h = (int) (vertex_hash(c, corner) & (uint64_t) mask);
+		const float *key = cell->key + FM_KEYLEN * e;
+		int h = (int) (key_hash(key) & (uint64_t) mask);
 		cell->shared[e] = 0;
-		while (cell->slot[h] >= 0 && !same_vertex(c, corner, cell->entry[cell->slot[h]])) h = (h + 1) & mask;
+		while (cell->slot[h] >= 0 && !same_key(key, cell->key + FM_KEYLEN * cell->slot[h])) h = (h + 1) & mask;
 		if (cell->slot[h] >= 0) {
 			const int e0 = cell->slot[h];
 			cell->cls[e] = e0;
@@ -443,7 +448,12 @@ static void task_weld(void *vctx, int tid, int n)
 	cell.first = (int *) malloc(sizeof(int) * most);
 	cell.slot = (int *) malloc(sizeof(int) * slots);
 	cell.shared = (unsigned char *) malloc(most);
-	if (!tmp || !cell.cls || !cell.first || !cell.slot || !cell.shared) c->failed[tid] = 1;
+	cell.below = (unsigned char *) malloc(most);
+	cell.key = (float *) malloc(sizeof(float) * FM_KEYLEN * most);
+	cell.up = (int *) malloc(sizeof(int) * most);
+	cell.down = (int *) malloc(sizeof(int) * most);
+	if (!tmp || !cell.cls || !cell.first || !cell.slot || !cell.shared || !cell.below || !cell.up
+	    || !cell.down || !cell.key) c->failed[tid] = 1;
 	else for (k = c->cell_split[tid]; k < c->cell_split[tid + 1]; k++) {
 		const int entries = c->cell_start[k + 1] - c->cell_start[k];
 		Box box;
@@ -455,6 +465,13 @@ static void task_weld(void *vctx, int tid, int n)
 		/* Where most corners weld (smooth normals), classes found first prune nothing:
 		 * the leaves then compare corners as the reference does. Chosen from the last
 		 * cell; either way the same representatives. */
+		for (e = 0; e < entries; e++) {  /* one gather: the cell's corners lie all over */
+			const int64_t corner = cell.entry[e];
+			float *key = cell.key + FM_KEYLEN * e;
+			const float *p = c->pos + 3 * corner, *q = c->nrm + 3 * corner, *t = c->uv + 2 * corner;
+			key[0] = p[0]; key[1] = p[1]; key[2] = p[2]; key[3] = q[0]; key[4] = q[1]; key[5] = q[2];
+			key[6] = t[0]; key[7] = t[1];
+		}
 		cell.compare = compare_next;
 		cell.welded = 0;
 		if (cell.compare) memset(cell.shared, 1, (size_t) entries);
@@ -466,7 +483,7 @@ static void task_weld(void *vctx, int tid, int n)
 		}
 		box_start(&box);
 		for (e = 0; e < entries; e++) {
-			const float *p = c->pos + 3 * (int64_t) cell.entry[e];
+			const float *p = cell.key + FM_KEYLEN * e;
 			tmp[e].x = p[0]; tmp[e].y = p[1]; tmp[e].z = p[2]; tmp[e].index = e;
 			cell.first[e] = -1;
 			FM_BOX_ADD(box, tmp[e], cell.shared[e]);
@@ -475,6 +492,7 @@ static void task_weld(void *vctx, int tid, int n)
 		if (cell.compare) compare_next = 4 * cell.welded > entries;
 	}
 	free(tmp); free(cell.cls); free(cell.first); free(cell.slot); free(cell.shared);
+	free(cell.below); free(cell.up); free(cell.down); free(cell.key);
 }
 
 /* ---- triangles ---- */
