@@ -25,14 +25,30 @@ Contract
 
 Method
 ======
-The frames are mikktspace.c's own: the reference implementation (mmikk/MikkTSpace) is
-compiled into bakecli (bakecli/_c/, built by ``pip install``; see its README) and called
-through ctypes on the flat corner arrays, in float32 as it computes. Basis
-"mikktspace" is ``genTangSpaceDefault``, bit for bit (the tests compare it with an
-untouched build of the reference). Basis "mikktspace-blender" is the same code with its
-one bakecli option: the edge list is sorted completely before twins are paired, where
-the reference leaves its last run unsorted and so can leave a twin edge unpaired (the
-vertices on it then get two groups); Blender's MikkTSpace pairs every twin.
+The frames are mikktspace.c's own, in float32 as it computes, from one of two compiled
+implementations (bakecli/_c/, built by ``pip install``; see its README), called through
+ctypes on the flat corner arrays:
+
+* ``method="fast"`` (the default): bakecli_mikkfast.c, written for bakecli, the same
+  algorithm for triangle lists with the same float operations in the same order, split
+  over threads where the order does not matter (welding cells, triangles, fans) and
+  replayed exactly where it does (MergeVertsFast's partitions pick the weld's
+  representatives; the reference's first edge quicksort decides the order of its last,
+  unsorted run of edges; a zero-UV-area triangle's orientation is set by the first group
+  to reach it, so fans holding one are grouped in the reference's sequential order). An
+  input that is NaN or infinite is handed to the reference.
+* ``method="reference"``: mikktspace.c itself (through bakecli_mikk.c).
+
+Both give the same bits for both bases, and the result does not depend on the thread
+count: tests/test_tangents_fast.py compares them bit for bit on fuzzed non-manifold
+meshes of thousands of triangles, UV spheres with seams (smooth and flat normals), the
+sample assets, degenerate and zero-UV-area soups, fans with many groups and split
+subgroups, -0.0 beside 0.0 and 1 to 7 threads; tests/test_tangents_reference.py compares
+the default with an untouched build of mikktspace.c on 300 fuzzed meshes. Basis
+"mikktspace" is ``genTangSpaceDefault``, bit for bit. Basis "mikktspace-blender" is the
+same with its one bakecli option: the edge list is sorted completely before twins are
+paired, where the reference leaves its last run unsorted and so can leave a twin edge
+unpaired (the vertices on it then get two groups); Blender's MikkTSpace pairs every twin.
 
 Only triangles are passed, so the reference's quad handling never applies. Inputs are
 assumed finite (the loaders refuse NaN and infinite coordinates).

@@ -117,11 +117,11 @@ def main() -> None:
             print(f"  {m:9s} wall {best[m]['wall']:.3f} s  cpu "
                   f"{min(r['cpu'] for r in runs[m]):.3f} s  peak +"
                   f"{max(r['peak_mb'] for r in runs[m]):.0f} MiB  (walls: {walls})")
+        cpu = {m: min(r["cpu"] for r in runs[m]) for m in METHODS}
         print(f"  speed-up {best['reference']['wall'] / best['fast']['wall']:.2f}x wall, "
-              f"{min(r['cpu'] for r in runs['reference']) / min(r['cpu'] for r in runs['fast']):.2f}x"
-              f" cpu; outputs {'identical' if len(digests) == 1 else 'DIFFER'}; library "
+              f"{cpu['reference'] / cpu['fast']:.2f}x cpu; outputs "
+              f"{'identical' if len(digests) == 1 else 'DIFFER'}; library "
               f"{best['fast']['library']}")
-
 
 if __name__ == "__main__":
     main()

@@ -169,7 +169,8 @@ def swirl_fan(ring: int, rotation: float = 0.0, scale: float = 1.0):
     pos = np.concatenate([[[0.0, 0.0, 0.0]], ring_pos])
     w = (z / scale) ** 2 / 4
     uv = np.concatenate([[[0.5, 0.5]], np.stack([w.real + 0.5, w.imag + 0.5], 1)])
-    faces = np.stack([np.zeros(ring, int), 1 + np.arange(ring), 1 + (np.arange(ring) + 1) % ring], 1)
+    i = np.arange(ring)
+    faces = np.stack([np.zeros(ring, int), 1 + i, 1 + (i + 1) % ring], 1)
     normals = np.tile([0.0, 0.0, 1.0], (len(pos), 1))
     return _as_corners(pos, faces, normals, uv)
 
@@ -179,7 +180,7 @@ def test_vertices_in_many_groups():
     split at opposite tangents), a 400-triangle fan with every other wedge mirrored (a new
     group per orientation change), and hard edges (per-face normals on some wedges)."""
     split = 0
-    for ring in (4, 6, 8, 12, 16, 32):
+    for ring in (4, 6, 8, 12, 16, 32, 64, 100):  # 64, 100: groups past the insertion sort
         for rotation in (0.0, 0.3):
             p, n, uv = swirl_fan(ring, rotation)
             assert_fast_is_reference(p, n, uv, untouched=True)

@@ -850,6 +850,18 @@ static V3 eval_tspace(const Ctx *c, const Scratch *s, const int *idx, int count)
 	return res;
 }
 
+/* heap sort's sift-down of idx[r] in idx[0..end-1], by members[idx[.]] */
+static void sift_down(const int *members, int *idx, int r, int end)
+{
+	for (;;) {
+		int ch = 2 * r + 1, t;
+		if (ch >= end) return;
+		if (ch + 1 < end && members[idx[ch + 1]] > members[idx[ch]]) ch++;
+		if (members[idx[r]] >= members[idx[ch]]) return;
+		t = idx[r]; idx[r] = idx[ch]; idx[ch] = t; r = ch;
+	}
+}
+
 /* member positions idx[0..count-1] in ascending order of their triangles (distinct) */
 static void sort_by_triangle(const int *members, int *idx, int count)
 {
@@ -860,31 +872,12 @@ static void sort_by_triangle(const int *members, int *idx, int count)
 			for (j = i; j > 0 && members[idx[j - 1]] > members[x]; j--) idx[j] = idx[j - 1];
 			idx[j] = x;
 		}
-	} else {  /* a heap sort: no recursion, no comparator context needed */
-		int end;
-#define FM_KEY(q) members[idx[q]]
-		for (i = count / 2 - 1; i >= 0; i--) {
-			int r = i;
-			for (;;) {
-				int ch = 2 * r + 1;
-				if (ch >= count) break;
-				if (ch + 1 < count && FM_KEY(ch + 1) > FM_KEY(ch)) ch++;
-				if (FM_KEY(r) >= FM_KEY(ch)) break;
-				j = idx[r]; idx[r] = idx[ch]; idx[ch] = j; r = ch;
-			}
-		}
-		for (end = count - 1; end > 0; end--) {
-			int r = 0;
-			j = idx[0]; idx[0] = idx[end]; idx[end] = j;
-			for (;;) {
-				int ch = 2 * r + 1;
-				if (ch >= end) break;
-				if (ch + 1 < end && FM_KEY(ch + 1) > FM_KEY(ch)) ch++;
-				if (FM_KEY(r) >= FM_KEY(ch)) break;
-				j = idx[r]; idx[r] = idx[ch]; idx[ch] = j; r = ch;
-			}
-		}
-#undef FM_KEY
+		return;
+	}
+	for (i = count / 2 - 1; i >= 0; i--) sift_down(members, idx, i, count);  /* a heap sort */
+	for (i = count - 1; i > 0; i--) {
+		j = idx[0]; idx[0] = idx[i]; idx[i] = j;
+		sift_down(members, idx, 0, i);
 	}
 }
 
