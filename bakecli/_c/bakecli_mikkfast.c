@@ -77,7 +77,6 @@ static double fm_now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &
 #define FM_SORT_SEED 39871946u
 #define FM_ORIENT 8
 #define FM_GWA 4
-#define FM_CORNER 4  /* floats per good corner in Ctx.corner */
 
 /* ---- vector helpers: mikktspace.c's, the same operations in the same order ---- */
 
@@ -171,7 +170,6 @@ typedef struct {
 	int *good_count;  /* [threads] */
 	int *good_of_face, *face_of_good, good, degenerate, gwa, last_key;
 	int *tv;          /* welded ids of good triangle corners, 3 per good triangle */
-	float *corner;    /* per good corner 3*g + k: projected vOs, angle (FM_CORNER) */
 	float *tri_ot;    /* per good triangle: vOt (InitTriInfo's) */
 	unsigned char *flag;
 	int part_gwa[FM_MAX_THREADS], part_last[FM_MAX_THREADS];
@@ -181,7 +179,8 @@ typedef struct {
 	int part_max_fan[FM_MAX_THREADS];
 	/* neighbours and groups */
 	int *neighbor;    /* FaceNeighbors, 3 per good triangle */
-	int *assigned;    /* group of each good corner (numbered within its id's fan) */
+	int *assigned;    /* group of each good corner (numbered within its id's fan); the
+	                   * weld's table, reused */
 	unsigned char *dirty;  /* per welded id: its fan has a group-with-any triangle */
 	int failed[FM_MAX_THREADS];
 	float thres_cos;
@@ -557,14 +556,16 @@ static void init_tri(Ctx *c, int g, int f)
 		 * alone: its triangle's vOs and vOt projected into the plane of the normal of the
 		 * corner's welded id (the group's representative, whose id it shares), normalised,
 		 * and the triangle's angle there. vOs and the angle are computed here, once per
-		 * corner; vOt enters only the subgroup test of groups of two or more corners
-		 * (group_frames). */
+		 * corner, and kept in the corner's output slots (tangent: vOs, sign: the angle)
+		 * until its group replaces them; vOt enters only the subgroup test of groups of
+		 * two or more corners (group_frames). */
 		const int ids[3] = {i1, i2, i3};
 		const V3 p[3] = {v1, v2, v3};
 		int k;
 		for (k = 0; k < 3; k++) {
 			const V3 n = v3_at(c->nrm + 3 * (int64_t) ids[k]);
-			float *out = c->corner + FM_CORNER * (3 * (int64_t) g + k);
+			const int64_t corner = 3 * (int64_t) f + k;
+			float *out = c->tangent + 3 * corner;
 			V3 pos_os = vsub(os, vscale(vdot(n, os), n));
 			V3 e1 = vsub(p[k > 0 ? k - 1 : 2], p[k]), e2 = vsub(p[k < 2 ? k + 1 : 0], p[k]);
 			float fCos;
@@ -573,7 +574,7 @@ static void init_tri(Ctx *c, int g, int f)
 			e2 = vsub(e2, vscale(vdot(n, e2), n)); if (vnot_zero(e2)) e2 = normalize(e2);
 			fCos = vdot(e1, e2); fCos = fCos > 1 ? 1 : (fCos < (-1) ? (-1) : fCos);
 			out[0] = pos_os.x; out[1] = pos_os.y; out[2] = pos_os.z;
-			out[3] = (float) acos(fCos);
+			c->sign[corner] = (float) acos(fCos);
 		}
 	}
 }
@@ -597,9 +598,7 @@ static void task_triangles(void *vctx, int tid, int n)
 			const int mid = v[2] < a ? a : (v[2] > b ? b : v[2]);
 			if (last < mid) last = mid;
 		}
-		write_default(c, 3 * f + 0); write_default(c, 3 * f + 1); write_default(c, 3 * f + 2);
 		c->neighbor[3 * (int64_t) g + 0] = c->neighbor[3 * (int64_t) g + 1] = c->neighbor[3 * (int64_t) g + 2] = -1;
-		c->assigned[3 * (int64_t) g + 0] = c->assigned[3 * (int64_t) g + 1] = c->assigned[3 * (int64_t) g + 2] = -1;
 		++g;
 	}
 	c->part_gwa[tid] = gwa;
@@ -823,6 +822,8 @@ static int pair_last_run(Ctx *c, int *a)
 typedef struct {
 	int *members, *corners, *sorted, *stack, *subset;  /* corners: 3*g + k of members */
 	float *ot;  /* members' projected vOt */
+	float *os;  /* members' projected vOs and angle (4 floats) */
+	float *res; /* members' frames (split subgroups) */
 	int cap;
 } Scratch;
 
@@ -842,7 +843,7 @@ static V3 eval_tspace(const Ctx *c, const Scratch *s, const int *idx, int count)
 	for (i = 0; i < count; i++) {
 		const int f = s->members[idx[i]];
 		if ((c->flag[f] & FM_GWA) == 0) {
-			const float *d = c->corner + FM_CORNER * (int64_t) s->corners[idx[i]];
+			const float *d = s->os + 4 * (int64_t) idx[i];
 			res = vadd(res, vscale(d[3], v3_at(d)));
 		}
 	}
@@ -895,8 +896,7 @@ static void write_corner(Ctx *c, int g, int k, const V3 t, int orient)
  * directions within the threshold */
 static int same_subgroup(const Ctx *c, const Scratch *s, int a, int b)
 {
-	const float *pa = c->corner + FM_CORNER * (int64_t) s->corners[a];
-	const float *pb = c->corner + FM_CORNER * (int64_t) s->corners[b];
+	const float *pa = s->os + 4 * (int64_t) a, *pb = s->os + 4 * (int64_t) b;
 	if (a == b) return 1;
 	if (((c->flag[s->members[a]] | c->flag[s->members[b]]) & FM_GWA) != 0) return 1;
 	return vdot(v3_at(pa), v3_at(pb)) > c->thres_cos
@@ -908,8 +908,14 @@ static int same_subgroup(const Ctx *c, const Scratch *s, int a, int b)
 static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
 {
 	int a, b, all = 1;
+	for (a = 0; a < count; a++) {  /* each member's vOs and angle, from its output slots */
+		const int64_t corner = 3 * (int64_t) c->face_of_good[s->members[a]] + s->corners[a] % 3;
+		const float *t = c->tangent + 3 * corner;
+		float *d = s->os + 4 * (int64_t) a;
+		d[0] = t[0]; d[1] = t[1]; d[2] = t[2]; d[3] = c->sign[corner];
+	}
 	if (count == 1) {  /* the common case of unwelded corners (flat normals) */
-		const float *d = c->corner + FM_CORNER * (int64_t) s->corners[0];
+		const float *d = s->os;
 		V3 t = {0.0f, 0.0f, 0.0f};
 		if ((c->flag[s->members[0]] & FM_GWA) == 0) t = vadd(t, vscale(d[3], v3_at(d)));
 		if (vnot_zero(t)) t = normalize(t);
@@ -935,15 +941,17 @@ static void group_frames(Ctx *c, Scratch *s, int count, int v, int orient)
 		for (a = 0; a < count; a++) write_corner(c, s->members[a], s->corners[a] % 3, t, orient);
 		return;
 	}
-	for (a = 0; a < count; a++) {
+	for (a = 0; a < count; a++) {  /* all frames first: writing one replaces a member's vOs */
 		int m = 0;
 		V3 t;
 		for (b = 0; b < count; b++)
 			if (same_subgroup(c, s, a, b)) s->subset[m++] = b;
 		sort_by_triangle(s->members, s->subset, m);
 		t = eval_tspace(c, s, s->subset, m);
-		write_corner(c, s->members[a], s->corners[a] % 3, t, orient);
+		s->res[3 * a + 0] = t.x; s->res[3 * a + 1] = t.y; s->res[3 * a + 2] = t.z;
 	}
+	for (a = 0; a < count; a++)
+		write_corner(c, s->members[a], s->corners[a] % 3, v3_at(s->res + 3 * a), orient);
 }
 
 static int scratch_init(Scratch *s, int cap)
@@ -955,12 +963,14 @@ static int scratch_init(Scratch *s, int cap)
 	s->subset = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
 	s->corners = (int *) malloc(sizeof(int) * (size_t) (cap + 1));
 	s->ot = (float *) malloc(sizeof(float) * 3 * (size_t) (cap + 1));
-	return s->members && s->corners && s->sorted && s->stack && s->subset && s->ot;
+	s->os = (float *) malloc(sizeof(float) * 4 * (size_t) (cap + 1));
+	s->res = (float *) malloc(sizeof(float) * 3 * (size_t) (cap + 1));
+	return s->members && s->corners && s->sorted && s->stack && s->subset && s->ot && s->os && s->res;
 }
 
 static void scratch_free(Scratch *s)
 {
-	free(s->members); free(s->sorted); free(s->stack); free(s->subset); free(s->corners); free(s->ot);
+	free(s->members); free(s->sorted); free(s->stack); free(s->subset); free(s->corners); free(s->ot); free(s->os); free(s->res);
 }
 
 /* Groups of one welded id whose fan has no group-with-any triangle: in the reference's
@@ -1011,6 +1021,7 @@ static void task_groups(void *vctx, int tid, int n)
 	for (v = c->id_split[tid]; v < c->id_split[tid + 1]; v++) {
 		int e, dirty = 0;
 		if (c->fan_start[v + 1] == c->fan_start[v]) continue;
+		for (e = c->fan_start[v]; e < c->fan_start[v + 1]; e++) c->assigned[c->fan[e]] = -1;
 		if (c->gwa)
 			for (e = c->fan_start[v]; e < c->fan_start[v + 1] && !dirty; e++)
 				dirty = (c->flag[c->fan[e] / 3] & FM_GWA) != 0;
@@ -1069,6 +1080,9 @@ static int dirty_groups(Ctx *c)
 		group_frames(c, &s, grp.count, v, grp.orient);
 	}
 	scratch_free(&s);
+	for (corner = 0; corner < 3 * (int64_t) c->good; corner++)  /* corners no group reached */
+		if (c->dirty[c->tv[corner]] && c->assigned[corner] == -1)
+			write_default(c, 3 * (int64_t) c->face_of_good[corner / 3] + corner % 3);
 	return 1;
 }
 
@@ -1122,8 +1136,8 @@ static void balanced_split(const int *start, int total, int n, int *split)
 static void free_ctx(Ctx *c)
 {
 	free(c->cell); free(c->cell_count); free(c->table); free(c->rep); free(c->good_count);
-	free(c->good_of_face); free(c->face_of_good); free(c->tv); free(c->corner); free(c->tri_ot); free(c->flag);
-	free(c->fan_start); free(c->fan); free(c->neighbor); free(c->assigned); free(c->dirty);
+	free(c->good_of_face); free(c->face_of_good); free(c->tv); free(c->tri_ot); free(c->flag);
+	free(c->fan_start); free(c->fan); free(c->neighbor); free(c->dirty);
 }
 
 int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float *uv,
@@ -1202,15 +1216,14 @@ int bakecli_mikk_fast(int faces, const float *pos, const float *nrm, const float
 	c.degenerate = faces - c.good;
 	c.face_of_good = (int *) big_alloc(sizeof(int) * (size_t) (c.good + 1));
 	c.tv = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
-	c.corner = (float *) big_alloc(sizeof(float) * FM_CORNER * 3 * (size_t) (c.good + 1));
 	c.tri_ot = (float *) big_alloc(sizeof(float) * 3 * (size_t) (c.good + 1));
 	c.flag = (unsigned char *) big_alloc((size_t) (c.good + 1));
 	c.neighbor = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
-	c.assigned = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
+	c.assigned = c.table;  /* free after pairing: 3 * faces >= 3 * good entries */
 	c.fan_start = (int *) big_alloc(sizeof(int) * ((size_t) c.corners + 1));
 	c.fan = (int *) big_alloc(sizeof(int) * 3 * (size_t) (c.good + 1));
 	c.dirty = (unsigned char *) big_alloc((size_t) c.corners);
-	if (!c.face_of_good || !c.tv || !c.corner || !c.tri_ot || !c.flag || !c.neighbor || !c.assigned
+	if (!c.face_of_good || !c.tv || !c.tri_ot || !c.flag || !c.neighbor || !c.assigned
 	    || !c.fan_start || !c.fan || !c.dirty) goto done;
 	run_parallel(task_triangles, &c, threads);
 	FM_MARK("tris");
