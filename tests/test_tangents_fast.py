@@ -13,6 +13,7 @@ work evenly. The basis "mikktspace" is also compared with the untouched referenc
 
 from __future__ import annotations
 
+import ctypes
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ import pytest
 from mikkref import reference_tangents
 from test_tangents_reference import _fuzz_mesh
 
+from bakecli import tangents
 from bakecli.mesh.meshio import load_mesh
 from bakecli.tangents import corner_tangents
 
@@ -33,9 +35,24 @@ def _differing(a_t, a_s, b_t, b_s) -> np.ndarray:
                           | (a_s.view(np.uint32) != b_s.view(np.uint32)).ravel())
 
 
+def fast_status(p, n, uv, basis: str = "mikktspace") -> int:
+    """What bakecli_mikk_fast itself returns: 1 done, 2 handed to the reference."""
+    p, n, uv = (np.ascontiguousarray(a, np.float32) for a in (p, n, uv))
+    fptr = ctypes.POINTER(ctypes.c_float)
+    t = np.empty(p.shape, np.float32)
+    s = np.empty(p.shape[:2], np.float32)
+    return tangents._library().bakecli_mikk_fast(
+        len(p), *(a.ctypes.data_as(fptr) for a in (p, n, uv, t, s)),
+        int(basis == "mikktspace-blender"), 2)
+
+
 def assert_fast_is_reference(p, n, uv, *, threads=None, untouched=False) -> None:
     """The fast path's tangents and signs are the reference path's, bit for bit, for both
-    bases (and, with `untouched`, the untouched mikktspace.c's for "mikktspace")."""
+    bases (and, with `untouched`, the untouched mikktspace.c's for "mikktspace"), and the
+    fast path computed them itself (no hand-over to the reference) where the inputs are
+    finite."""
+    if len(p) and np.isfinite(p).all() and np.isfinite(n).all() and np.isfinite(uv).all():
+        assert fast_status(p, n, uv) == 1
     for basis in BASES:
         ref = corner_tangents(p, n, uv, basis=basis, method="reference")
         got = corner_tangents(p, n, uv, basis=basis, threads=threads)
@@ -249,6 +266,7 @@ def test_non_finite_inputs_take_the_reference_path():
     p, n, uv = _as_corners(*latlong_sphere(8, 16))
     uv[3, 1, 0] = np.nan
     p[7, 2, 1] = np.inf
+    assert fast_status(p, n, uv) == 2
     assert_fast_is_reference(p, n, uv)
 
 

@@ -11,14 +11,19 @@
  * parts that do not depend on order computed another way:
  *
  * - Weld (GenerateSharedVerticesIndexList): the same bounding box, the same 2048 cells on
- *   the same axis, and MergeVertsFast on each cell's corners in the same order, so each
- *   welded corner gets the reference's representative (the first identical corner in the
- *   order MergeVertsFast's partitions leave). Cells are independent: split over threads.
- *   Without callbacks: the flat arrays are read directly.
+ *   the same axis, and MergeVertsFast's partitions on each cell's corners in the same
+ *   order, so each welded corner gets the reference's representative (the first
+ *   identical corner in the order the partitions leave). Cells are independent: split
+ *   over threads. A cell's keys (position, normal, uv) are gathered once; where a cell's
+ *   classes of identical corners (a hash table) show that a part holds no corner with a
+ *   twin, that part is not partitioned further (its order matters nowhere). The
+ *   partition's swaps are found without a branch per corner (merge_verts says why they
+ *   are the reference's).
  * - Degenerate triangles (two welded corners on one position) leave the good triangles in
  *   their order (DegenPrologue) and afterwards copy the frame of the first good corner
  *   with their welded id (DegenEpilogue): found as the first entry of that id's fan.
- * - InitTriInfo: per triangle, in parallel.
+ * - InitTriInfo: per triangle, in parallel, and with it what GenerateTSpaces and
+ *   EvalTspace compute of each corner alone (vOs projected and normalised, the angle).
  * - Pairing (BuildNeighborsFast): the reference sorts all edges by (smaller id, larger id,
  *   triangle) except its last run of equal smaller id, which keeps the order its first
  *   quicksort left (basis "mikktspace"; "mikktspace-blender" sorts that run too). Every
@@ -34,6 +39,13 @@
  *   group-with-any triangle (whose orientation is set by the first group to reach it,
  *   over the whole mesh) are grouped afterwards by the reference's own sequential
  *   traversal, over those fans' corners in the reference's order.
+ * - The subgroup test at the 180 degree threshold (fThresCos = cos(pi) in float, -1) is
+ *   made between every pair of a group's members, as the reference makes it; a group
+ *   whose members all pass is one subgroup (the usual case), else each member's subgroup
+ *   is evaluated on its own, as the reference does.
+ *
+ * Threads: pthreads (Windows: the shares run one after another); no result depends on
+ * their number. Memory: below the reference's peak (bench/mikk_bench.py measures both).
  *
  * Returns 1 on success, 0 when out of memory, 2 when an input is not finite (NaN or
  * infinite: the caller uses the reference path, whose handling of them this code does
