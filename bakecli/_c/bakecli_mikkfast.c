@@ -1043,28 +1043,36 @@ static void task_groups(void *vctx, int tid, int n)
 	scratch_free(&s);
 }
 
-/* The reference's AssignRecur, for the fans with a group-with-any triangle */
+/* The reference's AssignRecur, for the fans with a group-with-any triangle, with a stack
+ * of its own (a fan can hold every triangle of a mesh). The order of the visits changes
+ * nothing: whether a triangle joins depends only on what was assigned before this group
+ * (its corner at v, and for a group-with-any triangle, whether any of its corners is
+ * assigned: this group assigns only corners at v), and the group is what is reachable
+ * through the triangles that join; its members' order is not used. */
 typedef struct { int id, v, orient, count; } DirtyGroup;
 
-static void assign_recur(Ctx *c, Scratch *s, int t, DirtyGroup *grp)
+static void assign_from(Ctx *c, Scratch *s, int first, DirtyGroup *grp)
 {
-	const int k = corner_of(c, t, grp->v);
-	int *slot = &c->assigned[3 * (int64_t) t + k];
-	if (*slot == grp->id) return;
-	if (*slot != -1) return;
-	if ((c->flag[t] & FM_GWA) != 0) {
-		const int *a = c->assigned + 3 * (int64_t) t;
-		if (a[0] == -1 && a[1] == -1 && a[2] == -1)
-			c->flag[t] = (unsigned char) ((c->flag[t] & ~FM_ORIENT) | (grp->orient ? FM_ORIENT : 0));
-	}
-	if (((c->flag[t] & FM_ORIENT) != 0) != grp->orient) return;
-	s->corners[grp->count] = 3 * t + k;
-	s->members[grp->count++] = t;
-	*slot = grp->id;
-	{
-		const int nl = c->neighbor[3 * (int64_t) t + k], nr = c->neighbor[3 * (int64_t) t + (k > 0 ? k - 1 : 2)];
-		if (nl >= 0) assign_recur(c, s, nl, grp);
-		if (nr >= 0) assign_recur(c, s, nr, grp);
+	int top = 0;
+	s->stack[top++] = first;
+	while (top > 0) {
+		const int t = s->stack[--top], k = corner_of(c, t, grp->v);
+		int *slot = &c->assigned[3 * (int64_t) t + k];
+		if (*slot != -1) continue;  /* this group's already, or another's */
+		if ((c->flag[t] & FM_GWA) != 0) {
+			const int *a = c->assigned + 3 * (int64_t) t;
+			if (a[0] == -1 && a[1] == -1 && a[2] == -1)
+				c->flag[t] = (unsigned char) ((c->flag[t] & ~FM_ORIENT) | (grp->orient ? FM_ORIENT : 0));
+		}
+		if (((c->flag[t] & FM_ORIENT) != 0) != grp->orient) continue;
+		s->corners[grp->count] = 3 * t + k;
+		s->members[grp->count++] = t;
+		*slot = grp->id;
+		{
+			const int nl = c->neighbor[3 * (int64_t) t + k], nr = c->neighbor[3 * (int64_t) t + (k > 0 ? k - 1 : 2)];
+			if (nr >= 0) s->stack[top++] = nr;
+			if (nl >= 0) s->stack[top++] = nl;
+		}
 	}
 }
 
@@ -1086,8 +1094,8 @@ static int dirty_groups(Ctx *c)
 		{
 			const int k = (int) (corner % 3);
 			const int nl = c->neighbor[3 * (int64_t) g + k], nr = c->neighbor[3 * (int64_t) g + (k > 0 ? k - 1 : 2)];
-			if (nl >= 0) assign_recur(c, &s, nl, &grp);
-			if (nr >= 0) assign_recur(c, &s, nr, &grp);
+			if (nl >= 0) assign_from(c, &s, nl, &grp);
+			if (nr >= 0) assign_from(c, &s, nr, &grp);
 		}
 		group_frames(c, &s, grp.count, v, grp.orient);
 	}
