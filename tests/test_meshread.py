@@ -219,7 +219,7 @@ def ply_cases() -> dict[str, bytes]:
         same = pos[:, :2] * 0.0 + 0.25
         near = pos[:, :2] * 1e-10 + 0.5
         signed = np.where(np.arange(n)[:, None] % 2 == 0, 0.0, -0.0) + pos[:, :2] * 0.0
-        for case, uv in (("shared", same), ("near", near), ("signed_zero", signed)):
+        for case, uv in (("equal", same), ("near", near), ("signed_zero", signed)):
             cases[f"{tag}_uv_{case}"] = _ply({**xyz, "u": ("double", uv[:, 0]),
                                               "v": ("double", uv[:, 1])}, tris, fmt=fmt)
         cases[f"{tag}_double"] = _ply({k: ("double", pos[:, i]) for i, k in
@@ -451,7 +451,7 @@ def test_ply_uvs_from_the_vertices_equal_the_corner_path():
     """`_ply_uv_vertices` (one np.unique over the used vertices) gives what trimesh's
     corner path (`_ply_uv_corners`, two np.unique over 3F corners) gives, bit for bit,
     or declines: random meshes with unused vertices and UVs on a coarse grid (many
-    shared values), and it declines exactly where a rounding class holds two values."""
+    repeated values), and it declines exactly where a rounding class holds two values."""
     from bakecli.mesh.meshread import _ply_uv_corners, _ply_uv_vertices
 
     rng = np.random.default_rng(5)

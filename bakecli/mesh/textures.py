@@ -18,7 +18,12 @@ Conventions: glTF ``baseColorTexture`` is sRGB-encoded colour, ``normalTexture``
 tangent-space normal map in linear rgb = n * 0.5 + 0.5 with +Y up (glTF 2.0); OBJ's
 ``map_Kd`` is sRGB colour, ``map_Bump`` / ``bump`` / ``norm`` are taken as tangent-space
 normal maps (what exporters that write them as normal maps, Blender's included, mean)
-with ``-bm`` as the normal scale.
+with ``-bm`` as the normal scale; a glTF material's ``baseColorFactor`` is kept as its
+linear RGB (`MaterialTextures.base_color_factor`).
+
+Also here, the two readers the loader and `dependencies` share: `gltf_json` (a glTF or
+GLB file's JSON) and `obj_material_library` (an OBJ's material library and the textures
+its materials name).
 """
 
 from __future__ import annotations
