@@ -1,8 +1,10 @@
 """hightextures.py: the high-poly's textures a bake reads at its hits.
 
 Two of them, each looked up at the hit's UV on the high-poly (its per-corner UVs
-interpolated with Embree's barycentrics on the hit triangle), bilinear, repeating at
-the borders (glTF's default sampler), by the shading kernels of both tile paths
+interpolated with Embree's barycentrics on the hit triangle), as the texture's sampler
+reads it (`mesh.textures.Sampler`: bilinear and repeating, glTF's default, unless the
+file asks for clamped or mirrored axes, nearest texels or a UV transform;
+`shading.texture_at`), by the shading kernels of both tile paths
 (`shading.add_texture_color`, `shading.mapped_normal`):
 
 - the colour texture of the ``texture`` map: each face's material's base colour texture
@@ -25,15 +27,16 @@ the borders (glTF's default sampler), by the shading kernels of both tile paths
   `frames.corner_frames`), B = sign * cross(N, T) per pixel. A flat map (0, 0, 1)
   decodes to the unmapped normal, so it bakes what the high-poly bakes without one.
 
-All the textures of one kind live in one texel array with a table of their offsets and
-sizes (`TextureSet`), and each high-poly face names its texture (-1: none), so a
-high-poly of many materials is one lookup. Texture files are read by `imagefile`'s
-checked reader (the header first; a decoded size the memory cannot hold is refused before
-a pixel is decoded): a texture named by a mesh is as hostile as one named on the
-command line. A reference that leaves the mesh's folder or names a missing file is
-refused, naming both, when the bake needs it (`textures.TextureRef.require`); a broken
-normal-map reference with ``--high-normal-map auto`` is a warning, and those faces bake
-their geometric detail only.
+All the textures of one kind live in one texel array with a table of their offsets,
+sizes and samplers (`TextureSet`), and each high-poly face names its texture (-1: none),
+so a high-poly of many materials is one lookup. The normal map's MikkTSpace frame is
+built from the high-poly's untransformed UVs, as glTF renderers build it. Texture files
+are read by `imagefile`'s checked reader (the header first; a decoded size the memory
+cannot hold is refused before a pixel is decoded): a texture named by a mesh is as
+hostile as one named on the command line. A reference that leaves the mesh's folder or
+names a missing file is refused, naming both, when the bake needs it
+(`textures.TextureRef.require`); a broken normal-map reference with ``--high-normal-map
+auto`` is a warning, and those faces bake their geometric detail only.
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ import numpy as np
 from .errors import InputError
 from .maps.kind import OBJECT_NORMAL, TANGENT_NORMAL, TEXTURE
 from .mesh.meshio import MeshArrays
-from .mesh.textures import TextureRef
+from .mesh.textures import Sampler, TextureRef
 
 log = logging.getLogger("bakecli")
 
@@ -61,19 +64,62 @@ TEXTURE_BYTES_PER_TEXEL = 40
 
 @dataclass(frozen=True)
 class TextureSet:
-    """Textures of one kind, for the kernels: `texels` (N, 3) float32, every texture's
-    rows top (v = 1) first, back to back; `table` (M, 3) int64 each texture's first
-    texel, width and height; `face` (F,) int32 each high-poly face's texture, -1 for
-    none; `names` each texture's reference (for the records)."""
+    """Textures of one kind, for the kernels (`shading.texture_at`): `texels` (N, 3)
+    float32, every image's rows top (v = 1) first, back to back; `table` (M, 4) int64
+    each texture's first texel, width, height and filter (1: nearest); `xform` (M, 10)
+    float64 each texture's UV map: the affine (a, b, c, d, e, f) of
+    `mesh.textures.Sampler.transform`, then the bounds (s_lo, s_hi, t_lo, t_hi) it is
+    clamped to; `face` (F,) int32 each high-poly face's texture, -1 for none; `names`
+    each texture's reference and `sampling` how it is read (for the records).
+
+    Every texture is read repeating (`sampled_image`): a clamped axis by bounds at its
+    edge texels' centres, a mirrored one as an image laid out mirrored twice over at
+    half the UV. Textures that share an image and its mirroring share its texels."""
 
     texels: np.ndarray
     table: np.ndarray
     face: np.ndarray
     names: list[str] = field(default_factory=list)
+    xform: np.ndarray = field(default_factory=lambda: np.array(
+        [_xform_row(Sampler(), 1, 1)]))
+    sampling: list[str] = field(default_factory=list)
+
+
+def sampled_image(texels: np.ndarray, sampler: Sampler) -> np.ndarray:
+    """(H', W', 3) the image as the repeating lookup reads it under `sampler`: a
+    mirrored axis doubled (the image, then itself reversed: GL's mirrored repeat of the
+    texel index over one period), else as it is."""
+    if sampler.wrap[0] == "mirror":
+        texels = np.concatenate([texels, texels[:, ::-1]], axis=1)
+    if sampler.wrap[1] == "mirror":
+        texels = np.concatenate([texels, texels[::-1]], axis=0)
+    return texels
+
+
+def _xform_row(sampler: Sampler, w: int, h: int) -> list[float]:
+    """The `TextureSet.xform` row of `sampler` for a `sampled_image` of w x h: a
+    mirrored axis reads its doubled image at half the UV (t from the top: t' = 0.5 +
+    t / 2), a clamped axis is bounded to its edge texels' centres (bilinear there reads
+    the edge texel, as GL's clamp-to-edge does beyond it)."""
+    a, b, c, d, e, f = sampler.transform
+    if sampler.wrap[0] == "mirror":
+        a, b, c = a / 2, b / 2, c / 2
+    if sampler.wrap[1] == "mirror":
+        d, e, f = d / 2, e / 2, f / 2 + 0.5
+    s_lo, s_hi = ((0.5 / w, 1 - 0.5 / w) if sampler.wrap[0] == "clamp"
+                  else (-np.inf, np.inf))
+    t_lo, t_hi = ((0.5 / h, 1 - 0.5 / h) if sampler.wrap[1] == "clamp"
+                  else (-np.inf, np.inf))
+    return [a, b, c, d, e, f, s_lo, s_hi, t_lo, t_hi]
+
+
+def _table_row(first: int, w: int, h: int, sampler: Sampler) -> list[int]:
+    return [first, w, h, int(sampler.filter == "nearest")]
 
 
 #: The set of a bake without such textures: one black texel, no face naming it.
-NO_SET = TextureSet(np.zeros((1, 3), np.float32), np.array([[0, 1, 1]], np.int64),
+NO_SET = TextureSet(np.zeros((1, 3), np.float32),
+                    np.array([_table_row(0, 1, 1, Sampler())], np.int64),
                     np.full(1, -1, np.int32))
 
 
@@ -100,9 +146,11 @@ class HighTextures:
     @property
     def arrays(self) -> tuple:
         """The arrays the kernels take, in their order: uv, tangent, the colour set's
-        texels, table, face, the normal set's texels, table, face."""
+        texels, table, face, the normal set's texels, table, face, then the colour
+        set's and the normal set's UV transforms."""
         return (self.uv, self.tangent, self.color.texels, self.color.table,
-                self.color.face, self.normal.texels, self.normal.table, self.normal.face)
+                self.color.face, self.normal.texels, self.normal.table, self.normal.face,
+                self.color.xform, self.normal.xform)
 
 
 NO_TEXTURES = HighTextures(np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 4), np.float32),
@@ -131,9 +179,11 @@ def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
     records: dict[str, dict[str, Any]] = {}
     if color is not None:
         records["texture"] = {"texture_source": color.names,
-                              "texture_filter": "bilinear, repeat, linear light"}
+                              "texture_filter": [f"{how}, linear light"
+                                                 for how in color.sampling]}
     if normal is not None:
         note = {"high_normal_map": normal.names,
+                "high_normal_map_filter": normal.sampling,
                 "high_normal_map_convention": "tangent space, MikkTSpace of the "
                 "high-poly, per-pixel bitangent, green " + (
                     "down" if settings.high_normal_y_down else "up")}
@@ -194,8 +244,8 @@ def _color_set(high: MeshArrays, settings) -> TextureSet:
     return _material_set(high, entries, "base colour texture")
 
 
-def _color_entry(tex) -> tuple[tuple, str, Any]:
-    """(key, name, load) of a material's base colour for `_material_set`: its texture
+def _color_entry(tex) -> tuple[tuple, str, Any, Sampler]:
+    """(key, name, load, sampler) of a material's base colour for `_material_set`: its texture
     times its ``baseColorFactor`` (linear; bilinear filtering commutes with the
     product, so the texels are scaled once on load), or the factor alone as a 1 x 1
     texture (a glTF material without a texture is that colour everywhere)."""
@@ -205,7 +255,7 @@ def _color_entry(tex) -> tuple[tuple, str, Any]:
     ref = tex.base_color
     if ref is None:
         return (("factor", factor), f"baseColorFactor {list(factor)}",
-                lambda: np.asarray(factor, np.float32).reshape(1, 1, 3))
+                lambda: np.asarray(factor, np.float32).reshape(1, 1, 3), Sampler())
     ref.require("base colour texture")
 
     def load() -> np.ndarray:
@@ -214,7 +264,7 @@ def _color_entry(tex) -> tuple[tuple, str, Any]:
         return texels if scale is None else texels * scale
 
     name = ref.reference if scale is None else f"{ref.reference} x {list(factor)}"
-    return (_ref_key(ref) + (factor,)), name, load
+    return (_ref_key(ref) + (factor,)), name, load, ref.sampler
 
 
 def _normal_set(high: MeshArrays, settings) -> TextureSet | None:
@@ -245,8 +295,8 @@ def _normal_set(high: MeshArrays, settings) -> TextureSet | None:
                     "map them with; baking without them", high.path)
         return None
 
-    entries = {name: (_ref_key(ref), ref.reference, _normal_loader(ref, settings))
-               for name, ref in refs.items()}
+    entries = {name: (_ref_key(ref), ref.reference, _normal_loader(ref, settings),
+                      ref.sampler) for name, ref in refs.items()}
     return _material_set(high, entries, "normal map")
 
 
@@ -265,32 +315,49 @@ def _ref_key(ref: TextureRef) -> tuple:
 
 
 def _one_texture_set(texels: np.ndarray, n_faces: int, name: str) -> TextureSet:
+    """A texture named on the command line, read with the default `Sampler` (bilinear,
+    repeat) by every face."""
     h, w = texels.shape[:2]
+    sampler = Sampler()
     return TextureSet(np.ascontiguousarray(texels.reshape(-1, 3), np.float32),
-                      np.array([[0, w, h]], np.int64), np.zeros(n_faces, np.int32), [name])
+                      np.array([_table_row(0, w, h, sampler)], np.int64),
+                      np.zeros(n_faces, np.int32), [name],
+                      np.array([_xform_row(sampler, w, h)]), [sampler.describe()])
 
 
-def _material_set(high: MeshArrays, entries: dict[str, tuple[tuple, str, Any]], what: str
-                  ) -> TextureSet:
-    """One texture per distinct key of the materials in `entries` (material name ->
-    (key, name for the records, load() -> (h, w, 3) float32 texels)), each face naming
-    its material's (-1 for the others)."""
-    blocks, table, names, index_of = [], [], [], {}
+def _material_set(high: MeshArrays, entries: dict[str, tuple[tuple, str, Any, Sampler]],
+                  what: str) -> TextureSet:
+    """One texture per distinct (key, sampler) of the materials in `entries` (material
+    name -> (key of the image, name for the records, load() -> (h, w, 3) float32
+    texels, `Sampler`)), each image read once and laid out once per mirroring
+    (`sampled_image`), each face naming its material's texture (-1 for the others)."""
+    blocks, table, xform, names, sampling = [], [], [], [], []
+    loaded: dict[tuple, np.ndarray] = {}
+    laid_out: dict[tuple, tuple[int, int, int]] = {}  # (key, mirrors) -> first, w, h
+    index_of: dict[tuple, int] = {}
     material_texture = np.full(len(high.material_names), -1, np.int32)
     first = 0
     for m, material in enumerate(high.material_names):
         if material not in entries:
             continue
-        key, name, load = entries[material]
-        if key not in index_of:
-            texels = load()
-            h, w = texels.shape[:2]
-            index_of[key] = len(table)
-            blocks.append(texels.reshape(-1, 3))
-            table.append([first, w, h])
-            names.append(name)
+        key, name, load, sampler = entries[material]
+        if key not in loaded:
+            loaded[key] = load()
+        layout = (key, tuple(wrap == "mirror" for wrap in sampler.wrap))
+        if layout not in laid_out:
+            image = sampled_image(loaded[key], sampler)
+            h, w = image.shape[:2]
+            laid_out[layout] = (first, w, h)
+            blocks.append(image.reshape(-1, 3))
             first += w * h
-        material_texture[m] = index_of[key]
+        if (key, sampler) not in index_of:
+            index_of[key, sampler] = len(table)
+            at, w, h = laid_out[layout]
+            table.append(_table_row(at, w, h, sampler))
+            xform.append(_xform_row(sampler, w, h))
+            names.append(name)
+            sampling.append(sampler.describe())
+        material_texture[m] = index_of[key, sampler]
     face = material_texture[high.face_material]
     missing = int((face < 0).sum())
     if missing:
@@ -298,7 +365,8 @@ def _material_set(high: MeshArrays, entries: dict[str, tuple[tuple, str, Any]], 
                     "none): they read %s", high.path or "high-poly", missing, len(face),
                     what, "black" if what.startswith("base") else "unmapped")
     return TextureSet(np.ascontiguousarray(np.concatenate(blocks), np.float32),
-                      np.array(table, np.int64), np.ascontiguousarray(face, np.int32), names)
+                      np.array(table, np.int64), np.ascontiguousarray(face, np.int32), names,
+                      np.array(xform, np.float64), sampling)
 
 
 class _texture_file:

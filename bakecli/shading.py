@@ -202,9 +202,11 @@ def _texture_arguments(textures, sums: dict[str, np.ndarray]) -> tuple:
 #: The stand-ins of `hightextures.HighTextures.arrays` (its `NO_TEXTURES`' arrays): the
 #: same types, so one compiled kernel serves bakes with and without textures.
 _NO_TEXTURE_ARRAYS = (np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 4), np.float32),
-                      np.zeros((1, 3), np.float32), np.array([[0, 1, 1]], np.int64),
+                      np.zeros((1, 3), np.float32), np.array([[0, 1, 1, 0]], np.int64),
                       np.full(1, -1, np.int32), np.zeros((1, 3), np.float32),
-                      np.array([[0, 1, 1]], np.int64), np.full(1, -1, np.int32))
+                      np.array([[0, 1, 1, 0]], np.int64), np.full(1, -1, np.int32),
+                      np.array([[1.0, 0, 0, 0, 1, 0, -np.inf, np.inf, -np.inf, np.inf]]),
+                      np.array([[1.0, 0, 0, 0, 1, 0, -np.inf, np.inf, -np.inf, np.inf]]))
 
 
 #: The stand-ins of the hit attributes' arguments: the (1, 3, 1) table, not wanted,
@@ -280,23 +282,35 @@ def hit_uv(uv, hf, u, v):  # pragma: no cover
 
 
 @device
-def bilinear(texels, table, ti, s, t):  # pragma: no cover
-    """Texture `ti` of a texture set at UV (s, t), bilinear, repeating at the borders
-    (glTF's default sampler): `texels` (N, 3) float32 holds every texture's rows top
-    (v = 1) first, `table` (M, 3) int64 its first texel, width and height. Texel (i, j)
-    of a W x H texture is centred at u = (j + 0.5) / W, v = 1 - (i + 0.5) / H, so a UV
-    at a texel's centre reads that texel exactly."""
+def texture_at(texels, table, xform, ti, s, t):  # pragma: no cover
+    """Texture `ti` of a texture set at the mesh's UV (s, t) (v up), as its sampler reads
+    it (`hightextures.TextureSet`): the UV transformed by row ti of `xform` (M, 10) (the
+    affine a..f, then clamped to [s_lo, s_hi] x [t_lo, t_hi]: a clamped axis to its
+    edge texels' centres, the others to +-inf), then read bilinear (or nearest where
+    `table`'s filter column is 1) repeating; a mirrored axis is an image laid out
+    mirrored twice over and a UV halved (built on load), so one repeating lookup reads
+    every sampler. `table` (M, 4) int64: first texel, width, height, filter; `texels`
+    (N, 3) float32 every image's rows top (v = 1) first. Texel (i, j) of a W x H image is
+    centred at u = (j + 0.5) / W, v = 1 - (i + 0.5) / H, so a UV at a texel's centre
+    reads that texel exactly, and the wrap takes the UV's place in its repeat first, so
+    no integer division wraps it. No branch but the index fix-ups: branches here made
+    every sample slower, bakes without a texture too (shading microbench)."""
+    ss = min(max(xform[ti, 0] * s + xform[ti, 1] * t + xform[ti, 2], xform[ti, 6]),
+             xform[ti, 7])
+    tt = min(max(xform[ti, 3] * s + xform[ti, 4] * t + xform[ti, 5], xform[ti, 8]),
+             xform[ti, 9])
     first = table[ti, 0]
     w = table[ti, 1]
     h = table[ti, 2]
-    # the UV's place in its repeat first, so no integer division wraps it: x, y in
-    # [-0.5, w - 0.5) and [-0.5, h - 0.5), the texel left of / above them -1 to w - 1
-    x = (s - math.floor(s)) * w - 0.5
-    y = (math.ceil(t) - t) * h - 0.5
+    linear = 1.0 - table[ti, 3]  # 0 for nearest: the texel the UV lies in, weight 1
+    # x, y in [-0.5, w - 0.5) and [-0.5, h - 0.5) (bilinear), the texel left of / above
+    # them -1 to w - 1
+    x = (ss - math.floor(ss)) * w - 0.5 * linear
+    y = (math.ceil(tt) - tt) * h - 0.5 * linear
     fx = math.floor(x)
     fy = math.floor(y)
-    ax = x - fx
-    ay = y - fy
+    ax = (x - fx) * linear
+    ay = (y - fy) * linear
     x0 = int(fx)
     y0 = int(fy)
     x0 = w - 1 if x0 < 0 else (x0 if x0 < w else w - 1)
@@ -327,7 +341,7 @@ def add_texture_color(sum_color, k, tex, hf, u, v):  # pragma: no cover
     s, t = hit_uv(tex[0], hf, u, v)
     ti = tex[4][hf]
     keep = 1.0 if ti >= 0 else 0.0
-    c0, c1, c2 = bilinear(tex[2], tex[3], ti if ti >= 0 else 0, s, t)
+    c0, c1, c2 = texture_at(tex[2], tex[3], tex[8], ti if ti >= 0 else 0, s, t)
     sum_color[k, 0] += keep * c0
     sum_color[k, 1] += keep * c1
     sum_color[k, 2] += keep * c2
@@ -365,7 +379,7 @@ def mapped_normal(tex, hf, u, v, high_normals):  # pragma: no cover
     B1 = sg * (N2 * T0 - N0 * T2)
     B2 = sg * (N0 * T1 - N1 * T0)
     s, t = hit_uv(tex[0], hf, u, v)
-    x, y, z = bilinear(tex[5], tex[6], tex[7][hf], s, t)
+    x, y, z = texture_at(tex[5], tex[6], tex[9], tex[7][hf], s, t)
     m0, m1, m2 = unit3((x * T0 + y * B0 + z * N0, x * T1 + y * B1 + z * N1,
                         x * T2 + y * B2 + z * N2))
     if m0 == 0.0 and m1 == 0.0 and m2 == 0.0:

@@ -152,25 +152,96 @@ def bilinear_reference(tex_linear: np.ndarray, s: np.ndarray, t: np.ndarray) -> 
 
 
 def test_the_kernels_bilinear_lookup_is_the_reference_everywhere():
-    """`shading.bilinear` (the UV's place in its repeat taken first, no integer
-    division) against the numpy reference with its modulo wrap: odd texture sizes, UVs
-    far outside [0, 1], on whole numbers, on texel centres and edges, and a texture set
-    of two textures (its offsets)."""
-    from bakecli.shading import bilinear
+    """`shading.texture_at` with the default sampler (the UV's place in its repeat taken
+    first, no integer division) against the numpy reference with its modulo wrap: odd
+    texture sizes, UVs far outside [0, 1], on whole numbers, on texel centres and
+    edges, and a texture set of two textures (its offsets)."""
+    from bakecli.shading import texture_at
 
     rng = np.random.default_rng(11)
     a = rng.random((5, 7, 3)).astype(np.float32)
     b = rng.random((3, 2, 3)).astype(np.float32)
     texels = np.concatenate([a.reshape(-1, 3), b.reshape(-1, 3)])
-    table = np.array([[0, 7, 5], [35, 2, 3]], np.int64)
+    table = np.array([[0, 7, 5, 0], [35, 2, 3, 0]], np.int64)
+    xform = np.array([[1.0, 0, 0, 0, 1, 0, -np.inf, np.inf, -np.inf, np.inf]] * 2)
     st = np.concatenate([rng.uniform(-3, 4, (400, 2)),
                          np.array([[0, 0], [1, 1], [-1, 2], [0.5, 0.5], [1e-12, -1e-12],
                                    [-1e-17, 1 - 1e-17], [3.0, -2.0]]),
                          (np.arange(8)[:, None] + 0.5) / np.array([7, 5])])
     for ti, tex in ((0, a), (1, b)):
         want = bilinear_reference(tex.astype(np.float64), st[:, 0], st[:, 1])
-        got = np.array([bilinear(texels, table, ti, s, t) for s, t in st])
+        got = np.array([texture_at(texels, table, xform, ti, s, t) for s, t in st])
         np.testing.assert_allclose(got, want, atol=2e-6)
+
+
+def sampler_reference(tex: np.ndarray, s: np.ndarray, t: np.ndarray, wrap: tuple[str, str],
+                      nearest: bool) -> np.ndarray:
+    """The slow, obvious lookup of GL's samplers: texel coordinates (j + 0.5) / W from the
+    top, each integer index wrapped by its axis' mode (repeat: modulo; clamp: to the
+    edge; mirror: period 2 W, the edge texel twice), bilinear or the texel the UV is in."""
+    h, w = tex.shape[:2]
+
+    def wrap_index(i, n, mode):
+        if mode == "repeat":
+            return i % n
+        if mode == "clamp":
+            return np.clip(i, 0, n - 1)
+        m = i % (2 * n)
+        return np.where(m < n, m, 2 * n - 1 - m)
+
+    x, y = s * w, (1 - t) * h
+    if nearest:
+        return tex[wrap_index(np.floor(y).astype(int), h, wrap[1]),
+                   wrap_index(np.floor(x).astype(int), w, wrap[0])]
+    x, y = x - 0.5, y - 0.5
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    ax, ay = (x - x0)[..., None], (y - y0)[..., None]
+    xa, xb = wrap_index(x0, w, wrap[0]), wrap_index(x0 + 1, w, wrap[0])
+    ya, yb = wrap_index(y0, h, wrap[1]), wrap_index(y0 + 1, h, wrap[1])
+    return ((1 - ax) * (1 - ay) * tex[ya, xa] + ax * (1 - ay) * tex[ya, xb]
+            + (1 - ax) * ay * tex[yb, xa] + ax * ay * tex[yb, xb])
+
+
+@pytest.mark.parametrize("wrap", [("repeat", "repeat"), ("clamp", "clamp"),
+                                  ("mirror", "mirror"), ("clamp", "mirror"),
+                                  ("mirror", "repeat")])
+@pytest.mark.parametrize("nearest", [False, True])
+def test_every_sampler_reads_as_the_reference(wrap, nearest):
+    """`shading.texture_at` for each wrap mode per axis, bilinear and nearest, with a UV
+    transform, against `sampler_reference` (GL's index wraps) of the transformed UVs:
+    random UVs in [-3, 4], whole numbers and texel centres, two textures of odd sizes
+    laid out as `hightextures` lays them out (a mirrored axis doubled, a clamped one
+    bounded)."""
+    from bakecli.hightextures import _table_row, _xform_row, sampled_image
+    from bakecli.mesh.textures import Sampler
+    from bakecli.shading import texture_at
+
+    rng = np.random.default_rng(5)
+    images = [rng.random((5, 7, 3)).astype(np.float32),
+              rng.random((3, 4, 3)).astype(np.float32)]
+    transforms = [(0.8, -0.6, 0.25, 0.6, 0.8, -0.5), (1.0, 0, 0, 0, 1, 0)]  # a turn, none
+    blocks, table, xform, first = [], [], [], 0
+    for image, transform in zip(images, transforms, strict=True):
+        sampler = Sampler(wrap, "nearest" if nearest else "linear", transform)
+        laid = sampled_image(image, sampler)
+        h, w = laid.shape[:2]
+        blocks.append(laid.reshape(-1, 3))
+        table.append(_table_row(first, w, h, sampler))
+        xform.append(_xform_row(sampler, w, h))
+        first += w * h
+    texels = np.concatenate(blocks)
+    table, xform = np.array(table, np.int64), np.array(xform)
+    st = np.concatenate([rng.uniform(-3, 4, (500, 2)),
+                         np.array([[0, 0], [1, 1], [-1, 2], [0.5, 0.5], [3.0, -2.0]]),
+                         (np.arange(8)[:, None] + 0.5) / np.array([7, 5])])
+    for ti, (tex, xf) in enumerate(zip(images, transforms, strict=True)):
+        s = xf[0] * st[:, 0] + xf[1] * st[:, 1] + xf[2]
+        t = xf[3] * st[:, 0] + xf[4] * st[:, 1] + xf[5]
+        want = sampler_reference(tex.astype(np.float64), s, t, wrap, nearest)
+        got = np.array([texture_at(texels, table, xform, ti, u, v) for u, v in st])
+        # nearest: a UV within rounding of a texel edge may fall either side
+        close = np.isclose(got, want, atol=2e-6).all(axis=1)
+        assert close.all() if not nearest else close.mean() > 0.99, (wrap, nearest, ti)
 
 
 def test_a_low_poly_with_other_uvs_gets_the_texture_at_its_points(tmp_path, texture):
@@ -429,3 +500,101 @@ def test_check_compares_colour_maps(tmp_path, texture):
     assert same.stats["max"] < 0.01
     differ = compare_maps(files["other"], files["exr"])
     assert not differ.ok and differ.stats["p99"] > 0.1, differ.stats
+
+
+def test_the_gltf_transform_composes_as_the_spec_example_reads():
+    """KHR_texture_transform's own example (offset [0, 1], rotation pi/2, scale 0.5:
+    "only the lower left quadrant of the source image, rotated clockwise 90 degrees")
+    maps the unit square onto glTF's lower left quadrant, u in [0, 0.5], v (down) in
+    [0.5, 1], corners turned: the rotation's direction is the spec's, not its mirror."""
+    from bakecli.mesh.textures import _gltf_uv_transform
+
+    m, tex_coord = _gltf_uv_transform({"index": 0, "extensions": {"KHR_texture_transform": {
+        "offset": [0, 1], "rotation": 1.57079632679, "scale": [0.5, 0.5]}}})
+    assert tex_coord == 0
+
+    def gltf_uv(u, v):  # through bakecli's space (t = 1 - v) and back
+        s, t = u, 1 - v
+        return m[0] * s + m[1] * t + m[2], 1 - (m[3] * s + m[4] * t + m[5])
+
+    got = np.array([gltf_uv(u, v) for u, v in [(0, 0), (1, 0), (1, 1), (0, 1)]])
+    np.testing.assert_allclose(got, [[0, 1], [0, 0.5], [0.5, 0.5], [0.5, 1]], atol=1e-9)
+    # the extension's texCoord overrides the textureInfo's, and is refused as any set > 0
+    assert _gltf_uv_transform({"index": 0, "texCoord": 0, "extensions": {
+        "KHR_texture_transform": {"texCoord": 1}}})[1] == 1
+
+
+def gltf_reference_colors(tex_linear, s, t, transform, wrap):
+    """The colour a glTF renderer reads at bakecli UV (s, t) (v up): u = s, v = 1 - t, then
+    KHR_texture_transform as written out in the glTF reference viewer's shader (T R S,
+    R = [[cos, sin], [-sin, cos]] in glTF's v-down space), then the sampler's wraps."""
+    ox, oy, r, sx, sy = transform
+    u, v = s * sx, (1 - t) * sy
+    u, v = np.cos(r) * u + np.sin(r) * v + ox, -np.sin(r) * u + np.cos(r) * v + oy
+    return sampler_reference(tex_linear, u, 1 - v, wrap, False)
+
+
+def test_a_gltf_texture_is_read_through_its_sampler_and_transform(tmp_path, texture):
+    """A GLB high whose baseColorTexture has a KHR_texture_transform (offset, rotation,
+    scale) and a sampler that clamps s and mirrors t bakes, texel by texel, what the
+    reference reads at the texel's point; the map records the sampler. The same file
+    without them bakes what --texture bakes (repeat, identity)."""
+    from test_gltf_reader import glb_bytes
+
+    path, tex = texture
+    _, doc, data = plane_with_embedded_texture(path)
+    transform = (0.1, -0.2, 0.3, 1.5, 0.7)
+    doc["samplers"] = [{"wrapS": 33071, "wrapT": 33648}]
+    doc["textures"] = [{"source": 0, "sampler": 0}]
+    doc["extensionsUsed"] = ["KHR_texture_transform"]
+    doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {"baseColorTexture": {
+        "index": 0, "extensions": {"KHR_texture_transform": {
+            "offset": list(transform[:2]), "rotation": transform[2],
+            "scale": list(transform[3:])}}}}}]
+    glb = tmp_path / "high.glb"
+    glb.write_bytes(glb_bytes(doc, data))
+    size = 64
+    got, res = bake_png(unit_quad(), str(glb), tmp_path, "tt", size, 1, maps=("texture",))
+    c = (np.arange(size) + 0.5) / size
+    s, t = np.meshgrid(c, 1 - c)  # the unit quad's UV = the high plane's UV = (x, y)
+    want = np.rint(linear_to_srgb(gltf_reference_colors(
+        srgb_to_linear(tex / 255), s, t, transform, ("clamp", "mirror"))) * 255)
+    assert res.covered.all()
+    assert np.abs(got.astype(int) - want).max() <= 1
+    assert psnr(got, want) > 50
+    recorded = read_image(res.files[0])[1]["bakecli:texture_filter"]
+    assert "clamp/mirror" in recorded and "uv transform" in recorded
+    # without sampler and transform: what --texture bakes
+    doc["samplers"], doc["textures"] = [], [{"source": 0}]
+    doc["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
+    glb.write_bytes(glb_bytes(doc, data))
+    plain, _ = bake_png(unit_quad(), str(glb), tmp_path, "plain", size, 1, maps=("texture",))
+    named, _ = bake_png(unit_quad(), str(glb), tmp_path, "named", size, 1,
+                        maps=("texture",), texture=str(path))
+    assert np.array_equal(plain, named)
+
+
+def test_mtl_map_options_clamp_scale_and_offset(tmp_path, texture):
+    """``map_Kd -clamp on -s 2 1.5 1 -o 0.25 -0.1 0 albedo.png`` reads the texture at
+    uv * s + o, clamped (as Blender's importer maps -s and -o); one-value -s and -o
+    leave the file name whole."""
+    from bakecli.mesh.textures import mtl_textures
+
+    path, tex = texture
+    plane = unit_quad()
+    obj = write_mesh(plane, tmp_path / "high.obj")
+    obj.write_text("mtllib high.mtl\nusemtl m\n" + obj.read_text())
+    mtl = tmp_path / "high.mtl"
+    mtl.write_text("newmtl m\nmap_Kd -clamp on -s 2 1.5 1 -o 0.25 -0.1 0 albedo.png\n")
+    size = 64
+    got, res = bake_png(unit_quad(), str(obj), tmp_path, "mtl", size, 1, maps=("texture",))
+    c = (np.arange(size) + 0.5) / size
+    s, t = np.meshgrid(c, 1 - c)
+    want = np.rint(linear_to_srgb(sampler_reference(
+        srgb_to_linear(tex / 255), s * 2 + 0.25, t * 1.5 - 0.1, ("clamp", "clamp"), False))
+        * 255)
+    assert np.abs(got.astype(int) - want)[res.covered].max() <= 1
+    mtl.write_text("newmtl m\nmap_Kd -s 2 -o 0.5 albedo.png\n")
+    ref = mtl_textures(mtl)["m"].base_color
+    assert ref.reference == "albedo.png" and ref.problem is None
+    assert ref.sampler.transform == (2.0, 0.0, 0.5, 0.0, 1.0, 0.0)

@@ -37,6 +37,44 @@ from urllib.parse import unquote
 
 from ..errors import InputError
 
+#: glTF sampler wrap codes (``wrapS`` / ``wrapT``) -> bakecli's names.
+GLTF_WRAPS = {10497: "repeat", 33071: "clamp", 33648: "mirror"}
+#: glTF ``magFilter`` NEAREST.
+GLTF_NEAREST = 9728
+#: The identity of `Sampler.transform`.
+IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Sampler:
+    """How a texture is read at a UV, as the file asks renderers to read it.
+
+    wrap : (s, t) each "repeat" (the default), "clamp" (to the edge texel) or "mirror"
+        (mirrored repeat), per texel index as GL wraps them (glTF ``wrapS`` /
+        ``wrapT``; MTL ``-clamp on`` clamps both).
+    filter : "linear" (bilinear, the default) or "nearest" (glTF ``magFilter``
+        NEAREST: the texel the UV lies in). Minification filters are not applied: a
+        bake reads a texture about at its own density.
+    transform : (a, b, c, d, e, f), the UV the texture is read at from the mesh's UV
+        (s, t), both in bakecli's convention (v up): ``(a s + b t + c, d s + e t + f)``;
+        glTF ``KHR_texture_transform`` (offset, rotation, scale, composed in glTF's v-down
+        space as its reference viewer does) or MTL ``-s`` / ``-o`` (uv * s + o, as
+        Blender's importer maps them). The identity by default.
+    """
+
+    wrap: tuple[str, str] = ("repeat", "repeat")
+    filter: str = "linear"
+    transform: tuple[float, ...] = IDENTITY_UV
+
+    def describe(self) -> str:
+        """The words the map records of it: "bilinear, repeat", "nearest, clamp/repeat,
+        uv transform [a, b, c, d, e, f]"."""
+        wrap = self.wrap[0] if self.wrap[0] == self.wrap[1] else "/".join(self.wrap)
+        words = ["bilinear" if self.filter == "linear" else "nearest", wrap]
+        if self.transform != IDENTITY_UV:
+            words.append("uv transform " + str([round(x, 9) for x in self.transform]))
+        return ", ".join(words)
+
 
 @dataclass(frozen=True)
 class TextureRef:
@@ -51,6 +89,7 @@ class TextureRef:
     problem : why it cannot be read (outside the mesh's folder, missing), or None.
     tex_coord : the UV set it is mapped with (glTF ``texCoord``; bakecli reads set 0).
     scale : a normal map's scale (glTF ``normalTexture.scale``, MTL ``-bm``), else 1.
+    sampler : how it is read (`Sampler`: wrap, filter, UV transform).
     """
 
     mesh: str
@@ -62,6 +101,7 @@ class TextureRef:
     problem: str | None = None
     tex_coord: int = 0
     scale: float = 1.0
+    sampler: Sampler = field(default_factory=Sampler)
 
     def require(self, what: str) -> None:
         """Raise `InputError` naming the mesh file when this texture cannot be read, or
@@ -156,11 +196,7 @@ def gltf_material_textures(doc: dict, mesh_path: Path, glb_bin: bytes | None
 def _gltf_color_factor(value) -> tuple[float, float, float] | None:
     """A ``baseColorFactor`` ([r, g, b, a], linear, each in [0, 1], clamped) as its
     linear RGB, white included, or None when absent or malformed."""
-    import math
-
-    if (not isinstance(value, list) or len(value) != 4
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                       and math.isfinite(x) for x in value)):
+    if not isinstance(value, list) or len(value) != 4 or not all(map(_is_number, value)):
         return None
     r, g, b = (min(1.0, max(0.0, float(x))) for x in value[:3])
     return (r, g, b)
@@ -168,26 +204,28 @@ def _gltf_color_factor(value) -> tuple[float, float, float] | None:
 
 def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
                   ) -> TextureRef | None:
-    """A glTF textureInfo (``{"index": i, "texCoord": k, "scale": s}``) as a
-    `TextureRef`, or None when there is none."""
+    """A glTF textureInfo (``{"index": i, "texCoord": k, "scale": s}``, with its
+    texture's sampler and its ``KHR_texture_transform``) as a `TextureRef`, or None when
+    there is none."""
     if not isinstance(info, dict) or "index" not in info:
         return None
     mesh = str(mesh_path)
-    tex_coord = info.get("texCoord", 0)
+    transform, tex_coord = _gltf_uv_transform(info)
     scale = info.get("scale", 1.0)
-    tex_coord = tex_coord if isinstance(tex_coord, int) else -1
-    scale = float(scale) if isinstance(scale, (int, float)) else 1.0
+    scale = float(scale) if _is_number(scale) else 1.0
+    common = {"tex_coord": tex_coord, "scale": scale}
     ref = f"texture {info['index']}"
     try:
         texture = doc["textures"][info["index"]]
+        common["sampler"] = _gltf_sampler(doc, texture, transform)
         source = texture["source"]
         image = doc["images"][source]
     except (KeyError, IndexError, TypeError):
         return TextureRef(mesh, ref, problem="the file's textures or images do not hold it",
-                          tex_coord=tex_coord, scale=scale)
+                          **common)
     if not isinstance(image, dict):
         return TextureRef(mesh, ref, problem="its image is not an object",
-                          tex_coord=tex_coord, scale=scale)
+                          **common)
     mime = image.get("mimeType", "")
     if "uri" in image and isinstance(image["uri"], str):
         uri = image["uri"]
@@ -198,10 +236,9 @@ def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
                         else unquote(payload).encode("latin-1"))
             except (ValueError, UnicodeEncodeError):
                 return TextureRef(mesh, f"image {source} (data URI)",
-                                  problem="its data URI does not decode",
-                                  tex_coord=tex_coord, scale=scale)
+                                  problem="its data URI does not decode", **common)
             return TextureRef(mesh, f"image {source} ({head[5:].split(';')[0]}, embedded)",
-                              data=data, tex_coord=tex_coord, scale=scale)
+                              data=data, **common)
         path, problem = inside_folder(mesh_path.parent, unquote(uri))
         return TextureRef(mesh, uri, path=path, problem=problem, tex_coord=tex_coord,
                           scale=scale)
@@ -212,21 +249,74 @@ def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
         buffer = doc["buffers"][bv["buffer"]]
     except (KeyError, IndexError, TypeError, ValueError):
         return TextureRef(mesh, f"image {source}", problem="it names no image data",
-                          tex_coord=tex_coord, scale=scale)
+                          **common)
     ref = f"image {source} ({mime or 'image'}, embedded)"
     uri = buffer.get("uri") if isinstance(buffer, dict) else None
     if uri is None:
         if glb_bin is None or start + length > len(glb_bin):
             return TextureRef(mesh, ref, problem="its buffer view lies outside the "
-                              "file's binary chunk", tex_coord=tex_coord, scale=scale)
+                              "file's binary chunk", **common)
         return TextureRef(mesh, ref, data=glb_bin[start: start + length],
-                          tex_coord=tex_coord, scale=scale)
+                          **common)
     if not isinstance(uri, str) or uri.startswith("data:"):
         return TextureRef(mesh, ref, problem="an image in a data-URI buffer, which "
-                          "bakecli does not read", tex_coord=tex_coord, scale=scale)
+                          "bakecli does not read", **common)
     path, problem = inside_folder(mesh_path.parent, unquote(uri))
     return TextureRef(mesh, ref, path=path, offset=start, length=length, problem=problem,
-                      tex_coord=tex_coord, scale=scale)
+                      **common)
+
+
+def _is_number(x) -> bool:
+    import math
+
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _numbers(value, n: int, default: tuple[float, ...]) -> tuple[float, ...]:
+    """`value` as n finite numbers, or `default` when it is not that."""
+    if isinstance(value, list) and len(value) == n and all(map(_is_number, value)):
+        return tuple(float(x) for x in value)
+    return default
+
+
+def _gltf_uv_transform(info: dict) -> tuple[tuple[float, ...], int]:
+    """(`Sampler.transform`, UV set) of a textureInfo: its ``KHR_texture_transform``
+    (offset, rotation, scale; its ``texCoord`` overrides the textureInfo's) composed as
+    the glTF reference viewer does, uv' = T R S uv in glTF's space (v down, origin top
+    left) with R = [[cos r, sin r], [-sin r, cos r]], then turned into bakecli's (v up:
+    t = 1 - v on both sides). A malformed entry (-1 as its UV set) is refused on use."""
+    import math
+
+    tex_coord = info.get("texCoord", 0)
+    ext = info.get("extensions", {})
+    tt = ext.get("KHR_texture_transform") if isinstance(ext, dict) else None
+    if not isinstance(tt, dict):
+        return IDENTITY_UV, tex_coord if isinstance(tex_coord, int) else -1
+    tex_coord = tt.get("texCoord", tex_coord)
+    ox, oy = _numbers(tt.get("offset"), 2, (0.0, 0.0))
+    sx, sy = _numbers(tt.get("scale"), 2, (1.0, 1.0))
+    r = tt.get("rotation", 0.0)
+    r = float(r) if _is_number(r) else 0.0
+    c, s = math.cos(r), math.sin(r)
+    a, b, d, e = c * sx, s * sy, -s * sx, c * sy  # glTF: u' = a u + b v + ox, v' = d u + e v + oy
+    # bakecli's (s, t) = (u, 1 - v): s' = a s - b t + (b + ox), t' = -d s + e t + (1 - e - oy)
+    transform = (a, -b, b + ox, -d, e, 1.0 - e - oy)
+    return transform, tex_coord if isinstance(tex_coord, int) else -1
+
+
+def _gltf_sampler(doc: dict, texture: dict, transform: tuple[float, ...]) -> Sampler:
+    """The `Sampler` of a glTF texture: its sampler's ``wrapS`` / ``wrapT`` and
+    ``magFilter`` (the defaults, repeat and linear, for none or unknown codes)."""
+    sampler = {}
+    index = texture.get("sampler") if isinstance(texture, dict) else None
+    samplers = doc.get("samplers", [])
+    if (isinstance(index, int) and isinstance(samplers, list)
+            and 0 <= index < len(samplers) and isinstance(samplers[index], dict)):
+        sampler = samplers[index]
+    wrap = tuple(GLTF_WRAPS.get(code, "repeat") if isinstance(code, int) else "repeat"
+                 for code in (sampler.get("wrapS"), sampler.get("wrapT")))
+    filt = "nearest" if sampler.get("magFilter") == GLTF_NEAREST else "linear"
+    return Sampler(wrap, filt, transform)
 
 
 # -------------------------------------------------------------------------------- MTL
@@ -258,8 +348,9 @@ def mtl_material_names(mtl: Path) -> list[str]:
 
 def mtl_textures(mtl: Path) -> dict[str, MaterialTextures]:
     """The textures of each material of an MTL file: ``map_Kd`` (sRGB colour) and the
-    normal map (``norm``, ``map_Bump``, ``bump``; ``-bm`` its scale), each a file
-    inside the MTL's folder (a `TextureRef` with a problem when it is not)."""
+    normal map (``norm``, ``map_Bump``, ``bump``; ``-bm`` its scale; ``-clamp``, ``-s``
+    and ``-o`` its `Sampler`), each a file inside the MTL's folder (a `TextureRef` with
+    a problem when it is not)."""
     out: dict[str, dict] = {}
     current = None
     for line in _mtl_lines(mtl):
@@ -270,33 +361,59 @@ def mtl_textures(mtl: Path) -> dict[str, MaterialTextures]:
         if key == "newmtl":
             current = out.setdefault(" ".join(words[1:]), {})
         elif current is not None and key in _MTL_COLOR + _MTL_NORMAL and len(words) > 1:
-            name, scale = _mtl_map_file(words[1:])
+            name, scale, sampler = _mtl_map_file(words[1:])
             path, problem = inside_folder(mtl.parent, name)
-            ref = TextureRef(str(mtl), name, path=path, problem=problem, scale=scale)
+            ref = TextureRef(str(mtl), name, path=path, problem=problem, scale=scale,
+                             sampler=sampler)
             slot = "base_color" if key in _MTL_COLOR else "normal"
             current.setdefault(slot, ref)
     return {name: MaterialTextures(**slots) for name, slots in out.items()}
 
 
-#: MTL map options and how many values follow each (the file name comes after them).
+#: MTL map options and how many values follow each (the file name comes after them);
+#: -o, -s and -t take one to three numbers.
 _MTL_OPTIONS = {"-blendu": 1, "-blendv": 1, "-boost": 1, "-mm": 2, "-o": 3, "-s": 3,
                 "-t": 3, "-texres": 1, "-clamp": 1, "-bm": 1, "-imfchan": 1, "-type": 1,
                 "-cc": 1}
+_MTL_UP_TO_THREE = ("-o", "-s", "-t")
 
 
-def _mtl_map_file(words: list[str]) -> tuple[str, float]:
-    """(file name, -bm scale) of a map statement's words after its keyword: options
-    skipped, the rest joined (names with spaces)."""
-    scale, i = 1.0, 0
+def _mtl_map_file(words: list[str]) -> tuple[str, float, Sampler]:
+    """(file name, -bm scale, `Sampler`) of a map statement's words after its keyword:
+    options read or skipped, the rest joined (names with spaces). The sampler clamps
+    for ``-clamp on`` and maps uv to uv * s + o for ``-s`` / ``-o`` (u and v; w is a 3D
+    texture's)."""
+    scale, clamp, i = 1.0, False, 0
+    offset, size = [0.0, 0.0], [1.0, 1.0]
     while i < len(words) and words[i].lower() in _MTL_OPTIONS:
-        n = _MTL_OPTIONS[words[i].lower()]
-        if words[i].lower() == "-bm" and i + 1 < len(words):
-            try:
-                scale = float(words[i + 1])
-            except ValueError:
-                pass
-        i += 1 + n
-    return " ".join(words[i:]), scale
+        option = words[i].lower()
+        values = _MTL_OPTIONS[option]
+        if option in _MTL_UP_TO_THREE:
+            values = 0
+            while values < 3 and i + 1 + values < len(words) - 1 and _is_float(
+                    words[i + 1 + values]):
+                values += 1
+            numbers = [float(w) for w in words[i + 1: i + 1 + values]]
+            if option == "-o":
+                offset[:len(numbers[:2])] = numbers[:2]
+            elif option == "-s":
+                size[:len(numbers[:2])] = numbers[:2]
+        elif option == "-bm" and i + 1 < len(words) and _is_float(words[i + 1]):
+            scale = float(words[i + 1])
+        elif option == "-clamp" and i + 1 < len(words):
+            clamp = words[i + 1].lower() == "on"
+        i += 1 + values
+    wrap = "clamp" if clamp else "repeat"
+    transform = (size[0], 0.0, offset[0], 0.0, size[1], offset[1])
+    return " ".join(words[i:]), scale, Sampler((wrap, wrap), "linear", transform)
+
+
+def _is_float(word: str) -> bool:
+    """`word` is a finite number."""
+    try:
+        return _is_number(float(word))
+    except ValueError:
+        return False
 
 
 def _mtl_lines(mtl: Path) -> list[str]:

@@ -2,7 +2,9 @@
 
 Each sample reads the high-poly's colour texture at its hit (hightextures.py): the hit
 triangle's corner UVs interpolated with Embree's barycentrics, the texture looked up
-there bilinear (repeating at its borders), in linear light: an sRGB texture (8/16-bit,
+there as its sampler reads it (bilinear and repeating by default; a glTF sampler's wraps
+and NEAREST, KHR_texture_transform, MTL -clamp / -s / -o: mesh/textures.py's
+`Sampler`), in linear light: an sRGB texture (8/16-bit,
 the colour textures' encoding) is decoded on load, a float one (EXR) taken as linear. The
 texture is each face's material's base colour (glTF baseColorTexture, OBJ map_Kd), or
 ``--texture FILE``. A texel holds the mean of its samples. Stored as colour
