@@ -33,8 +33,8 @@ from .normals import normalize, vertex_normals
 from .normals import ray_normals as ray_normals_of
 from .shading import bitangents, interpolate
 
-__all__ = ["LowFrames", "corner_frames", "low_frames", "shading_normals", "vertex_tangents",
-           "with_normals"]
+__all__ = ["LowFrames", "corner_frames", "corner_tangent_signs", "low_frames",
+           "shading_normals", "vertex_tangents", "with_normals"]
 
 
 @dataclass
@@ -137,23 +137,33 @@ def low_frames(mesh: MeshArrays, *, cage: MeshArrays | None = None,
 def corner_frames(mesh: MeshArrays, n: np.ndarray, basis: str, threads: int | None = None
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(tangent, sign, bitangent) of every corner of `mesh`, for its (F, 3, 3) float32
-    corner normals `n`: MikkTSpace tangents (`tangents.corner_tangents`, on `threads`
-    worker threads, None = all cores) with sliver triangles repaired
+    corner normals `n`: `corner_tangent_signs` and B = sign * cross(N, T) per corner;
+    the low-poly's frames."""
+    tangent, sign = corner_tangent_signs(mesh, n, basis, threads)
+    bitangent = (np.cross(n, tangent) * sign).astype(np.float32)
+    return tangent, sign, bitangent
+
+
+def corner_tangent_signs(mesh: MeshArrays, n: np.ndarray, basis: str,
+                         threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 3, 3) tangent and (F, 3, 1) sign, float32, of every corner of `mesh` for its
+    (F, 3, 3) float32 corner normals `n`: MikkTSpace tangents (`tangents.corner_tangents`,
+    on `threads` worker threads, None = all cores) with sliver triangles repaired
     (`_repair_tangents`); the low-poly's frames, and the high-poly's for its normal map
-    (hightextures.py)."""
+    (hightextures.py). Positions and UVs are gathered per corner in float32, the
+    precision MikkTSpace computes in (the same values as gathering float64 first)."""
     if mesh.uvs is None:
         raise InputError("low-poly has no UVs: a tangent frame needs them",
                          mesh.path or None)
     from .tangents import corner_tangents
 
     f = mesh.faces
+    positions = np.take(mesh.positions.astype(np.float32), f, axis=0)
+    uvs = np.take(mesh.uvs.astype(np.float32), f, axis=0)
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # repaired below
-        t, s = corner_tangents(mesh.positions[f], n, mesh.uvs[f], basis=basis,
-                               threads=threads)
+        t, s = corner_tangents(positions, n, uvs, basis=basis, threads=threads)
     tangent = _repair_tangents(np.ascontiguousarray(t, np.float32), n)
-    sign = np.ascontiguousarray(s, np.float32)[..., None]
-    bitangent = (np.cross(n, tangent) * sign).astype(np.float32)
-    return tangent, sign, bitangent
+    return tangent, np.ascontiguousarray(s, np.float32)[..., None]
 
 
 def _repair_tangents(tangent: np.ndarray, normal: np.ndarray) -> np.ndarray:

@@ -21,11 +21,13 @@ file asks for clamped or mirrored axes, nearest texels or a UV transform;
   or ``--high-normal-map FILE``; ``off`` bakes without. Codes are linear, rgb = n * 0.5
   + 0.5, green up (``--high-normal-y-down``: down); the scale multiplies x and y, and
   each texel is renormalised on load. The normal the normal maps bake is then the map's
-  vector decoded in the high-poly's own MikkTSpace frame: its corner normals (the
-  bake's, `scenes.high_corner_normals`) and MikkTSpace tangents from them and its UVs
-  (`tangents.corner_tangents`, sliver triangles repaired as the low-poly's,
-  `frames.corner_frames`), B = sign * cross(N, T) per pixel. A flat map (0, 0, 1)
-  decodes to the unmapped normal, so it bakes what the high-poly bakes without one.
+  vector decoded in the high-poly's own tangent frame: its corner normals (the bake's,
+  `scenes.high_corner_normals`) and the file's tangents (glTF TANGENT, node transforms
+  applied: what its renderers decode the map in) or, without them, MikkTSpace tangents
+  from the normals and its UVs (`tangents.corner_tangents`, sliver triangles repaired as
+  the low-poly's, `frames.corner_tangent_signs`, as the glTF spec asks of a file without
+  TANGENT), B = sign * cross(N, T) per pixel. A flat map (0, 0, 1) decodes to the
+  unmapped normal, so it bakes what the high-poly bakes without one.
 
 All the textures of one kind live in one texel array with a table of their offsets,
 sizes and samplers (`TextureSet`), and each high-poly face names its texture (-1: none),
@@ -184,8 +186,9 @@ def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
     if normal is not None:
         note = {"high_normal_map": normal.names,
                 "high_normal_map_filter": normal.sampling,
-                "high_normal_map_convention": "tangent space, MikkTSpace of the "
-                "high-poly, per-pixel bitangent, green " + (
+                "high_normal_map_convention": "tangent space, " + (
+                    "the high-poly's own tangents (glTF TANGENT)" if file_tangents_used(high)
+                    else "MikkTSpace of the high-poly") + ", per-pixel bitangent, green " + (
                     "down" if settings.high_normal_y_down else "up")}
         for kind in kinds:
             if kind.sample in (OBJECT_NORMAL, TANGENT_NORMAL):
@@ -452,11 +455,24 @@ def load_normal_texture(path: Path, name: str, scale: float, y_down: bool) -> np
 
 def _high_tangents(high: MeshArrays, high_normals: np.ndarray, basis: str,
                    threads: int | None = None) -> np.ndarray:
-    """(F, 3, 4) float32 the high-poly's MikkTSpace tangent and sign per corner, from
-    its UVs and the bake's corner normals `high_normals` (`frames.corner_frames`, on
-    `threads` worker threads; None = all cores)."""
-    from .frames import corner_frames
+    """(F, 3, 4) float32 the high-poly's tangent (xyz) and bitangent sign (w) per corner:
+    the file's own (`MeshArrays.tangents`, glTF TANGENT: what a renderer of the high-poly
+    decodes its normal map in, and what the glTF spec has it do), else MikkTSpace from
+    its UVs and the bake's corner normals `high_normals` (`frames.corner_tangent_signs`,
+    on `threads` worker threads; None = all cores)."""
+    if file_tangents_used(high):
+        return np.ascontiguousarray(np.take(high.tangents.astype(np.float32), high.faces,
+                                            axis=0))
+    from .frames import corner_tangent_signs
 
-    tangent, sign, _ = corner_frames(high, np.ascontiguousarray(high_normals, np.float32),
-                                     basis, threads)
-    return np.ascontiguousarray(np.concatenate([tangent, sign], axis=2), np.float32)
+    tangent, sign = corner_tangent_signs(high, np.ascontiguousarray(high_normals,
+                                                                    np.float32),
+                                         basis, threads)
+    return np.concatenate([tangent, sign], axis=2)
+
+
+def file_tangents_used(high: MeshArrays) -> bool:
+    """The high-poly's normal map is decoded in the file's tangents: it has one per
+    vertex (and its normals, without which glTF ignores them)."""
+    return (high.tangents is not None and high.normals is not None
+            and len(high.tangents) == len(high.positions))

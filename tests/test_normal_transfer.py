@@ -220,3 +220,54 @@ def test_fused_and_staged_agree_with_textures(tmp_path, monkeypatch, maps):
     staged = bake(low, high, **kwargs)
     for name in maps:
         assert fused.maps[name].tobytes() == staged.maps[name].tobytes(), name
+
+
+def _with_tangents(doc: dict, data: bytes, tangent) -> bytes:
+    """Give the document's one primitive a TANGENT accessor, `tangent` (4,) at every
+    vertex; the buffer's bytes with it appended."""
+    count = doc["accessors"][0]["count"]
+    tan = np.tile(np.float32(tangent), (count, 1))
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(data),
+                               "byteLength": tan.nbytes})
+    data += tan.tobytes()
+    doc["buffers"][0]["byteLength"] = len(data)
+    doc["accessors"].append({"bufferView": len(doc["bufferViews"]) - 1,
+                             "componentType": 5126, "count": count, "type": "VEC4"})
+    doc["meshes"][0]["primitives"][0]["attributes"]["TANGENT"] = len(doc["accessors"]) - 1
+    return data
+
+
+@pytest.mark.parametrize("case", ["mikktspace", "turned", "mirrored node",
+                                  "mirrored node, no TANGENT"])
+def test_a_gltf_high_poly_decodes_its_normal_map_in_its_own_tangents(tmp_path, case):
+    """A GLB high plane with one tilted normal t everywhere in its normalTexture: the
+    object normal baked is t in the high's tangent frame. Without TANGENT, MikkTSpace
+    of the plane (T = +x, B = +y): t itself. A TANGENT of +y (w = 1) turns the frame (B
+    = cross(N, T) = -x): (-t.y, t.x, t.z). A node that mirrors x (scale -1, TANGENT +x):
+    T and w follow the mirror (-x, -1), B stays +y: (-t.x, t.y, t.z), which is also
+    what MikkTSpace of the mirrored plane gives without TANGENT."""
+    from test_gltf_reader import glb_bytes
+
+    t = np.array([0.3, -0.2, 1.0])
+    t /= np.linalg.norm(t)
+    write_image(tmp_path / "n.png", np.tile(np.rint((t * 0.5 + 0.5) * 65535).astype(
+        np.uint16), (16, 16, 1)))
+    plane = high_plane(9)
+    doc, data = _plane_glb(plane, "n.png", 1.0)
+    want = t
+    if case == "turned":
+        data = _with_tangents(doc, data, (0, 1, 0, 1))
+        want = np.array([-t[1], t[0], t[2]])
+    elif case.startswith("mirrored"):
+        if "no TANGENT" not in case:
+            data = _with_tangents(doc, data, (1, 0, 0, 1))
+        doc["nodes"][0].update(scale=[-1, 1, 1], translation=[1, 0, 0])
+        want = np.array([-t[0], t[1], t[2]])
+    (tmp_path / "high.glb").write_bytes(glb_bytes(doc, data))
+    res = bake(unit_quad(), str(tmp_path / "high.glb"), size=32, samples=1, padding=0,
+               maps=("normal-object",))
+    got = res.maps["normal-object"][res.covered]
+    assert res.covered.mean() > 0.9
+    assert np.abs(got - want).max() < 2e-4, (case, got.mean(0), want)
+    convention = res.recorded["normal-object"]["high_normal_map_convention"]
+    assert ("glTF TANGENT" in convention) == (case in ("turned", "mirrored node"))

@@ -93,6 +93,10 @@ class MeshArrays:
         material library, the textures a library or a glTF's materials name); found on
         load (`dependencies.side_files`), for --depfile and the outputs that may not
         overwrite them.
+    tangents : (V, 4) float64 the file's tangents (glTF TANGENT: xyz along +u, w the
+        bitangent sign, bitangent = w cross(normal, xyz)), node transforms applied, or
+        None; kept only beside the file's normals (glTF ignores TANGENT without NORMAL).
+        The high-poly's normal map is decoded in them (hightextures.py).
     """
 
     positions: np.ndarray
@@ -108,6 +112,7 @@ class MeshArrays:
     material_textures: dict[str, MaterialTextures] = field(default_factory=dict)
     color_space: str = "sRGB"
     sources: dict[str, str] = field(default_factory=dict)
+    tangents: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
@@ -123,6 +128,8 @@ class MeshArrays:
             self.uvs = np.ascontiguousarray(self.uvs, dtype=np.float64)
         if self.colors is not None:
             self.colors = np.ascontiguousarray(self.colors, dtype=np.float64)
+        if self.tangents is not None:
+            self.tangents = np.ascontiguousarray(self.tangents, dtype=np.float64)
 
     @property
     def name(self) -> str:
@@ -269,10 +276,13 @@ def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
     for name, tm in parts:
         material = materials.name_of(tm)
         textures = dict(materials.textures_of(material))
+        normals = _file_normals(tm)
         out.append((name, MeshArrays(np.asarray(tm.vertices), np.asarray(tm.faces),
-                                     _file_normals(tm), _file_uvs(tm), None, [name], str(p),
+                                     normals, _file_uvs(tm), None, [name], str(p),
                                      _file_colors(tm), None, [material], textures,
-                                     "linear" if gltf is not None else "sRGB")))
+                                     "linear" if gltf is not None else "sRGB",
+                                     tangents=_file_tangents(tm) if normals is not None
+                                     else None)))
     return out
 
 
@@ -372,8 +382,9 @@ def _gltf_source(p: Path, role: str) -> GltfSource:
         raise InputError(f"cannot read {role}: {problem}", p)
     glb_bin = _glb_binary_chunk(data, 20 + length) if glb else None
     materials = _tag_gltf_materials(doc, p, glb_bin)
-    if materials is None:
+    if not _keep_gltf_tangents(doc) and materials is None:
         return GltfSource(io.BytesIO(data), GltfMaterials([], []))
+    materials = materials or GltfMaterials([], [])
     text = json.dumps(doc).encode()
     if not glb:
         return GltfSource(io.BytesIO(text), materials)
@@ -470,6 +481,24 @@ def _tag_gltf_materials(doc: dict, p: Path, glb_bin: bytes | None) -> GltfMateri
         for prim in prims:
             prim["material"] = len(materials) - 1
     return GltfMaterials(names, textures)
+
+
+def _keep_gltf_tangents(doc: dict) -> bool:
+    """Rename each triangle primitive's TANGENT attribute (`doc` in place) to
+    `_GLTF_TANGENT`, which trimesh loads as a custom vertex attribute; True if any was.
+    Only beside NORMAL: glTF ignores tangents without normals."""
+    kept = False
+    try:
+        for mesh in doc.get("meshes", []):
+            for prim in mesh.get("primitives", []):
+                attrs = prim.get("attributes", {})
+                if ("TANGENT" in attrs and "NORMAL" in attrs and _GLTF_TANGENT not in attrs
+                        and prim.get("mode", 4) == 4):
+                    attrs[_GLTF_TANGENT] = attrs.pop("TANGENT")
+                    kept = True
+    except (AttributeError, TypeError):
+        return kept  # trimesh reports what is wrong with the file
+    return kept
 
 
 def _gltf_problem(doc: dict) -> str | None:
@@ -616,7 +645,7 @@ def _obj_uv_problem(data: bytes) -> str | None:
 
 
 def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
-    """Concatenate meshes; normals/UVs survive only if every mesh has them. Vertex
+    """Concatenate meshes; normals/UVs/tangents survive only if every mesh has them. Vertex
     colours survive if any mesh has them, the others' vertices white and opaque (what
     a renderer multiplies by where a mesh has no colours: glTF's rule). Materials of
     one name are one material (the first one's textures kept)."""
@@ -656,8 +685,10 @@ def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
             sources.setdefault(m.path, "geometry")
         for source, kind in m.sources.items():
             sources.setdefault(source, kind)
+    tangents = (np.concatenate([m.tangents for m in meshes])
+                if all(m.tangents is not None for m in meshes) else None)
     return MeshArrays(positions, faces, normals, uvs, face_part, names, path, colors,
-                      face_material, list(materials), textures, space, sources)
+                      face_material, list(materials), textures, space, sources, tangents)
 
 
 def _colors_in(mesh: MeshArrays, space: str) -> np.ndarray:
@@ -1027,11 +1058,14 @@ def _flatten(loaded, path: Path | None = None, role: str = "mesh"
                                  "(a scale of 0 flattens it)", path)
             normals = _file_normals(geom)
             colors = _file_colors(geom)
+            tangents = _file_tangents(geom)
             geom = geom.copy()
             if normals is not None:
                 geom.vertex_normals = normals
             if colors is not None:  # the copy drops a texture visual's colours
                 geom.metadata[_COLORS_KEY] = colors
+            if tangents is not None:
+                geom.metadata[_TANGENTS_KEY] = _transformed_tangents(tangents, transform)
             geom.apply_transform(transform)
             parts.append((str(node if node != loaded.graph.base_frame else geom_name), geom))
         return parts
@@ -1074,12 +1108,43 @@ def _concatenate(parts: list[tuple[str, MeshArrays]], path: str) -> MeshArrays:
     for name, m in parts:
         meshes.append(MeshArrays(m.positions, m.faces, m.normals, m.uvs, None, [name], path,
                                  m.colors, m.face_material, m.material_names,
-                                 m.material_textures, m.color_space))
+                                 m.material_textures, m.color_space, tangents=m.tangents))
     return meshes[0] if len(meshes) == 1 else combine(meshes, path)
 
 
 #: Where `_flatten` keeps a scene node's colours on its copy (`_file_colors`).
 _COLORS_KEY = "bakecli:colors"
+#: Where `_flatten` keeps a part's tangents, node transform applied.
+_TANGENTS_KEY = "bakecli:tangents"
+#: The name a glTF primitive's TANGENT is loaded under (`_keep_gltf_tangents`): trimesh
+#: keeps custom attributes (names starting with "_") and drops TANGENT.
+_GLTF_TANGENT = "_BAKECLI_TANGENT"
+
+
+def _file_tangents(tm) -> np.ndarray | None:
+    """(V, 4) float64 the glTF TANGENT of a loaded trimesh (`_keep_gltf_tangents`), or
+    None: none, not one VEC4 per vertex, or not finite."""
+    if _TANGENTS_KEY in tm.metadata:
+        return tm.metadata[_TANGENTS_KEY]
+    raw = getattr(tm, "vertex_attributes", {}).get(_GLTF_TANGENT)
+    if raw is None:
+        return None
+    raw = np.asarray(raw, dtype=np.float64)
+    if raw.shape != (len(tm.vertices), 4) or not np.isfinite(raw).all():
+        return None
+    return raw
+
+
+def _transformed_tangents(tangents: np.ndarray, transform: np.ndarray) -> np.ndarray:
+    """Tangents (V, 4) under a node's 4x4 `transform`: xyz a direction (the linear part,
+    renormalised), w negated where the transform mirrors (its determinant is negative),
+    so that w cross(N, T) stays the transformed bitangent."""
+    m = transform[:3, :3]
+    xyz = tangents[:, :3] @ m.T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xyz /= np.linalg.norm(xyz, axis=1, keepdims=True)
+    w = tangents[:, 3:] * (-1.0 if np.linalg.det(m) < 0 else 1.0)
+    return np.concatenate([np.nan_to_num(xyz), w], axis=1)
 
 
 def _file_colors(tm) -> np.ndarray | None:
