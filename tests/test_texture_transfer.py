@@ -598,3 +598,37 @@ def test_mtl_map_options_clamp_scale_and_offset(tmp_path, texture):
     ref = mtl_textures(mtl)["m"].base_color
     assert ref.reference == "albedo.png" and ref.problem is None
     assert ref.sampler.transform == (2.0, 0.0, 0.5, 0.0, 1.0, 0.0)
+
+
+def test_a_webp_texture_is_read_and_a_ktx2_one_refused_by_name(tmp_path, texture):
+    """EXT_texture_webp: the WebP source is read before the texture's PNG fallback (a
+    solid red image here), and bakes what --texture of the WebP bakes; a texture whose
+    only image is KHR_texture_basisu (KTX2) is refused naming the format, exit 2."""
+    from test_gltf_reader import glb_bytes
+
+    from bakecli.errors import InputError
+
+    path, tex = texture
+    import OpenImageIO as oiio
+
+    webp = tmp_path / "albedo.webp"  # lossy, so not through write_image's read-back
+    out = oiio.ImageOutput.create(str(webp))
+    assert out.open(str(webp), oiio.ImageSpec(tex.shape[1], tex.shape[0], 3, "uint8"))
+    assert out.write_image(tex) and out.close()
+    write_image(tmp_path / "red.png", np.tile(np.uint8([255, 0, 0]), (4, 4, 1)))
+    _, doc, data = plane_with_embedded_texture(path)
+    doc["images"] = [{"uri": "red.png"}, {"uri": "albedo.webp"}]
+    doc["textures"] = [{"source": 0, "extensions": {"EXT_texture_webp": {"source": 1}}}]
+    doc["extensionsUsed"] = ["EXT_texture_webp"]
+    doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {
+        "baseColorTexture": {"index": 0}}}]
+    glb = tmp_path / "high.glb"
+    glb.write_bytes(glb_bytes(doc, data))
+    got, _ = bake_png(unit_quad(), str(glb), tmp_path, "webp", 32, 1, maps=("texture",))
+    named, _ = bake_png(unit_quad(), str(glb), tmp_path, "named", 32, 1, maps=("texture",),
+                        texture=str(webp))
+    assert np.array_equal(got, named) and got[..., 1].mean() > 20  # not the red fallback
+    doc["textures"] = [{"extensions": {"KHR_texture_basisu": {"source": 1}}}]
+    glb.write_bytes(glb_bytes(doc, data))
+    with pytest.raises(InputError, match="KTX2"):
+        bake(unit_quad(), str(glb), size=32, maps=("texture",))

@@ -120,7 +120,8 @@ class TextureRef:
         """The image file's extension (".png", ".jpg"), for a temp file of embedded
         bytes: from the MIME type or the reference."""
         ref = self.reference.lower()
-        for mime, ext in (("image/png", ".png"), ("image/jpeg", ".jpg")):
+        for mime, ext in (("image/png", ".png"), ("image/jpeg", ".jpg"),
+                          ("image/webp", ".webp")):
             if mime in ref:
                 return ext
         return Path(self.path or ref.split("(")[0].strip()).suffix or ".png"
@@ -218,7 +219,9 @@ def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
     try:
         texture = doc["textures"][info["index"]]
         common["sampler"] = _gltf_sampler(doc, texture, transform)
-        source = texture["source"]
+        source, problem = _gltf_image_source(texture)
+        if problem:
+            return TextureRef(mesh, ref, problem=problem, **common)
         image = doc["images"][source]
     except (KeyError, IndexError, TypeError):
         return TextureRef(mesh, ref, problem="the file's textures or images do not hold it",
@@ -302,6 +305,31 @@ def _gltf_uv_transform(info: dict) -> tuple[tuple[float, ...], int]:
     # bakecli's (s, t) = (u, 1 - v): s' = a s - b t + (b + ox), t' = -d s + e t + (1 - e - oy)
     transform = (a, -b, b + ox, -d, e, 1.0 - e - oy)
     return transform, tex_coord if isinstance(tex_coord, int) else -1
+
+
+#: Texture extensions whose image is in a format the image reader decodes (WebP), and
+#: those it does not (KTX2 / Basis Universal, DDS), named in the refusal.
+_GLTF_IMAGE_EXTENSIONS = ("EXT_texture_webp",)
+_GLTF_UNREAD_IMAGE_EXTENSIONS = {"KHR_texture_basisu": "KTX2 (Basis Universal)",
+                                 "MSFT_texture_dds": "DDS"}
+
+
+def _gltf_image_source(texture: dict) -> tuple[object, str | None]:
+    """(the image index a glTF texture reads, None) or (None, why it cannot be read): an
+    ``EXT_texture_webp`` source comes first (a file using it may hold a PNG fallback
+    as ``source`` or none); a texture whose only image is in a compressed GPU format
+    (``KHR_texture_basisu``'s KTX2) is refused by name."""
+    ext = texture.get("extensions", {})
+    ext = ext if isinstance(ext, dict) else {}
+    for name in _GLTF_IMAGE_EXTENSIONS:
+        if isinstance(ext.get(name), dict) and "source" in ext[name]:
+            return ext[name]["source"], None
+    if "source" not in texture:
+        for name, what in _GLTF_UNREAD_IMAGE_EXTENSIONS.items():
+            if name in ext:
+                return None, (f"its image is {what} ({name}), which bakecli cannot "
+                              "decode; export the texture as PNG or JPEG")
+    return texture["source"], None
 
 
 def _gltf_sampler(doc: dict, texture: dict, transform: tuple[float, ...]) -> Sampler:
