@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from ._numba import njit
 from .errors import InputError
 from .maps.kind import OBJECT_NORMAL, TANGENT_NORMAL, TEXTURE
 from .mesh.meshio import MeshArrays
@@ -404,8 +405,19 @@ def _read_rgb(path: Path, name: str, decode) -> np.ndarray:
     means by `decode` (values in [0, 1] for codes: code / max; floats as stored -> float64
     array of them), through a lookup table of every code for 8/16-bit images (fast, and
     no float64 copy of the image); grey images give three equal channels. Read by
-    `imagefile.read_image` (the header and the memory checked first); its errors name
-    `name`, the texture as the user or the mesh gave it."""
+    `_read_pixels`."""
+    pixels, is_float = _read_pixels(path, name)
+    c = pixels.shape[2]
+    rgb = pixels[..., :3] if c >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+    if is_float:
+        return decode(rgb.astype(np.float64), True).astype(np.float32)
+    return _code_table(pixels, decode)[rgb]
+
+
+def _read_pixels(path: Path, name: str) -> tuple[np.ndarray, bool]:
+    """(pixels (H, W, C) as stored, whether they are floats) of the texture at `path`,
+    read by `imagefile.read_image` (the header and the memory checked first); its errors
+    name `name`, the texture as the user or the mesh gave it."""
     from .imagefile import read_image
 
     try:
@@ -414,13 +426,13 @@ def _read_rgb(path: Path, name: str, decode) -> np.ndarray:
         if str(path) == name:
             raise
         raise InputError(f"texture {name!r}: {str(exc).split(': ', 1)[-1]}") from None
-    c = pixels.shape[2]
-    rgb = pixels[..., :3] if c >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
-    if is_float:
-        return decode(rgb.astype(np.float64), True).astype(np.float32)
+    return pixels, is_float
+
+
+def _code_table(pixels: np.ndarray, decode) -> np.ndarray:
+    """float32 `decode` of every code of an 8/16-bit image's type, code / max in [0, 1]."""
     top = np.iinfo(pixels.dtype).max
-    lut = decode(np.arange(top + 1, dtype=np.float64) / top, False).astype(np.float32)
-    return lut[rgb]
+    return decode(np.arange(top + 1, dtype=np.float64) / top, False).astype(np.float32)
 
 
 def load_color_texture(path: Path, name: str) -> np.ndarray:
@@ -438,12 +450,21 @@ def load_color_texture(path: Path, name: str) -> np.ndarray:
 def load_normal_texture(path: Path, name: str, scale: float, y_down: bool) -> np.ndarray:
     """A tangent-space normal map as (H, W, 3) float32 unit vectors: codes c -> 2 c - 1
     (floats likewise: rgb = n * 0.5 + 0.5), x and y times `scale` (glTF's), green
-    negated when `y_down`, renormalised; a zero vector becomes (0, 0, 1)."""
-    n = _read_rgb(path, name, lambda v, is_float: v * 2.0 - 1.0)
-    if scale != 1.0:
-        n[..., :2] *= np.float32(scale)
-    if y_down:
-        np.negative(n[..., 1], out=n[..., 1])
+    negated when `y_down`, renormalised; a zero vector becomes (0, 0, 1). 8/16-bit
+    codes are decoded in one compiled pass (`_unit_normals`); float pixels by numpy."""
+    pixels, is_float = _read_pixels(path, name)
+    sx = np.float32(scale)
+    sy = np.float32(-scale if y_down else scale)
+    if not is_float:
+        n = np.empty(pixels.shape[:2] + (3,), np.float32)
+        table = _code_table(pixels, lambda v, _: v * 2.0 - 1.0)
+        _unit_normals(np.ascontiguousarray(pixels), table, sx, sy, n)
+        return n
+    c = pixels.shape[2]
+    rgb = pixels[..., :3] if c >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+    n = (rgb.astype(np.float64) * 2.0 - 1.0).astype(np.float32)
+    n[..., 0] *= sx
+    n[..., 1] *= sy
     length = np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]
     flat = ~(length > 1e-12)
     np.divide(n, length, out=n, where=~flat)
@@ -451,6 +472,31 @@ def load_normal_texture(path: Path, name: str, scale: float, y_down: bool) -> np
     if not np.isfinite(n).all():
         raise InputError(f"normal map {name!r} holds NaN or infinite values")
     return n
+
+
+@njit(cache=True, nogil=True)
+def _unit_normals(codes, table, sx, sy, out):  # pragma: no cover
+    """Fill `out` (H, W, 3) float32 with the unit vectors of normal-map `codes` (H, W, C)
+    (8/16-bit; an image of fewer than 3 channels reads its first as x, y and z): each
+    channel through `table` (2 c / max - 1 per code), x times `sx`, y times `sy`,
+    normalised in float32; a vector of length <= 1e-12 becomes (0, 0, 1)."""
+    h, w, c = codes.shape
+    cy = 1 if c >= 3 else 0
+    cz = 2 if c >= 3 else 0
+    for i in range(h):
+        for j in range(w):
+            x = table[codes[i, j, 0]] * sx
+            y = table[codes[i, j, cy]] * sy
+            z = table[codes[i, j, cz]]
+            length = np.sqrt(x * x + y * y + z * z)
+            if length > 1e-12:
+                out[i, j, 0] = x / length
+                out[i, j, 1] = y / length
+                out[i, j, 2] = z / length
+            else:
+                out[i, j, 0] = 0.0
+                out[i, j, 1] = 0.0
+                out[i, j, 2] = 1.0
 
 
 def _high_tangents(high: MeshArrays, high_normals: np.ndarray, basis: str,

@@ -10,6 +10,8 @@ cached:
 - the fused tile pass (default bake: three maps, EXR);
 - the staged path (``hit="nearest"``, debug-ray maps, PNG at 8 and 16 bits);
 - the hit attributes (curvature and position maps: the curvature estimate and weld);
+- the high-poly's textures (a texture map, and normal-map transfer from 8- and 16-bit
+  normal maps: their decode kernel);
 - ``convert`` both ways (object -> tangent, tangent -> object).
 
 Nothing outside the temp folder and the kernel cache is written.
@@ -27,8 +29,8 @@ import numpy as np
 
 #: bakecli modules holding kernels (imported by `warm_up`, then searched for dispatchers).
 #: (tangents.py has none: MikkTSpace is compiled C, built at install or on first use.)
-KERNEL_MODULES = ("barycentric", "convert", "curvature", "embree", "normals", "padding",
-                  "rasterize", "raygen", "shading", "tilepass")
+KERNEL_MODULES = ("barycentric", "convert", "curvature", "embree", "hightextures", "normals",
+                  "padding", "rasterize", "raygen", "shading", "tilepass")
 
 
 @dataclass(frozen=True)
@@ -97,6 +99,21 @@ def warm_up(threads: int | None = None) -> WarmupReport:
         ]
         for n, settings in enumerate(runs):
             bake(low, [high], settings, out_dir=folder / f"maps{n}")
+        # the high-poly's textures: a colour texture and normal maps of 8 and 16 bits
+        # (their decode kernel compiles per code type)
+        textured = write_mesh(MeshArrays(pos, faces, uvs=pos[:, :2] * 2),
+                              folder / "warm_high_uv.obj")
+        from .imagefile import write_image
+
+        grey = np.full((4, 4, 3), 128, np.uint8)
+        write_image(folder / "color.png", grey)
+        for bits, dtype in ((8, np.uint8), (16, np.uint16)):
+            nmap = folder / f"normal{bits}.png"
+            write_image(nmap, np.full((4, 4, 3), np.iinfo(dtype).max // 2 + 1, dtype))
+            bake(low, [textured], BakeSettings(**common, maps=("normal-tangent", "texture"),
+                                               texture=str(folder / "color.png"),
+                                               high_normal_map=str(nmap)),
+                 out_dir=folder / f"textured{bits}")
         from .imagefile import read_image
 
         obj = read_image(folder / "maps0" / "warm_low_normal_object.exr")[0]
