@@ -632,3 +632,19 @@ def test_a_webp_texture_is_read_and_a_ktx2_one_refused_by_name(tmp_path, texture
     glb.write_bytes(glb_bytes(doc, data))
     with pytest.raises(InputError, match="KTX2"):
         bake(unit_quad(), str(glb), size=32, maps=("texture",))
+
+
+def test_the_code_tables_give_the_sRGB_decode_itself():
+    """`codecs.srgb_codes_to_linear` (the id map's and 8-bit vertex colours' table) and
+    `srgb_to_linear_of_colors` equal `srgb_to_linear` value for value: every 8-bit and
+    16-bit code, and colours that are not 8-bit codes (which take the formula)."""
+    from bakecli.maps.codecs import (srgb_codes_to_linear, srgb_to_linear,
+                                     srgb_to_linear_of_colors)
+
+    for top in (255, 65535):
+        codes = np.arange(top + 1)
+        assert np.array_equal(srgb_codes_to_linear(codes, top), srgb_to_linear(codes / top))
+    c = np.random.default_rng(1).integers(0, 256, (50, 3)) / 255.0
+    assert np.array_equal(srgb_to_linear_of_colors(c), srgb_to_linear(c))
+    c[3, 1] = 0.123456
+    assert np.array_equal(srgb_to_linear_of_colors(c), srgb_to_linear(c))

@@ -202,6 +202,27 @@ def srgb_to_linear(c):
                     ** 2.4)
 
 
+def srgb_codes_to_linear(codes, top: int = 255):
+    """`srgb_to_linear(codes / top)` of integer codes (any shape), through a table of every
+    code: the same float64 values, one gather instead of a power per value."""
+    import numpy as np
+
+    return srgb_to_linear(np.arange(top + 1, dtype=np.float64) / top)[codes]
+
+
+def srgb_to_linear_of_colors(c):
+    """`srgb_to_linear` of colours in [0, 1] (float64, any shape), by the table of
+    `srgb_codes_to_linear` when every value is an 8-bit code over 255 (a PLY's or OBJ's
+    8-bit colours, as loaded): the same values either way."""
+    import numpy as np
+
+    c = np.asarray(c, np.float64)
+    codes = np.rint(c * 255.0)
+    if c.size and np.array_equal(codes / 255.0, c):
+        return srgb_codes_to_linear(codes.astype(np.intp))
+    return srgb_to_linear(c)
+
+
 def linear_to_srgb(x):
     """Linear light in [0, 1] -> its sRGB encoding (the inverse of `srgb_to_linear`):
     12.92 x up to 0.0031308, else 1.055 x ^ (1 / 2.4) - 0.055; values clipped to [0, 1]

@@ -21,10 +21,10 @@ def id_corner_values(high, settings) -> CornerValues:
     import numpy as np
 
     from ...idcolors import id_colors
-    from ..codecs import srgb_to_linear
+    from ..codecs import srgb_codes_to_linear
 
     ids = id_colors(high, settings.id_from)
-    linear = srgb_to_linear(ids.face_codes / 255.0).astype(np.float32)
+    linear = srgb_codes_to_linear(ids.face_codes).astype(np.float32)
     values = np.ascontiguousarray(np.repeat(linear[:, None, :], 3, axis=1))
     records = {"id_from": settings.id_from, "id_table": ids.table, "id_count": ids.count,
                **color_decode(settings)}

@@ -19,14 +19,15 @@ def vertex_color_corner_values(high, settings) -> CornerValues:
     import numpy as np
 
     from ...errors import InputError
-    from ..codecs import srgb_to_linear
+    from ..codecs import srgb_to_linear_of_colors
 
     if high.colors is None:
         raise InputError("high-poly has no vertex colours for the vertex-color map (PLY "
                          "red/green/blue, OBJ v x y z r g b, glTF COLOR_0)",
                          high.path or None)
     rgb = high.colors[:, :3]
-    linear = srgb_to_linear(rgb) if high.color_space == "sRGB" else np.clip(rgb, 0, 1)
+    linear = (srgb_to_linear_of_colors(rgb) if high.color_space == "sRGB"
+              else np.clip(rgb, 0, 1))
     values = np.take(linear.astype(np.float32), high.faces, axis=0)  # (F, 3, 3)
     records = {"source_colorspace": high.color_space, **color_decode(settings)}
     return CornerValues(values, records)
