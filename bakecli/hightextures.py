@@ -69,7 +69,8 @@ TEXTURE_BYTES_PER_TEXEL = 40
 class TextureSet:
     """Textures of one kind, for the kernels (`shading.texture_at`): `texels` (N, 3)
     float32, every image's rows top (v = 1) first, back to back; `table` (M, 4) int64
-    each texture's first texel, width, height and filter (1: nearest); `xform` (M, 10)
+    each texture's first texel, width, height, filter (1: nearest) and UV set (0, or 1:
+    TEXCOORD_1, `HighTextures.uv`'s second pair); `xform` (M, 10)
     float64 each texture's UV map: the affine (a, b, c, d, e, f) of
     `mesh.textures.Sampler.transform`, then the bounds (s_lo, s_hi, t_lo, t_hi) it is
     clamped to; `face` (F,) int32 each high-poly face's texture, -1 for none; `names`
@@ -116,8 +117,8 @@ def _xform_row(sampler: Sampler, w: int, h: int) -> list[float]:
     return [a, b, c, d, e, f, s_lo, s_hi, t_lo, t_hi]
 
 
-def _table_row(first: int, w: int, h: int, sampler: Sampler) -> list[int]:
-    return [first, w, h, int(sampler.filter == "nearest")]
+def _table_row(first: int, w: int, h: int, sampler: Sampler, uv_set: int = 0) -> list[int]:
+    return [first, w, h, int(sampler.filter == "nearest"), uv_set]
 
 
 #: The set of a bake without such textures: one black texel, no face naming it.
@@ -130,7 +131,8 @@ NO_SET = TextureSet(np.zeros((1, 3), np.float32),
 class HighTextures:
     """The high-poly's textures as the kernels read them (see the module docstring).
 
-    uv : (F, 3, 2) float32 the high-poly's UVs per face corner, v up.
+    uv : (F, 3, 2) float32 the high-poly's UVs per face corner, v up; (F, 3, 4) with its
+        TEXCOORD_1 after them where a colour texture is mapped with it.
     tangent : (F, 3, 4) float32 its MikkTSpace tangent (xyz) and bitangent sign (w) per
         corner, for the normal map; (1, 3, 4) zeros without one.
     color, normal : the `TextureSet`s of the texture map and of the normal map.
@@ -173,9 +175,7 @@ def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
               if samples & {OBJECT_NORMAL, TANGENT_NORMAL} else None)
     if color is None and normal is None:
         return NO_TEXTURES
-    uv = (np.take(np.asarray(high.uvs, np.float32), high.faces, axis=0)  # (F, 3, 2)
-          if high.uvs is not None else  # only colour factors: a 1 x 1 texture reads
-          np.zeros((len(high.faces), 3, 2), np.float32))  # the same at every UV
+    uv = _corner_uvs(high, color)
     tangent = np.zeros((1, 3, 4), np.float32)
     if normal is not None:
         tangent = _high_tangents(high, high_normals, settings.tangent_basis, settings.threads)
@@ -198,6 +198,21 @@ def high_textures(high: MeshArrays, high_normals: np.ndarray, kinds, settings
                         color is not None, normal is not None, records)
 
 
+def _corner_uvs(high: MeshArrays, color: TextureSet | None) -> np.ndarray:
+    """(F, 3, 2 S) float32 the high-poly's UV sets per face corner, (s, t) of each set in
+    turn: set 0 alone (zeros without UVs: only colour factors, a 1 x 1 texture, read
+    the same at every UV), or sets 0 and 1 where a colour texture is mapped with
+    TEXCOORD_1 (`TextureSet.table`'s last column)."""
+    n = len(high.faces)
+    first = (np.asarray(high.uvs, np.float32) if high.uvs is not None
+             else np.zeros((len(high.positions), 2), np.float32))
+    if color is not None and high.uvs1 is not None and (color.table[:, 4] == 1).any():
+        first = np.concatenate([first, np.asarray(high.uvs1, np.float32)], axis=1)
+    if high.uvs is None and first.shape[1] == 2:
+        return np.zeros((n, 3, 2), np.float32)
+    return np.take(first, high.faces, axis=0)
+
+
 def check_texture_inputs(high: MeshArrays, kinds, settings) -> None:
     """The cheap checks of the textures a bake will read, before its long stages (the
     BVH): each named file's header (`imagefile.read_header`: missing, not an image, or
@@ -213,7 +228,7 @@ def check_texture_inputs(high: MeshArrays, kinds, settings) -> None:
         else:
             for tex in high.material_textures.values():
                 if tex.base_color is not None:
-                    tex.base_color.require("base colour texture")
+                    tex.base_color.require("base colour texture", uv_sets(high))
     if (samples & {OBJECT_NORMAL, TANGENT_NORMAL}
             and settings.high_normal_map not in ("auto", "off")):
         named.append(Path(settings.high_normal_map))
@@ -240,27 +255,35 @@ def _color_set(high: MeshArrays, settings) -> TextureSet:
         raise InputError("the texture map needs a colour texture, and the high-poly's "
                          "materials name none (glTF baseColorTexture or baseColorFactor, "
                          "OBJ map_Kd); give --texture FILE", high.path or None)
-    if any(tex.base_color is not None for tex in mats.values()):
+    if any(tex.base_color is not None and tex.base_color.tex_coord == 0
+           for tex in mats.values()):
         _require_uvs(high, "base colour texture")
     entries = {}
     for name, tex in mats.items():
-        entries[name] = _color_entry(tex)
+        entries[name] = _color_entry(tex, uv_sets(high))
     return _material_set(high, entries, "base colour texture")
 
 
-def _color_entry(tex) -> tuple[tuple, str, Any, Sampler]:
-    """(key, name, load, sampler) of a material's base colour for `_material_set`: its texture
-    times its ``baseColorFactor`` (linear; bilinear filtering commutes with the
-    product, so the texels are scaled once on load), or the factor alone as a 1 x 1
-    texture (a glTF material without a texture is that colour everywhere)."""
+def uv_sets(high: MeshArrays) -> int:
+    """How many UV sets a colour texture of `high` may be mapped with: 2 with a
+    TEXCOORD_1 (`MeshArrays.uvs1`), else 1."""
+    return 2 if high.uvs1 is not None else 1
+
+
+def _color_entry(tex, sets: int) -> tuple[tuple, str, Any, Sampler, int]:
+    """(key, name, load, sampler, UV set) of a material's base colour for
+    `_material_set`: its texture times its ``baseColorFactor`` (linear; bilinear
+    filtering commutes with the product, so the texels are scaled once on load), or the
+    factor alone as a 1 x 1 texture (a glTF material without a texture is that colour
+    everywhere). `sets`: the UV sets the high-poly has (`uv_sets`)."""
     factor = tex.base_color_factor
     scale = (None if factor is None or factor == (1.0, 1.0, 1.0)
              else np.asarray(factor, np.float32))
     ref = tex.base_color
     if ref is None:
         return (("factor", factor), f"baseColorFactor {list(factor)}",
-                lambda: np.asarray(factor, np.float32).reshape(1, 1, 3), Sampler())
-    ref.require("base colour texture")
+                lambda: np.asarray(factor, np.float32).reshape(1, 1, 3), Sampler(), 0)
+    ref.require("base colour texture", sets)
 
     def load() -> np.ndarray:
         with _texture_file(ref) as path:
@@ -268,7 +291,7 @@ def _color_entry(tex) -> tuple[tuple, str, Any, Sampler]:
         return texels if scale is None else texels * scale
 
     name = ref.reference if scale is None else f"{ref.reference} x {list(factor)}"
-    return (_ref_key(ref) + (factor,)), name, load, ref.sampler
+    return (_ref_key(ref) + (factor,)), name, load, ref.sampler, ref.tex_coord
 
 
 def _normal_set(high: MeshArrays, settings) -> TextureSet | None:
@@ -300,7 +323,7 @@ def _normal_set(high: MeshArrays, settings) -> TextureSet | None:
         return None
 
     entries = {name: (_ref_key(ref), ref.reference, _normal_loader(ref, settings),
-                      ref.sampler) for name, ref in refs.items()}
+                      ref.sampler, 0) for name, ref in refs.items()}
     return _material_set(high, entries, "normal map")
 
 
@@ -329,12 +352,14 @@ def _one_texture_set(texels: np.ndarray, n_faces: int, name: str) -> TextureSet:
                       np.array([_xform_row(sampler, w, h)]), [sampler.describe()])
 
 
-def _material_set(high: MeshArrays, entries: dict[str, tuple[tuple, str, Any, Sampler]],
-                  what: str) -> TextureSet:
-    """One texture per distinct (key, sampler) of the materials in `entries` (material
-    name -> (key of the image, name for the records, load() -> (h, w, 3) float32
-    texels, `Sampler`)), each image read once and laid out once per mirroring
-    (`sampled_image`), each face naming its material's texture (-1 for the others)."""
+def _material_set(high: MeshArrays,
+                  entries: dict[str, tuple[tuple, str, Any, Sampler, int]], what: str
+                  ) -> TextureSet:
+    """One texture per distinct (key, sampler, UV set) of the materials in `entries`
+    (material name -> (key of the image, name for the records, load() -> (h, w, 3)
+    float32 texels, `Sampler`, UV set)), each image read once and laid out once per
+    mirroring (`sampled_image`), each face naming its material's texture (-1 for the
+    others)."""
     blocks, table, xform, names, sampling = [], [], [], [], []
     loaded: dict[tuple, np.ndarray] = {}
     laid_out: dict[tuple, tuple[int, int, int]] = {}  # (key, mirrors) -> first, w, h
@@ -344,7 +369,7 @@ def _material_set(high: MeshArrays, entries: dict[str, tuple[tuple, str, Any, Sa
     for m, material in enumerate(high.material_names):
         if material not in entries:
             continue
-        key, name, load, sampler = entries[material]
+        key, name, load, sampler, uv_set = entries[material]
         if key not in loaded:
             loaded[key] = load()
         layout = (key, tuple(wrap == "mirror" for wrap in sampler.wrap))
@@ -354,14 +379,14 @@ def _material_set(high: MeshArrays, entries: dict[str, tuple[tuple, str, Any, Sa
             laid_out[layout] = (first, w, h)
             blocks.append(image.reshape(-1, 3))
             first += w * h
-        if (key, sampler) not in index_of:
-            index_of[key, sampler] = len(table)
+        if (key, sampler, uv_set) not in index_of:
+            index_of[key, sampler, uv_set] = len(table)
             at, w, h = laid_out[layout]
-            table.append(_table_row(at, w, h, sampler))
+            table.append(_table_row(at, w, h, sampler, uv_set))
             xform.append(_xform_row(sampler, w, h))
             names.append(name)
-            sampling.append(sampler.describe())
-        material_texture[m] = index_of[key, sampler]
+            sampling.append(sampler.describe() + (f", UV set {uv_set}" if uv_set else ""))
+        material_texture[m] = index_of[key, sampler, uv_set]
     face = material_texture[high.face_material]
     missing = int((face < 0).sum())
     if missing:

@@ -202,9 +202,9 @@ def _texture_arguments(textures, sums: dict[str, np.ndarray]) -> tuple:
 #: The stand-ins of `hightextures.HighTextures.arrays` (its `NO_TEXTURES`' arrays): the
 #: same types, so one compiled kernel serves bakes with and without textures.
 _NO_TEXTURE_ARRAYS = (np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 4), np.float32),
-                      np.zeros((1, 3), np.float32), np.array([[0, 1, 1, 0]], np.int64),
+                      np.zeros((1, 3), np.float32), np.array([[0, 1, 1, 0, 0]], np.int64),
                       np.full(1, -1, np.int32), np.zeros((1, 3), np.float32),
-                      np.array([[0, 1, 1, 0]], np.int64), np.full(1, -1, np.int32),
+                      np.array([[0, 1, 1, 0, 0]], np.int64), np.full(1, -1, np.int32),
                       np.array([[1.0, 0, 0, 0, 1, 0, -np.inf, np.inf, -np.inf, np.inf]]),
                       np.array([[1.0, 0, 0, 0, 1, 0, -np.inf, np.inf, -np.inf, np.inf]]))
 
@@ -274,22 +274,26 @@ def tangent_of(n0, n1, n2, f, b1, b2, frame_n, frame_t, frame_s, frame_b, per_ve
 
 
 @device
-def hit_uv(uv, hf, u, v):  # pragma: no cover
-    """The high-poly's UV (s, t) at Embree's (u, v) of face hf; `uv` (F, 3, 2)."""
+def hit_uv(uv, hf, u, v, uv_set):  # pragma: no cover
+    """The high-poly's UV (s, t) of set `uv_set` at Embree's (u, v) of face hf; `uv`
+    (F, 3, 2 S), each set's (s, t) in turn (`hightextures.HighTextures.uv`)."""
     w0 = 1.0 - u - v
-    return (w0 * uv[hf, 0, 0] + u * uv[hf, 1, 0] + v * uv[hf, 2, 0],
-            w0 * uv[hf, 0, 1] + u * uv[hf, 1, 1] + v * uv[hf, 2, 1])
+    a = 2 * uv_set
+    return (w0 * uv[hf, 0, a] + u * uv[hf, 1, a] + v * uv[hf, 2, a],
+            w0 * uv[hf, 0, a + 1] + u * uv[hf, 1, a + 1] + v * uv[hf, 2, a + 1])
 
 
 @device
 def texture_at(texels, table, xform, ti, s, t):  # pragma: no cover
     """Texture `ti` of a texture set at the mesh's UV (s, t) (v up), as its sampler reads
-    it (`hightextures.TextureSet`): the UV transformed by row ti of `xform` (M, 10) (the
+    it (`hightextures.TextureSet`): the UV (of the set `table`'s last column names,
+    read by the caller: `hit_uv`) transformed by row ti of `xform` (M, 10) (the
     affine a..f, then clamped to [s_lo, s_hi] x [t_lo, t_hi]: a clamped axis to its
     edge texels' centres, the others to +-inf), then read bilinear (or nearest where
     `table`'s filter column is 1) repeating; a mirrored axis is an image laid out
     mirrored twice over and a UV halved (built on load), so one repeating lookup reads
-    every sampler. `table` (M, 4) int64: first texel, width, height, filter; `texels`
+    every sampler. `table` (M, 5) int64: first texel, width, height, filter, UV set;
+    `texels`
     (N, 3) float32 every image's rows top (v = 1) first. Texel (i, j) of a W x H image is
     centred at u = (j + 0.5) / W, v = 1 - (i + 0.5) / H, so a UV at a texel's centre
     reads that texel exactly, and the wrap takes the UV's place in its repeat first, so
@@ -338,10 +342,11 @@ def add_texture_color(sum_color, k, tex, hf, u, v):  # pragma: no cover
     """Add the high-poly's colour texture (linear RGB) at the hit's UV into row k of
     `sum_color`; a face whose material has no texture adds black. `tex` is
     `hightextures.HighTextures.arrays`."""
-    s, t = hit_uv(tex[0], hf, u, v)
     ti = tex[4][hf]
     keep = 1.0 if ti >= 0 else 0.0
-    c0, c1, c2 = texture_at(tex[2], tex[3], tex[8], ti if ti >= 0 else 0, s, t)
+    ti = ti if ti >= 0 else 0
+    s, t = hit_uv(tex[0], hf, u, v, tex[3][ti, 4])
+    c0, c1, c2 = texture_at(tex[2], tex[3], tex[8], ti, s, t)
     sum_color[k, 0] += keep * c0
     sum_color[k, 1] += keep * c1
     sum_color[k, 2] += keep * c2
@@ -378,7 +383,7 @@ def mapped_normal(tex, hf, u, v, high_normals):  # pragma: no cover
     B0 = sg * (N1 * T2 - N2 * T1)
     B1 = sg * (N2 * T0 - N0 * T2)
     B2 = sg * (N0 * T1 - N1 * T0)
-    s, t = hit_uv(tex[0], hf, u, v)
+    s, t = hit_uv(tex[0], hf, u, v, 0)
     x, y, z = texture_at(tex[5], tex[6], tex[9], tex[7][hf], s, t)
     m0, m1, m2 = unit3((x * T0 + y * B0 + z * N0, x * T1 + y * B1 + z * N1,
                         x * T2 + y * B2 + z * N2))

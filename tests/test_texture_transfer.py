@@ -519,7 +519,7 @@ def test_the_gltf_transform_composes_as_the_spec_example_reads():
 
     got = np.array([gltf_uv(u, v) for u, v in [(0, 0), (1, 0), (1, 1), (0, 1)]])
     np.testing.assert_allclose(got, [[0, 1], [0, 0.5], [0.5, 0.5], [0.5, 1]], atol=1e-9)
-    # the extension's texCoord overrides the textureInfo's, and is refused as any set > 0
+    # the extension's texCoord overrides the textureInfo's
     assert _gltf_uv_transform({"index": 0, "texCoord": 0, "extensions": {
         "KHR_texture_transform": {"texCoord": 1}}})[1] == 1
 
@@ -638,8 +638,7 @@ def test_the_code_tables_give_the_sRGB_decode_itself():
     """`codecs.srgb_codes_to_linear` (the id map's and 8-bit vertex colours' table) and
     `srgb_to_linear_of_colors` equal `srgb_to_linear` value for value: every 8-bit and
     16-bit code, and colours that are not 8-bit codes (which take the formula)."""
-    from bakecli.maps.codecs import (srgb_codes_to_linear, srgb_to_linear,
-                                     srgb_to_linear_of_colors)
+    from bakecli.maps.codecs import srgb_codes_to_linear, srgb_to_linear, srgb_to_linear_of_colors
 
     for top in (255, 65535):
         codes = np.arange(top + 1)
@@ -648,3 +647,49 @@ def test_the_code_tables_give_the_sRGB_decode_itself():
     assert np.array_equal(srgb_to_linear_of_colors(c), srgb_to_linear(c))
     c[3, 1] = 0.123456
     assert np.array_equal(srgb_to_linear_of_colors(c), srgb_to_linear(c))
+
+
+def test_a_colour_texture_mapped_with_texcoord_1_reads_the_second_uv_set(tmp_path, texture,
+                                                                       caplog):
+    """A GLB high plane with TEXCOORD_0 = (x, y) and TEXCOORD_1 = (0.2 + 0.6 y, 0.9 - 0.7 x)
+    (v up): a baseColorTexture with texCoord 1 bakes the texture at the second set, texel by
+    texel (the same with the set named by KHR_texture_transform's texCoord); a normal map
+    mapped with set 1 is left out with a warning naming the set (its tangents come from
+    set 0)."""
+    import logging
+
+    from test_gltf_reader import glb_bytes
+    from test_normal_transfer import _plane_glb
+
+    path, tex = texture
+    plane = unit_quad()
+    doc, data = _plane_glb(plane, "albedo.png", 1.0)
+    x, y = plane.positions[:, 0], plane.positions[:, 1]
+    uv1 = np.stack([0.2 + 0.6 * y, 1 - (0.9 - 0.7 * x)], 1).astype(np.float32)  # glTF v down
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": len(data),
+                               "byteLength": uv1.nbytes})
+    data += uv1.tobytes()
+    doc["buffers"][0]["byteLength"] = len(data)
+    doc["accessors"].append({"bufferView": len(doc["bufferViews"]) - 1,
+                             "componentType": 5126, "count": len(uv1), "type": "VEC2"})
+    doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = len(doc["accessors"]) - 1
+    size = 48
+    c = (np.arange(size) + 0.5) / size
+    s, t = np.meshgrid(c, 1 - c)
+    want = np.rint(linear_to_srgb(bilinear_reference(srgb_to_linear(tex / 255),
+                                                     0.2 + 0.6 * t, 0.9 - 0.7 * s)) * 255)
+    glb = tmp_path / "high.glb"
+    for info in ({"index": 0, "texCoord": 1},
+                 {"index": 0, "extensions": {"KHR_texture_transform": {"texCoord": 1}}}):
+        doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {"baseColorTexture": info}}]
+        glb.write_bytes(glb_bytes(doc, data))
+        got, res = bake_png(unit_quad(), str(glb), tmp_path, "uv1", size, 1,
+                            maps=("texture",))
+        assert np.abs(got.astype(int) - want)[res.covered].max() <= 1
+        assert "UV set 1" in read_image(res.files[0])[1]["bakecli:texture_filter"]
+    doc["materials"] = [{"name": "m", "normalTexture": {"index": 0, "texCoord": 1}}]
+    glb.write_bytes(glb_bytes(doc, data))
+    with caplog.at_level(logging.WARNING, logger="bakecli"):
+        res = bake(unit_quad(), str(glb), size=32, maps=("normal-tangent",))
+    assert "mapped with UV set 1; bakecli reads TEXCOORD_0" in caplog.text
+    assert "high_normal_map" not in res.recorded.get("normal-tangent", {})

@@ -93,6 +93,8 @@ class MeshArrays:
         material library, the textures a library or a glTF's materials name); found on
         load (`dependencies.side_files`), for --depfile and the outputs that may not
         overwrite them.
+    uvs1 : (V, 2) float64 a second UV set (glTF TEXCOORD_1), v up, or None; read by
+        the textures a glTF material maps with ``texCoord`` 1.
     tangents : (V, 4) float64 the file's tangents (glTF TANGENT: xyz along +u, w the
         bitangent sign, bitangent = w cross(normal, xyz)), node transforms applied, or
         None; kept only beside the file's normals (glTF ignores TANGENT without NORMAL).
@@ -113,6 +115,7 @@ class MeshArrays:
     color_space: str = "sRGB"
     sources: dict[str, str] = field(default_factory=dict)
     tangents: np.ndarray | None = None
+    uvs1: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.positions = np.ascontiguousarray(self.positions, dtype=np.float64)
@@ -130,6 +133,8 @@ class MeshArrays:
             self.colors = np.ascontiguousarray(self.colors, dtype=np.float64)
         if self.tangents is not None:
             self.tangents = np.ascontiguousarray(self.tangents, dtype=np.float64)
+        if self.uvs1 is not None:
+            self.uvs1 = np.ascontiguousarray(self.uvs1, dtype=np.float64)
 
     @property
     def name(self) -> str:
@@ -282,7 +287,7 @@ def _load_with_trimesh(p: Path, role: str) -> list[tuple[str, MeshArrays]]:
                                      _file_colors(tm), None, [material], textures,
                                      "linear" if gltf is not None else "sRGB",
                                      tangents=_file_tangents(tm) if normals is not None
-                                     else None)))
+                                     else None, uvs1=_file_uvs1(tm))))
     return out
 
 
@@ -382,7 +387,7 @@ def _gltf_source(p: Path, role: str) -> GltfSource:
         raise InputError(f"cannot read {role}: {problem}", p)
     glb_bin = _glb_binary_chunk(data, 20 + length) if glb else None
     materials = _tag_gltf_materials(doc, p, glb_bin)
-    if not _keep_gltf_tangents(doc) and materials is None:
+    if not _keep_gltf_attributes(doc) and materials is None:
         return GltfSource(io.BytesIO(data), GltfMaterials([], []))
     materials = materials or GltfMaterials([], [])
     text = json.dumps(doc).encode()
@@ -483,18 +488,23 @@ def _tag_gltf_materials(doc: dict, p: Path, glb_bin: bytes | None) -> GltfMateri
     return GltfMaterials(names, textures)
 
 
-def _keep_gltf_tangents(doc: dict) -> bool:
-    """Rename each triangle primitive's TANGENT attribute (`doc` in place) to
-    `_GLTF_TANGENT`, which trimesh loads as a custom vertex attribute; True if any was.
-    Only beside NORMAL: glTF ignores tangents without normals."""
+def _keep_gltf_attributes(doc: dict) -> bool:
+    """Rename what trimesh would drop of each triangle primitive (`doc` in place) to a
+    name it keeps as a custom vertex attribute (one starting with "_"): TANGENT (only
+    beside NORMAL: glTF ignores tangents without normals) to `_GLTF_TANGENT`, TEXCOORD_1
+    to `_GLTF_TEXCOORD_1`. True if any was."""
     kept = False
     try:
         for mesh in doc.get("meshes", []):
             for prim in mesh.get("primitives", []):
                 attrs = prim.get("attributes", {})
-                if ("TANGENT" in attrs and "NORMAL" in attrs and _GLTF_TANGENT not in attrs
-                        and prim.get("mode", 4) == 4):
+                if prim.get("mode", 4) != 4:
+                    continue
+                if "TANGENT" in attrs and "NORMAL" in attrs and _GLTF_TANGENT not in attrs:
                     attrs[_GLTF_TANGENT] = attrs.pop("TANGENT")
+                    kept = True
+                if "TEXCOORD_1" in attrs and _GLTF_TEXCOORD_1 not in attrs:
+                    attrs[_GLTF_TEXCOORD_1] = attrs.pop("TEXCOORD_1")
                     kept = True
     except (AttributeError, TypeError):
         return kept  # trimesh reports what is wrong with the file
@@ -645,7 +655,8 @@ def _obj_uv_problem(data: bytes) -> str | None:
 
 
 def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
-    """Concatenate meshes; normals/UVs/tangents survive only if every mesh has them. Vertex
+    """Concatenate meshes; normals/UVs (each set)/tangents survive only if every mesh has
+    them. Vertex
     colours survive if any mesh has them, the others' vertices white and opaque (what
     a renderer multiplies by where a mesh has no colours: glTF's rule). Materials of
     one name are one material (the first one's textures kept)."""
@@ -687,8 +698,11 @@ def combine(meshes: list[MeshArrays], path: str = "") -> MeshArrays:
             sources.setdefault(source, kind)
     tangents = (np.concatenate([m.tangents for m in meshes])
                 if all(m.tangents is not None for m in meshes) else None)
+    uvs1 = (np.concatenate([m.uvs1 for m in meshes])
+            if all(m.uvs1 is not None for m in meshes) else None)
     return MeshArrays(positions, faces, normals, uvs, face_part, names, path, colors,
-                      face_material, list(materials), textures, space, sources, tangents)
+                      face_material, list(materials), textures, space, sources, tangents,
+                      uvs1)
 
 
 def _colors_in(mesh: MeshArrays, space: str) -> np.ndarray:
@@ -1108,7 +1122,8 @@ def _concatenate(parts: list[tuple[str, MeshArrays]], path: str) -> MeshArrays:
     for name, m in parts:
         meshes.append(MeshArrays(m.positions, m.faces, m.normals, m.uvs, None, [name], path,
                                  m.colors, m.face_material, m.material_names,
-                                 m.material_textures, m.color_space, tangents=m.tangents))
+                                 m.material_textures, m.color_space, tangents=m.tangents,
+                                 uvs1=m.uvs1))
     return meshes[0] if len(meshes) == 1 else combine(meshes, path)
 
 
@@ -1116,13 +1131,15 @@ def _concatenate(parts: list[tuple[str, MeshArrays]], path: str) -> MeshArrays:
 _COLORS_KEY = "bakecli:colors"
 #: Where `_flatten` keeps a part's tangents, node transform applied.
 _TANGENTS_KEY = "bakecli:tangents"
-#: The name a glTF primitive's TANGENT is loaded under (`_keep_gltf_tangents`): trimesh
-#: keeps custom attributes (names starting with "_") and drops TANGENT.
+#: The names a glTF primitive's TANGENT and TEXCOORD_1 are loaded under
+#: (`_keep_gltf_attributes`): trimesh keeps custom attributes (names starting with "_")
+#: and drops both.
 _GLTF_TANGENT = "_BAKECLI_TANGENT"
+_GLTF_TEXCOORD_1 = "_BAKECLI_TEXCOORD_1"
 
 
 def _file_tangents(tm) -> np.ndarray | None:
-    """(V, 4) float64 the glTF TANGENT of a loaded trimesh (`_keep_gltf_tangents`), or
+    """(V, 4) float64 the glTF TANGENT of a loaded trimesh (`_keep_gltf_attributes`), or
     None: none, not one VEC4 per vertex, or not finite."""
     if _TANGENTS_KEY in tm.metadata:
         return tm.metadata[_TANGENTS_KEY]
@@ -1133,6 +1150,21 @@ def _file_tangents(tm) -> np.ndarray | None:
     if raw.shape != (len(tm.vertices), 4) or not np.isfinite(raw).all():
         return None
     return raw
+
+
+def _file_uvs1(tm) -> np.ndarray | None:
+    """(V, 2) float64 the glTF TEXCOORD_1 of a loaded trimesh (`_keep_gltf_attributes`),
+    v flipped to bakecli's v up as trimesh flips TEXCOORD_0; normalized 8/16-bit codes
+    over their maximum. None: none, not one pair per vertex, or not finite."""
+    raw = getattr(tm, "vertex_attributes", {}).get(_GLTF_TEXCOORD_1)
+    if raw is None:
+        return None
+    raw = np.asarray(raw)
+    scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(raw.dtype, 1.0)
+    uv = raw.astype(np.float64) / scale
+    if uv.shape != (len(tm.vertices), 2) or not np.isfinite(uv).all():
+        return None
+    return np.c_[uv[:, 0], 1.0 - uv[:, 1]]
 
 
 def _transformed_tangents(tangents: np.ndarray, transform: np.ndarray) -> np.ndarray:

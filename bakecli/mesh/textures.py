@@ -87,7 +87,8 @@ class TextureRef:
     view, a data: URI), or None. offset, length : with `path`, the texture's bytes
     within that file (a glTF image in a buffer view of an external buffer), else 0, -1.
     problem : why it cannot be read (outside the mesh's folder, missing), or None.
-    tex_coord : the UV set it is mapped with (glTF ``texCoord``; bakecli reads set 0).
+    tex_coord : the UV set it is mapped with (glTF ``texCoord``: 0, or 1 for a colour
+        texture of a mesh with TEXCOORD_1; -1 for a malformed one).
     scale : a normal map's scale (glTF ``normalTexture.scale``, MTL ``-bm``), else 1.
     sampler : how it is read (`Sampler`: wrap, filter, UV transform).
     """
@@ -103,16 +104,19 @@ class TextureRef:
     scale: float = 1.0
     sampler: Sampler = field(default_factory=Sampler)
 
-    def require(self, what: str) -> None:
+    def require(self, what: str, uv_sets: int = 1) -> None:
         """Raise `InputError` naming the mesh file when this texture cannot be read, or
-        is mapped with a UV set other than the first; `what` ("base colour texture")
-        words it."""
+        is mapped with a UV set outside the first `uv_sets` (the sets this use of it can
+        read: a colour texture TEXCOORD_0 and, where the mesh has it, TEXCOORD_1; a
+        normal map the first, whose tangents the bake builds); `what` ("base colour
+        texture") words it."""
         if self.problem:
             raise InputError(f"its {what} {self.reference!r} cannot be used: "
                              f"{self.problem}", self.mesh)
-        if self.tex_coord != 0:
+        if not 0 <= self.tex_coord < uv_sets:
+            readable = "TEXCOORD_0" if uv_sets == 1 else "TEXCOORD_0 and TEXCOORD_1"
             raise InputError(f"its {what} {self.reference!r} is mapped with UV set "
-                             f"{self.tex_coord}; bakecli reads the first (TEXCOORD_0)",
+                             f"{self.tex_coord}; bakecli reads {readable} here",
                              self.mesh)
 
     @property
