@@ -693,3 +693,29 @@ def test_a_colour_texture_mapped_with_texcoord_1_reads_the_second_uv_set(tmp_pat
         res = bake(unit_quad(), str(glb), size=32, maps=("normal-tangent",))
     assert "mapped with UV set 1; bakecli reads TEXCOORD_0" in caplog.text
     assert "high_normal_map" not in res.recorded.get("normal-tangent", {})
+
+
+def test_an_fbx_high_poly_brings_its_textures(tmp_path):
+    """Blender's FBX of a plate whose material names a base colour texture and a normal
+    map by relative path (tests/data/scenes/textured/, made by
+    tests_blender/blender_export.py): the texture map bakes what --texture of that PNG
+    bakes, the normal maps what --high-normal-map of that PNG bakes (and not the flat
+    plate), and the depfile inputs list both textures."""
+    scenes = Path(__file__).parent / "data" / "scenes" / "textured"
+    for name in ("textured_high.fbx", "albedo.png", "normal.png"):
+        (tmp_path / name).write_bytes((scenes / name).read_bytes())
+    high = str(tmp_path / "textured_high.fbx")
+    common = dict(size=32, samples=1, padding=0)
+    own = bake(high, high, maps=("texture", "normal-tangent"), **common)
+    named = bake(high, high, maps=("texture", "normal-tangent"),
+                 texture=str(tmp_path / "albedo.png"),
+                 high_normal_map=str(tmp_path / "normal.png"), **common)
+    flat = bake(high, high, maps=("normal-tangent",), high_normal_map="off", **common)
+    assert own.covered.mean() > 0.9
+    for name in ("texture", "normal-tangent"):
+        assert np.array_equal(own.maps[name], named.maps[name]), name
+    detail = np.abs(own.maps["normal-tangent"] - flat.maps["normal-tangent"])[own.covered]
+    assert detail.max() > 0.1
+    assert own.recorded["texture"]["texture_source"] == ["albedo.png"]
+    assert {str(tmp_path / "albedo.png"), str(tmp_path / "normal.png")} <= {
+        str(p) for p in own.inputs}

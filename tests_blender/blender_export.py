@@ -10,6 +10,11 @@ Run with the bpy venv's python:
         UVs and triangle order (a mesh without normals shaded smooth);
     python blender_export.py convert-bench OUT FILE [FILE ...]
         the same, written as FBX, USDC and glb (the load table of bench/load_bench.py);
+    python blender_export.py textured OUT
+        a textured plate: an 8 x 8 grid (2 x 2, Y up) whose material's Base Color is an
+        Image Texture of OUT/albedo.png and whose Normal is a Normal Map node of
+        OUT/normal.png (Non-Color), both made beforehand; written as
+        OUT/textured_high.fbx with relative texture paths (FBX texture references);
     python blender_export.py multi OUT
         a multi-part asset built here, two parts with object transforms (rotated,
         scaled, moved): door_low / door_high (a box, and a bevelled, subdivided one) and
@@ -120,6 +125,35 @@ def multi(out: Path) -> None:
         _export(out / f"multi_{side}", ("fbx", "usdc", "glb"))
 
 
+def textured(out: Path) -> None:
+    _clear()
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=8, y_subdivisions=8, size=2.0)
+    obj = bpy.context.active_object
+    obj.name = "plate_high"
+    mat = bpy.data.materials.new("plate")
+    mat.use_nodes = True
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    bsdf = nodes["Principled BSDF"]
+    color = nodes.new("ShaderNodeTexImage")
+    color.image = bpy.data.images.load(str(out / "albedo.png"))
+    links.new(color.outputs["Color"], bsdf.inputs["Base Color"])
+    normal = nodes.new("ShaderNodeTexImage")
+    normal.image = bpy.data.images.load(str(out / "normal.png"))
+    normal.image.colorspace_settings.name = "Non-Color"
+    normal_map = nodes.new("ShaderNodeNormalMap")
+    links.new(normal.outputs["Color"], normal_map.inputs["Color"])
+    links.new(normal_map.outputs["Normal"], bsdf.inputs["Normal"])
+    obj.data.materials.append(mat)
+    bpy.ops.object.select_all(action="DESELECT")
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    target = out / "textured_high.fbx"
+    bpy.ops.export_scene.fbx(filepath=str(target), use_selection=True, axis_forward="-Z",
+                             axis_up="Y", apply_unit_scale=True, bake_anim=False,
+                             add_leaf_bones=False, path_mode="RELATIVE")
+    sys.stdout.write(json.dumps({"file": str(target)}) + "\n")
+
+
 def main() -> None:
     command, out = sys.argv[1], Path(sys.argv[2])
     out.mkdir(parents=True, exist_ok=True)
@@ -129,6 +163,8 @@ def main() -> None:
         convert(out, [Path(p) for p in sys.argv[3:]], ("fbx", "usdc", "glb"))
     elif command == "multi":
         multi(out)
+    elif command == "textured":
+        textured(out)
     else:
         raise SystemExit(f"unknown command {command!r}")
 

@@ -143,8 +143,30 @@ int bakecli_fbx_info(const void *handle, int64_t i, FbxMesh *out)
 	return 1;
 }
 
+/* Material k's file texture of mesh node i's material list: slot 0 its base colour
+ * (PBR base colour, else the FBX diffuse colour), 1 its normal map (PBR, else FBX); NULL
+ * for none, a disabled one, or one that is not a file (layered, procedural). */
+static const ufbx_texture *material_texture(const ufbx_node *node, int64_t k, int slot)
+{
+	const ufbx_material_list *list = node->materials.count ? &node->materials
+	                                                       : &node->mesh->materials;
+	const ufbx_material *m;
+	const ufbx_material_map *pbr, *fbx;
+	const ufbx_texture *tex;
+	if (k < 0 || (size_t) k >= list->count || !list->data[k])
+		return NULL;
+	m = list->data[k];
+	pbr = slot == 0 ? &m->pbr.base_color : &m->pbr.normal_map;
+	fbx = slot == 0 ? &m->fbx.diffuse_color : &m->fbx.normal_map;
+	tex = pbr->texture && pbr->texture_enabled ? pbr->texture
+	      : (fbx->texture && fbx->texture_enabled ? fbx->texture : NULL);
+	return tex && tex->type == UFBX_TEXTURE_FILE ? tex : NULL;
+}
+
 /* Names, NUL-terminated UTF-8, owned by the scene: what 0 node, 1 UV set k, 2 material k,
- * 3 colour set k of mesh node i; NULL when there is none. */
+ * 3 colour set k of mesh node i; 4 / 5 the relative / absolute file name of material k's
+ * base colour texture, 6 / 7 of its normal map (`material_texture`); NULL when there is
+ * none. */
 const char *bakecli_fbx_name(const void *handle, int64_t i, int what, int64_t k)
 {
 	const ufbx_node *node = mesh_node((const ufbx_scene *) handle, i);
@@ -166,6 +188,12 @@ const char *bakecli_fbx_name(const void *handle, int64_t i, int what, int64_t k)
 	if (what == 3)
 		return k >= 0 && (size_t) k < mesh->color_sets.count
 		       ? mesh->color_sets.data[k].name.data : NULL;
+	if (what >= 4 && what <= 7) {
+		const ufbx_texture *tex = material_texture(node, k, what >= 6);
+		if (!tex)
+			return NULL;
+		return (what % 2 == 0 ? tex->relative_filename : tex->absolute_filename).data;
+	}
 	return NULL;
 }
 

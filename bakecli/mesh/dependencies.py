@@ -13,7 +13,9 @@ when one of those changes, so `side_files` lists them when a mesh is loaded
   image's ("material"), parsed as the loader parses the file (`textures.gltf_json`).
 - USD (not usdz, whose layers are inside the package): the composed layers
   (`usd.layer_files`): "geometry".
-- FBX, PLY, STL, OFF: nothing (bakecli reads no file beside them).
+- FBX: the base colour and normal-map textures its materials name (found by the
+  reader, `fbx.py`): "material".
+- PLY, STL, OFF: nothing (bakecli reads no file beside them).
 
 A file the mesh names but that is missing or outside its folder is left out: the load
 refuses it, or the bake does without it, and make has nothing to watch. Listing never
@@ -32,9 +34,11 @@ __all__ = ["side_files"]
 log = logging.getLogger("bakecli")
 
 
-def side_files(path: str | os.PathLike) -> dict[str, str]:
+def side_files(path: str | os.PathLike, textures: dict | None = None) -> dict[str, str]:
     """The files other than `path` that loading it reads or that its materials name,
-    absolute path -> "geometry" or "material" (see the module docstring), sorted."""
+    absolute path -> "geometry" or "material" (see the module docstring), sorted;
+    `textures` (material name -> `textures.MaterialTextures`, as the loader found them)
+    adds the texture files they name (an FBX's)."""
     p = Path(path)
     ext = p.suffix.lower()
     try:
@@ -51,6 +55,7 @@ def side_files(path: str | os.PathLike) -> dict[str, str]:
     except Exception as exc:  # a side list must never fail a bake that loaded the mesh
         log.debug("%s: its side files are not listed (%s: %s)", p, type(exc).__name__, exc)
         return {}
+    found.update(texture_files(textures or {}))
     me = str(p.resolve())
     return {f: found[f] for f in sorted(found) if f != me}
 
@@ -61,11 +66,14 @@ def _obj_files(p: Path) -> dict[str, str]:
 
     mtl, textures = obj_material_library(p)
     files = {str(mtl): "material"} if mtl is not None else {}
-    for tex in textures.values():
-        for ref in (tex.base_color, tex.normal):
-            if ref is not None and ref.path:
-                files[ref.path] = "material"
-    return files
+    return {**files, **texture_files(textures)}
+
+
+def texture_files(textures: dict) -> dict[str, str]:
+    """The texture files (path -> "material") of materials' `textures.MaterialTextures`
+    that name a file found inside the mesh's folder."""
+    return {ref.path: "material" for tex in textures.values()
+            for ref in (tex.base_color, tex.normal) if ref is not None and ref.path}
 
 
 def _gltf_files(p: Path) -> dict[str, str]:

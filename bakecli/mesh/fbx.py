@@ -23,7 +23,8 @@ triangulated as fans and corners welded where every layer agrees (`polygons.py`)
 Warned about, never baked: animation (the rest pose is read), skinning and blend shapes
 (the undeformed mesh is read), NURBS and curves, and point or line faces. Refused: what
 ufbx cannot read (its reason, one line), a file without meshes. External files (textures,
-caches) are never opened.
+caches) are never opened here; the base colour and normal-map textures a material names
+are found beside the file (`_texture_ref`) for a bake that reads them.
 """
 
 from __future__ import annotations
@@ -122,6 +123,43 @@ def _node_mesh(lib, handle, i: int, uv_set: str | None, path: Path, role: str
                        det < 0, (a, t))
 
 
+def _material_textures(lib, handle, i: int, names: list[str], path: Path) -> dict:
+    """The textures mesh node i's materials name (name -> `textures.MaterialTextures`):
+    each one's base colour (PBR base colour, else FBX diffuse colour) and normal map, as
+    `_texture_ref` finds them."""
+    from .textures import MaterialTextures
+
+    out = {}
+    for k, name in enumerate(names):
+        refs = [_texture_ref(lib, handle, i, k, slot, path) for slot in (0, 1)]
+        if name and name not in out and any(refs):
+            out[name] = MaterialTextures(refs[0], refs[1])
+    return out
+
+
+def _texture_ref(lib, handle, i: int, k: int, slot: int, path: Path):
+    """A `textures.TextureRef` of material k's file texture in `slot` (0 base colour, 1
+    normal map), or None for none: its relative file name inside the FBX's folder, else
+    the file of its absolute name's base name there (an export names the artist's own
+    absolute paths); a problem when neither is there. Embedded texture content is not
+    read."""
+    import re
+
+    from .textures import TextureRef, inside_folder
+
+    relative = _name(lib, handle, i, 4 + 2 * slot, k) or ""
+    absolute = _name(lib, handle, i, 5 + 2 * slot, k) or ""
+    if not relative and not absolute:
+        return None
+    problem = None
+    for name in dict.fromkeys(n for n in (relative, re.split(r"[\\/]", absolute)[-1]) if n):
+        found, why = inside_folder(path.parent, name)
+        if found:
+            return TextureRef(str(path), name, path=found)
+        problem = problem or why
+    return TextureRef(str(path), relative or absolute, problem=problem)
+
+
 def read_fbx(path: Path, role: str = "mesh", uv_set: str | None = None
              ) -> list[TrianglePart]:
     """The meshes of an FBX file as triangle parts, one per node with a mesh, in the
@@ -143,9 +181,13 @@ def read_fbx(path: Path, role: str = "mesh", uv_set: str | None = None
         for what in _scene_features(scene):
             log.warning("%s: %s holds %s", path, role, what)
         meshes = [_node_mesh(lib, handle, i, uv_set, path, role) for i in range(scene.meshes)]
+        textures = [_material_textures(lib, handle, i, m.material_names or [], path)
+                    for i, m in enumerate(meshes)]
     finally:
         lib.bakecli_fbx_free(handle)
     parts = [corner_part(m) for m in meshes]
+    for part, found in zip(parts, textures, strict=True):
+        part.material_textures = found
     dropped = sum(p.dropped for p in parts)
     if dropped:
         log.warning("%s: %s has %d point or line faces (fewer than 3 corners); not read",

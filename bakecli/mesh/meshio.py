@@ -187,7 +187,7 @@ def load_mesh(path: str | os.PathLike, *, role: str = "mesh", uv_set: str | None
     validate_mesh(mesh, role)
     from .dependencies import side_files
 
-    mesh.sources = side_files(p)
+    mesh.sources = side_files(p, mesh.material_textures)
     return mesh
 
 
@@ -250,6 +250,8 @@ def _read_scene(p: Path, role: str, uv_set: str | None) -> list[tuple[str, MeshA
         if part.face_material is not None:
             extra["face_material"] = part.face_material
             extra["material_names"] = list(part.material_names)
+        if getattr(part, "material_textures", None):
+            extra["material_textures"] = dict(part.material_textures)
         parts.append((part.name, MeshArrays(part.positions, part.faces, part.normals,
                                             part.uvs, None, [part.name], str(p), **extra)))
     return parts

@@ -17,7 +17,7 @@ primvars). `corner_part` turns one such mesh, already in world space, into a par
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -54,7 +54,8 @@ class PolygonMesh:
 class TrianglePart:
     """A `PolygonMesh` as indexed triangles (`corner_part`): positions (V, 3), faces
     (T, 3) int64, normals / uvs / colors per vertex or None, face_material (T,) or None,
-    and the polygons dropped for having fewer than 3 corners."""
+    the polygons dropped for having fewer than 3 corners, and the textures the file
+    names for its materials (name -> `textures.MaterialTextures`; set by the reader)."""
 
     name: str
     positions: np.ndarray
@@ -65,6 +66,7 @@ class TrianglePart:
     face_material: np.ndarray | None
     material_names: list[str] | None
     dropped: int
+    material_textures: dict = field(default_factory=dict)
 
 
 def fan_triangles(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,8 @@ there as its sampler reads it (bilinear and repeating by default; a glTF sampler
 and NEAREST, KHR_texture_transform, MTL -clamp / -s / -o: mesh/textures.py's
 `Sampler`), in linear light: an sRGB texture (8/16-bit,
 the colour textures' encoding) is decoded on load, a float one (EXR) taken as linear. The
-texture is each face's material's base colour (glTF baseColorTexture, OBJ map_Kd), or
+texture is each face's material's base colour (glTF baseColorTexture, OBJ map_Kd, FBX
+base / diffuse colour), or
 ``--texture FILE``. A texel holds the mean of its samples. Stored as colour
 (codecs.COLOR): PNG sRGB again (sRGB in, sRGB out: ``bakecli:colorspace`` "sRGB"), EXR
 linear; the file records the textures read (``bakecli:texture_source``). Background
