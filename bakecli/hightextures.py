@@ -10,7 +10,7 @@ file asks for clamped or mirrored axes, nearest texels or a UV transform;
 - the colour texture of the ``texture`` map: each face's material's base colour texture
   (glTF ``baseColorTexture`` times its linear ``baseColorFactor``, scaled once on load;
   a factor alone is a 1 x 1 texture of that colour; OBJ ``map_Kd``; FBX base colour or
-  diffuse colour), or ``--texture
+  diffuse colour; USD UsdPreviewSurface diffuseColor), or ``--texture
   FILE`` for every face. An
   8/16-bit texture is read as sRGB-encoded (what colour textures are) and decoded to
   linear light on load, so bilinear filtering and the texel's mean are in linear light
@@ -18,8 +18,8 @@ file asks for clamped or mirrored axes, nearest texels or a UV transform;
   A float texture (EXR) is read as linear. Alpha is not baked. A face whose material has
   no texture reads black (a warning says how many).
 - the tangent-space normal map of the high-poly (normal-map transfer): each material's
-  ``normalTexture`` (glTF, with its ``scale``), ``map_Bump`` / ``norm`` (OBJ, ``-bm``) or
-  the FBX normal map,
+  ``normalTexture`` (glTF, with its ``scale``), ``map_Bump`` / ``norm`` (OBJ, ``-bm``),
+  the FBX normal map or the USD UsdPreviewSurface normal,
   or ``--high-normal-map FILE``; ``off`` bakes without. Codes are linear, rgb = n * 0.5
   + 0.5, green up (``--high-normal-y-down``: down); the scale multiplies x and y, and
   each texel is renormalised on load. The normal the normal maps bake is then the map's

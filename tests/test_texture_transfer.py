@@ -695,16 +695,18 @@ def test_a_colour_texture_mapped_with_texcoord_1_reads_the_second_uv_set(tmp_pat
     assert "high_normal_map" not in res.recorded.get("normal-tangent", {})
 
 
-def test_an_fbx_high_poly_brings_its_textures(tmp_path):
-    """Blender's FBX of a plate whose material names a base colour texture and a normal
-    map by relative path (tests/data/scenes/textured/, made by
-    tests_blender/blender_export.py): the texture map bakes what --texture of that PNG
-    bakes, the normal maps what --high-normal-map of that PNG bakes (and not the flat
-    plate), and the depfile inputs list both textures."""
+@pytest.mark.parametrize("suffix", [".fbx", ".usda"])
+def test_an_fbx_or_usd_high_poly_brings_its_textures(tmp_path, suffix):
+    """Blender's FBX and USD of a plate whose material names a base colour texture and a
+    normal map by relative path (tests/data/scenes/textured/, made by
+    tests_blender/blender_export.py; the USD's a UsdPreviewSurface): the texture map
+    bakes what --texture of that PNG bakes, the normal maps what --high-normal-map of
+    that PNG bakes (and not the flat plate), and the depfile inputs list both
+    textures."""
     scenes = Path(__file__).parent / "data" / "scenes" / "textured"
-    for name in ("textured_high.fbx", "albedo.png", "normal.png"):
+    for name in ("textured_high" + suffix, "albedo.png", "normal.png"):
         (tmp_path / name).write_bytes((scenes / name).read_bytes())
-    high = str(tmp_path / "textured_high.fbx")
+    high = str(tmp_path / ("textured_high" + suffix))
     common = dict(size=32, samples=1, padding=0)
     own = bake(high, high, maps=("texture", "normal-tangent"), **common)
     named = bake(high, high, maps=("texture", "normal-tangent"),

@@ -12,7 +12,8 @@ when one of those changes, so `side_files` lists them when a mesh is loaded
 - glTF / GLB: each buffer's ``uri`` that is not a ``data:`` URI ("geometry") and each
   image's ("material"), parsed as the loader parses the file (`textures.gltf_json`).
 - USD (not usdz, whose layers are inside the package): the composed layers
-  (`usd.layer_files`): "geometry".
+  (`usd.layer_files`): "geometry"; the UsdPreviewSurface textures its bound materials
+  read (found by the reader, `usd.py`): "material".
 - FBX: the base colour and normal-map textures its materials name (found by the
   reader, `fbx.py`): "material".
 - PLY, STL, OFF: nothing (bakecli reads no file beside them).

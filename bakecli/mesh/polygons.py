@@ -34,7 +34,8 @@ class PolygonMesh:
     transform : (A, t), applied after the corners are welded (points as p @ A + t,
     normals through A's inverse transpose), or None when points and normals are in
     world space already. Welding the file's own values, before any arithmetic, keeps
-    corners that the file shares shared.
+    corners that the file shares shared. material_textures : the textures the file names
+    for its materials (name -> `textures.MaterialTextures`), carried to the part.
     """
 
     name: str
@@ -48,6 +49,7 @@ class PolygonMesh:
     material_names: list[str] | None = None
     mirrored: bool = False
     transform: tuple[np.ndarray, np.ndarray] | None = None
+    material_textures: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -134,7 +136,8 @@ def corner_part(mesh: PolygonMesh) -> TrianglePart:
             normals = unit_rows(normals @ np.linalg.inv(a).T)
     return TrianglePart(mesh.name, np.ascontiguousarray(positions), faces, normals,
                         per_vertex(mesh.uvs), per_vertex(mesh.colors), material,
-                        mesh.material_names, int((np.asarray(mesh.counts) < 3).sum()))
+                        mesh.material_names, int((np.asarray(mesh.counts) < 3).sum()),
+                        dict(mesh.material_textures))
 
 
 def unit_rows(v: np.ndarray) -> np.ndarray:

@@ -19,8 +19,9 @@ any interpolation; UVs: the ``texCoord2f`` primvar named ``st`` (the USD convent
 else the first such primvar by name, or the one `uv_set` names; colours:
 ``displayColor`` (or the first ``color3f``/``color4f`` primvar) when it varies over the
 mesh, with ``displayOpacity`` as alpha; materials: the ``materialBind`` geometry
-subsets' bound materials, else the mesh's. Polygons are triangulated as fans
-(`polygons.py`).
+subsets' bound materials, else the mesh's, and the textures a bound UsdPreviewSurface
+reads (`_material_textures`: its diffuseColor and normal UsdUVTexture files, found, not
+read). Polygons are triangulated as fans (`polygons.py`).
 
 Refused before the stage is composed: a layer that names (as a sublayer, reference or
 payload) a file that is missing or outside the folder of the file given (an absolute
@@ -213,13 +214,20 @@ def _colors(api, corner_point, counts) -> np.ndarray | None:
     return np.c_[rgb, np.ones(len(rgb)) if alpha is None else alpha[:, 0]]
 
 
-def _materials(prim, n_faces: int) -> tuple[np.ndarray | None, list[str] | None]:
-    """Each face's material (materialBind subsets, else the mesh's binding)."""
+def _materials(prim, n_faces: int, bound_materials: dict | None = None
+               ) -> tuple[np.ndarray | None, list[str] | None]:
+    """Each face's material (materialBind subsets, else the mesh's binding); each bound
+    material is also kept in `bound_materials` (name -> UsdShade.Material)."""
     from pxr import UsdGeom, UsdShade
+
+    found = {} if bound_materials is None else bound_materials
 
     def bound(p) -> str | None:
         material, _ = UsdShade.MaterialBindingAPI(p).ComputeBoundMaterial()
-        return material.GetPrim().GetName() if material else None
+        if not material:
+            return None
+        found.setdefault(material.GetPrim().GetName(), material)
+        return material.GetPrim().GetName()
 
     subsets = UsdGeom.Subset.GetGeomSubsets(UsdGeom.Imageable(prim), "face",
                                             "materialBind")
@@ -270,7 +278,8 @@ def _prim_mesh(prim, cache, up: np.ndarray, scale: float, uv_set: str | None,
     uv_pv = _uv_primvar(api, uv_set, name, path, role)
     uvs = None if uv_pv is None else _primvar_corners(uv_pv, corner_point, counts, 2)
     colors = _colors(api, corner_point, counts)
-    face_material, material_names = _materials(prim, len(counts))
+    bound_materials: dict = {}
+    face_material, material_names = _materials(prim, len(counts), bound_materials)
     matrix = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
     a = matrix[:3, :3] @ up * scale
     t = matrix[3, :3] @ up * scale
@@ -279,8 +288,78 @@ def _prim_mesh(prim, cache, up: np.ndarray, scale: float, uv_set: str | None,
         raise InputError(f"{role}: prim {str(prim.GetPath())!r} has a singular or "
                          "non-finite transform", path)
     left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
-    return PolygonMesh(name, points, corner_point, counts, normals, uvs, colors,
-                       face_material, material_names, (det < 0) != left, (a, t))
+    mesh_part = PolygonMesh(name, points, corner_point, counts, normals, uvs, colors,
+                            face_material, material_names, (det < 0) != left, (a, t))
+    mesh_part.material_textures = _material_textures(bound_materials, path)
+    return mesh_part
+
+
+#: UsdUVTexture wrap tokens -> `textures.Sampler` wraps ("black", outside the texture
+#: reads black, is read as clamp: the edge texel, not black).
+_USD_WRAPS = {"repeat": "repeat", "clamp": "clamp", "mirror": "mirror", "black": "clamp"}
+
+
+def _material_textures(materials: dict, path: Path) -> dict:
+    """The textures of bound materials (name -> UsdShade.Material) whose surface is a
+    UsdPreviewSurface: the UsdUVTexture files its ``diffuseColor`` and ``normal`` inputs
+    are connected to (`_texture_ref`), as `textures.MaterialTextures`."""
+    from .textures import MaterialTextures
+
+    out = {}
+    for name, material in materials.items():
+        try:
+            surface = material.ComputeSurfaceSource()[0]
+        except Exception:  # noqa: BLE001 - a broken network reads as none
+            continue
+        if not surface or surface.GetIdAttr().Get() != "UsdPreviewSurface":
+            continue
+        refs = [_texture_ref(surface, which, path) for which in ("diffuseColor", "normal")]
+        if any(refs):
+            out[name] = MaterialTextures(refs[0], refs[1])
+    return out
+
+
+def _texture_ref(surface, which: str, path: Path):
+    """A `textures.TextureRef` of the UsdUVTexture that input `which` of UsdPreviewSurface
+    `surface` is connected to, or None: its ``inputs:file`` as the stage resolved it
+    (inside the folder of the file given, else a problem), its wraps (`_USD_WRAPS`),
+    and for a normal map the scale s that its ``inputs:scale`` / ``inputs:bias`` make
+    of x and y when they decode s (2 c - 1) (Blender writes 2 and -1: s = 1)."""
+    from pxr import UsdShade
+
+    from .textures import Sampler, TextureRef, inside_folder
+
+    inp = surface.GetInput(which)
+    if not inp or not inp.HasConnectedSource():
+        return None
+    source = UsdShade.Shader(inp.GetConnectedSource()[0].GetPrim())
+    if not source or source.GetIdAttr().Get() != "UsdUVTexture":
+        return None
+    file_input = source.GetInput("file")
+    asset = file_input.Get() if file_input else None
+    if asset is None or not asset.path:
+        return None
+
+    def token(name: str, default: str) -> str:
+        value = source.GetInput(name).Get() if source.GetInput(name) else None
+        return _USD_WRAPS.get(str(value), default)
+
+    sampler = Sampler((token("wrapS", "repeat"), token("wrapT", "repeat")))
+    scale = 1.0
+    if which == "normal":
+        s = source.GetInput("scale").Get() if source.GetInput("scale") else None
+        b = source.GetInput("bias").Get() if source.GetInput("bias") else None
+        if s is not None and b is not None and abs(s[0] - s[1]) < 1e-9 and abs(
+                b[0] + s[0] / 2) < 1e-9 and abs(b[1] + s[1] / 2) < 1e-9 and s[0] > 0:
+            scale = float(s[0]) / 2.0
+    common = {"sampler": sampler, "scale": scale}
+    resolved = asset.resolvedPath or ""
+    if "[" in resolved:  # inside a usdz package
+        return TextureRef(str(path), asset.path, problem="it lies inside the usdz package, "
+                          "which bakecli reads no texture from", **common)
+    name = os.path.relpath(resolved, path.parent) if resolved else asset.path
+    found, problem = inside_folder(path.parent, name)
+    return TextureRef(str(path), asset.path, path=found, problem=problem, **common)
 
 
 def _part_name(prim) -> str:

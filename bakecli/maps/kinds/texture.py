@@ -7,7 +7,7 @@ and NEAREST, KHR_texture_transform, MTL -clamp / -s / -o: mesh/textures.py's
 `Sampler`), in linear light: an sRGB texture (8/16-bit,
 the colour textures' encoding) is decoded on load, a float one (EXR) taken as linear. The
 texture is each face's material's base colour (glTF baseColorTexture, OBJ map_Kd, FBX
-base / diffuse colour), or
+base / diffuse colour, USD UsdPreviewSurface diffuseColor), or
 ``--texture FILE``. A texel holds the mean of its samples. Stored as colour
 (codecs.COLOR): PNG sRGB again (sRGB in, sRGB out: ``bakecli:colorspace`` "sRGB"), EXR
 linear; the file records the textures read (``bakecli:texture_source``). Background
