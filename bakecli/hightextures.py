@@ -102,6 +102,23 @@ def sampled_image(texels: np.ndarray, sampler: Sampler) -> np.ndarray:
     return texels
 
 
+def _check_layout_memory(texels: np.ndarray, sampler: Sampler, name: str) -> None:
+    """Refuse (`InputError` naming the texture) a mirrored layout (`sampled_image`: two
+    or four times the image) that the memory left cannot hold, before it is made: the
+    decode's own check counted the image once."""
+    from .imagefile import memory_problem
+
+    copies = (2 if sampler.wrap[0] == "mirror" else 1) * (
+        2 if sampler.wrap[1] == "mirror" else 1)
+    if copies == 1:
+        return
+    need = copies * texels.nbytes
+    why = memory_problem(need)
+    if why:
+        raise InputError(f"texture {name!r}: its mirrored repeat needs about "
+                         f"{need / 2**30:.2f} GiB laid out twice over; {why}")
+
+
 def _xform_row(sampler: Sampler, w: int, h: int) -> list[float]:
     """The `TextureSet.xform` row of `sampler` for a `sampled_image` of w x h: a
     mirrored axis reads its doubled image at half the UV (t from the top: t' = 0.5 +
@@ -376,6 +393,7 @@ def _material_set(high: MeshArrays,
             loaded[key] = load()
         layout = (key, tuple(wrap == "mirror" for wrap in sampler.wrap))
         if layout not in laid_out:
+            _check_layout_memory(loaded[key], sampler, name)
             image = sampled_image(loaded[key], sampler)
             h, w = image.shape[:2]
             laid_out[layout] = (first, w, h)

@@ -721,3 +721,32 @@ def test_an_fbx_or_usd_high_poly_brings_its_textures(tmp_path, suffix):
     assert own.recorded["texture"]["texture_source"] == ["albedo.png"]
     assert {str(tmp_path / "albedo.png"), str(tmp_path / "normal.png")} <= {
         str(p) for p in own.inputs}
+
+
+def test_a_mirrored_texture_the_memory_cannot_lay_out_is_refused(tmp_path, texture,
+                                                                 monkeypatch):
+    """The doubled image of a mirrored repeat is counted against the memory before it is
+    made: with too little left for it (the memory check stubbed to refuse that much) the
+    bake is refused naming the texture; a repeating sampler of the same image needs no
+    copy."""
+    from test_gltf_reader import glb_bytes
+
+    from bakecli import imagefile
+    from bakecli.errors import InputError
+
+    path, _ = texture
+    _, doc, data = plane_with_embedded_texture(path)
+    doc["samplers"] = [{"wrapS": 33648, "wrapT": 33648}]
+    doc["textures"] = [{"source": 0, "sampler": 0}]
+    doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {
+        "baseColorTexture": {"index": 0}}}]
+    glb = tmp_path / "high.glb"
+    glb.write_bytes(glb_bytes(doc, data))
+    layout = 4 * 256 * 256 * 3 * 4  # four float32 RGB copies of the 256^2 texture
+    monkeypatch.setattr(imagefile, "memory_problem",
+                        lambda need: "too little" if need == layout else None)
+    with pytest.raises(InputError, match="mirrored repeat needs"):
+        bake(unit_quad(), str(glb), size=16, maps=("texture",))
+    doc["samplers"] = [{"wrapS": 10497, "wrapT": 10497}]
+    glb.write_bytes(glb_bytes(doc, data))
+    bake(unit_quad(), str(glb), size=16, maps=("texture",))
