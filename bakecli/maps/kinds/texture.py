@@ -20,8 +20,10 @@ from ..kind import MEAN, TEXTURE, MapKind
 KIND = MapKind(
     name="texture", file_name="texture", order=130,
     summary="the high-poly's colour texture at the hit (glTF baseColorTexture, OBJ "
-            "map_Kd, or --texture), bilinear; sRGB in, sRGB out",
+            "map_Kd, FBX and USD base colour, or --texture), read as its sampler reads "
+            "it; sRGB in, sRGB out",
     channels=3, codec=COLOR, background=(0.0, 0.0, 0.0), sample=TEXTURE, combine=MEAN,
     records=("reach",), units="the high-poly's texture colour",
     definition="mean over the texel's samples, in linear light, of the high-poly's colour "
-               "texture read bilinear at the UV interpolated at each sample's hit")
+               "texture at the UV interpolated at each sample's hit, read as "
+               "bakecli:texture_filter says (bilinear and repeating by default)")
