@@ -1142,12 +1142,12 @@ _GLTF_TEXCOORD_1 = "_BAKECLI_TEXCOORD_1"
 
 def _file_tangents(tm) -> np.ndarray | None:
     """(V, 4) float64 the glTF TANGENT of a loaded trimesh (`_keep_gltf_attributes`), or
-    None: none, not one VEC4 per vertex, or not finite."""
+    None: none, not float, not one VEC4 per vertex, or not finite."""
     if _TANGENTS_KEY in tm.metadata:
         return tm.metadata[_TANGENTS_KEY]
     raw = getattr(tm, "vertex_attributes", {}).get(_GLTF_TANGENT)
-    if raw is None:
-        return None
+    if raw is None or not np.issubdtype(np.asarray(raw).dtype, np.floating):
+        return None  # glTF's TANGENT is float (quantized files are refused on load)
     raw = np.asarray(raw, dtype=np.float64)
     if raw.shape != (len(tm.vertices), 4) or not np.isfinite(raw).all():
         return None
