@@ -14,8 +14,9 @@ Run with the bpy venv's python:
         a textured plate: an 8 x 8 grid (2 x 2, Y up) whose material's Base Color is an
         Image Texture of OUT/albedo.png and whose Normal is a Normal Map node of
         OUT/normal.png (Non-Color), both made beforehand; written as
-        OUT/textured_high.fbx (relative texture paths) and OUT/textured_high.usda (its
-        UsdPreviewSurface, the textures kept where they are, relative paths);
+        OUT/textured_high.fbx (relative texture paths), OUT/embedded_high.fbx (the
+        textures embedded in it) and OUT/textured_high.usda (its UsdPreviewSurface, the
+        textures kept where they are, relative paths);
     python blender_export.py multi OUT
         a multi-part asset built here, two parts with object transforms (rotated,
         scaled, moved): door_low / door_high (a box, and a bevelled, subdivided one) and
@@ -152,12 +153,16 @@ def textured(out: Path) -> None:
     bpy.ops.export_scene.fbx(filepath=str(target), use_selection=True, axis_forward="-Z",
                              axis_up="Y", apply_unit_scale=True, bake_anim=False,
                              add_leaf_bones=False, path_mode="RELATIVE")
+    embedded = out / "embedded_high.fbx"
+    bpy.ops.export_scene.fbx(filepath=str(embedded), use_selection=True, axis_forward="-Z",
+                             axis_up="Y", apply_unit_scale=True, bake_anim=False,
+                             add_leaf_bones=False, path_mode="COPY", embed_textures=True)
     usd = out / "textured_high.usda"
     bpy.ops.wm.usd_export(filepath=str(usd), selected_objects_only=True,
                           export_animation=False, export_normals=True, export_uvmaps=True,
                           export_materials=True, generate_preview_surface=True,
                           export_textures_mode="KEEP", relative_paths=True)
-    for written in (target, usd):
+    for written in (target, embedded, usd):
         sys.stdout.write(json.dumps({"file": str(written)}) + "\n")
 
 

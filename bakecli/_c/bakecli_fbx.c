@@ -43,7 +43,9 @@ void *bakecli_fbx_load(const char *path, int64_t memory_limit, char *error, int6
 	ufbx_scene *scene;
 	memset(&opts, 0, sizeof opts);
 	opts.load_external_files = false;
-	opts.ignore_embedded = true;
+	/* embedded textures are kept: a material's texture may live only there (within the
+	 * memory limit below, like the rest of the file) */
+	opts.ignore_embedded = false;
 	opts.target_axes = ufbx_axes_right_handed_y_up;
 	opts.target_unit_meters = 1.0;
 	opts.space_conversion = UFBX_SPACE_CONVERSION_TRANSFORM_ROOT;
@@ -161,6 +163,20 @@ static const ufbx_texture *material_texture(const ufbx_node *node, int64_t k, in
 	tex = pbr->texture && pbr->texture_enabled ? pbr->texture
 	      : (fbx->texture && fbx->texture_enabled ? fbx->texture : NULL);
 	return tex && tex->type == UFBX_TEXTURE_FILE ? tex : NULL;
+}
+
+/* The embedded content of material k's texture in `slot` (`material_texture`) of mesh
+ * node i: its bytes (owned by the scene) and their count in *size; NULL and 0 for none. */
+const void *bakecli_fbx_texture_content(const void *handle, int64_t i, int64_t k, int slot,
+                                        int64_t *size)
+{
+	const ufbx_node *node = mesh_node((const ufbx_scene *) handle, i);
+	const ufbx_texture *tex = node ? material_texture(node, k, slot) : NULL;
+	*size = 0;
+	if (!tex || !tex->content.data || !tex->content.size)
+		return NULL;
+	*size = (int64_t) tex->content.size;
+	return tex->content.data;
 }
 
 /* Names, NUL-terminated UTF-8, owned by the scene: what 0 node, 1 UV set k, 2 material k,

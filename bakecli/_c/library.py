@@ -132,6 +132,9 @@ def open_fbx_library(path: Path) -> ctypes.CDLL:
     lib.bakecli_fbx_info.restype = ctypes.c_int
     lib.bakecli_fbx_name.argtypes = [vp, i64, ctypes.c_int, i64]
     lib.bakecli_fbx_name.restype = ctypes.c_char_p
+    lib.bakecli_fbx_texture_content.argtypes = [vp, i64, i64, ctypes.c_int,
+                                                ctypes.POINTER(i64)]
+    lib.bakecli_fbx_texture_content.restype = vp
     lib.bakecli_fbx_fill.argtypes = [vp, i64, i64, *([dptr] * 8)]
     lib.bakecli_fbx_fill.restype = ctypes.c_int
     return lib

@@ -24,7 +24,8 @@ Warned about, never baked: animation (the rest pose is read), skinning and blend
 (the undeformed mesh is read), NURBS and curves, and point or line faces. Refused: what
 ufbx cannot read (its reason, one line), a file without meshes. External files (textures,
 caches) are never opened here; the base colour and normal-map textures a material names
-are found beside the file (`_texture_ref`) for a bake that reads them.
+are found beside the file, or embedded in it (`_texture_ref`), for a bake that reads
+them.
 """
 
 from __future__ import annotations
@@ -141,8 +142,8 @@ def _texture_ref(lib, handle, i: int, k: int, slot: int, path: Path):
     """A `textures.TextureRef` of material k's file texture in `slot` (0 base colour, 1
     normal map), or None for none: its relative file name inside the FBX's folder, else
     the file of its absolute name's base name there (an export names the artist's own
-    absolute paths); a problem when neither is there. Embedded texture content is not
-    read."""
+    absolute paths), else the image embedded in the FBX (its bytes copied out of the
+    scene); a problem when none of these is there."""
     import re
 
     from .textures import TextureRef, inside_folder
@@ -157,6 +158,11 @@ def _texture_ref(lib, handle, i: int, k: int, slot: int, path: Path):
         if found:
             return TextureRef(str(path), name, path=found)
         problem = problem or why
+    size = ctypes.c_int64(0)
+    content = lib.bakecli_fbx_texture_content(handle, i, k, slot, ctypes.byref(size))
+    if content and size.value > 0:
+        return TextureRef(str(path), f"{relative or absolute} (embedded)",
+                          data=ctypes.string_at(content, size.value))
     return TextureRef(str(path), relative or absolute, problem=problem)
 
 
