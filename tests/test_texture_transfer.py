@@ -752,23 +752,25 @@ def test_a_mirrored_texture_the_memory_cannot_lay_out_is_refused(tmp_path, textu
     bake(unit_quad(), str(glb), size=16, maps=("texture",))
 
 
-def test_an_fbx_high_poly_with_embedded_textures_reads_them(tmp_path):
-    """The textured plate's FBX with its textures embedded (Blender's "embed textures"),
-    alone in its folder: the texture map and the normal-map transfer bake what
-    --texture / --high-normal-map of the original PNGs bake."""
+@pytest.mark.parametrize("name", ["embedded_high.fbx", "textured_high.usdz"])
+def test_a_high_poly_with_its_textures_inside_reads_them(tmp_path, name):
+    """The textured plate's FBX with its textures embedded (Blender's "embed textures")
+    and its usdz package, each alone in its folder: the texture map and the normal-map
+    transfer bake what --texture / --high-normal-map of the original PNGs bake."""
     scenes = Path(__file__).parent / "data" / "scenes" / "textured"
     alone, pngs = tmp_path / "alone", tmp_path / "pngs"
     alone.mkdir()
     pngs.mkdir()
-    (alone / "embedded_high.fbx").write_bytes((scenes / "embedded_high.fbx").read_bytes())
-    for name in ("albedo.png", "normal.png"):
-        (pngs / name).write_bytes((scenes / name).read_bytes())
-    high = str(alone / "embedded_high.fbx")
+    (alone / name).write_bytes((scenes / name).read_bytes())
+    for png in ("albedo.png", "normal.png"):
+        (pngs / png).write_bytes((scenes / png).read_bytes())
+    high = str(alone / name)
     common = dict(size=32, samples=1, padding=0, maps=("texture", "normal-tangent"))
     own = bake(high, high, **common)
     named = bake(high, high, texture=str(pngs / "albedo.png"),
                  high_normal_map=str(pngs / "normal.png"), **common)
     assert own.covered.mean() > 0.9
-    for name in ("texture", "normal-tangent"):
-        assert np.array_equal(own.maps[name], named.maps[name]), name
-    assert "embedded" in own.recorded["texture"]["texture_source"][0]
+    for kind in ("texture", "normal-tangent"):
+        assert np.array_equal(own.maps[kind], named.maps[kind]), kind
+    assert ("embedded" if name.endswith(".fbx") else "in the package") in own.recorded[
+        "texture"]["texture_source"][0]

@@ -15,8 +15,9 @@ Run with the bpy venv's python:
         Image Texture of OUT/albedo.png and whose Normal is a Normal Map node of
         OUT/normal.png (Non-Color), both made beforehand; written as
         OUT/textured_high.fbx (relative texture paths), OUT/embedded_high.fbx (the
-        textures embedded in it) and OUT/textured_high.usda (its UsdPreviewSurface, the
-        textures kept where they are, relative paths);
+        textures embedded in it), OUT/textured_high.usda (its UsdPreviewSurface, the
+        textures kept where they are, relative paths) and OUT/textured_high.usdz (the
+        textures packaged);
     python blender_export.py multi OUT
         a multi-part asset built here, two parts with object transforms (rotated,
         scaled, moved): door_low / door_high (a box, and a bevelled, subdivided one) and
@@ -162,7 +163,12 @@ def textured(out: Path) -> None:
                           export_animation=False, export_normals=True, export_uvmaps=True,
                           export_materials=True, generate_preview_surface=True,
                           export_textures_mode="KEEP", relative_paths=True)
-    for written in (target, embedded, usd):
+    usdz = out / "textured_high.usdz"
+    bpy.ops.wm.usd_export(filepath=str(usdz), selected_objects_only=True,
+                          export_animation=False, export_normals=True, export_uvmaps=True,
+                          export_materials=True, generate_preview_surface=True,
+                          export_textures_mode="NEW", relative_paths=True)
+    for written in (target, embedded, usd, usdz):
         sys.stdout.write(json.dumps({"file": str(written)}) + "\n")
 
 

@@ -21,7 +21,7 @@ else the first such primvar by name, or the one `uv_set` names; colours:
 mesh, with ``displayOpacity`` as alpha; materials: the ``materialBind`` geometry
 subsets' bound materials, else the mesh's, and the textures a bound UsdPreviewSurface
 reads (`_material_textures`: its diffuseColor and normal UsdUVTexture files, found, not
-read). Polygons are triangulated as fans (`polygons.py`).
+read; a usdz package's copied out of it). Polygons are triangulated as fans (`polygons.py`).
 
 Refused before the stage is composed: a layer that names (as a sublayer, reference or
 payload) a file that is missing or outside the folder of the file given (an absolute
@@ -319,6 +319,22 @@ def _material_textures(materials: dict, path: Path) -> dict:
     return out
 
 
+def _packaged_bytes(resolved: str, package: Path) -> bytes | None:
+    """The bytes of a file inside a usdz package (``pkg.usdz[textures/a.png]``, as the
+    stage resolved it), read through usd-core's resolver, or None: not there, or larger
+    than the package itself (a package holds its files stored, not compressed)."""
+    from pxr import Ar
+
+    try:
+        with _quiet_stderr():
+            asset = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
+        if not asset or asset.GetSize() > package.stat().st_size:
+            return None
+        return bytes(asset.GetBuffer())
+    except Exception:  # noqa: BLE001 - any resolver failure: the texture is unreadable
+        return None
+
+
 def _texture_ref(surface, which: str, path: Path):
     """A `textures.TextureRef` of the UsdUVTexture that input `which` of UsdPreviewSurface
     `surface` is connected to, or None: its ``inputs:file`` as the stage resolved it
@@ -354,9 +370,12 @@ def _texture_ref(surface, which: str, path: Path):
             scale = float(s[0]) / 2.0
     common = {"sampler": sampler, "scale": scale}
     resolved = asset.resolvedPath or ""
-    if "[" in resolved:  # inside a usdz package
-        return TextureRef(str(path), asset.path, problem="it lies inside the usdz package, "
-                          "which bakecli reads no texture from", **common)
+    if "[" in resolved:  # inside a usdz package: its bytes, through the stage's resolver
+        data = _packaged_bytes(resolved, path)
+        if data is None:
+            return TextureRef(str(path), asset.path, problem="it cannot be read from the "
+                              "usdz package", **common)
+        return TextureRef(str(path), f"{asset.path} (in the package)", data=data, **common)
     name = os.path.relpath(resolved, path.parent) if resolved else asset.path
     found, problem = inside_folder(path.parent, name)
     return TextureRef(str(path), asset.path, path=found, problem=problem, **common)
