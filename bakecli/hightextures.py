@@ -70,7 +70,7 @@ TEXTURE_BYTES_PER_TEXEL = 40
 @dataclass(frozen=True)
 class TextureSet:
     """Textures of one kind, for the kernels (`shading.texture_at`): `texels` (N, 3)
-    float32, every image's rows top (v = 1) first, back to back; `table` (M, 4) int64
+    float32, every image's rows top (v = 1) first, back to back; `table` (M, 5) int64
     each texture's first texel, width, height, filter (1: nearest) and UV set (0, or 1:
     TEXCOORD_1, `HighTextures.uv`'s second pair); `xform` (M, 10)
     float64 each texture's UV map: the affine (a, b, c, d, e, f) of
@@ -116,7 +116,7 @@ def _check_layout_memory(texels: np.ndarray, sampler: Sampler, name: str) -> Non
     why = memory_problem(need)
     if why:
         raise InputError(f"texture {name!r}: its mirrored repeat needs about "
-                         f"{need / 2**30:.2f} GiB laid out twice over; {why}")
+                         f"{need / 2**30:.2f} GiB for the image laid out mirrored; {why}")
 
 
 def _xform_row(sampler: Sampler, w: int, h: int) -> list[float]:
@@ -273,7 +273,7 @@ def _color_set(high: MeshArrays, settings) -> TextureSet:
     if not mats:
         raise InputError("the texture map needs a colour texture, and the high-poly's "
                          "materials name none (glTF baseColorTexture or baseColorFactor, "
-                         "OBJ map_Kd, FBX base colour); give --texture FILE", high.path or None)
+                         "OBJ map_Kd, FBX or USD base colour); give --texture FILE", high.path or None)
     if any(tex.base_color is not None and tex.base_color.tex_coord == 0
            for tex in mats.values()):
         _require_uvs(high, "base colour texture")
