@@ -273,7 +273,8 @@ def _color_set(high: MeshArrays, settings) -> TextureSet:
     if not mats:
         raise InputError("the texture map needs a colour texture, and the high-poly's "
                          "materials name none (glTF baseColorTexture or baseColorFactor, "
-                         "OBJ map_Kd, FBX or USD base colour); give --texture FILE", high.path or None)
+                         "OBJ map_Kd, FBX or USD base colour); give --texture FILE",
+                         high.path or None)
     if any(tex.base_color is not None and tex.base_color.tex_coord == 0
            for tex in mats.values()):
         _require_uvs(high, "base colour texture")
