@@ -51,7 +51,8 @@ class Sampler:
 
     wrap : (s, t) each "repeat" (the default), "clamp" (to the edge texel) or "mirror"
         (mirrored repeat), per texel index as GL wraps them (glTF ``wrapS`` /
-        ``wrapT``; MTL ``-clamp on`` clamps both).
+        ``wrapT``; USD UsdUVTexture ``wrapS`` / ``wrapT``; MTL ``-clamp on`` clamps
+        both).
     filter : "linear" (bilinear, the default) or "nearest" (glTF ``magFilter``
         NEAREST: the texel the UV lies in). Minification filters are not applied: a
         bake reads a texture about at its own density.
