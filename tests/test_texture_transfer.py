@@ -534,15 +534,20 @@ def gltf_reference_colors(tex_linear, s, t, transform, wrap):
     return sampler_reference(tex_linear, u, 1 - v, wrap, False)
 
 
-def test_a_gltf_texture_is_read_through_its_sampler_and_transform(tmp_path, texture):
+@pytest.mark.parametrize("image", ["embedded", "beside"])
+def test_a_gltf_texture_is_read_through_its_sampler_and_transform(tmp_path, texture, image):
     """A GLB high whose baseColorTexture has a KHR_texture_transform (offset, rotation,
     scale) and a sampler that clamps s and mirrors t bakes, texel by texel, what the
     reference reads at the texel's point; the map records the sampler. The same file
-    without them bakes what --texture bakes (repeat, identity)."""
+    without them bakes what --texture bakes (repeat, identity). The image embedded in
+    the GLB's buffer, or a file beside it (``"uri"``: the common .gltf layout, whose
+    sampler and transform were once dropped)."""
     from test_gltf_reader import glb_bytes
 
     path, tex = texture
     _, doc, data = plane_with_embedded_texture(path)
+    if image == "beside":
+        doc["images"] = [{"uri": path.name}]
     transform = (0.1, -0.2, 0.3, 1.5, 0.7)
     doc["samplers"] = [{"wrapS": 33071, "wrapT": 33648}]
     doc["textures"] = [{"source": 0, "sampler": 0}]

@@ -248,8 +248,7 @@ def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
             return TextureRef(mesh, f"image {source} ({head[5:].split(';')[0]}, embedded)",
                               data=data, **common)
         path, problem = inside_folder(mesh_path.parent, unquote(uri))
-        return TextureRef(mesh, uri, path=path, problem=problem, tex_coord=tex_coord,
-                          scale=scale)
+        return TextureRef(mesh, uri, path=path, problem=problem, **common)
     view = image.get("bufferView")
     try:
         bv = doc["bufferViews"][view]
