@@ -652,6 +652,10 @@ def test_the_code_tables_give_the_sRGB_decode_itself():
     assert np.array_equal(srgb_to_linear_of_colors(c), srgb_to_linear(c))
     c[3, 1] = 0.123456
     assert np.array_equal(srgb_to_linear_of_colors(c), srgb_to_linear(c))
+    # whole codes outside [0, 255] (an OBJ's ``v x y z 2 0 1``, loaded as written) take
+    # the formula: they once indexed past the table (IndexError) or wrapped (-1 -> 255)
+    for c in (np.array([[2.0, 0.0, 1.0]]), np.array([[-1 / 255, 0.0, 1.0]])):
+        assert np.array_equal(srgb_to_linear_of_colors(c), srgb_to_linear(c))
 
 
 def test_a_colour_texture_mapped_with_texcoord_1_reads_the_second_uv_set(tmp_path, texture,
@@ -779,3 +783,16 @@ def test_a_high_poly_with_its_textures_inside_reads_them(tmp_path, name):
         assert np.array_equal(own.maps[kind], named.maps[kind]), kind
     assert ("embedded" if name.endswith(".fbx") else "in the package") in own.recorded[
         "texture"]["texture_source"][0]
+
+
+def test_obj_vertex_colours_beyond_one_bake(tmp_path):
+    """An OBJ high whose ``v x y z r g b`` colours are whole numbers above 1 bakes its
+    vertex-color map (the values clipped to 1 in the PNG), not an internal error."""
+    low = unit_quad()
+    obj = write_mesh(low, tmp_path / "high.obj")
+    text = obj.read_text().splitlines()
+    colors = iter(["2 0 0", "0 2 0", "0 0 2", "1 1 1"])
+    obj.write_text("\n".join(line + " " + next(colors) if line.startswith("v ") else line
+                             for line in text) + "\n")
+    got, res = bake_png(low, str(obj), tmp_path, "vc", 16, 1, maps=("vertex-color",))
+    assert res.covered.all() and got.max() == 255

@@ -211,16 +211,18 @@ def srgb_codes_to_linear(codes, top: int = 255):
 
 
 def srgb_to_linear_of_colors(c):
-    """`srgb_to_linear` of colours in [0, 1] (float64, any shape), by the table of
-    `srgb_codes_to_linear` when every value is an 8-bit code over 255 (a PLY's or OBJ's
-    8-bit colours, as loaded): the same values either way."""
+    """`srgb_to_linear` of colours (float64, any shape), by the table of
+    `srgb_codes_to_linear` when every value is an 8-bit code over 255 in [0, 1] (a PLY's
+    or OBJ's 8-bit colours, as loaded), else by the formula: the same values either
+    way."""
     import numpy as np
 
     c = np.asarray(c, np.float64)
     codes = np.rint(c * 255.0)
-    if c.size and np.array_equal(codes / 255.0, c):
+    if (c.size and codes.min() >= 0 and codes.max() <= 255
+            and np.array_equal(codes / 255.0, c)):
         return srgb_codes_to_linear(codes.astype(np.intp))
-    return srgb_to_linear(c)
+    return srgb_to_linear(c)  # colours outside [0, 1] too (an OBJ's are as written)
 
 
 def linear_to_srgb(x):
