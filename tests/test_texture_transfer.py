@@ -796,3 +796,39 @@ def test_obj_vertex_colours_beyond_one_bake(tmp_path):
                              for line in text) + "\n")
     got, res = bake_png(low, str(obj), tmp_path, "vc", 16, 1, maps=("vertex-color",))
     assert res.covered.all() and got.max() == 255
+
+
+@pytest.mark.parametrize("transform", [{"scale": [1e20, 1e20]}, {"offset": [1e308, -1e308]},
+                                       {"scale": [1e300, 1], "offset": [1e300, 0]}])
+def test_a_uv_transform_past_the_lookups_range_is_refused(tmp_path, texture, transform):
+    """KHR_texture_transform values that are finite but huge put the transformed UV past
+    2^63, where the lookup's integer texel index overflows: the texture map held 1e41,
+    inf and NaN. They are refused naming the file (exit 2, one line); an MTL's ``-s``
+    likewise; a normal map with ``--high-normal-map auto`` is warned of and skipped (the
+    bake stays finite)."""
+    from test_gltf_reader import glb_bytes
+    from test_hostile_images import run_limited
+
+    from bakecli.errors import InputError
+
+    path, _ = texture
+    _, doc, data = plane_with_embedded_texture(path)
+    doc["extensionsUsed"] = ["KHR_texture_transform"]
+    info = {"index": 0, "extensions": {"KHR_texture_transform": transform}}
+    doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {"baseColorTexture": info},
+                         "normalTexture": info}]
+    glb = tmp_path / "high.glb"
+    glb.write_bytes(glb_bytes(doc, data))
+    low = write_mesh(unit_quad(), tmp_path / "low.obj")
+    out = tmp_path / "out"
+    code, _, err, *_ = run_limited("bake", low, glb, "-o", out, "--size", "16",
+                                   "--samples", "1", "--maps", "texture")
+    assert_clean_failure(_completed(code, err), 2, "high.glb", "UV transform", out=out)
+    res = bake(unit_quad(), str(glb), size=16, samples=1, maps=("normal-object",))
+    assert np.isfinite(res.maps["normal-object"]).all()
+    assert "high_normal_map" not in res.recorded.get("normal-object", {})
+    obj = write_mesh(unit_quad(), tmp_path / "high.obj")
+    obj.write_text("mtllib high.mtl\nusemtl m\n" + obj.read_text())
+    (tmp_path / "high.mtl").write_text(f"newmtl m\nmap_Kd -s 1e30 1 1 {path.name}\n")
+    with pytest.raises(InputError, match="UV transform"):
+        bake(unit_quad(), str(obj), size=16, samples=1, maps=("texture",))

@@ -43,6 +43,11 @@ GLTF_WRAPS = {10497: "repeat", 33071: "clamp", 33648: "mirror"}
 GLTF_NEAREST = 9728
 #: The identity of `Sampler.transform`.
 IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+#: Largest magnitude of a `Sampler.transform` coefficient a bake reads with: with the
+#: mesh's UVs within `meshio.MAX_UV` (1e6) the transformed UV stays below 1e13, where
+#: float64 still has a fraction and the lookup's integer texel index cannot overflow
+#: (past 2^63 it read garbage: texture map values of 1e41, inf, NaN).
+MAX_UV_TRANSFORM = 1e7
 
 
 @dataclass(frozen=True)
@@ -106,11 +111,11 @@ class TextureRef:
     sampler: Sampler = field(default_factory=Sampler)
 
     def require(self, what: str, uv_sets: int = 1) -> None:
-        """Raise `InputError` naming the mesh file when this texture cannot be read, or
-        is mapped with a UV set outside the first `uv_sets` (the sets this use of it can
+        """Raise `InputError` naming the mesh file when this texture cannot be read, is
+        mapped with a UV set outside the first `uv_sets` (the sets this use of it can
         read: a colour texture TEXCOORD_0 and, where the mesh has it, TEXCOORD_1; a
-        normal map the first, whose tangents the bake builds); `what` ("base colour
-        texture") words it."""
+        normal map the first, whose tangents the bake builds), or with a UV transform
+        past `MAX_UV_TRANSFORM`; `what` ("base colour texture") words it."""
         if self.problem:
             raise InputError(f"its {what} {self.reference!r} cannot be used: "
                              f"{self.problem}", self.mesh)
@@ -119,6 +124,11 @@ class TextureRef:
             raise InputError(f"its {what} {self.reference!r} is mapped with UV set "
                              f"{self.tex_coord}; bakecli reads {readable} here",
                              self.mesh)
+        if not all(abs(x) <= MAX_UV_TRANSFORM for x in self.sampler.transform):
+            raise InputError(f"its {what} {self.reference!r} cannot be used: its UV "
+                             f"transform {[float(f'{x:.6g}') for x in self.sampler.transform]}"
+                             f" goes past {MAX_UV_TRANSFORM:g} (KHR_texture_transform or "
+                             "MTL -s / -o out of range)", self.mesh)
 
     @property
     def suffix(self) -> str:
