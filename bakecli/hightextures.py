@@ -94,18 +94,26 @@ class TextureSet:
 def sampled_image(texels: np.ndarray, sampler: Sampler) -> np.ndarray:
     """(H', W', 3) the image as the repeating lookup reads it under `sampler`: a
     mirrored axis doubled (the image, then itself reversed: GL's mirrored repeat of the
-    texel index over one period), else as it is."""
-    if sampler.wrap[0] == "mirror":
-        texels = np.concatenate([texels, texels[:, ::-1]], axis=1)
-    if sampler.wrap[1] == "mirror":
-        texels = np.concatenate([texels, texels[::-1]], axis=0)
-    return texels
+    texel index over one period), else as it is. Written once into its final array
+    (2 or 4 times the image's memory), no intermediate copy."""
+    mx, my = (2 if wrap == "mirror" else 1 for wrap in sampler.wrap)
+    if mx == my == 1:
+        return texels
+    h, w = texels.shape[:2]
+    out = np.empty((h * my, w * mx) + texels.shape[2:], texels.dtype)
+    out[:h, :w] = texels
+    if mx == 2:
+        out[:h, w:] = texels[:, ::-1]
+    if my == 2:
+        out[h:] = out[:h][::-1]
+    return out
 
 
-def _check_layout_memory(texels: np.ndarray, sampler: Sampler, name: str) -> None:
-    """Refuse (`InputError` naming the texture) a mirrored layout (`sampled_image`: two
-    or four times the image) that the memory left cannot hold, before it is made: the
-    decode's own check counted the image once."""
+def _check_layout_memory(texels: np.ndarray, sampler: Sampler, name: str, mesh: str = ""
+                         ) -> None:
+    """Refuse (`InputError` naming the texture and `mesh`, the file that names it) a
+    mirrored layout (`sampled_image`: two or four times the image) that the memory left
+    cannot hold, before it is made: the decode's own check counted the image once."""
     from .imagefile import memory_problem
 
     copies = (2 if sampler.wrap[0] == "mirror" else 1) * (
@@ -116,7 +124,8 @@ def _check_layout_memory(texels: np.ndarray, sampler: Sampler, name: str) -> Non
     why = memory_problem(need)
     if why:
         raise InputError(f"texture {name!r}: its mirrored repeat needs about "
-                         f"{need / 2**30:.2f} GiB for the image laid out mirrored; {why}")
+                         f"{need / 2**30:.2f} GiB, the image laid out {copies} times over; "
+                         f"{why}", mesh or None)
 
 
 def _xform_row(sampler: Sampler, w: int, h: int) -> list[float]:
@@ -394,7 +403,7 @@ def _material_set(high: MeshArrays,
             loaded[key] = load()
         layout = (key, tuple(wrap == "mirror" for wrap in sampler.wrap))
         if layout not in laid_out:
-            _check_layout_memory(loaded[key], sampler, name)
+            _check_layout_memory(loaded[key], sampler, name, high.path)
             image = sampled_image(loaded[key], sampler)
             h, w = image.shape[:2]
             laid_out[layout] = (first, w, h)
@@ -414,7 +423,8 @@ def _material_set(high: MeshArrays,
         log.warning("%s: %d of the high-poly's %d faces have no %s (their materials name "
                     "none): they read %s", high.path or "high-poly", missing, len(face),
                     what, "black" if what.startswith("base") else "unmapped")
-    return TextureSet(np.ascontiguousarray(np.concatenate(blocks), np.float32),
+    texels = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)  # one: no copy
+    return TextureSet(np.ascontiguousarray(texels, np.float32),
                       np.array(table, np.int64), np.ascontiguousarray(face, np.int32), names,
                       np.array(xform, np.float64), sampling)
 

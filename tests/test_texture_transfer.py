@@ -832,3 +832,29 @@ def test_a_uv_transform_past_the_lookups_range_is_refused(tmp_path, texture, tra
     (tmp_path / "high.mtl").write_text(f"newmtl m\nmap_Kd -s 1e30 1 1 {path.name}\n")
     with pytest.raises(InputError, match="UV transform"):
         bake(unit_quad(), str(obj), size=16, samples=1, maps=("texture",))
+
+
+def test_a_mirrored_layout_is_written_once_and_refused_past_the_memory():
+    """`sampled_image` (a mirrored axis doubled) equals the image mirrored by numpy for
+    each wrap pair, in one array; a mirrored texture whose doubled layout could not be
+    held (a 2^17 x 2^17 image, 206 GB, taken from a broadcast view that costs nothing) is
+    refused naming the texture and the mesh, where the same image repeating is not
+    checked again (its decode was)."""
+    from bakecli.errors import InputError
+    from bakecli.hightextures import _check_layout_memory, sampled_image
+    from bakecli.mesh.textures import Sampler
+
+    img = np.random.default_rng(2).random((3, 5, 3)).astype(np.float32)
+    for wrap in [("repeat", "repeat"), ("mirror", "repeat"), ("clamp", "mirror"),
+                 ("mirror", "mirror")]:
+        want = img
+        if wrap[0] == "mirror":
+            want = np.concatenate([want, want[:, ::-1]], axis=1)
+        if wrap[1] == "mirror":
+            want = np.concatenate([want, want[::-1]], axis=0)
+        assert np.array_equal(sampled_image(img, Sampler(wrap)), want), wrap
+    huge = np.broadcast_to(np.float32(0.5), (2 ** 17, 2 ** 17, 3))
+    _check_layout_memory(huge, Sampler(), "big.png", "high.glb")
+    with pytest.raises(InputError, match="big.png.*4 times over") as err:
+        _check_layout_memory(huge, Sampler(("mirror", "mirror")), "big.png", "high.glb")
+    assert "high.glb" in str(err.value)
