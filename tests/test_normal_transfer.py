@@ -271,3 +271,85 @@ def test_a_gltf_high_poly_decodes_its_normal_map_in_its_own_tangents(tmp_path, c
     assert np.abs(got - want).max() < 2e-4, (case, got.mean(0), want)
     convention = res.recorded["normal-object"]["high_normal_map_convention"]
     assert ("glTF TANGENT" in convention) == (case in ("turned", "mirrored node"))
+
+
+def _two_primitive_glb(tangents, component_type: int = 5126) -> tuple[dict, bytes]:
+    """The plane of `_plane_glb` as two primitives (its faces left and right of x = 0.5,
+    sharing the vertex accessors), the i-th with a TANGENT of `tangents[i]` at every
+    vertex (None: none); int8 normalized ones for component type 5120."""
+    plane = high_plane(9)
+    doc, data = _plane_glb(plane, "n.png", 1.0)
+
+    def add(arr, kind, ctype, **kw):
+        nonlocal data
+        doc["bufferViews"].append({"buffer": 0, "byteOffset": len(data),
+                                   "byteLength": arr.nbytes})
+        data += arr.tobytes() + b"\0" * (-arr.nbytes % 4)
+        doc["buffers"][0]["byteLength"] = len(data)
+        doc["accessors"].append({"bufferView": len(doc["bufferViews"]) - 1,
+                                 "componentType": ctype, "count": len(arr), "type": kind,
+                                 **kw})
+        return len(doc["accessors"]) - 1
+
+    attributes = doc["meshes"][0]["primitives"][0]["attributes"]
+    cx = plane.positions[plane.faces].mean(1)[:, 0]
+    prims = []
+    for faces, tangent in zip((plane.faces[cx < 0.5], plane.faces[cx >= 0.5]), tangents,
+                              strict=True):
+        prim = {"attributes": dict(attributes), "material": 0,
+                "indices": add(faces.astype(np.uint32).ravel(), "SCALAR", 5125)}
+        if tangent is not None:
+            dtype = np.float32 if component_type == 5126 else np.int8
+            arr = np.tile(np.asarray(tangent, dtype), (len(plane.positions), 1))
+            prim["attributes"]["TANGENT"] = add(
+                arr, "VEC4", component_type,
+                **({} if component_type == 5126 else {"normalized": True}))
+        prims.append(prim)
+    doc["meshes"][0]["primitives"] = prims
+    return doc, data
+
+
+@pytest.mark.parametrize("case", ["one primitive without", "both", "both int8",
+                                  "non-uniform scale"])
+def test_each_primitive_decodes_in_its_own_tangents_or_none_do(tmp_path, case):
+    """Two primitives of one mesh, the plane's left and right halves: with TANGENT on
+    only one, the parts combine without tangents and both halves decode in MikkTSpace
+    (t itself, no half misaligned); with TANGENT on both (the left turned to +y), each
+    half decodes in its own (left (-t.y, t.x, t.z), right t), int8 normalized ones
+    (KHR_mesh_quantization) too. A node scaling x by 2 with the diagonal TANGENT (1, 1)
+    decodes as a renderer does: T = normalize(M T) = (2, 1, 0) / sqrt 5, B = cross(N, T).
+    """
+    from test_gltf_reader import glb_bytes
+
+    t = np.array([0.3, -0.2, 1.0])
+    t /= np.linalg.norm(t)
+    write_image(tmp_path / "n.png", np.tile(np.rint((t * 0.5 + 0.5) * 65535).astype(
+        np.uint16), (16, 16, 1)))
+    turned = np.array([-t[1], t[0], t[2]])
+    want_left, want_right, own = turned, t, True
+    if case == "one primitive without":
+        doc, data = _two_primitive_glb([(0, 1, 0, 1), None])
+        want_left, own = t, False
+    elif case == "both":
+        doc, data = _two_primitive_glb([(0, 1, 0, 1), (1, 0, 0, 1)])
+    elif case == "both int8":
+        doc, data = _two_primitive_glb([(0, 127, 0, 127), (127, 0, 0, 127)], 5120)
+    else:
+        doc, data = _two_primitive_glb([(1, 1, 0, 1), (1, 1, 0, 1)])
+        doc["nodes"][0]["scale"] = [2, 1, 1]
+        tangent = np.array([2.0, 1.0, 0.0]) / np.sqrt(5)
+        bitangent = np.cross([0, 0, 1.0], tangent)
+        want_left = want_right = t[0] * tangent + t[1] * bitangent + t[2] * np.array(
+            [0, 0, 1.0])
+    (tmp_path / "high.glb").write_bytes(glb_bytes(doc, data))
+    size = 32
+    res = bake(unit_quad(), str(tmp_path / "high.glb"), size=size, samples=1, padding=0,
+               maps=("normal-object",))
+    got = res.maps["normal-object"]
+    x = np.meshgrid((np.arange(size) + 0.5) / size, np.zeros(size))[0]
+    assert res.covered.mean() > 0.9
+    for side, want in ((x < 0.45, want_left), (x > 0.55, want_right)):
+        np.testing.assert_allclose(got[res.covered & side], np.broadcast_to(
+            want, got[res.covered & side].shape), atol=2e-4, err_msg=case)
+    convention = res.recorded["normal-object"]["high_normal_map_convention"]
+    assert ("glTF TANGENT" in convention) == own
