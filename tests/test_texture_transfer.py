@@ -858,3 +858,37 @@ def test_a_mirrored_layout_is_written_once_and_refused_past_the_memory():
     with pytest.raises(InputError, match="big.png.*4 times over") as err:
         _check_layout_memory(huge, Sampler(("mirror", "mirror")), "big.png", "high.glb")
     assert "high.glb" in str(err.value)
+
+
+def test_a_malformed_texture_entry_spoils_only_its_own_reference(tmp_path, texture):
+    """A glTF whose second material names a texture entry that is not an object
+    (``"textures": [..., 5]``) still bakes the first material's texture (what --texture
+    bakes): the malformed entry once escaped as an AttributeError that dropped every
+    material of the file ("the high-poly's materials name none"). Negative indices (a
+    texture's, an image's, a WebP source's), which Python read as the last entry, name
+    nothing: refused, naming the file."""
+    from test_gltf_reader import glb_bytes
+
+    from bakecli.errors import InputError
+
+    path, _ = texture
+    _, doc, data = plane_with_embedded_texture(path)
+    doc["textures"] = [{"source": 0}, 5]
+    doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {"baseColorTexture": {
+        "index": 0}}}, {"name": "broken", "pbrMetallicRoughness": {"baseColorTexture": {
+            "index": 1}}}]
+    glb = tmp_path / "high.glb"
+    glb.write_bytes(glb_bytes(doc, data))
+    got, _ = bake_png(unit_quad(), str(glb), tmp_path, "glb", 32, 1, maps=("texture",))
+    named, _ = bake_png(unit_quad(), str(glb), tmp_path, "named", 32, 1, maps=("texture",),
+                        texture=str(path))
+    assert np.array_equal(got, named)
+    for textures, index in (([{"source": 0}], -1), ([{"source": -1}], 0),
+                            ([{"source": 0, "extensions": {"EXT_texture_webp": {
+                                "source": -1}}}], 0)):
+        doc["textures"] = textures
+        doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {"baseColorTexture": {
+            "index": index}}}]
+        glb.write_bytes(glb_bytes(doc, data))
+        with pytest.raises(InputError, match="high.glb.*do not hold it"):
+            bake(unit_quad(), str(glb), size=16, samples=1, maps=("texture",))

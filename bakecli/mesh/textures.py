@@ -232,12 +232,12 @@ def _gltf_texture(doc: dict, info, mesh_path: Path, glb_bin: bytes | None
     common = {"tex_coord": tex_coord, "scale": scale}
     ref = f"texture {info['index']}"
     try:
-        texture = doc["textures"][info["index"]]
+        texture = doc["textures"][_gltf_index(info["index"])]
         common["sampler"] = _gltf_sampler(doc, texture, transform)
         source, problem = _gltf_image_source(texture)
         if problem:
             return TextureRef(mesh, ref, problem=problem, **common)
-        image = doc["images"][source]
+        image = doc["images"][_gltf_index(source)]
     except (KeyError, IndexError, TypeError):
         return TextureRef(mesh, ref, problem="the file's textures or images do not hold it",
                           **common)
@@ -328,11 +328,21 @@ _GLTF_UNREAD_IMAGE_EXTENSIONS = {"KHR_texture_basisu": "KTX2 (Basis Universal)",
                                  "MSFT_texture_dds": "DDS"}
 
 
+def _gltf_index(value) -> int:
+    """`value` as an index into a glTF array: a whole number >= 0 (not a bool), else
+    IndexError (Python would read -1 as the last entry)."""
+    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+        raise IndexError(value)
+    return value
+
+
 def _gltf_image_source(texture: dict) -> tuple[object, str | None]:
     """(the image index a glTF texture reads, None) or (None, why it cannot be read): an
     ``EXT_texture_webp`` source comes first (a file using it may hold a PNG fallback
     as ``source`` or none); a texture whose only image is in a compressed GPU format
     (``KHR_texture_basisu``'s KTX2) is refused by name."""
+    if not isinstance(texture, dict):
+        return None, "the file's texture entry is not an object"
     ext = texture.get("extensions", {})
     ext = ext if isinstance(ext, dict) else {}
     for name in _GLTF_IMAGE_EXTENSIONS:
