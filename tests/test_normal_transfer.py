@@ -353,3 +353,23 @@ def test_each_primitive_decodes_in_its_own_tangents_or_none_do(tmp_path, case):
             want, got[res.covered & side].shape), atol=2e-4, err_msg=case)
     convention = res.recorded["normal-object"]["high_normal_map_convention"]
     assert ("glTF TANGENT" in convention) == own
+
+
+def test_a_zero_gltf_tangent_falls_back_to_mikktspace(tmp_path):
+    """A TANGENT whose xyz is zero has no direction: the part decodes in MikkTSpace (t
+    itself on the plane, recorded so), as for a NaN one, where the zero tangent once
+    dropped the map's x and y (every texel baked the plain normal (0, 0, 1))."""
+    from test_gltf_reader import glb_bytes
+
+    t = np.array([0.3, -0.2, 1.0])
+    t /= np.linalg.norm(t)
+    write_image(tmp_path / "n.png", np.tile(np.rint((t * 0.5 + 0.5) * 65535).astype(
+        np.uint16), (16, 16, 1)))
+    doc, data = _plane_glb(high_plane(9), "n.png", 1.0)
+    data = _with_tangents(doc, data, (0, 0, 0, 1))
+    (tmp_path / "high.glb").write_bytes(glb_bytes(doc, data))
+    res = bake(unit_quad(), str(tmp_path / "high.glb"), size=16, samples=1, padding=0,
+               maps=("normal-object",))
+    assert np.abs(res.maps["normal-object"][res.covered] - t).max() < 2e-4
+    convention = res.recorded["normal-object"]["high_normal_map_convention"]
+    assert "MikkTSpace" in convention and "glTF TANGENT" not in convention

@@ -1142,7 +1142,7 @@ _GLTF_TEXCOORD_1 = "_BAKECLI_TEXCOORD_1"
 
 def _file_tangents(tm) -> np.ndarray | None:
     """(V, 4) float64 the glTF TANGENT of a loaded trimesh (`_keep_gltf_attributes`), or
-    None: none, not float, not one VEC4 per vertex, or not finite."""
+    None: none, not float, not one VEC4 per vertex, not finite, or some xyz zero."""
     if _TANGENTS_KEY in tm.metadata:
         return tm.metadata[_TANGENTS_KEY]
     raw = getattr(tm, "vertex_attributes", {}).get(_GLTF_TANGENT)
@@ -1151,6 +1151,8 @@ def _file_tangents(tm) -> np.ndarray | None:
     raw = np.asarray(raw, dtype=np.float64)
     if raw.shape != (len(tm.vertices), 4) or not np.isfinite(raw).all():
         return None
+    if not (np.einsum("ij,ij->i", raw[:, :3], raw[:, :3]) > 1e-12).all():
+        return None  # a zero tangent has no direction: MikkTSpace, not the map's x, y lost
     return raw
 
 
