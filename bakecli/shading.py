@@ -368,8 +368,9 @@ def hit_normal(tex, hf, u, v, high_normals, want_nmap):  # pragma: no cover
 def mapped_normal(tex, hf, u, v, high_normals):  # pragma: no cover
     """The high-poly's normal at the hit with its tangent-space normal map applied, in
     object space: the map's vector t at the hit's UV, decoded in the high-poly's own
-    MikkTSpace frame as a shader decodes it, normalize(t.x T + t.y B + t.z N) with N
-    (the high's corner normals) and T interpolated, not renormalised, and B =
+    tangent frame (`hightextures._high_tangents`: the file's TANGENT, else MikkTSpace) as
+    a shader decodes it, normalize(t.x T + t.y B + t.z N) with N (the high's corner
+    normals) and T interpolated, not renormalised, and B =
     sign * cross(N, T) (per pixel). The face must have a normal map (tex[7][hf] >= 0).
     A zero result (a degenerate frame) gives the unmapped normal."""
     w0 = 1.0 - u - v
