@@ -239,9 +239,15 @@ def test_every_sampler_reads_as_the_reference(wrap, nearest):
         t = xf[3] * st[:, 0] + xf[4] * st[:, 1] + xf[5]
         want = sampler_reference(tex.astype(np.float64), s, t, wrap, nearest)
         got = np.array([texture_at(texels, table, xform, ti, u, v) for u, v in st])
-        # nearest: a UV within rounding of a texel edge may fall either side
+        # nearest: a UV within rounding of a texel edge may fall either side; every
+        # other one reads the reference's texel
+        h, w = tex.shape[:2]
+        x, y = s * w, (1 - t) * h
+        edge = ((np.abs(x - np.rint(x)) < 1e-9 * (1 + np.abs(x)))
+                | (np.abs(y - np.rint(y)) < 1e-9 * (1 + np.abs(y))))
         close = np.isclose(got, want, atol=2e-6).all(axis=1)
-        assert close.all() if not nearest else close.mean() > 0.99, (wrap, nearest, ti)
+        assert (close | (edge & nearest)).all(), (wrap, nearest, ti, (~close).sum())
+        assert edge.mean() < 0.05
 
 
 def test_a_low_poly_with_other_uvs_gets_the_texture_at_its_points(tmp_path, texture):
