@@ -315,8 +315,9 @@ def test_each_primitive_decodes_in_its_own_tangents_or_none_do(tmp_path, case):
     """Two primitives of one mesh, the plane's left and right halves: with TANGENT on
     only one, the parts combine without tangents and both halves decode in MikkTSpace
     (t itself, no half misaligned); with TANGENT on both (the left turned to +y), each
-    half decodes in its own (left (-t.y, t.x, t.z), right t), int8 normalized ones
-    (KHR_mesh_quantization) too. A node scaling x by 2 with the diagonal TANGENT (1, 1)
+    half decodes in its own (left (-t.y, t.x, t.z), right t); int8 ones (not the core
+    spec's float, in a file that does not declare KHR_mesh_quantization, which is
+    refused) are not read: MikkTSpace. A node scaling x by 2 with the diagonal TANGENT (1, 1)
     decodes as a renderer does: T = normalize(M T) = (2, 1, 0) / sqrt 5, B = cross(N, T).
     """
     from test_gltf_reader import glb_bytes
@@ -334,6 +335,7 @@ def test_each_primitive_decodes_in_its_own_tangents_or_none_do(tmp_path, case):
         doc, data = _two_primitive_glb([(0, 1, 0, 1), (1, 0, 0, 1)])
     elif case == "both int8":
         doc, data = _two_primitive_glb([(0, 127, 0, 127), (127, 0, 0, 127)], 5120)
+        want_left, own = t, False
     else:
         doc, data = _two_primitive_glb([(1, 1, 0, 1), (1, 1, 0, 1)])
         doc["nodes"][0]["scale"] = [2, 1, 1]
