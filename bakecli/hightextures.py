@@ -339,7 +339,7 @@ def _normal_set(high: MeshArrays, settings) -> TextureSet | None:
         if ref is None:
             continue
         try:
-            ref.require("normal map")
+            ref.require("normal map", normal_map=True)
         except InputError as exc:
             log.warning("%s; baking without it (--high-normal-map off silences this)", exc)
             continue

@@ -375,3 +375,23 @@ def test_a_zero_gltf_tangent_falls_back_to_mikktspace(tmp_path):
     assert np.abs(res.maps["normal-object"][res.covered] - t).max() < 2e-4
     convention = res.recorded["normal-object"]["high_normal_map_convention"]
     assert "MikkTSpace" in convention and "glTF TANGENT" not in convention
+
+
+def test_a_normal_map_scale_out_of_range_is_named(tmp_path, caplog):
+    """A glTF normalTexture.scale of 1e39 (infinite in float32: every texel would bake the
+    unmapped normal) is left out with a warning naming the scale, as any unusable normal
+    map is under --high-normal-map auto; a sampler's wrap code written as a float
+    (33071.0) is read as the code."""
+    from test_gltf_reader import glb_bytes
+
+    from bakecli.mesh.textures import _gltf_sampler
+
+    write_image(tmp_path / "n.png", np.full((4, 4, 3), 128, np.uint8))
+    doc, data = _plane_glb(high_plane(9), "n.png", 1e39)
+    (tmp_path / "high.glb").write_bytes(glb_bytes(doc, data))
+    with caplog.at_level(logging.WARNING, logger="bakecli"):
+        res = bake(unit_quad(), str(tmp_path / "high.glb"), size=16, maps=("normal-object",))
+    assert "scale 1e+39 goes past" in caplog.text
+    assert "high_normal_map" not in res.recorded.get("normal-object", {})
+    doc = {"samplers": [{"wrapS": 33071.0, "wrapT": 33648}]}
+    assert _gltf_sampler(doc, {"sampler": 0}, (1.0, 0, 0, 0, 1, 0)).wrap == ("clamp", "mirror")

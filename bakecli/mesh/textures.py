@@ -48,6 +48,10 @@ IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 #: float64 still has a fraction and the lookup's integer texel index cannot overflow
 #: (past 2^63 it read garbage: texture map values of 1e41, inf, NaN).
 MAX_UV_TRANSFORM = 1e7
+#: The largest normal-map scale used (glTF ``normalTexture.scale``, MTL ``-bm``): a
+#: scale past it (1e39 is infinite in float32) would bake every texel as the unmapped
+#: normal; such a map is refused, naming its scale.
+MAX_NORMAL_SCALE = 1e6
 
 
 @dataclass(frozen=True)
@@ -110,12 +114,13 @@ class TextureRef:
     scale: float = 1.0
     sampler: Sampler = field(default_factory=Sampler)
 
-    def require(self, what: str, uv_sets: int = 1) -> None:
+    def require(self, what: str, uv_sets: int = 1, normal_map: bool = False) -> None:
         """Raise `InputError` naming the mesh file when this texture cannot be read, is
         mapped with a UV set outside the first `uv_sets` (the sets this use of it can
         read: a colour texture TEXCOORD_0 and, where the mesh has it, TEXCOORD_1; a
-        normal map the first, whose tangents the bake builds), or with a UV transform
-        past `MAX_UV_TRANSFORM`; `what` ("base colour texture") words it."""
+        normal map the first, whose tangents the bake builds), with a UV transform past
+        `MAX_UV_TRANSFORM` or, as a `normal_map`, a scale past `MAX_NORMAL_SCALE`;
+        `what` ("base colour texture") words it."""
         if self.problem:
             raise InputError(f"its {what} {self.reference!r} cannot be used: "
                              f"{self.problem}", self.mesh)
@@ -129,6 +134,9 @@ class TextureRef:
                              f"transform {[float(f'{x:.6g}') for x in self.sampler.transform]}"
                              f" goes past {MAX_UV_TRANSFORM:g} (KHR_texture_transform or "
                              "MTL -s / -o out of range)", self.mesh)
+        if normal_map and not abs(self.scale) <= MAX_NORMAL_SCALE:
+            raise InputError(f"its {what} {self.reference!r} cannot be used: its scale "
+                             f"{self.scale:g} goes past {MAX_NORMAL_SCALE:g}", self.mesh)
 
     @property
     def suffix(self) -> str:
@@ -365,8 +373,9 @@ def _gltf_sampler(doc: dict, texture: dict, transform: tuple[float, ...]) -> Sam
     if (isinstance(index, int) and isinstance(samplers, list)
             and 0 <= index < len(samplers) and isinstance(samplers[index], dict)):
         sampler = samplers[index]
-    wrap = tuple(GLTF_WRAPS.get(code, "repeat") if isinstance(code, int) else "repeat"
-                 for code in (sampler.get("wrapS"), sampler.get("wrapT")))
+    wrap = tuple(GLTF_WRAPS.get(int(code), "repeat") if _is_number(code) and float(
+        code).is_integer() else "repeat" for code in (sampler.get("wrapS"),
+                                                       sampler.get("wrapT")))
     filt = "nearest" if sampler.get("magFilter") == GLTF_NEAREST else "linear"
     return Sampler(wrap, filt, transform)
 
