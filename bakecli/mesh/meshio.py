@@ -148,6 +148,7 @@ class MeshArrays:
             self.face_part[face_mask], list(self.part_names), self.path, self.colors,
             self.face_material[face_mask], list(self.material_names),
             dict(self.material_textures), self.color_space, dict(self.sources),
+            self.tangents, self.uvs1,
         )
 
 
