@@ -161,8 +161,9 @@ class HighTextures:
 
     uv : (F, 3, 2) float32 the high-poly's UVs per face corner, v up; (F, 3, 4) with its
         TEXCOORD_1 after them where a colour texture is mapped with it.
-    tangent : (F, 3, 4) float32 its MikkTSpace tangent (xyz) and bitangent sign (w) per
-        corner, for the normal map; (1, 3, 4) zeros without one.
+    tangent : (F, 3, 4) float32 its tangent (xyz) and bitangent sign (w) per corner, the
+        file's or MikkTSpace's (`_high_tangents`), for the normal map; (1, 3, 4) zeros
+        without one.
     color, normal : the `TextureSet`s of the texture map and of the normal map.
     color_wanted, normal_wanted : the bake reads them.
     records : map name -> what its file records about the textures read.
@@ -463,11 +464,17 @@ def _read_rgb(path: Path, name: str, decode) -> np.ndarray:
     no float64 copy of the image); grey images give three equal channels. Read by
     `_read_pixels`."""
     pixels, is_float = _read_pixels(path, name)
-    c = pixels.shape[2]
-    rgb = pixels[..., :3] if c >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
+    rgb = _rgb(pixels)
     if is_float:
         return decode(rgb.astype(np.float64), True).astype(np.float32)
     return _code_table(pixels, decode)[rgb]
+
+
+def _rgb(pixels: np.ndarray) -> np.ndarray:
+    """(H, W, 3) the first three channels of an image, or a grey one's first three times
+    (a grey + alpha image's alpha is not a colour)."""
+    return pixels[..., :3] if pixels.shape[2] >= 3 else np.repeat(pixels[..., :1], 3,
+                                                                  axis=2)
 
 
 def _read_pixels(path: Path, name: str) -> tuple[np.ndarray, bool]:
@@ -516,9 +523,7 @@ def load_normal_texture(path: Path, name: str, scale: float, y_down: bool) -> np
         table = _code_table(pixels, lambda v, _: v * 2.0 - 1.0)
         _unit_normals(np.ascontiguousarray(pixels), table, sx, sy, n)
         return n
-    c = pixels.shape[2]
-    rgb = pixels[..., :3] if c >= 3 else np.repeat(pixels[..., :1], 3, axis=2)
-    n = (rgb.astype(np.float64) * 2.0 - 1.0).astype(np.float32)
+    n = (_rgb(pixels).astype(np.float64) * 2.0 - 1.0).astype(np.float32)
     n[..., 0] *= sx
     n[..., 1] *= sy
     length = np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]

@@ -199,8 +199,10 @@ def _texture_arguments(textures, sums: dict[str, np.ndarray]) -> tuple:
             sums[TEXTURE] if want_color else np.zeros((1, 3), np.float32))
 
 
-#: The stand-ins of `hightextures.HighTextures.arrays` (its `NO_TEXTURES`' arrays): the
-#: same types, so one compiled kernel serves bakes with and without textures.
+#: The stand-ins of `hightextures.HighTextures.arrays`: `NO_TEXTURES`' arrays, written
+#: out here (importing hightextures would close an import cycle through frames.py); the
+#: same types, so one compiled kernel serves bakes with and without textures
+#: (tests/test_texture_transfer.py checks that they are NO_TEXTURES' own).
 _NO_TEXTURE_ARRAYS = (np.zeros((1, 3, 2), np.float32), np.zeros((1, 3, 4), np.float32),
                       np.zeros((1, 3), np.float32), np.array([[0, 1, 1, 0, 0]], np.int64),
                       np.full(1, -1, np.int32), np.zeros((1, 3), np.float32),
@@ -293,12 +295,12 @@ def texture_at(texels, table, xform, ti, s, t):  # pragma: no cover
     `table`'s filter column is 1) repeating; a mirrored axis is an image laid out
     mirrored twice over and a UV halved (built on load), so one repeating lookup reads
     every sampler. `table` (M, 5) int64: first texel, width, height, filter, UV set;
-    `texels`
-    (N, 3) float32 every image's rows top (v = 1) first. Texel (i, j) of a W x H image is
-    centred at u = (j + 0.5) / W, v = 1 - (i + 0.5) / H, so a UV at a texel's centre
-    reads that texel exactly, and the wrap takes the UV's place in its repeat first, so
-    no integer division wraps it. No branch but the index fix-ups: branches here made
-    every sample slower, bakes without a texture too (shading microbench)."""
+    `texels` (N, 3) float32 every image's rows top (v = 1) first. Texel (i, j) of a
+    W x H image is centred at u = (j + 0.5) / W, v = 1 - (i + 0.5) / H, so a UV at a
+    texel's centre reads that texel exactly, and the wrap takes the UV's place in its
+    repeat first, so no integer division wraps it. No branch but the index fix-ups:
+    branches here made every sample slower, bakes without a texture too (shading
+    microbench)."""
     ss = min(max(xform[ti, 0] * s + xform[ti, 1] * t + xform[ti, 2], xform[ti, 6]),
              xform[ti, 7])
     tt = min(max(xform[ti, 3] * s + xform[ti, 4] * t + xform[ti, 5], xform[ti, 8]),

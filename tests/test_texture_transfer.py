@@ -898,3 +898,16 @@ def test_a_malformed_texture_entry_spoils_only_its_own_reference(tmp_path, textu
         glb.write_bytes(glb_bytes(doc, data))
         with pytest.raises(InputError, match="high.glb.*do not hold it"):
             bake(unit_quad(), str(glb), size=16, samples=1, maps=("texture",))
+
+
+def test_the_kernels_stand_ins_are_no_textures_own():
+    """`shading._NO_TEXTURE_ARRAYS` (written out to keep shading.py free of an import
+    cycle) equals `hightextures.NO_TEXTURES.arrays` array for array, dtype, shape and
+    values: a drift would compile a second kernel or read a wrong column."""
+    from bakecli.hightextures import NO_TEXTURES
+    from bakecli.shading import _NO_TEXTURE_ARRAYS
+
+    assert len(_NO_TEXTURE_ARRAYS) == len(NO_TEXTURES.arrays)
+    for ours, theirs in zip(_NO_TEXTURE_ARRAYS, NO_TEXTURES.arrays, strict=True):
+        assert ours.dtype == theirs.dtype and ours.shape == theirs.shape
+        assert np.array_equal(ours, theirs)

@@ -121,7 +121,7 @@ def _node_mesh(lib, handle, i: int, uv_set: str | None, path: Path, role: str
                        None if normals is None else normals[corners],
                        None if uvs is None else uvs[corners],
                        None if colors is None else colors[corners], material, names,
-                       det < 0, (a, t))
+                       det < 0, (a, t), _material_textures(lib, handle, i, names or [], path))
 
 
 def _material_textures(lib, handle, i: int, names: list[str], path: Path) -> dict:
@@ -187,13 +187,9 @@ def read_fbx(path: Path, role: str = "mesh", uv_set: str | None = None
         for what in _scene_features(scene):
             log.warning("%s: %s holds %s", path, role, what)
         meshes = [_node_mesh(lib, handle, i, uv_set, path, role) for i in range(scene.meshes)]
-        textures = [_material_textures(lib, handle, i, m.material_names or [], path)
-                    for i, m in enumerate(meshes)]
     finally:
         lib.bakecli_fbx_free(handle)
     parts = [corner_part(m) for m in meshes]
-    for part, found in zip(parts, textures, strict=True):
-        part.material_textures = found
     dropped = sum(p.dropped for p in parts)
     if dropped:
         log.warning("%s: %s has %d point or line faces (fewer than 3 corners); not read",

@@ -20,9 +20,11 @@ centimetres; its USD: Z up in metres): they are converted to right-handed +Y up 
 
 Besides the geometry a mesh keeps what the colour and texture map kinds read from the
 high-poly: vertex colours (PLY ``red green blue [alpha]``, OBJ ``v x y z r g b``, glTF
-COLOR_0), each face's material (OBJ ``usemtl``, glTF materials by name) and where each
-material's textures are (`textures.py`: glTF ``baseColorTexture`` / ``normalTexture``,
-the MTL's ``map_Kd`` / ``map_Bump``; never read here).
+COLOR_0), each face's material (OBJ ``usemtl``, glTF, FBX and USD materials by name),
+where each material's textures are (`textures.py`: glTF ``baseColorTexture`` /
+``normalTexture``, the MTL's ``map_Kd`` / ``map_Bump``; FBX's and USD's found by
+`fbx.py` and `usd.py`; never read here), and a glTF's TANGENT and TEXCOORD_1 (which
+trimesh drops: `_keep_gltf_attributes`), for the normal map and the textures.
 
 What is refused and what is tolerated (a build farm is fed whatever artists export):
 
@@ -251,7 +253,7 @@ def _read_scene(p: Path, role: str, uv_set: str | None) -> list[tuple[str, MeshA
         if part.face_material is not None:
             extra["face_material"] = part.face_material
             extra["material_names"] = list(part.material_names)
-        if getattr(part, "material_textures", None):
+        if part.material_textures:
             extra["material_textures"] = dict(part.material_textures)
         parts.append((part.name, MeshArrays(part.positions, part.faces, part.normals,
                                             part.uvs, None, [part.name], str(p), **extra)))

@@ -57,7 +57,7 @@ class TrianglePart:
     """A `PolygonMesh` as indexed triangles (`corner_part`): positions (V, 3), faces
     (T, 3) int64, normals / uvs / colors per vertex or None, face_material (T,) or None,
     the polygons dropped for having fewer than 3 corners, and the textures the file
-    names for its materials (name -> `textures.MaterialTextures`; set by the reader)."""
+    names for its materials (name -> `textures.MaterialTextures`, the mesh's)."""
 
     name: str
     positions: np.ndarray

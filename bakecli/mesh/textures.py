@@ -368,16 +368,22 @@ def _gltf_sampler(doc: dict, texture: dict, transform: tuple[float, ...]) -> Sam
     """The `Sampler` of a glTF texture: its sampler's ``wrapS`` / ``wrapT`` and
     ``magFilter`` (the defaults, repeat and linear, for none or unknown codes)."""
     sampler = {}
-    index = texture.get("sampler") if isinstance(texture, dict) else None
     samplers = doc.get("samplers", [])
-    if (isinstance(index, int) and isinstance(samplers, list)
-            and 0 <= index < len(samplers) and isinstance(samplers[index], dict)):
-        sampler = samplers[index]
-    wrap = tuple(GLTF_WRAPS.get(int(code), "repeat") if _is_number(code) and float(
-        code).is_integer() else "repeat" for code in (sampler.get("wrapS"),
-                                                       sampler.get("wrapT")))
-    filt = "nearest" if sampler.get("magFilter") == GLTF_NEAREST else "linear"
+    try:
+        index = _gltf_index(texture.get("sampler") if isinstance(texture, dict) else None)
+        if isinstance(samplers, list) and isinstance(samplers[index], dict):
+            sampler = samplers[index]
+    except IndexError:
+        pass  # none, or not an index of the file's samplers: the defaults
+    wrap = tuple(GLTF_WRAPS.get(_gltf_code(sampler.get(axis)), "repeat")
+                 for axis in ("wrapS", "wrapT"))
+    filt = "nearest" if _gltf_code(sampler.get("magFilter")) == GLTF_NEAREST else "linear"
     return Sampler(wrap, filt, transform)
+
+
+def _gltf_code(value) -> int | None:
+    """A glTF enum value (a whole number, also written as 33071.0) as an int, else None."""
+    return int(value) if _is_number(value) and float(value).is_integer() else None
 
 
 # -------------------------------------------------------------------------------- MTL

@@ -288,10 +288,9 @@ def _prim_mesh(prim, cache, up: np.ndarray, scale: float, uv_set: str | None,
         raise InputError(f"{role}: prim {str(prim.GetPath())!r} has a singular or "
                          "non-finite transform", path)
     left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
-    mesh_part = PolygonMesh(name, points, corner_point, counts, normals, uvs, colors,
-                            face_material, material_names, (det < 0) != left, (a, t))
-    mesh_part.material_textures = _material_textures(bound_materials, path)
-    return mesh_part
+    return PolygonMesh(name, points, corner_point, counts, normals, uvs, colors,
+                       face_material, material_names, (det < 0) != left, (a, t),
+                       _material_textures(bound_materials, path))
 
 
 #: UsdUVTexture wrap tokens -> `textures.Sampler` wraps ("black", outside the texture
